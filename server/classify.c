@@ -40,12 +40,18 @@ static void locate(const double *vs, int n, double v, int *k, double *t)
 void cls_color_table(const tf_color_point *pts, int n, const cls_range *r,
                      float rgb[CLS_LUT_SIZE][3])
 {
+    cls_color_table_range(pts, n, r, rgb, 0, CLS_LUT_SIZE);
+}
+
+void cls_color_table_range(const tf_color_point *pts, int n, const cls_range *r,
+                           float rgb[CLS_LUT_SIZE][3], int i0, int i1)
+{
     double vs[TF_MAX_POINTS];
     if (n > TF_MAX_POINTS)
         n = TF_MAX_POINTS;
     for (int k = 0; k < n; k++)
         vs[k] = pts[k].v;
-    for (int i = 0; i < CLS_LUT_SIZE; i++) {
+    for (int i = i0; i < i1; i++) {
         if (n <= 0) {
             rgb[i][0] = rgb[i][1] = rgb[i][2] = 1.0f;
             continue;

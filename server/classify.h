@@ -51,6 +51,9 @@ double cls_entry_value(const cls_range *r, int idx);
  * outside the control range. */
 void cls_color_table(const tf_color_point *pts, int n, const cls_range *r,
                      float rgb[CLS_LUT_SIZE][3]);
+/* Entries [i0, i1) only (tables filled on several threads). */
+void cls_color_table_range(const tf_color_point *pts, int n, const cls_range *r,
+                           float rgb[CLS_LUT_SIZE][3], int i0, int i1);
 
 /* Alpha band at every entry: opacity per unit length, 0..1. */
 void cls_alpha_table(const tf_alpha_point *pts, int n, const cls_range *r,

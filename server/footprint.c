@@ -7,6 +7,7 @@
 void footprint_init(footprint *fp)
 {
     memset(fp, 0, sizeof *fp);
+    fp->profile_kernel[0] = fp->profile_kernel[1] = -1;
 }
 
 void footprint_free(footprint *fp)
@@ -24,7 +25,7 @@ void footprint_free(footprint *fp)
  * support.  BOX is the cell convolved with a box of width `soft` (a
  * trapezoid), itself an exact partition of unity: it is not stretched, its
  * ramps widen instead. */
-static double raw_kernel(int kernel, double stretch, double u)
+static double raw_kernel(int kernel, double stretch, double gauss_at_radius, double u)
 {
     if (kernel == KERNEL_BOX) {
         double soft = FP_BOX_SOFT * stretch;
@@ -37,20 +38,22 @@ static double raw_kernel(int kernel, double stretch, double u)
     if (u >= FP_GAUSS_RADIUS)
         return 0.0;
     const double s2 = 2.0 * FP_GAUSS_SIGMA * FP_GAUSS_SIGMA;
-    return exp(-u * u / s2) - exp(-FP_GAUSS_RADIUS * FP_GAUSS_RADIUS / s2);
+    return exp(-u * u / s2) - gauss_at_radius;
 }
 
 /* k(u) = g(u) / sum_j g(u - j): the profile divided by the sum of its
  * integer translates, so that sum_j k(u - j) = 1 for every u. */
 static double unity_kernel(int kernel, double stretch, double radius, double u)
 {
-    double g = raw_kernel(kernel, stretch, u);
+    const double s2 = 2.0 * FP_GAUSS_SIGMA * FP_GAUSS_SIGMA;
+    const double at_radius = exp(-FP_GAUSS_RADIUS * FP_GAUSS_RADIUS / s2);
+    double g = raw_kernel(kernel, stretch, at_radius, u);
     if (g <= 0)
         return 0;
     double sum = 0;
     int reach = (int)ceil(radius) + 1;
     for (int j = -reach; j <= reach; j++)
-        sum += raw_kernel(kernel, stretch, u - j);
+        sum += raw_kernel(kernel, stretch, at_radius, u - j);
     return sum > 0 ? g / sum : 0;
 }
 
@@ -74,12 +77,13 @@ static double weight_at(const footprint *fp, const double inv[2][2], double dx, 
     return footprint_profile(fp, 0, u) * footprint_profile(fp, 1, v);
 }
 
-int footprint_build(footprint *fp, int kernel, const double m[2][2], sp_err *err)
+int footprint_setup(footprint *fp, int kernel, const double m[2][2], sp_err *err)
 {
     double det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
     if (!(fabs(det) > 1e-12))
         return sp_fail(err, SP_BAD_REQUEST, "footprint: the sheet is seen edge-on");
-    double inv[2][2] = {{m[1][1] / det, -m[0][1] / det}, {-m[1][0] / det, m[0][0] / det}};
+    const double inv[2][2] = {{m[1][1] / det, -m[0][1] / det}, {-m[1][0] / det, m[0][0] / det}};
+    memcpy(fp->inv, inv, sizeof fp->inv);
     fp->kernel = kernel;
     for (int c = 0; c < 2; c++) {
         double px_per_step = hypot(m[0][c], m[1][c]);
@@ -90,10 +94,12 @@ int footprint_build(footprint *fp, int kernel, const double m[2][2], sp_err *err
         } else {
             fp->radius[c] = FP_GAUSS_RADIUS * stretch;
         }
-        for (int k = 0; k <= FP_PROFILE_N + 1; k++) {
-            double u = fp->radius[c] * (k > FP_PROFILE_N ? FP_PROFILE_N : k) / FP_PROFILE_N;
-            fp->profile[c][k] = (float)unity_kernel(kernel, stretch, fp->radius[c], u);
-        }
+        /* The profile depends on (kernel, stretch) only, and is kept while
+         * they do not change (footprint_fill_profile fills it). */
+        fp->stretch[c] = stretch;
+        fp->profile_stale[c] = fp->profile_kernel[c] != kernel || fp->profile_stretch[c] != stretch;
+        if (fp->profile_stale[c])
+            fp->profile_kernel[c] = -1; /* valid again at footprint_finish */
     }
     /* Screen half-extents of the support square, then the pixel range whose
      * centres can fall inside it for any sub-pixel position in [0, 1). */
@@ -123,46 +129,82 @@ int footprint_build(footprint *fp, int kernel, const double m[2][2], sp_err *err
         fp->span = sp;
         fp->span_cap = span_need;
     }
-    memset(fp->w, 0, need * sizeof *fp->w);
-    const double h = 0.25 / FP_SUB; /* finite-difference step for the derivatives */
-    for (int qy = 0; qy < FP_SUB; qy++)
-        for (int qx = 0; qx < FP_SUB; qx++) {
-            float *w = fp->w + ((size_t)qy * FP_SUB + (size_t)qx) * 3 * (size_t)fp->stride;
-            float *wx = w + fp->stride, *wy = w + 2 * fp->stride;
-            double fx = (qx + 0.5) / FP_SUB, fy = (qy + 0.5) / FP_SUB;
-            for (int j = 0; j < fp->kh; j++)
-                for (int i = 0; i < fp->kw; i++) {
-                    double dx = fp->ox + i + 0.5 - fx, dy = fp->oy + j + 0.5 - fy;
-                    double wt = weight_at(fp, inv, dx, dy);
-                    if (wt < FP_WEIGHT_MIN)
-                        continue; /* dropped, with its derivatives */
-                    /* Moving the centre by +e moves the pixel offset by -e. */
-                    double gx = (weight_at(fp, inv, dx - h, dy) - weight_at(fp, inv, dx + h, dy)) /
-                                (2 * h);
-                    double gy = (weight_at(fp, inv, dx, dy - h) - weight_at(fp, inv, dx, dy + h)) /
-                                (2 * h);
-                    w[j * fp->kw + i] = (float)wt;
-                    wx[j * fp->kw + i] = (float)gx;
-                    wy[j * fp->kw + i] = (float)gy;
-                }
-            /* Rows are splatted only over their non-zero weights. */
-            uint8_t *span = fp->span + ((size_t)qy * FP_SUB + (size_t)qx) * 2 * ((size_t)fp->kh + 1);
-            int j0 = fp->kh, j1 = 0;
-            for (int j = 0; j < fp->kh; j++) {
-                int a = 0, b = fp->kw;
-                while (a < b && w[j * fp->kw + a] == 0)
-                    a++;
-                while (b > a && w[j * fp->kw + b - 1] == 0)
-                    b--;
-                span[2 * j] = (uint8_t)a;
-                span[2 * j + 1] = (uint8_t)b;
-                if (a < b) {
-                    j0 = j < j0 ? j : j0;
-                    j1 = j + 1;
-                }
-            }
-            span[2 * fp->kh] = (uint8_t)(j0 < j1 ? j0 : 0); /* the rows kept */
-            span[2 * fp->kh + 1] = (uint8_t)j1;
-        }
     return 0;
+}
+
+void footprint_fill_profile(footprint *fp, int k0, int k1)
+{
+    for (int e = k0; e < k1; e++) {
+        int c = e / FP_PROFILE_ENTRIES, k = e % FP_PROFILE_ENTRIES;
+        if (!fp->profile_stale[c])
+            continue;
+        double u = fp->radius[c] * (k > FP_PROFILE_N ? FP_PROFILE_N : k) / FP_PROFILE_N;
+        fp->profile[c][k] = (float)unity_kernel(fp->kernel, fp->stretch[c], fp->radius[c], u);
+    }
+}
+
+void footprint_fill(footprint *fp, int s0, int s1)
+{
+    const double(*inv)[2] = (const double(*)[2])fp->inv;
+    const double h = 0.25 / FP_SUB; /* finite-difference step for the derivatives */
+    for (int s = s0; s < s1; s++) {
+        const int qx = s % FP_SUB, qy = s / FP_SUB;
+        float *w = fp->w + ((size_t)qy * FP_SUB + (size_t)qx) * 3 * (size_t)fp->stride;
+        float *wx = w + fp->stride, *wy = w + 2 * fp->stride;
+        memset(w, 0, 3 * (size_t)fp->stride * sizeof *w);
+        double fx = (qx + 0.5) / FP_SUB, fy = (qy + 0.5) / FP_SUB;
+        for (int j = 0; j < fp->kh; j++)
+            for (int i = 0; i < fp->kw; i++) {
+                double dx = fp->ox + i + 0.5 - fx, dy = fp->oy + j + 0.5 - fy;
+                double wt = weight_at(fp, inv, dx, dy);
+                if (wt < FP_WEIGHT_MIN)
+                    continue; /* dropped, with its derivatives */
+                /* Moving the centre by +e moves the pixel offset by -e. */
+                double gx = (weight_at(fp, inv, dx - h, dy) - weight_at(fp, inv, dx + h, dy)) /
+                            (2 * h);
+                double gy = (weight_at(fp, inv, dx, dy - h) - weight_at(fp, inv, dx, dy + h)) /
+                            (2 * h);
+                w[j * fp->kw + i] = (float)wt;
+                wx[j * fp->kw + i] = (float)gx;
+                wy[j * fp->kw + i] = (float)gy;
+            }
+        /* Rows are splatted only over their non-zero weights. */
+        uint8_t *span = fp->span + ((size_t)qy * FP_SUB + (size_t)qx) * 2 * ((size_t)fp->kh + 1);
+        int j0 = fp->kh, j1 = 0;
+        for (int j = 0; j < fp->kh; j++) {
+            int a = 0, b = fp->kw;
+            while (a < b && w[j * fp->kw + a] == 0)
+                a++;
+            while (b > a && w[j * fp->kw + b - 1] == 0)
+                b--;
+            span[2 * j] = (uint8_t)a;
+            span[2 * j + 1] = (uint8_t)b;
+            if (a < b) {
+                j0 = j < j0 ? j : j0;
+                j1 = j + 1;
+            }
+        }
+        span[2 * fp->kh] = (uint8_t)(j0 < j1 ? j0 : 0); /* the rows kept */
+        span[2 * fp->kh + 1] = (uint8_t)j1;
+    }
+}
+
+int footprint_build(footprint *fp, int kernel, const double m[2][2], sp_err *err)
+{
+    int rc = footprint_setup(fp, kernel, m, err);
+    if (rc)
+        return rc;
+    footprint_fill_profile(fp, 0, 2 * FP_PROFILE_ENTRIES);
+    footprint_fill(fp, 0, FP_STAMPS);
+    footprint_finish(fp);
+    return 0;
+}
+
+void footprint_finish(footprint *fp)
+{
+    for (int c = 0; c < 2; c++) {
+        fp->profile_kernel[c] = fp->kernel;
+        fp->profile_stretch[c] = fp->stretch[c];
+        fp->profile_stale[c] = 0;
+    }
 }

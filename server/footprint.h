@@ -43,10 +43,12 @@
 
 #define FP_SUB_BITS 3
 #define FP_SUB (1 << FP_SUB_BITS)   /* sub-pixel positions per pixel and axis */
+#define FP_STAMPS (FP_SUB * FP_SUB) /* stamps per frame, one per sub-pixel cell */
 #define FP_MAX_SIDE 40              /* widest stamp in pixels */
 #define FP_GAUSS_SIGMA 0.5
 #define FP_GAUSS_RADIUS 1.5
 #define FP_PROFILE_N 1024
+#define FP_PROFILE_ENTRIES (FP_PROFILE_N + 2) /* per axis, with a guard entry */
 #define FP_BOX_SOFT 0.5
 #define FP_WEIGHT_MIN 1e-3          /* stamp weights below this are dropped */
 
@@ -62,7 +64,12 @@ typedef struct footprint {
                                    column of the weights kept, then the first
                                    and end row kept (2 * (kh + 1) bytes) */
     size_t span_cap;
-    float profile[2][FP_PROFILE_N + 2]; /* k(|u|) for |u| in [0, radius] */
+    float profile[2][FP_PROFILE_ENTRIES]; /* k(|u|) for |u| in [0, radius] */
+    double stretch[2];          /* this frame's widening along u and v */
+    int profile_kernel[2];      /* what profile[c] holds (-1: nothing yet) */
+    double profile_stretch[2];
+    int profile_stale[2];       /* profile[c] must be refilled this frame */
+    double inv[2][2];           /* screen pixels -> lattice steps, this frame */
 } footprint;
 
 void footprint_init(footprint *fp);
@@ -72,6 +79,20 @@ void footprint_free(footprint *fp);
  * buffer) of one lattice step along u (c = 0) and v (c = 1).  Errors: 400
  * singular map, 413 a footprint wider than FP_MAX_SIDE, 500 no memory. */
 int footprint_build(footprint *fp, int kernel, const double m[2][2], sp_err *err);
+
+/* footprint_build in three steps, so that the tables can be filled on
+ * several threads: footprint_setup (sizes and memory; one thread), then
+ * footprint_fill_profile of entries [k0, k1) of 0..2*FP_PROFILE_ENTRIES-1
+ * (both axes' profiles, refilled only when the kernel's widening changed),
+ * and once every entry is filled, footprint_fill of stamps [s0, s1) of
+ * 0..FP_STAMPS-1 (stamp s is the sub-pixel cell qx = s % FP_SUB, qy = s /
+ * FP_SUB); disjoint ranges on any threads; then footprint_finish (one
+ * thread) records that the profiles are complete.  A frame abandoned in
+ * between leaves them to be refilled by the next. */
+int footprint_setup(footprint *fp, int kernel, const double m[2][2], sp_err *err);
+void footprint_fill_profile(footprint *fp, int k0, int k1);
+void footprint_fill(footprint *fp, int s0, int s1);
+void footprint_finish(footprint *fp);
 
 /* The stamp for a voxel centre in sub-pixel cell (qx, qy), whose centre is
  * at ((qx + 0.5) / FP_SUB, (qy + 0.5) / FP_SUB) within the pixel: weight

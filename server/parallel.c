@@ -45,6 +45,7 @@ typedef struct thread_state {
     int first, count;         /* its blocks: thread_blocks[first .. first+count) */
     int stopped;              /* 1 cancelled, 2 failed */
     sp_err err;
+    double before_ms, after_ms; /* its share of the stages */
 } thread_state;
 
 struct par_state {
@@ -56,6 +57,11 @@ struct par_state {
 
     /* the frame being rendered */
     splat_frame f;
+    const par_stages *stages;
+    pool_barrier stage_sync;  /* between a stage and the splatting */
+    int begun;                /* par_begin succeeded, par_run not yet called */
+    double t_begin, setup_ms; /* par_begin's start and its set-up time */
+    par_window win;
     const render_params *p;
     const block_plan *plan;
     int nworkers, nthreads;
@@ -97,6 +103,12 @@ par_state *par_new(int max_threads)
     ps->pool = worker_pool_new(ps->max_threads);
     ps->tp = transport_threads_new(RENDER_MAX_WORKERS, ps->max_threads);
     atomic_init(&ps->stop, 0);
+    if (pool_barrier_init(&ps->stage_sync) != 0) {
+        worker_pool_free(ps->pool);
+        transport_free(ps->tp);
+        free(ps);
+        return NULL;
+    }
     if (!ps->pool || !ps->tp) {
         par_free(ps);
         return NULL;
@@ -110,6 +122,7 @@ void par_free(par_state *ps)
         return;
     worker_pool_free(ps->pool);
     transport_free(ps->tp);
+    pool_barrier_destroy(&ps->stage_sync);
     for (int k = 0; k < PAR_COUNT_ENTRIES; k++) {
         voxel_counts_free(&ps->counts[k].vc);
         assign_plan_free(&ps->counts[k].plan);
@@ -289,6 +302,13 @@ static void par_task(void *arg, int me, int nthreads)
     thread_state *ts = &ps->th[me];
     const tile_grid *g = &ps->tg;
     float *frame = transport_frame(ps->tp, me);
+    const par_stages *stages = ps->stages;
+    if (stages && stages->before) {
+        double t0 = now_ms();
+        stages->before(stages->arg, me, nthreads);
+        ts->before_ms = now_ms() - t0;
+        pool_barrier_wait(&ps->stage_sync, nthreads); /* the tables are complete */
+    }
     for (int w = me; w < ps->nworkers; w += nthreads)
         for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++)
             tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
@@ -321,6 +341,17 @@ static void par_task(void *arg, int me, int nthreads)
     for (int w = me; w < ps->nworkers; w += nthreads)
         transport_gather(ps->tp, me, (const int(*)[4])ps->owner_rects + ps->owner_start[w],
                          ps->owner_start[w + 1] - ps->owner_start[w]);
+    if (stages && stages->after) {
+        /* Every tile is in the frame once all are past this barrier.  The
+         * stop flag was last written before the transport barrier, so all
+         * threads agree on it here and skip `after` together. */
+        pool_barrier_wait(&ps->stage_sync, nthreads);
+        if (!atomic_load_explicit(&ps->stop, memory_order_relaxed)) {
+            double t0 = now_ms();
+            stages->after(stages->arg, me, nthreads);
+            ts->after_ms = now_ms() - t0;
+        }
+    }
 }
 
 /* ---- the frame ----------------------------------------------------------------- */
@@ -418,10 +449,11 @@ static int setup_tiles(par_state *ps, int ux0, int uy0, int uw, int uh, sp_err *
     return 0;
 }
 
-int par_render(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
-               par_window *win, render_stats *st, sp_err *err)
+int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
+              par_window *win, sp_err *err)
 {
     double t0 = now_ms();
+    ps->begun = 0;
     const int P = p->workers < 1 ? 1 : p->workers > RENDER_MAX_WORKERS ? RENDER_MAX_WORKERS
                                                                         : p->workers;
     const int R = p->blocks_per_worker < 1 ? 1 : p->blocks_per_worker;
@@ -505,6 +537,7 @@ int par_render(par_state *ps, const splat_frame *f, const int n[3], const render
         ts->stopped = 0;
         ts->err.code = 0;
         ts->err.text[0] = '\0';
+        ts->before_ms = ts->after_ms = 0;
     }
     for (int k = 0; k < ps->nvis; k++)
         ps->th[plan->worker[ps->vis[k]] % T].count++;
@@ -523,9 +556,26 @@ int par_render(par_state *ps, const splat_frame *f, const int n[3], const render
     transport_frame_desc d = {P, T, ps->inbox_bytes, ps->npieces, ps->frame, ux0, uy0, uw, uh};
     if ((rc = transport_begin_frame(ps->tp, &d, err)))
         return rc;
+    ps->win = (par_window){ps->frame, ux0, uy0, uw, uh, T};
+    *win = ps->win;
+    ps->t_begin = t0;
+    ps->setup_ms = now_ms() - t0;
+    ps->begun = 1;
+    return 0;
+}
 
+int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *err)
+{
+    if (!ps->begun)
+        return sp_fail(err, SP_INTERNAL, "parallel frame run without its set-up");
+    ps->begun = 0;
+    const render_params *p = ps->p;
+    const block_plan *plan = ps->plan;
+    const int P = ps->nworkers, T = ps->nthreads, nb = plan->nblocks;
+    ps->stages = stages;
     double t_run = now_ms();
     worker_pool_run(ps->pool, T, par_task, ps);
+    ps->stages = NULL;
 
     for (int t = 0; t < T; t++) {
         if (ps->th[t].stopped == 2) {
@@ -537,11 +587,7 @@ int par_render(par_state *ps, const splat_frame *f, const int n[3], const render
         if (ps->th[t].stopped == 1)
             return sp_fail(err, RENDER_CANCELLED, "render cancelled");
 
-    win->px = ps->frame;
-    win->x0 = ux0;
-    win->y0 = uy0;
-    win->w = uw;
-    win->h = uh;
+    (void)p;
     if (st) {
         double wsplat[RENDER_MAX_WORKERS], wcomp[RENDER_MAX_WORKERS];
         double tsplat[RENDER_MAX_WORKERS], tearly[RENDER_MAX_WORKERS], tlate[RENDER_MAX_WORKERS],
@@ -559,18 +605,23 @@ int par_render(par_state *ps, const splat_frame *f, const int n[3], const render
             st->worker_splats[w] = s->splats;
             splats += s->splats;
         }
+        double before = 0, after = 0;
         for (int t = 0; t < T; t++) {
             transport_stats ts;
             transport_get_stats(ps->tp, t, &ts);
             tcomm[t] = ts.ms;
             bytes += ts.bytes;
+            before = ps->th[t].before_ms > before ? ps->th[t].before_ms : before;
+            after = ps->th[t].after_ms > after ? ps->th[t].after_ms : after;
         }
-        st->setup_ms = t_run - t0;
+        /* set-up: par_begin's own, the renderer's serial steps between the
+         * calls, and the tables built on the pool */
+        st->setup_ms = t_run - ps->t_begin + before;
         st->splat_ms = max_of(tsplat, T);
         st->splat_imbalance_pct = imbalance(wsplat, P);
         st->splat_count_imbalance_pct = assign_imbalance_pct(st->worker_splats, P);
         st->local_composite_ms = max_of(tearly, T);
-        st->final_composite_ms = max_of(tlate, T);
+        st->final_composite_ms = max_of(tlate, T) + after;
         st->final_imbalance_pct = imbalance(wcomp, P);
         st->communication_ms = max_of(tcomm, T);
         st->communication_bytes = bytes;
@@ -580,4 +631,11 @@ int par_render(par_state *ps, const splat_frame *f, const int n[3], const render
         st->blocks = nb;
     }
     return 0;
+}
+
+int par_render(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
+               par_window *win, render_stats *st, sp_err *err)
+{
+    int rc = par_begin(ps, f, n, p, win, err);
+    return rc ? rc : par_run(ps, NULL, st, err);
 }

@@ -18,6 +18,7 @@
 
 #include "server/render.h"
 #include "server/splat.h"
+#include "server/workers.h"
 
 typedef struct par_state par_state;
 
@@ -25,17 +26,43 @@ par_state *par_new(int max_threads);
 void par_free(par_state *ps);
 
 /* The composited frame: premultiplied RGBA, w x h pixels at (x0, y0) of
- * the splat image; valid until the next par_render. */
+ * the splat image; complete when par_run returns, valid until the next
+ * frame.  threads: the threads the frame runs on (the stages' nthreads). */
 typedef struct par_window {
     const float *px;
     int x0, y0, w, h;
+    int threads;
 } par_window;
 
-/* Splats frame f (the list f->list over an n-voxel grid) with p->workers x
- * p->blocks_per_worker blocks assigned by p->assign.  Fills the Table 1
- * fields of st that belong to this phase (setup_ms: this call's own setup;
- * splat, compositing, communication, per-worker counts).  Returns 0,
- * RENDER_CANCELLED when p->cancel was set, or 500. */
+/* Work the renderer runs on the frame's threads besides splatting, so that
+ * nothing of a frame is serial but a short set-up (DESIGN.md, data flow
+ * step 5): `before` fills the per-frame tables the blocks read (the splat
+ * frame's footprint stamps, colour, opacity and shading tables) and
+ * `after` turns the complete window into the output image.  Each is called
+ * as fn(arg, thread, nthreads) on every thread, with all threads past a
+ * barrier in between; NULL: nothing.  `after` is skipped when the frame
+ * was cancelled or failed. */
+typedef struct par_stages {
+    worker_task before, after;
+    void *arg;
+} par_stages;
+
+/* A frame in two calls.  par_begin: the serial set-up for frame f (the
+ * list f->list over an n-voxel grid) with p->workers x p->blocks_per_worker
+ * blocks assigned by p->assign: the plan, the blocks' screen boxes (from
+ * f->fp's size, which must be set; its weights and f's tables need not be
+ * filled yet), their visibility order, the tiles, the window (win, its
+ * pixels not yet written).  par_run: the stages and the splatting on the
+ * pool; fills the Table 1 fields of st (setup_ms: both calls' own set-up
+ * plus `before`; splat, compositing, communication, per-worker counts;
+ * final_composite_ms includes `after`).  Both return 0, 500, and par_run
+ * RENDER_CANCELLED when p->cancel was set.  f and p must stay valid until
+ * par_run returns. */
+int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
+              par_window *win, sp_err *err);
+int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *err);
+
+/* Both, with no stages (the tables of f filled beforehand). */
 int par_render(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
                par_window *win, render_stats *st, sp_err *err);
 

@@ -91,6 +91,14 @@ struct render_context {
     size_t slice_cap;
     resample_buffers resample;
     par_state *par;                 /* the parallel splatter (P > 1), its pool */
+    /* P > 1: what the frame's threads fill besides splatting (the stages) */
+    struct {
+        const cls_entry *e;
+        const render_params *p;
+        double sample_units;
+        int shading;
+    } job;
+    pool_barrier stage_sync;        /* within a stage */
 };
 
 static void opacity_free(cls_entry *e)
@@ -261,6 +269,12 @@ render_context *render_context_new(int max_threads)
         free(ctx);
         return NULL;
     }
+    if (pool_barrier_init(&ctx->stage_sync) != 0) {
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx->shade);
+        free(ctx);
+        return NULL;
+    }
     shade_table_init(ctx->shade);
     footprint_init(&ctx->fp);
     ctx->max_threads = max_threads < 1 ? 1 : max_threads;
@@ -291,6 +305,7 @@ void render_context_free(render_context *ctx)
     free(ctx->slice_img);
     resample_free(&ctx->resample);
     par_free(ctx->par);
+    pool_barrier_destroy(&ctx->stage_sync);
     pthread_mutex_destroy(&ctx->lock);
     free(ctx);
 }
@@ -383,16 +398,58 @@ static int grow_floats(float **p, size_t *cap, size_t need)
 
 /* ---- per-frame tables ---------------------------------------------------------- */
 
+/* Rows [n t / T, n (t + 1) / T): thread t's share of n table entries. */
+static void band(int n, int t, int T, int *i0, int *i1)
+{
+    *i0 = (int)((long)n * t / T);
+    *i1 = (int)((long)n * (t + 1) / T);
+}
+
+/* Thread t's share of the colour, opacity and (after shade_prepare)
+ * shading tables. */
+static void tables_share(render_context *ctx, const cls_entry *e, const render_params *p,
+                         double sample_units, int shading, int t, int T)
+{
+    int i0, i1;
+    band(CLS_LUT_SIZE, t, T, &i0, &i1);
+    cls_color_table_range(p->color, p->ncolor, &e->range, ctx->rgb, i0, i1);
+    cls_correct_table(e->unit_alpha + i0, i1 - i0, sample_units, ctx->alpha + i0);
+    /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
+    for (int i = i0; i < i1; i++)
+        ctx->alpha_half[i] = 1.0f - sqrtf(1.0f - ctx->alpha[i]);
+    if (shading) {
+        band(SHADE_CODES, t, T, &i0, &i1);
+        shade_fill(ctx->shade, i0, i1);
+    }
+}
+
 static void frame_tables(render_context *ctx, const cls_entry *e, const render_params *p,
                          const view_xform *vx, double sample_units, int want_shading)
 {
-    cls_color_table(p->color, p->ncolor, &e->range, ctx->rgb);
-    cls_correct_table(e->unit_alpha, CLS_LUT_SIZE, sample_units, ctx->alpha);
-    /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
-    for (int i = 0; i < CLS_LUT_SIZE; i++)
-        ctx->alpha_half[i] = 1.0f - sqrtf(1.0f - ctx->alpha[i]);
-    if (want_shading && p->shade_on)
-        shade_table_build(ctx->shade, p, vx);
+    int shading = want_shading && p->shade_on;
+    if (shading)
+        shade_prepare(ctx->shade, p, vx);
+    tables_share(ctx, e, p, sample_units, shading, 0, 1);
+}
+
+/* P > 1, the stages on the frame's threads (parallel.h): the tables and
+ * footprint stamps, then the final image. */
+static void stage_tables(void *arg, int t, int T)
+{
+    render_context *ctx = arg;
+    tables_share(ctx, ctx->job.e, ctx->job.p, ctx->job.sample_units, ctx->job.shading, t, T);
+    int i0, i1;
+    band(2 * FP_PROFILE_ENTRIES, t, T, &i0, &i1);
+    footprint_fill_profile(&ctx->fp, i0, i1);
+    pool_barrier_wait(&ctx->stage_sync, T); /* the stamps read both profiles */
+    band(FP_STAMPS, t, T, &i0, &i1);
+    footprint_fill(&ctx->fp, i0, i1);
+}
+
+static void stage_final_image(void *arg, int t, int T)
+{
+    render_context *ctx = arg;
+    resample_run(&ctx->resample, t, T, &ctx->stage_sync);
 }
 
 /* ---- SPLAT ----------------------------------------------------------------------- */
@@ -444,7 +501,13 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
         st->classify_ms += now_ms() - t_cls;
     double slice_dist;
     int axis = view_major_axis(vx, &slice_dist);
-    frame_tables(ctx, e, p, vx, lk * slice_dist / vx->unit, 1);
+    const double sample_units = lk * slice_dist / vx->unit;
+    /* P > 1: the tables are filled on the pool (stage_tables) */
+    const int parallel = p->workers > 1;
+    if (!parallel)
+        frame_tables(ctx, e, p, vx, sample_units, 1);
+    else if (p->shade_on)
+        shade_prepare(ctx->shade, p, vx);
     if ((rc = entry_list(e, axis, err)))
         return rc;
 
@@ -485,7 +548,8 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
     f.reverse = f.depth_step[axis] > 0;
     const double m[2][2] = {{f.step[f.ax_col][0], f.step[f.ax_row][0]},
                             {f.step[f.ax_col][1], f.step[f.ax_row][1]}};
-    if ((rc = footprint_build(&ctx->fp, p->kernel, m, err)))
+    if ((rc = parallel ? footprint_setup(&ctx->fp, p->kernel, m, err)
+                       : footprint_build(&ctx->fp, p->kernel, m, err)))
         return rc;
     f.fp = &ctx->fp;
     f.rgb = (const float(*)[3])ctx->rgb;
@@ -507,19 +571,23 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
 
     /* P > 1: the parallel splatter (server/parallel.c) splats and
      * composites the blocks on the worker pool and hands back the window. */
-    if (p->workers > 1) {
+    if (parallel) {
         double t_par = now_ms();
         par_window pw;
-        if ((rc = par_render(ctx->par, &f, e->n, p, &pw, st, err)))
+        if ((rc = par_begin(ctx->par, &f, e->n, p, &pw, err)) ||
+            (rc = resample_prepare(&ctx->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->width,
+                                   p->height, p->background, out, pw.threads, err)))
             return rc;
-        double t_res = now_ms();
-        if ((rc = resample_to_output(&ctx->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->width,
-                                     p->height, p->background, out, err)))
+        ctx->job.e = e;
+        ctx->job.p = p;
+        ctx->job.sample_units = sample_units;
+        ctx->job.shading = p->shade_on;
+        const par_stages stages = {stage_tables, stage_final_image, ctx};
+        if ((rc = par_run(ctx->par, &stages, st, err)))
             return rc;
-        if (st) {
+        footprint_finish(&ctx->fp);
+        if (st)
             st->setup_ms += t_par - t_start;
-            st->final_composite_ms += now_ms() - t_res;
-        }
         return 0;
     }
 

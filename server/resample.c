@@ -64,33 +64,15 @@ static inline float clamp_display(float v)
  * padded with background pixels (one column/row before, two after), so
  * that every tap lands inside it.  The vertical pass is in float; the
  * horizontal one on 8-bit pixels, two channels per 32-bit multiply. */
-static int upsample(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
-                    double r, int W, int H, const double background[3], uint8_t *out, sp_err *err)
+static int upsample_prepare(resample_buffers *b, sp_err *err)
 {
+    resample_job *j = &b->job;
+    const int W = j->W, H = j->H, ww = j->ww, wh = j->wh;
     const int pw = ww + 3, ph = wh + 3;
-    const v4f bg = {(float)background[0] * 255.0f, (float)background[1] * 255.0f,
-                    (float)background[2] * 255.0f, 0.0f};
     if (grow((void **)&b->disp, &b->disp_cap, (size_t)pw * ph * 4, sizeof(float)) ||
-        grow((void **)&b->packed, &b->packed_cap, (size_t)pw, sizeof(uint32_t)) ||
+        grow((void **)&b->packed, &b->packed_cap, (size_t)pw * j->nthreads, sizeof(uint32_t)) ||
         grow_taps(b, (size_t)W + H))
         return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
-    for (int y = 0; y < ph; y++) {
-        float *d = b->disp + (size_t)y * pw * 4;
-        int wy = y - 1;
-        for (int x = 0; x < pw; x++, d += 4) {
-            int wx = x - 1;
-            if (wy < 0 || wy >= wh || wx < 0 || wx >= ww) {
-                v4_store(d, bg);
-                continue;
-            }
-            const float *c = win + ((size_t)wy * ww + wx) * 4;
-            float a = c[3] > 0 ? (c[3] < 1 ? c[3] : 1) : 0;
-            v4f v = v4_load(c) * v4_set1(255.0f) + v4_set1(1.0f - a) * bg;
-            for (int k = 0; k < 4; k++)
-                v[k] = clamp_display(v[k]);
-            v4_store(d, v);
-        }
-    }
     /* Taps: the first of two padded-image indices and the second's weight;
      * output pixels with only padding around get (0 or n+1, weight 0). */
     int *xi = b->tap_index, *yi = b->tap_index + W;
@@ -98,8 +80,8 @@ static int upsample(resample_buffers *b, const float *win, int wx0, int wy0, int
     float *yf = b->tap_weight + W;
     for (int o = 0; o < W + H; o++) {
         int isx = o < W;
-        int c = isx ? o : o - W, w0 = isx ? wx0 : wy0, n = isx ? ww : wh;
-        double u = (c + 0.5) * r - 0.5 - w0;
+        int c = isx ? o : o - W, w0 = isx ? j->wx0 : j->wy0, n = isx ? ww : wh;
+        double u = (c + 0.5) * j->r - 0.5 - w0;
         double fl = floor(u);
         int i = (int)fl;
         double f = u - fl;
@@ -115,18 +97,63 @@ static int upsample(resample_buffers *b, const float *win, int wx0, int wy0, int
             yf[c] = (float)f;
         }
     }
+    /* The output columns [ox0, ox1) that see the window. */
+    j->ox0 = W;
+    j->ox1 = 0;
+    for (int x = 0; x < W; x++)
+        if (xf[x] != 0 || (xi[x] != 0 && xi[x] != ww + 1)) {
+            j->ox0 = x < j->ox0 ? x : j->ox0;
+            j->ox1 = x + 1;
+        }
+    return 0;
+}
+
+static v4f display_background(const resample_job *j)
+{
+    return (v4f){(float)j->bg[0] * 255.0f, (float)j->bg[1] * 255.0f, (float)j->bg[2] * 255.0f,
+                 0.0f};
+}
+
+/* Pass 1: rows [y0, y1) of the padded display image. */
+static void upsample_display_rows(resample_buffers *b, int y0, int y1)
+{
+    const resample_job *j = &b->job;
+    const int ww = j->ww, wh = j->wh, pw = ww + 3;
+    const v4f bg = display_background(j);
+    for (int y = y0; y < y1; y++) {
+        float *d = b->disp + (size_t)y * pw * 4;
+        int wy = y - 1;
+        for (int x = 0; x < pw; x++, d += 4) {
+            int wx = x - 1;
+            if (wy < 0 || wy >= wh || wx < 0 || wx >= ww) {
+                v4_store(d, bg);
+                continue;
+            }
+            const float *c = j->win + ((size_t)wy * ww + wx) * 4;
+            float a = c[3] > 0 ? (c[3] < 1 ? c[3] : 1) : 0;
+            v4f v = v4_load(c) * v4_set1(255.0f) + v4_set1(1.0f - a) * bg;
+            for (int k = 0; k < 4; k++)
+                v[k] = clamp_display(v[k]);
+            v4_store(d, v);
+        }
+    }
+}
+
+/* Pass 2: output rows [y0, y1), with this thread's row of packed pixels. */
+static void upsample_output_rows(resample_buffers *b, int y0, int y1, uint32_t *packed)
+{
+    const resample_job *j = &b->job;
+    const int W = j->W, ww = j->ww, wh = j->wh, pw = ww + 3;
+    const int ox0 = j->ox0, ox1 = j->ox1;
+    const int *xi = b->tap_index, *yi = b->tap_index + W;
+    const uint16_t *xf = b->tap_weight8;
+    const float *yf = b->tap_weight + W;
+    const v4f bg = display_background(j);
     uint8_t bgpx[4] = {(uint8_t)(bg[0] + 0.5f), (uint8_t)(bg[1] + 0.5f), (uint8_t)(bg[2] + 0.5f), 0};
     uint32_t bg32;
     memcpy(&bg32, bgpx, 4);
-    /* The output columns [ox0, ox1) that see the window. */
-    int ox0 = W, ox1 = 0;
-    for (int x = 0; x < W; x++)
-        if (xf[x] != 0 || (xi[x] != 0 && xi[x] != ww + 1)) {
-            ox0 = x < ox0 ? x : ox0;
-            ox1 = x + 1;
-        }
-    for (int y = 0; y < H; y++) {
-        uint8_t *o = out + (size_t)y * W * 4;
+    for (int y = y0; y < y1; y++) {
+        uint8_t *o = j->out + (size_t)y * W * 4;
         int bg_row = ox0 >= ox1 || (yf[y] == 0 && (yi[y] == 0 || yi[y] == wh + 1));
         for (int x = 0; x < W; x++) {
             if (x == ox0 && !bg_row)
@@ -143,10 +170,10 @@ static int upsample(resample_buffers *b, const float *win, int wx0, int wy0, int
             v4f v = va + fy * (v4_load(rb + 4 * x) - va) + v4_set1(0.5f);
             uint8_t px[4] = {(uint8_t)(int)v[0], (uint8_t)(int)v[1], (uint8_t)(int)v[2],
                              (uint8_t)(int)v[3]};
-            memcpy(&b->packed[x], px, 4);
+            memcpy(&packed[x], px, 4);
         }
         for (int x = ox0; x < ox1; x++) {
-            uint32_t pa = b->packed[xi[x]], pb = b->packed[xi[x] + 1];
+            uint32_t pa = packed[xi[x]], pb = packed[xi[x] + 1];
             uint32_t f = xf[x], g = 256 - f;
             uint32_t even = (((pa & 0x00FF00FFu) * g + (pb & 0x00FF00FFu) * f + 0x00800080u) >> 8) &
                             0x00FF00FFu;
@@ -156,7 +183,6 @@ static int upsample(resample_buffers *b, const float *win, int wx0, int wy0, int
             memcpy(o + 4 * x, &v, 4);
         }
     }
-    return 0;
 }
 
 #define MAX_TAPS 8
@@ -197,23 +223,34 @@ static void put_pixel(uint8_t *o, v4f c, const double bg[3])
 }
 
 /* Box-filtered downsampling (r > 1: the splat image supersamples). */
-static int downsample(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
-                      double r, int W, int H, const double bg[3], uint8_t *out, sp_err *err)
+static int downsample_prepare(resample_buffers *b, sp_err *err)
 {
+    const resample_job *j = &b->job;
+    const int W = j->W, H = j->H, ww = j->ww;
     if (grow_taps(b, (size_t)(W + H) * MAX_TAPS) ||
-        grow((void **)&b->row, &b->row_cap, (size_t)(ww > 0 ? ww : 1) * 4, sizeof(float)))
+        grow((void **)&b->row, &b->row_cap, (size_t)(ww > 0 ? ww : 1) * 4 * j->nthreads,
+             sizeof(float)))
         return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
-    uint8_t bgpx[4];
-    put_pixel(bgpx, (v4f){0, 0, 0, 0}, bg);
     int *xi = b->tap_index, *yi = b->tap_index + (size_t)W * MAX_TAPS;
     float *xw = b->tap_weight, *yw = b->tap_weight + (size_t)W * MAX_TAPS;
     for (int x = 0; x < W; x++)
-        box_taps(x, r, wx0, ww, xi + x * MAX_TAPS, xw + x * MAX_TAPS);
+        box_taps(x, j->r, j->wx0, ww, xi + x * MAX_TAPS, xw + x * MAX_TAPS);
     for (int y = 0; y < H; y++)
-        box_taps(y, r, wy0, wh, yi + y * MAX_TAPS, yw + y * MAX_TAPS);
-    float *row = b->row;
-    for (int y = 0; y < H; y++) {
-        uint8_t *o = out + (size_t)y * W * 4;
+        box_taps(y, j->r, j->wy0, j->wh, yi + y * MAX_TAPS, yw + y * MAX_TAPS);
+    return 0;
+}
+
+/* Output rows [y0, y1), with this thread's window row. */
+static void downsample_output_rows(resample_buffers *b, int y0, int y1, float *row)
+{
+    const resample_job *j = &b->job;
+    const int W = j->W, ww = j->ww;
+    uint8_t bgpx[4];
+    put_pixel(bgpx, (v4f){0, 0, 0, 0}, j->bg);
+    const int *xi = b->tap_index, *yi = b->tap_index + (size_t)W * MAX_TAPS;
+    const float *xw = b->tap_weight, *yw = b->tap_weight + (size_t)W * MAX_TAPS;
+    for (int y = y0; y < y1; y++) {
+        uint8_t *o = j->out + (size_t)y * W * 4;
         const int *ty = yi + y * MAX_TAPS;
         const float *tyw = yw + y * MAX_TAPS;
         int any = 0;
@@ -229,7 +266,7 @@ static int downsample(resample_buffers *b, const float *win, int wx0, int wy0, i
         for (int k = 0; k < MAX_TAPS; k++) {
             if (ty[k] < 0)
                 continue;
-            const float *src = win + (size_t)ty[k] * ww * 4;
+            const float *src = j->win + (size_t)ty[k] * ww * 4;
             v4f wk = v4_set1(tyw[k]);
             for (int i = 0; i < ww; i++)
                 v4_store(row + 4 * i, v4_load(row + 4 * i) + wk * v4_load(src + 4 * i));
@@ -241,28 +278,73 @@ static int downsample(resample_buffers *b, const float *win, int wx0, int wy0, i
             for (int k = 0; k < MAX_TAPS; k++)
                 if (tx[k] >= 0)
                     c += v4_set1(txw[k]) * v4_load(row + (size_t)tx[k] * 4);
-            put_pixel(o + 4 * x, c, bg);
+            put_pixel(o + 4 * x, c, j->bg);
         }
     }
-    return 0;
 }
 
 /* r == 1: the window is on the output grid; convert pixel by pixel. */
-static void convert(const float *win, int wx0, int wy0, int ww, int wh, int W, int H,
-                    const double bg[3], uint8_t *out)
+static void convert_output_rows(const resample_job *j, int y0, int y1)
 {
     uint8_t bgpx[4];
-    put_pixel(bgpx, (v4f){0, 0, 0, 0}, bg);
-    for (int y = 0; y < H; y++) {
-        uint8_t *o = out + (size_t)y * W * 4;
-        int wy = y - wy0;
-        for (int x = 0; x < W; x++) {
-            int wx = x - wx0;
-            if (wy < 0 || wy >= wh || wx < 0 || wx >= ww)
+    put_pixel(bgpx, (v4f){0, 0, 0, 0}, j->bg);
+    for (int y = y0; y < y1; y++) {
+        uint8_t *o = j->out + (size_t)y * j->W * 4;
+        int wy = y - j->wy0;
+        for (int x = 0; x < j->W; x++) {
+            int wx = x - j->wx0;
+            if (wy < 0 || wy >= j->wh || wx < 0 || wx >= j->ww)
                 memcpy(o + 4 * x, bgpx, 4);
             else
-                put_pixel(o + 4 * x, v4_load(win + ((size_t)wy * ww + wx) * 4), bg);
+                put_pixel(o + 4 * x, v4_load(j->win + ((size_t)wy * j->ww + wx) * 4), j->bg);
         }
+    }
+}
+
+int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
+                     double r, int W, int H, const double background[3], uint8_t *out,
+                     int nthreads, sp_err *err)
+{
+    resample_job *j = &b->job;
+    j->win = win;
+    j->wx0 = wx0;
+    j->wy0 = wy0;
+    j->ww = ww;
+    j->wh = wh;
+    j->r = r;
+    j->W = W;
+    j->H = H;
+    memcpy(j->bg, background, sizeof j->bg);
+    j->out = out;
+    j->nthreads = nthreads < 1 ? 1 : nthreads;
+    if (r == 1.0)
+        return 0;
+    return r < 1.0 ? upsample_prepare(b, err) : downsample_prepare(b, err);
+}
+
+/* Rows [n * t / T, n * (t + 1) / T): thread t's band of n rows. */
+static void band(int n, int t, int T, int *y0, int *y1)
+{
+    *y0 = (int)((long)n * t / T);
+    *y1 = (int)((long)n * (t + 1) / T);
+}
+
+void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *sync)
+{
+    const resample_job *j = &b->job;
+    int y0, y1;
+    band(j->H, thread, nthreads, &y0, &y1);
+    if (j->r == 1.0) {
+        convert_output_rows(j, y0, y1);
+    } else if (j->r > 1.0) {
+        downsample_output_rows(b, y0, y1, b->row + (size_t)thread * (j->ww > 0 ? j->ww : 1) * 4);
+    } else {
+        int d0, d1;
+        band(j->wh + 3, thread, nthreads, &d0, &d1);
+        upsample_display_rows(b, d0, d1);
+        if (nthreads > 1)
+            pool_barrier_wait(sync, nthreads);
+        upsample_output_rows(b, y0, y1, b->packed + (size_t)thread * (j->ww + 3));
     }
 }
 
@@ -270,11 +352,9 @@ int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, 
                        double r, int W, int H, const double background[3], uint8_t *out,
                        sp_err *err)
 {
-    if (r == 1.0) {
-        convert(win, wx0, wy0, ww, wh, W, H, background, out);
-        return 0;
-    }
-    if (r < 1.0)
-        return upsample(b, win, wx0, wy0, ww, wh, r, W, H, background, out, err);
-    return downsample(b, win, wx0, wy0, ww, wh, r, W, H, background, out, err);
+    int rc = resample_prepare(b, win, wx0, wy0, ww, wh, r, W, H, background, out, 1, err);
+    if (rc)
+        return rc;
+    resample_run(b, 0, 1, NULL);
+    return 0;
 }

@@ -13,15 +13,29 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "server/workers.h"
 #include "shared/error.h"
+
+/* The image being resampled (set by resample_prepare). */
+typedef struct resample_job {
+    const float *win;    /* ww x wh premultiplied RGBA pixels from (wx0, wy0) */
+    int wx0, wy0, ww, wh;
+    double r;
+    int W, H;
+    double bg[3];
+    uint8_t *out;        /* W x H x 4 bytes */
+    int nthreads;        /* resample_run will be called on this many threads */
+    int ox0, ox1;        /* upsampling: the output columns that see the window */
+} resample_job;
 
 /* Scratch memory kept between frames (no allocation per frame). */
 typedef struct resample_buffers {
+    resample_job job;
     float *disp;         /* the window in display units, padded */
     size_t disp_cap;
-    float *row;          /* one interpolated row */
+    float *row;          /* one interpolated row per thread */
     size_t row_cap;
-    uint32_t *packed;    /* one row of 8-bit pixels */
+    uint32_t *packed;    /* one row of 8-bit pixels per thread */
     size_t packed_cap;
     int *tap_index;
     float *tap_weight;
@@ -37,5 +51,16 @@ void resample_free(resample_buffers *b);
 int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
                        double r, int W, int H, const double background[3], uint8_t *out,
                        sp_err *err);
+
+/* The same on several threads (the render pool, DESIGN.md data flow step
+ * 5): resample_prepare (one thread: memory and filter taps), then
+ * resample_run on each of nthreads threads, each writing its own band of
+ * output rows.  Upsampling has two passes (the padded display image, then
+ * the output rows); between them the threads meet at `sync` (unused when
+ * nthreads is 1).  The result is the same bytes for any nthreads. */
+int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
+                     double r, int W, int H, const double background[3], uint8_t *out,
+                     int nthreads, sp_err *err);
+void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *sync);
 
 #endif

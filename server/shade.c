@@ -108,7 +108,7 @@ void shade_table_init(shade_table *t)
     t->spec_pow_n = -1;
 }
 
-void shade_table_build(shade_table *t, const render_params *p, const view_xform *vx)
+void shade_prepare(shade_table *t, const render_params *p, const view_xform *vx)
 {
     if (!t->normals_ready) {
         for (int c = 0; c < SHADE_CODES; c++) {
@@ -120,7 +120,7 @@ void shade_table_build(shade_table *t, const render_params *p, const view_xform 
         t->normals_ready = 1;
     }
     /* Lights and half vectors into world space, where the normals are. */
-    double L[2][3], H[2][3], I[2];
+    shade_lights *sl = &t->lights;
     for (int i = 0; i < 2; i++) {
         const double *d = p->light[i].dir;
         double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
@@ -134,34 +134,50 @@ void shade_table_build(shade_table *t, const render_params *p, const view_xform 
         double hl = sqrt(hv[0] * hv[0] + hv[1] * hv[1] + hv[2] * hv[2]);
         for (int a = 0; a < 3; a++)
             hv[a] = hl > 0 ? hv[a] / hl : 0;
-        view_to_world(vx, lv, L[i]);
-        view_to_world(vx, hv, H[i]);
-        I[i] = p->light[i].intensity;
+        view_to_world(vx, lv, sl->L[i]);
+        view_to_world(vx, hv, sl->H[i]);
+        sl->I[i] = p->light[i].intensity;
     }
+    view_to_world(vx, (const double[3]){0, 0, 1}, sl->flat);
+    sl->ka = p->ka;
+    sl->kd = p->kd;
+    sl->ks = p->ks;
     /* x^shininess by a table with linear interpolation: pow per normal
      * per light would dominate the frame's set-up. */
-    float *spec_pow = t->spec_pow;
     if (t->spec_pow_n != p->shininess) {
         for (int k = 0; k <= SHADE_SPEC_STEPS + 1; k++)
-            spec_pow[k] = (float)pow(k > SHADE_SPEC_STEPS ? 1.0 : (double)k / SHADE_SPEC_STEPS,
-                                     p->shininess);
+            t->spec_pow[k] = (float)pow(k > SHADE_SPEC_STEPS ? 1.0 : (double)k / SHADE_SPEC_STEPS,
+                                        p->shininess);
         t->spec_pow_n = p->shininess;
     }
-    for (int c = 0; c < SHADE_CODES; c++) {
+}
+
+void shade_fill(shade_table *t, int c0, int c1)
+{
+    const shade_lights *sl = &t->lights;
+    const float *spec_pow = t->spec_pow;
+    for (int c = c0; c < c1; c++) {
         double n[3] = {t->normal[c][0], t->normal[c][1], t->normal[c][2]};
         if (c == SHADE_FLAT) /* facing the viewer */
-            view_to_world(vx, (const double[3]){0, 0, 1}, n);
+            memcpy(n, sl->flat, sizeof n);
         double diff = 0, spec = 0;
         for (int i = 0; i < 2; i++) {
-            diff += I[i] * fabs(n[0] * L[i][0] + n[1] * L[i][1] + n[2] * L[i][2]);
-            double h = fabs(n[0] * H[i][0] + n[1] * H[i][1] + n[2] * H[i][2]) * SHADE_SPEC_STEPS;
+            const double *L = sl->L[i], *H = sl->H[i];
+            diff += sl->I[i] * fabs(n[0] * L[0] + n[1] * L[1] + n[2] * L[2]);
+            double h = fabs(n[0] * H[0] + n[1] * H[1] + n[2] * H[2]) * SHADE_SPEC_STEPS;
             int k = (int)h;
             if (k > SHADE_SPEC_STEPS)
                 k = SHADE_SPEC_STEPS;
             double f = h - k;
-            spec += I[i] * (spec_pow[k] + f * (spec_pow[k + 1] - spec_pow[k]));
+            spec += sl->I[i] * (spec_pow[k] + f * (spec_pow[k + 1] - spec_pow[k]));
         }
-        t->lit[c][0] = (float)(p->ka + p->kd * diff);
-        t->lit[c][1] = (float)(p->ks * spec);
+        t->lit[c][0] = (float)(sl->ka + sl->kd * diff);
+        t->lit[c][1] = (float)(sl->ks * spec);
     }
+}
+
+void shade_table_build(shade_table *t, const render_params *p, const view_xform *vx)
+{
+    shade_prepare(t, p, vx);
+    shade_fill(t, 0, SHADE_CODES);
 }

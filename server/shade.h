@@ -43,12 +43,20 @@ double shade_flat_threshold(const volume *v, const double spacing[3]);
 /* Normal codes of every voxel (SHADE_FLAT for missing ones). */
 void shade_normals(const volume *v, const double spacing[3], uint16_t *codes);
 
+/* This frame's lights in world space (shade_prepare). */
+typedef struct shade_lights {
+    double L[2][3], H[2][3], I[2]; /* light and half vectors, intensities */
+    double flat[3];                /* the direction to the viewer */
+    double ka, kd, ks;
+} shade_lights;
+
 typedef struct shade_table {
     float lit[SHADE_CODES][2];    /* D and S per normal code (one cache line) */
     float normal[SHADE_CODES][3]; /* decoded normals (filled once) */
     int normals_ready;
     float spec_pow[SHADE_SPEC_STEPS + 2]; /* x^shininess, x = k / SHADE_SPEC_STEPS */
     double spec_pow_n;                    /* the shininess spec_pow holds */
+    shade_lights lights;
 } shade_table;
 
 /* Zeroes t (a shade_table must start zeroed or from this). */
@@ -56,5 +64,12 @@ void shade_table_init(shade_table *t);
 
 /* Builds D and S for this frame's lights (view space) and camera. */
 void shade_table_build(shade_table *t, const render_params *p, const view_xform *vx);
+
+/* The same in two steps, so that the table can be filled on several
+ * threads: shade_prepare (one thread: lights, x^shininess), then
+ * shade_fill of codes [c0, c1) of 0..SHADE_CODES-1, disjoint ranges on any
+ * threads. */
+void shade_prepare(shade_table *t, const render_params *p, const view_xform *vx);
+void shade_fill(shade_table *t, int c0, int c1);
 
 #endif

@@ -26,6 +26,7 @@
 
 #include "render_test_util.h"
 #include "server/assign.h"
+#include "server/resample.h"
 #include "server/tiles.h"
 #include "server/transport.h"
 #include "shared/timing.h"
@@ -597,6 +598,82 @@ static void test_repeat_bit_for_bit(void **state)
     volume_free(s);
 }
 
+/* ---- the final image on several threads --------------------------------------- */
+
+typedef struct resample_task_arg {
+    resample_buffers *b;
+    pool_barrier *sync;
+} resample_task_arg;
+
+static void resample_task(void *arg, int thread, int nthreads)
+{
+    resample_task_arg *a = arg;
+    resample_run(a->b, thread, nthreads, a->sync);
+}
+
+/* Upsampling (r < 1), the same grid (r = 1) and box downsampling (r > 1)
+ * on 2..5 threads give the bytes of the one-thread resampling, for windows
+ * inside, overlapping and outside the image. */
+static void test_resample_threads(void **state)
+{
+    enum { WW = 37, WH = 23, OW = 61, OH = 47 };
+    float *win = malloc((size_t)WW * WH * 4 * sizeof *win);
+    assert_non_null(win);
+    unsigned seed = 7;
+    for (int i = 0; i < WW * WH; i++) {
+        float a = (float)((seed = seed * 1103515245u + 12345u) >> 16 & 0x7FFF) / 32767.0f;
+        for (int c = 0; c < 3; c++)
+            win[4 * i + c] = a * (float)((seed = seed * 1103515245u + 12345u) >> 16 & 0x7FFF) /
+                             32767.0f;
+        win[4 * i + 3] = a;
+    }
+    uint8_t *ref = malloc((size_t)OW * OH * 4), *par = malloc((size_t)OW * OH * 4);
+    assert_true(ref && par);
+    worker_pool *pool = worker_pool_new(5);
+    assert_non_null(pool);
+    pool_barrier sync;
+    assert_int_equal(pool_barrier_init(&sync), 0);
+    resample_buffers one, many;
+    memset(&one, 0, sizeof one);
+    memset(&many, 0, sizeof many);
+    const double bg[3] = {0.2, 0.5, 0.9};
+    static const double rs[] = {0.37, 0.5, 1.0, 1.6, 3.0};
+    static const int org[][2] = {{4, 3}, {-9, -5}, {30, 20}, {200, 0}};
+    int compared = 0;
+    for (size_t ri = 0; ri < sizeof rs / sizeof rs[0]; ri++)
+        for (size_t oi = 0; oi < sizeof org / sizeof org[0]; oi++)
+            for (int T = 2; T <= 5; T++) {
+                sp_err err;
+                assert_int_equal(resample_to_output(&one, win, org[oi][0], org[oi][1], WW, WH,
+                                                    rs[ri], OW, OH, bg, ref, &err),
+                                 0);
+                memset(par, 0xAB, (size_t)OW * OH * 4);
+                int n = worker_pool_reserve(pool, T);
+                assert_int_equal(n, T);
+                assert_int_equal(resample_prepare(&many, win, org[oi][0], org[oi][1], WW, WH,
+                                                  rs[ri], OW, OH, bg, par, n, &err),
+                                 0);
+                resample_task_arg a = {&many, &sync};
+                worker_pool_run(pool, n, resample_task, &a);
+                assert_memory_equal(ref, par, (size_t)OW * OH * 4);
+                compared++;
+            }
+    /* a window that is not all background somewhere: the test sees pixels */
+    int lit = 0;
+    assert_int_equal(resample_to_output(&one, win, 4, 3, WW, WH, 0.5, OW, OH, bg, ref, NULL), 0);
+    for (int i = 0; i < OW * OH; i++)
+        lit += ref[4 * i + 3] != 0;
+    assert_true(lit > OW * OH / 4);
+    assert_int_equal(compared, 5 * 4 * 4);
+    resample_free(&one);
+    resample_free(&many);
+    pool_barrier_destroy(&sync);
+    worker_pool_free(pool);
+    free(win);
+    free(ref);
+    free(par);
+}
+
 /* ---- balance ------------------------------------------------------------------ */
 
 static double count_imbalance(const render_stats *st, int P)
@@ -777,6 +854,7 @@ int main(void)
         cmocka_unit_test(test_agree_synthetic),   cmocka_unit_test(test_repeat_bit_for_bit),
         cmocka_unit_test(test_balance_fuel),      cmocka_unit_test(test_balance_neghip),
         cmocka_unit_test(test_cancel),            cmocka_unit_test(test_table1_stats),
+        cmocka_unit_test(test_resample_threads),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
