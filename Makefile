@@ -84,9 +84,9 @@ $(DEMO): $(BUILD)/tools/gen_demo
 	$(BUILD)/tools/gen_demo $@
 
 # Benchmarks may link VolPack (the peer measured side by side).
-$(BUILD)/bench/%: tests/bench/%.c $(SERVER_OBJ) $(COMMON_OBJ)
+$(BUILD)/bench/%: tests/bench/%.c tests/bench/bench_common.h $(SERVER_OBJ) $(COMMON_OBJ)
 	@mkdir -p $(dir $@)
-	$(CC) $(SERVER_CFLAGS) $^ -o $@ $(SERVER_LIBS) -lvolpack
+	$(CC) $(SERVER_CFLAGS) $(filter-out %.h,$^) -o $@ $(SERVER_LIBS) -lvolpack
 
 tools-bin: $(TOOL_BIN)
 bench-bin: $(BENCH_BIN)

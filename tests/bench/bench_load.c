@@ -30,18 +30,7 @@
 
 #include "server/dataset.h"
 #include "shared/timing.h"
-
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static double median(double *t, int n)
-{
-    qsort(t, (size_t)n, sizeof *t, cmp_double);
-    return n % 2 ? t[n / 2] : 0.5 * (t[n / 2 - 1] + t[n / 2]);
-}
+#include "tests/bench/bench_common.h"
 
 static size_t elem_size(const char *type_name)
 {
@@ -166,9 +155,7 @@ int main(int argc, char **argv)
     }
     if (runs < 1)
         runs = 1;
-    const char *data = getenv("SPLATD_SHARED_DATA");
-    if (!data || !*data)
-        data = "../shared/data";
+    const char *data = data_dir();
     const char *demo = getenv("SPLATD_DEMO");
     if (!demo || !*demo)
         demo = "build/demo/atmos_demo.nc";

@@ -15,148 +15,18 @@
  *
  *     build/bench/bench_parallel [--frames N] [--only name] [--no-volpack]
  *
- * Data folder: $SPLATD_SHARED_DATA, else ../shared/data.  The synthetic
- * volumes and the views are those of bench_render. */
+ * Data folder: $SPLATD_SHARED_DATA, else ../shared/data.  The volumes, views
+ * and VolPack set-up are bench_render's (bench_common.h). */
 #include <math.h>
 #include <pthread.h>
-#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <volpack.h>
 
-#include "server/render.h"
 #include "server/workers.h"
-#include "shared/timing.h"
+#include "tests/bench/bench_common.h"
 
-#define IMG 512
 #define MAX_FRAMES 200
-
-typedef struct bench_volume {
-    const char *name;
-    volume *v;
-    unsigned char *u8; /* the same values as bytes, for VolPack */
-} bench_volume;
-
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static double median(const double *t, int n)
-{
-    double s[MAX_FRAMES];
-    memcpy(s, t, (size_t)n * sizeof *t);
-    qsort(s, (size_t)n, sizeof *s, cmp_double);
-    return n % 2 ? s[n / 2] : 0.5 * (s[n / 2 - 1] + s[n / 2]);
-}
-
-static const char *data_dir(void)
-{
-    const char *d = getenv("SPLATD_SHARED_DATA");
-    return d && *d ? d : "../shared/data";
-}
-
-static void finish(bench_volume *bv, const char *name, int n)
-{
-    size_t nv = (size_t)n * n * n;
-    bv->v = volume_alloc(n, n, n);
-    for (size_t i = 0; i < nv; i++) {
-        bv->v->value[i] = bv->u8[i];
-        bv->v->valid[i] = 1;
-    }
-    volume_finish_stats(bv->v);
-    bv->name = name;
-}
-
-static int load_raw(bench_volume *bv, const char *name, const char *file, int n)
-{
-    char path[1024];
-    snprintf(path, sizeof path, "%s/%s", data_dir(), file);
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "bench: cannot open %s (set SPLATD_SHARED_DATA)\n", path);
-        return -1;
-    }
-    size_t nv = (size_t)n * n * n;
-    bv->u8 = malloc(nv);
-    size_t got = bv->u8 ? fread(bv->u8, 1, nv, f) : 0;
-    fclose(f);
-    if (got != nv) {
-        fprintf(stderr, "bench: short read on %s\n", path);
-        return -1;
-    }
-    finish(bv, name, n);
-    return 0;
-}
-
-/* bench_render's synthetic volume: a smooth field of 40 random blobs with a
- * ripple, thresholded so that `fraction` of the voxels are non-zero, scaled
- * to 0..255. */
-static int make_synthetic(bench_volume *bv, const char *name, int n, double fraction)
-{
-    size_t nv = (size_t)n * n * n;
-    float *f = malloc(nv * sizeof *f);
-    bv->u8 = malloc(nv);
-    if (!f || !bv->u8)
-        return -1;
-    enum { NBLOB = 40 };
-    double c[NBLOB][3], r[NBLOB];
-    unsigned s = 12345;
-    for (int b = 0; b < NBLOB; b++) {
-        for (int a = 0; a < 3; a++) {
-            s = s * 1103515245u + 12345u;
-            c[b][a] = (0.15 + 0.7 * ((s >> 8) & 0xFFFF) / 65535.0) * n;
-        }
-        s = s * 1103515245u + 12345u;
-        r[b] = (0.05 + 0.08 * ((s >> 8) & 0xFFFF) / 65535.0) * n;
-    }
-    size_t i = 0;
-    float top = 0;
-    for (int z = 0; z < n; z++)
-        for (int y = 0; y < n; y++)
-            for (int x = 0; x < n; x++, i++) {
-                double sum = 0;
-                for (int b = 0; b < NBLOB; b++) {
-                    double dx = x - c[b][0], dy = y - c[b][1], dz = z - c[b][2];
-                    double d2 = (dx * dx + dy * dy + dz * dz) / (r[b] * r[b]);
-                    if (d2 < 9)
-                        sum += exp(-d2);
-                }
-                sum *= 1 + 0.15 * sin(x * 0.3) * sin(y * 0.25) * sin(z * 0.2);
-                f[i] = (float)sum;
-                if (f[i] > top)
-                    top = f[i];
-            }
-    /* The threshold leaving `fraction` above it: bisection on the count. */
-    double lo = 0, hi = top;
-    for (int it = 0; it < 40; it++) {
-        double mid = 0.5 * (lo + hi);
-        size_t above = 0;
-        for (i = 0; i < nv; i++)
-            above += f[i] > mid;
-        if ((double)above > fraction * nv)
-            lo = mid;
-        else
-            hi = mid;
-    }
-    float thr = (float)hi;
-    for (i = 0; i < nv; i++) {
-        double t = f[i] > thr ? (f[i] - thr) / (top - thr) : 0;
-        int q = (int)ceil(t * 255);
-        bv->u8[i] = (unsigned char)(q > 255 ? 255 : q);
-    }
-    free(f);
-    finish(bv, name, n);
-    return 0;
-}
-
-static void view_of_frame(int k, double *az, double *el)
-{
-    *az = 18.0 * k + 7;
-    *el = 25.0 * sin(k * 0.7);
-}
 
 /* ---- splatd ------------------------------------------------------------------ */
 
@@ -180,8 +50,7 @@ static void run_splatd(render_context *ctx, const bench_volume *bv, const run_co
                        int frames, run_result *res)
 {
     render_params p;
-    render_params_default(&p, bv->v);
-    p.width = p.height = IMG;
+    bench_params(&p, bv->v);
     uint8_t *img = malloc((size_t)IMG * IMG * 4);
     static double t[8][MAX_FRAMES], c[8][9][MAX_FRAMES];
     sp_err err;
@@ -224,9 +93,7 @@ static void run_splatd(render_context *ctx, const bench_volume *bv, const run_co
             ratio[k] = t[0][k] / t[q][k];
         r->paired = median(ratio, frames);
         r->ms = median(t[q], frames);
-        r->best = t[q][0];
-        for (int k = 1; k < frames; k++)
-            r->best = t[q][k] < r->best ? t[q][k] : r->best;
+        r->best = min_of(t[q], frames);
         r->setup = median(c[q][0], frames);
         r->splat = median(c[q][1], frames);
         r->splat_imb = median(c[q][2], frames);
@@ -277,25 +144,12 @@ static double machine_scaling(void)
     return 2 * one / two;
 }
 
-static double psnr_rgb(const uint8_t *a, const uint8_t *b, int n)
-{
-    double se = 0;
-    for (int i = 0; i < n; i++)
-        for (int c = 0; c < 3; c++) {
-            double d = (double)a[4 * i + c] - b[4 * i + c];
-            se += d * d;
-        }
-    se /= 3.0 * n;
-    return se > 0 ? 10 * log10(255.0 * 255.0 / se) : 99.0;
-}
-
 /* Worst PSNR over a few views of (P = 2, R) against SLICE and against P = 1. */
 static void run_psnr(render_context *ctx, const bench_volume *bv, int blocks, double *vs_slice,
                      double *vs_p1)
 {
     render_params p;
-    render_params_default(&p, bv->v);
-    p.width = p.height = IMG;
+    bench_params(&p, bv->v);
     uint8_t *a = malloc((size_t)IMG * IMG * 4), *b = malloc((size_t)IMG * IMG * 4),
             *c = malloc((size_t)IMG * IMG * 4);
     sp_err err;
@@ -322,108 +176,20 @@ static void run_psnr(render_context *ctx, const bench_volume *bv, int blocks, do
 
 /* ---- VolPack ------------------------------------------------------------------ */
 
-typedef struct vp_voxel {
-    short normal;
-    unsigned char density;
-    unsigned char gradient;
-} vp_voxel;
-
-#define VP_CHECK(call)                                                                            \
-    do {                                                                                          \
-        if ((call) != VP_OK) {                                                                    \
-            fprintf(stderr, "bench: VolPack %s: %s\n", #call, vpGetErrorString(vpGetError(vpc))); \
-            exit(1);                                                                              \
-        }                                                                                         \
-    } while (0)
-
-/* Median ms of vpShadeTable + vpRenderClassifiedVolume over the same views,
- * set up as in bench_render: the same opacity ramp (0 -> 0.4 per unit),
- * lights, material and early termination (0.98).  same_tf: RGB with the
- * gray colour band as two materials blended by density; else luminance
- * with one white material (the fastest classified path). */
+/* Median ms of vpShadeTable + vpRenderClassifiedVolume over the same views
+ * (after an untimed warm-up of view 0), and the fastest frame; same_tf:
+ * RGB with the gray colour band, else luminance on VolPack's fastest path
+ * (bench_vp_open). */
 static double run_volpack(const bench_volume *bv, int frames, int same_tf, double *best)
 {
-    const volume *v = bv->v;
-    const int n = v->nx, channels = same_tf ? 3 : 1;
-    size_t nv = (size_t)n * n * n;
-    vpContext *vpc = vpCreateContext();
-    vp_voxel *vox = malloc(nv * sizeof *vox);
-    VP_CHECK(vpSetVolumeSize(vpc, n, n, n));
-    VP_CHECK(vpSetVoxelSize(vpc, sizeof(vp_voxel), 3, 2, 1));
-    VP_CHECK(vpSetVoxelField(vpc, 0, sizeof(short), (int)offsetof(vp_voxel, normal),
-                             VP_NORM_MAX));
-    VP_CHECK(vpSetVoxelField(vpc, 1, 1, (int)offsetof(vp_voxel, density), 255));
-    VP_CHECK(vpSetVoxelField(vpc, 2, 1, (int)offsetof(vp_voxel, gradient), VP_GRAD_MAX));
-    VP_CHECK(vpSetRawVoxels(vpc, vox, (int)(nv * sizeof *vox), sizeof *vox, n * (int)sizeof *vox,
-                            n * n * (int)sizeof *vox));
-    VP_CHECK(vpVolumeNormals(vpc, bv->u8, (int)nv, 1, 2, 0));
-    static float ramp[256];
-    for (int d = 0; d < 256; d++) {
-        double t = v->max > v->min ? (d - v->min) / (v->max - v->min) : 0;
-        ramp[d] = (float)(t <= 0 ? 0 : t >= 1 ? 0.4 : 0.4 * t);
-    }
-    VP_CHECK(vpSetClassifierTable(vpc, 0, 1, ramp, sizeof ramp));
-    VP_CHECK(vpSetd(vpc, VP_MIN_VOXEL_OPACITY, 0.001));
-    VP_CHECK(vpClassifyVolume(vpc));
-    static float shade_table[(VP_NORM_MAX + 1) * 2 * 3];
-    static float weight_table[256][2];
-    for (int d = 0; d < 256; d++) {
-        double t = v->max > v->min ? (d - v->min) / (v->max - v->min) : 0;
-        t = t < 0 ? 0 : t > 1 ? 1 : t;
-        weight_table[d][0] = (float)(1 - t);
-        weight_table[d][1] = (float)t;
-    }
-    int nmat = same_tf ? 2 : 1;
-    VP_CHECK(vpSetLookupShader(vpc, channels, nmat, 0, shade_table,
-                               (int)(sizeof(float) * (VP_NORM_MAX + 1) * (size_t)nmat *
-                                     (size_t)channels),
-                               same_tf ? 1 : 0, same_tf ? &weight_table[0][0] : NULL,
-                               same_tf ? (int)sizeof weight_table : 0));
-    int white = same_tf ? VP_MATERIAL1 : VP_MATERIAL0;
-    if (same_tf) {
-        VP_CHECK(vpSetMaterial(vpc, VP_MATERIAL0, VP_AMBIENT, VP_BOTH_SIDES, 0, 0, 0));
-        VP_CHECK(vpSetMaterial(vpc, VP_MATERIAL0, VP_DIFFUSE, VP_BOTH_SIDES, 0, 0, 0));
-        VP_CHECK(vpSetMaterial(vpc, VP_MATERIAL0, VP_SPECULAR, VP_BOTH_SIDES, 0.3, 0.3, 0.3));
-        VP_CHECK(vpSetMaterial(vpc, VP_MATERIAL0, VP_SHINYNESS, VP_BOTH_SIDES, 20.0, 0.0, 0.0));
-    }
-    VP_CHECK(vpSetMaterial(vpc, white, VP_AMBIENT, VP_BOTH_SIDES, 0.3, 0.3, 0.3));
-    VP_CHECK(vpSetMaterial(vpc, white, VP_DIFFUSE, VP_BOTH_SIDES, 0.6, 0.6, 0.6));
-    VP_CHECK(vpSetMaterial(vpc, white, VP_SPECULAR, VP_BOTH_SIDES, 0.3, 0.3, 0.3));
-    VP_CHECK(vpSetMaterial(vpc, white, VP_SHINYNESS, VP_BOTH_SIDES, 20.0, 0.0, 0.0));
-    VP_CHECK(vpSetLight(vpc, VP_LIGHT0, VP_DIRECTION, -0.5, 0.5, 1.0));
-    VP_CHECK(vpSetLight(vpc, VP_LIGHT0, VP_COLOR, 0.8, 0.8, 0.8));
-    VP_CHECK(vpSetLight(vpc, VP_LIGHT1, VP_DIRECTION, 0.5, -0.5, 1.0));
-    VP_CHECK(vpSetLight(vpc, VP_LIGHT1, VP_COLOR, 0.4, 0.4, 0.4));
-    VP_CHECK(vpEnable(vpc, VP_LIGHT0, 1));
-    VP_CHECK(vpEnable(vpc, VP_LIGHT1, 1));
-    VP_CHECK(vpEnable(vpc, VP_LIGHT_BOTH_SIDES, 1));
-    double half = 0.5 * sqrt(3.0) * (n - 1) / n;
-    VP_CHECK(vpCurrentMatrix(vpc, VP_PROJECT));
-    VP_CHECK(vpIdentityMatrix(vpc));
-    VP_CHECK(vpWindow(vpc, VP_PARALLEL, -half, half, -half, half, -half, half));
-    VP_CHECK(vpCurrentMatrix(vpc, VP_MODEL));
-    unsigned char *img = malloc((size_t)IMG * IMG * (size_t)channels);
-    VP_CHECK(vpSetImage(vpc, img, IMG, IMG, IMG * channels, channels == 3 ? VP_RGB : VP_LUMINANCE));
-    VP_CHECK(vpSetd(vpc, VP_MAX_RAY_OPACITY, 0.98));
+    bench_vp vp;
+    bench_vp_open(&vp, bv, same_tf);
     double t[MAX_FRAMES];
-    for (int k = -1; k < frames; k++) {
-        double az, el;
-        view_of_frame(k < 0 ? 0 : k, &az, &el);
-        VP_CHECK(vpIdentityMatrix(vpc));
-        VP_CHECK(vpRotate(vpc, VP_X_AXIS, -90 + el));
-        VP_CHECK(vpRotate(vpc, VP_Z_AXIS, -az));
-        double t0 = now_ms();
-        VP_CHECK(vpShadeTable(vpc));
-        VP_CHECK(vpRenderClassifiedVolume(vpc));
-        if (k >= 0)
-            t[k] = now_ms() - t0;
-    }
-    free(img);
-    free(vox);
-    vpDestroyContext(vpc);
-    *best = t[0];
-    for (int k = 1; k < frames; k++)
-        *best = t[k] < *best ? t[k] : *best;
+    bench_vp_frame(&vp, 0); /* warm-up */
+    for (int k = 0; k < frames; k++)
+        t[k] = bench_vp_frame(&vp, k);
+    bench_vp_close(&vp);
+    *best = min_of(t, frames);
     return median(t, frames);
 }
 
@@ -440,19 +206,8 @@ int main(int argc, char **argv)
             do_volpack = 0;
     }
     frames = frames < 1 ? 1 : frames > MAX_FRAMES ? MAX_FRAMES : frames;
-    bench_volume vols[4];
-    int nv = 0;
-    memset(vols, 0, sizeof vols);
-    if ((!only || !strcmp(only, "neghip")) &&
-        !load_raw(&vols[nv], "neghip", "neghip_64x64x64_uint8.raw", 64))
-        nv++;
-    if ((!only || !strcmp(only, "fuel")) &&
-        !load_raw(&vols[nv], "fuel", "fuel_64x64x64_uint8.raw", 64))
-        nv++;
-    if ((!only || !strcmp(only, "synth128")) && !make_synthetic(&vols[nv], "synth128", 128, 0.25))
-        nv++;
-    if ((!only || !strcmp(only, "synth256")) && !make_synthetic(&vols[nv], "synth256", 256, 0.15))
-        nv++;
+    bench_volume vols[BENCH_MAX_VOLUMES];
+    int nv = bench_volumes(vols, only);
     /* Every measured thread at the render threads' priority (workers.h),
      * the one the daemon's render threads run at. */
     render_thread_lower_priority();
@@ -470,9 +225,6 @@ int main(int argc, char **argv)
            "P2/vpf", "psnrS", "psnr1");
     for (int k = 0; k < nv; k++) {
         const bench_volume *bv = &vols[k];
-        size_t n = (size_t)bv->v->nx * bv->v->ny * bv->v->nz, ne = 0;
-        for (size_t i = 0; i < n; i++)
-            ne += bv->v->value[i] > bv->v->min;
         static const run_config cfg[4] = {{1, 1}, {2, 1}, {2, 2}, {2, 4}};
         static const int rs[3] = {1, 2, 4};
         run_result res[4], r1, r2[3];
@@ -492,7 +244,7 @@ int main(int argc, char **argv)
         const run_result *b = &r2[best];
         printf("%-9s %5.1f%% %7.2f %7.2f %7.2f %7.2f %7.2f %6.2f %6.0f %7.2f %7.2f %7.2f %6.2f "
                "%6.2f\n",
-               bv->name, 100.0 * ne / n, r1.ms, r2[0].ms, r2[1].ms, r2[2].ms, r1.ms / b->ms,
+               bv->name, nonempty_pct(bv->v), r1.ms, r2[0].ms, r2[1].ms, r2[2].ms, r1.ms / b->ms,
                b->paired, 1000.0 / b->ms, vp, vpf, b->ms / vpf, qs, q1);
         printf("  fastest frames: P1 %.2f, P2 %.2f, VolPack RGB %.2f, fast %.2f ms: P2/fast %.2f\n",
                r1.best, b->best, vp_best, vpf_best, b->best / vpf_best);
@@ -506,9 +258,6 @@ int main(int argc, char **argv)
         fflush(stdout);
     }
     render_context_free(ctx);
-    for (int k = 0; k < nv; k++) {
-        volume_free(vols[k].v);
-        free(vols[k].u8);
-    }
+    bench_volumes_free(vols, nv);
     return 0;
 }

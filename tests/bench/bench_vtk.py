@@ -5,7 +5,7 @@ DESIGN.md, "Numbers that define done": splatd with 2 workers must be at least
 10x faster than vtkFixedPointVolumeRayCastMapper with 2 threads on the same
 volume, transfer function and 512x512 image.  For neghip, fuel
 (../shared/data) and the synthetic 128^3 and 256^3 volumes of
-tests/bench/bench_render.c (rebuilt here from the same definition), both
+tests/bench/bench_common.h (rebuilt here from the same definition), both
 renderers draw 20 frames of the same rotating views, and this prints the
 medians, their ratio and whether the 10x target is met (the two renderers
 take turns frame by frame, so that both see the same load from whatever else
@@ -80,7 +80,7 @@ def import_vtk_numpy():
 
 
 def view_of_frame(k):
-    """The rotating views of bench_render.c's view_of_frame()."""
+    """The rotating views of bench_common.h's view_of_frame()."""
     import math
     return 18.0 * k + 7, 25.0 * math.sin(k * 0.7)
 
@@ -102,8 +102,10 @@ def load_raw(file, n):
 
 
 def make_synthetic(n, fraction):
-    """bench_render.c's make_synthetic(): 40 Gaussian blobs from the same
-    linear congruential generator, a ripple, thresholded so that `fraction`
+    """bench_common.h's make_synthetic() (the volumes every bench draws),
+    which this must match byte for byte: 40 Gaussian
+    blobs from the same linear congruential generator, a ripple, thresholded
+    at the field value of rank (1 - fraction) n^3, so that about `fraction`
     of the voxels are non-zero, scaled to 1..255 above the threshold.  Each
     blob is summed over its own box (exp(-d2) only where d2 < 9, as there),
     in the same blob order, in double; the field is then rounded to float."""
@@ -146,7 +148,8 @@ def make_synthetic(n, fraction):
 
 
 def volumes(only):
-    """(name, uint8 array [z][y][x]); the same list as bench_render.c."""
+    """(name, uint8 array [z][y][x]); the same list as bench_common.h's
+    bench_volumes()."""
     spec = (("neghip", lambda: load_raw("neghip_64x64x64_uint8.raw", 64)),
             ("fuel", lambda: load_raw("fuel_64x64x64_uint8.raw", 64)),
             ("synth128", lambda: make_synthetic(128, 0.25)),
