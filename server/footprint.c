@@ -35,6 +35,8 @@ static double raw_kernel(int kernel, double stretch, double gauss_at_radius, dou
         return u <= 0.5 - soft / 2 ? 1.0 : u >= 0.5 + soft / 2 ? 0.0 : (0.5 + soft / 2 - u) / soft;
     }
     u = fabs(u) / stretch;
+    if (kernel == KERNEL_TENT)
+        return u < 1 ? 1 - u : 0.0;
     if (u >= FP_GAUSS_RADIUS)
         return 0.0;
     const double s2 = 2.0 * FP_GAUSS_SIGMA * FP_GAUSS_SIGMA;
@@ -91,6 +93,8 @@ int footprint_setup(footprint *fp, int kernel, const double m[2][2], sp_err *err
         if (kernel == KERNEL_BOX) {
             double soft = FP_BOX_SOFT * stretch > 1 ? 1 : FP_BOX_SOFT * stretch;
             fp->radius[c] = 0.5 + soft / 2;
+        } else if (kernel == KERNEL_TENT) {
+            fp->radius[c] = stretch;
         } else {
             fp->radius[c] = FP_GAUSS_RADIUS * stretch;
         }

@@ -6,6 +6,8 @@
 #include <string.h>
 
 #include "server/assign.h"
+#include "server/classify.h"
+#include "server/shade.h"
 #include "server/tiles.h"
 #include "server/transport.h"
 #include "server/workers.h"
@@ -46,6 +48,15 @@ typedef struct thread_state {
     int stopped;              /* 1 cancelled, 2 failed */
     sp_err err;
     double before_ms, after_ms; /* its share of the stages */
+    /* Its own copy of the frame's read-only tables (see replicate_tables) */
+    splat_frame f;
+    footprint fp;
+    float *tables;            /* rgb, alpha, alpha_end, lit */
+    size_t tables_cap;        /* floats */
+    float *fp_w;
+    size_t fp_w_cap;          /* floats */
+    uint8_t *fp_span;
+    size_t fp_span_cap;
 } thread_state;
 
 struct par_state {
@@ -145,6 +156,9 @@ void par_free(par_state *ps)
     for (int t = 0; t < RENDER_MAX_WORKERS; t++) {
         splat_scratch_free(&ps->th[t].scratch);
         free(ps->th[t].span);
+        free(ps->th[t].tables);
+        free(ps->th[t].fp_w);
+        free(ps->th[t].fp_span);
     }
     free(ps);
 }
@@ -223,6 +237,90 @@ static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mod
     }
     *out = &e->plan;
     return 0;
+}
+
+/* ---- the tables each thread reads ------------------------------------------- */
+
+/* The tables a block reads per voxel (colour, opacity, shading, footprint
+ * stamps, ~230 KB) are written anew every frame, by several threads when
+ * `before` fills them.  Read in place, every cache line another core wrote
+ * is fetched from that core at the first random access: measured on the
+ * 2-core VM, neghip's P=2 splat took 1.32 ms shared and 1.17 ms with a
+ * private copy per thread (1.64x and 1.88x of one thread's 2.20 ms).  So
+ * each thread copies them once per frame, in sequential order that the
+ * prefetcher streams, into memory only it uses, as each T3D processor had
+ * its own copy in its local memory. */
+#define TABLE_FLOATS ((size_t)CLS_LUT_SIZE * 3 + 2 * CLS_LUT_SIZE + (size_t)SHADE_CODES * 2)
+
+static size_t fp_w_floats(const footprint *fp)
+{
+    return (size_t)FP_STAMPS * 3 * (size_t)fp->stride;
+}
+
+static size_t fp_span_bytes(const footprint *fp)
+{
+    return (size_t)FP_STAMPS * 2 * ((size_t)fp->kh + 1);
+}
+
+/* Room for the copies on threads 0..T-1 (in par_begin: no allocation while
+ * the frame runs). */
+static int reserve_tables(par_state *ps, int T, sp_err *err)
+{
+    const footprint *fp = ps->f.fp;
+    for (int t = 0; t < T; t++) {
+        thread_state *ts = &ps->th[t];
+        size_t nw = fp_w_floats(fp), ns = fp_span_bytes(fp);
+        if (ts->tables_cap < TABLE_FLOATS) {
+            float *q = malloc(TABLE_FLOATS * sizeof *q);
+            if (!q)
+                return sp_fail(err, SP_INTERNAL, "out of memory for the workers' tables");
+            free(ts->tables);
+            ts->tables = q;
+            ts->tables_cap = TABLE_FLOATS;
+        }
+        if (ts->fp_w_cap < nw) {
+            float *q = malloc(nw * sizeof *q);
+            if (!q)
+                return sp_fail(err, SP_INTERNAL, "out of memory for the workers' tables");
+            free(ts->fp_w);
+            ts->fp_w = q;
+            ts->fp_w_cap = nw;
+        }
+        if (ts->fp_span_cap < ns) {
+            uint8_t *q = malloc(ns);
+            if (!q)
+                return sp_fail(err, SP_INTERNAL, "out of memory for the workers' tables");
+            free(ts->fp_span);
+            ts->fp_span = q;
+            ts->fp_span_cap = ns;
+        }
+    }
+    return 0;
+}
+
+/* ts->f: the frame with its tables in ts's own copies. */
+static void replicate_tables(const par_state *ps, thread_state *ts)
+{
+    const splat_frame *f = &ps->f;
+    ts->f = *f;
+    float *rgb = ts->tables, *alpha = rgb + (size_t)CLS_LUT_SIZE * 3;
+    float *alpha_end = alpha + CLS_LUT_SIZE, *lit = alpha_end + CLS_LUT_SIZE;
+    memcpy(rgb, f->rgb, (size_t)CLS_LUT_SIZE * 3 * sizeof *rgb);
+    memcpy(alpha, f->alpha, CLS_LUT_SIZE * sizeof *alpha);
+    memcpy(alpha_end, f->alpha_end, CLS_LUT_SIZE * sizeof *alpha_end);
+    ts->f.rgb = (const float(*)[3])rgb;
+    ts->f.alpha = alpha;
+    ts->f.alpha_end = alpha_end;
+    if (f->lit) {
+        memcpy(lit, f->lit, (size_t)SHADE_CODES * 2 * sizeof *lit);
+        ts->f.lit = (const float(*)[2])lit;
+    }
+    ts->fp = *f->fp;
+    memcpy(ts->fp_w, f->fp->w, fp_w_floats(f->fp) * sizeof *ts->fp_w);
+    memcpy(ts->fp_span, f->fp->span, fp_span_bytes(f->fp));
+    ts->fp.w = ts->fp_w;
+    ts->fp.span = ts->fp_span;
+    ts->f.fp = &ts->fp;
 }
 
 /* ---- the workers' side ------------------------------------------------------ */
@@ -309,6 +407,11 @@ static void par_task(void *arg, int me, int nthreads)
         ts->before_ms = now_ms() - t0;
         pool_barrier_wait(&ps->stage_sync, nthreads); /* the tables are complete */
     }
+    const splat_frame *f = &ps->f;
+    if (nthreads > 1) {
+        replicate_tables(ps, ts);
+        f = &ts->f;
+    }
     for (int w = me; w < ps->nworkers; w += nthreads)
         for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++)
             tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
@@ -322,7 +425,7 @@ static void par_task(void *arg, int me, int nthreads)
         }
         int k = ps->thread_blocks[i], blk = ps->vis[k], w = ps->plan->worker[blk];
         render_block *b = &ps->blocks[blk];
-        if (splat_block(&ps->f, b, &ts->scratch, &ts->err) != 0 || send_pieces(ps, ts, k, w) != 0) {
+        if (splat_block(f, b, &ts->scratch, &ts->err) != 0 || send_pieces(ps, ts, k, w) != 0) {
             if (!ts->err.code)
                 sp_fail(&ts->err, SP_INTERNAL, "out of memory cutting a block into pieces");
             ts->stopped = 2;
@@ -531,6 +634,8 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     /* Threads: worker w runs on thread w mod T, its blocks front first. */
     const int T = worker_pool_reserve(ps->pool, P < ps->max_threads ? P : ps->max_threads);
     ps->nthreads = T;
+    if (T > 1 && (rc = reserve_tables(ps, T, err)))
+        return rc;
     for (int t = 0; t < T; t++) {
         thread_state *ts = &ps->th[t];
         ts->count = 0;
@@ -638,4 +743,9 @@ int par_render(par_state *ps, const splat_frame *f, const int n[3], const render
 {
     int rc = par_begin(ps, f, n, p, win, err);
     return rc ? rc : par_run(ps, NULL, st, err);
+}
+
+void par_prewake(par_state *ps)
+{
+    worker_pool_prewake(ps->pool);
 }

@@ -374,7 +374,7 @@ static int check_params(const volume *v, const render_params *p, sp_err *err)
     if (p->ncolor < 1 || p->ncolor > TF_MAX_POINTS || p->nalpha < 1 || p->nalpha > TF_MAX_POINTS)
         return sp_fail(err, SP_BAD_REQUEST, "colour and alpha bands need 1..%d points",
                        TF_MAX_POINTS);
-    if (p->kernel != KERNEL_GAUSS && p->kernel != KERNEL_BOX)
+    if (p->kernel != KERNEL_GAUSS && p->kernel != KERNEL_BOX && p->kernel != KERNEL_TENT)
         return sp_fail(err, SP_BAD_REQUEST, "unknown kernel");
     if (p->renderer != RENDERER_SPLAT && p->renderer != RENDERER_SLICE)
         return sp_fail(err, SP_BAD_REQUEST, "unknown renderer");
@@ -736,6 +736,8 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     memset(&local, 0, sizeof local);
     pthread_mutex_lock(&ctx->lock);
     double t0 = now_ms();
+    if (p->renderer == RENDERER_SPLAT && p->workers > 1)
+        par_prewake(ctx->par);
     view_xform vx;
     view_setup(&vx, p, v->nx, v->ny, v->nz);
     if (p->renderer == RENDERER_SLICE) {

@@ -252,12 +252,38 @@ typedef struct sheet_domain {
     double inv[2][2];   /* pixel offset -> lattice offset */
     double lo[2], hi[2];
     double px[2];       /* lattice units per pixel across each edge */
+    double inv_px[2];   /* 1 / px */
+    double per_x[2];    /* 1 / inv[k][0]: pixels per lattice unit along a row (0: none) */
 } sheet_domain;
+
+static void sheet_domain_finish(sheet_domain *d)
+{
+    for (int k = 0; k < 2; k++) {
+        d->px[k] = hypot(d->inv[k][0], d->inv[k][1]);
+        d->inv_px[k] = 1.0 / d->px[k];
+        d->per_x[k] = fabs(d->inv[k][0]) < 1e-12 ? 0.0 : 1.0 / d->inv[k][0];
+    }
+}
+
+/* floor and ceil of pixel positions (|x| < 2^62): the library calls cost
+ * more than the rest of a row's span on baseline x86-64 (no SSE4.1). */
+static inline double floor_px(double x)
+{
+    double i = (double)(long long)x;
+    return i > x ? i - 1 : i;
+}
+
+static inline double ceil_px(double x)
+{
+    double i = (double)(long long)x;
+    return i < x ? i + 1 : i;
+}
 
 /* Signed distance in pixels of lattice coordinate value t inside [lo, hi]. */
 static inline double edge_distance(const sheet_domain *d, int k, double t)
 {
-    return fmin(t - d->lo[k], d->hi[k] - t) / d->px[k];
+    double a = t - d->lo[k], b = d->hi[k] - t;
+    return (a < b ? a : b) * d->inv_px[k];
 }
 
 /* The pixels [*x0, *x1) of sheet row y whose centres lie within `grow`
@@ -268,21 +294,24 @@ static void domain_span(const sheet_domain *d, const double base[2], int y, doub
     double xa = *x0, xb = *x1 - 1;
     for (int k = 0; k < 2; k++) {
         double at0 = d->inv[k][0] * (0.5 - base[0]) + d->inv[k][1] * (y + 0.5 - base[1]);
-        double slope = d->inv[k][0];
         double lo = d->lo[k] - grow * d->px[k], hi = d->hi[k] + grow * d->px[k];
-        if (fabs(slope) < 1e-12) {
+        if (d->per_x[k] == 0.0) {
             if (at0 < lo || at0 > hi)
                 xb = xa - 1;
             continue;
         }
-        double p = (lo - at0) / slope, q = (hi - at0) / slope;
+        double p = (lo - at0) * d->per_x[k], q = (hi - at0) * d->per_x[k];
         if (p > q) {
             double t = p;
             p = q;
             q = t;
         }
-        xa = fmax(xa, ceil(p));
-        xb = fmin(xb, floor(q));
+        /* outside +-2^40 pixels the row is cut by the other bound anyway */
+        p = p > -0x1p40 ? p : -0x1p40;
+        q = q < 0x1p40 ? q : 0x1p40;
+        double cp = ceil_px(p), fq = floor_px(q);
+        xa = xa > cp ? xa : cp;
+        xb = xb < fq ? xb : fq;
     }
     if (xb < xa) {
         *x1 = *x0;
@@ -345,6 +374,13 @@ static inline void add_stamp(float *dst, size_t stride, const float *w0, int tst
     const float *gx = w0 + tstride, *gy = w0 + 2 * tstride;
 #define WEIGHTS(k) (v4_load(w0 + (k)) + ex * v4_load(gx + (k)) + ey * v4_load(gy + (k)))
 #define ADD_PIXEL(i, wi) v4_store(d + 4 * (i), v4_load(d + 4 * (i)) + v4_set1(wi) * col)
+#define ROW2(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(2 * (j));                                                                 \
+        ADD_PIXEL(0, wa[0]);                                                                       \
+        ADD_PIXEL(1, wa[1]);                                                                       \
+    } while (0)
 #define ROW3(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
@@ -376,7 +412,8 @@ static inline void add_stamp(float *dst, size_t stride, const float *w0, int tst
     do {                                                                                           \
         R(0);                                                                                      \
         R(1);                                                                                      \
-        R(2);                                                                                      \
+        if ((KH) > 2)                                                                              \
+            R(2);                                                                                  \
         if ((KH) > 3)                                                                              \
             R(3);                                                                                  \
         if ((KH) > 4)                                                                              \
@@ -390,6 +427,10 @@ static inline void add_stamp(float *dst, size_t stride, const float *w0, int tst
     gx += j0 * kw;
     gy += j0 * kw;
     switch (kw * 8 + rows) {
+    case 2 * 8 + 2: ROWS(ROW2, 2); return;
+    case 2 * 8 + 3: ROWS(ROW2, 3); return;
+    case 3 * 8 + 2: ROWS(ROW3, 2); return;
+    case 4 * 8 + 2: ROWS(ROW4, 2); return;
     case 3 * 8 + 3: ROWS(ROW3, 3); return;
     case 3 * 8 + 4: ROWS(ROW3, 4); return;
     case 3 * 8 + 5: ROWS(ROW3, 5); return;
@@ -412,6 +453,7 @@ static inline void add_stamp(float *dst, size_t stride, const float *w0, int tst
 #undef ROW5
 #undef ROW4
 #undef ROW3
+#undef ROW2
 #undef ADD_PIXEL
 #undef WEIGHTS
 }
@@ -490,8 +532,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     dom.lo[1] = f->dom_lo[ar];
     dom.hi[0] = f->dom_hi[ac];
     dom.hi[1] = f->dom_hi[ar];
-    for (int k = 0; k < 2; k++)
-        dom.px[k] = hypot(dom.inv[k][0], dom.inv[k][1]);
+    sheet_domain_finish(&dom);
     uint64_t splats = 0, culled = 0;
 
     int nsl = b->hi[a] - b->lo[a];

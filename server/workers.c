@@ -59,6 +59,7 @@ struct worker_pool {
     int active;
     atomic_uint generation;
     atomic_int remaining;         /* pool threads still inside the task */
+    unsigned nudges;              /* worker_pool_prewake calls (under lock) */
     bool stop;
 };
 
@@ -89,11 +90,18 @@ static void *pool_thread(void *argp)
     unsigned seen = ts->gen0;
     render_thread_lower_priority();
     for (;;) {
-        if (spin_while_equal(&p->generation, seen) == seen) {
+        while (spin_while_equal(&p->generation, seen) == seen) {
             pthread_mutex_lock(&p->lock);
-            while (atomic_load_explicit(&p->generation, memory_order_acquire) == seen && !p->stop)
+            unsigned nudge = p->nudges;
+            while (atomic_load_explicit(&p->generation, memory_order_acquire) == seen && !p->stop &&
+                   p->nudges == nudge)
                 pthread_cond_wait(&p->go, &p->lock);
+            bool again = atomic_load_explicit(&p->generation, memory_order_acquire) == seen &&
+                         !p->stop;
             pthread_mutex_unlock(&p->lock);
+            if (!again)
+                break;
+            /* nudged (worker_pool_prewake): spin again for the frame */
         }
         /* The generation and its frame are read together: a thread that
          * sat out a frame may find the next one already posted. */
@@ -172,6 +180,16 @@ int worker_pool_reserve(worker_pool *p, int n)
         p->created++;
     }
     return n < p->created + 1 ? n : p->created + 1;
+}
+
+void worker_pool_prewake(worker_pool *p)
+{
+    if (p->created == 0)
+        return;
+    pthread_mutex_lock(&p->lock);
+    p->nudges++;
+    pthread_cond_broadcast(&p->go);
+    pthread_mutex_unlock(&p->lock);
 }
 
 void worker_pool_run(worker_pool *p, int n, worker_task task, void *arg)

@@ -27,6 +27,12 @@ void worker_pool_free(worker_pool *p);
  * thread (>= 1 always: the caller). */
 int worker_pool_reserve(worker_pool *p, int n);
 
+/* Wakes sleeping pool threads to spin (SPIN_MS) for the next
+ * worker_pool_run: a frame calls it when it starts its serial set-up, so
+ * that the threads' wake-up (measured ~0.09 ms on the 2-core VM, against
+ * 0.013 ms from a spin) overlaps that set-up instead of the frame. */
+void worker_pool_prewake(worker_pool *p);
+
 /* Runs task(arg, i, n) on n threads at once (n from worker_pool_reserve),
  * i = 0 on the calling thread, and returns when every one has returned.
  * Not reentrant: one frame at a time per pool (the render context's lock
