@@ -202,7 +202,8 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
     case CH_RENDERER:
         return append(buf, n, &pos, "RENDERER %s", m->renderer == REN_SLICE ? "SLICE" : "SPLAT");
     case CH_KERNEL:
-        return append(buf, n, &pos, "KERNEL %s", m->kernel == KER_BOX ? "BOX" : "GAUSS");
+        return append(buf, n, &pos, "KERNEL %s",
+                      m->kernel == KER_BOX ? "BOX" : m->kernel == KER_TENT ? "TENT" : "GAUSS");
     case CH_WORKERS: {
         long w = lround(m->workers);
         if (w < 1)
@@ -367,8 +368,8 @@ long long model_apply(model *m, const char *line)
         return CHBIT(CH_RENDERER);
     }
     if (!strcasecmp(c, "KERNEL")) {
-        static const char *const names[] = {"GAUSS", "BOX"};
-        int k = nw == 2 ? find_name(w[1], names, 2) : -1;
+        static const char *const names[] = {"GAUSS", "BOX", "TENT"};
+        int k = nw == 2 ? find_name(w[1], names, 3) : -1;
         if (k < 0)
             return -1;
         m->kernel = k;

@@ -28,7 +28,7 @@ enum cmap_id { CMAP_GRAY, CMAP_HOT, CMAP_COOL, CMAP_RAINBOW, CMAP_BONE, NPRESETS
 extern const char *const cmap_names[NPRESETS];
 
 enum renderer_id { REN_SPLAT, REN_SLICE };
-enum kernel_id { KER_GAUSS, KER_BOX };
+enum kernel_id { KER_GAUSS, KER_BOX, KER_TENT };
 
 typedef struct sv_light {
     double azimuth, elevation;    /* degrees, in view space (lights follow the camera) */

@@ -15,7 +15,7 @@ static const char *const region_titles[NREGIONS] = {
 };
 
 static const char *const renderer_names[] = {"SPLAT", "SLICE"};
-static const char *const kernel_names[] = {"GAUSS", "BOX"};
+static const char *const kernel_names[] = {"GAUSS", "BOX", "TENT"};
 
 /* ---- callbacks ---- */
 

@@ -333,12 +333,13 @@ int cmd_quality(conn *c, int argc, char **argv, sp_err *err)
 
 int cmd_kernel(conn *c, int argc, char **argv, sp_err *err)
 {
-    static const char *const kernels[] = {"GAUSS", "BOX", NULL};
+    static const char *const kernels[] = {"GAUSS", "BOX", "TENT", NULL};
+    static const int ids[] = {KERNEL_GAUSS, KERNEL_BOX, KERNEL_TENT};
     int k;
     int rc = arg_choice("KERNEL", "kernel", argv[1], kernels, &k, err);
     if (rc)
         return rc;
-    c->sess.rp.kernel = k == 0 ? KERNEL_GAUSS : KERNEL_BOX;
+    c->sess.rp.kernel = ids[k];
     conn_ok(c, "%s", kernels[k]);
     return 0;
 }

@@ -46,7 +46,7 @@ static const command command_table[] = {
     {"CLIP", cmd_clip, 1, 4, 0, "CLIP <nx> <ny> <nz> <d> | CLIP OFF"},
     {"BACKGROUND", cmd_background, 3, 3, 0, "BACKGROUND <r> <g> <b>  (0..1)"},
     {"QUALITY", cmd_quality, 1, 1, 0, "QUALITY <0.25..4>"},
-    {"KERNEL", cmd_kernel, 1, 1, 0, "KERNEL GAUSS|BOX"},
+    {"KERNEL", cmd_kernel, 1, 1, 0, "KERNEL GAUSS|BOX|TENT"},
     {"RENDERER", cmd_renderer, 1, 1, 0, "RENDERER SPLAT|SLICE"},
     {"WORKERS", cmd_workers, 1, 3, 0, "WORKERS <threads 1..64> [blocks_per_thread 1..64] [BALANCED|INTERLEAVED]"},
     {"FORMAT", cmd_format, 1, 3, 0, "FORMAT <rgb8|rgba8|gray8> [zlib|raw] [level 0..9]"},

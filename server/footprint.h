@@ -23,13 +23,17 @@
  * voxels.
  *   GAUSS: a Gaussian of standard deviation FP_GAUSS_SIGMA truncated at
  *          FP_GAUSS_RADIUS voxels.
+ *   TENT:  1 - |u| out to one voxel: bilinear interpolation within the
+ *          sheet (with the sheets composited, the splatting analogue of
+ *          the trilinear reference and of shear-warp's bilinear
+ *          resampling); half the stamp pixels of GAUSS.
  *   BOX:   the voxel's own cell (nearest-neighbour reconstruction), its
  *          edges softened over FP_BOX_SOFT voxels (the cell convolved with a
  *          box of that width, up to a tent under minification): a hard edge
  *          point-sampled at snapped positions would leave pixels covered
  *          twice or not at all.
  * When the projected lattice is denser than one pixel per voxel the
- * Gaussian is widened to one pixel along that axis (Westover's footprint
+ * Gaussian (and the tent) is widened to one pixel along that axis (Westover's footprint
  * scaling for minification), so that the image is low-pass filtered rather
  * than aliased; the box's ramps widen instead. */
 #ifndef SPLATD_FOOTPRINT_H

@@ -22,6 +22,7 @@
 #define TF_MAX_POINTS 64
 #define RENDER_MAX_WORKERS 64
 
+/* Splat reconstruction kernels (footprint.h) */
 enum render_kernel { KERNEL_GAUSS = 0, KERNEL_BOX = 1, KERNEL_TENT = 2 };
 enum render_method { RENDERER_SPLAT = 0, RENDERER_SLICE = 1 };
 /* Blocks to workers (docs/design.md, "The parallel splatter"): BALANCED cuts the volume

@@ -2,15 +2,17 @@
  * VolPack's single-thread classified shear-warp.
  *
  * For neghip, fuel (../shared/data) and synthetic 128^3 (25% non-empty) and
- * 256^3 (15%) volumes, 512x512, shading on, the default transfer function:
+ * 256^3 (15%) volumes, 512x512, shading on, the default transfer function,
+ * KERNEL GAUSS (the default) and TENT:
  *   - ms/frame (median of 20 rotating views) for P = 1 and P = 2 (R = 1, 2,
  *     4), the speedup of the best P = 2 decomposition, frames per second;
  *   - the T3D paper's Table 1 split for P = 2 (medians over the frames):
  *     setup, splat, splat load imbalance (time and work count), local and
  *     final compositing, final compositing imbalance, communication (ms
  *     and bytes);
- *   - VolPack (same opacity, shading and early termination): RGB with the
- *     same colour band, and luminance on its fastest path; the ratio;
+ *   - VolPack (same opacity, shading and early termination): luminance on
+ *     its fastest path, each view rendered between splatd's frames of it,
+ *     and the frame-by-frame ratio; RGB with the same colour band after;
  *   - PSNR of P = 2 against SLICE and against P = 1.
  *
  *     build/bench/bench_parallel [--frames N] [--only name] [--no-volpack]
@@ -33,30 +35,40 @@
 typedef struct run_result {
     double ms;                      /* median wall ms per frame */
     double best;                    /* fastest frame */
-    double paired;                  /* median over frames of config 0's time / this one's,
-                                       each pair rendered back to back */
+    double paired;                  /* median over frames of its P=1 config's time / this
+                                       one's, each pair rendered back to back */
+    double paired_vp;               /* median over frames of this one's time / VolPack's
+                                       fast path on the same view, rendered in between */
     double setup, splat, splat_imb, count_imb, local, final, final_imb, comm; /* medians */
     double comm_bytes;
     double splats;
 } run_result;
 
 typedef struct run_config {
-    int workers, blocks;
+    int workers, blocks, kernel;
+    int base;                       /* index of the P = 1 config it is compared with */
 } run_config;
 
+#define MAX_CONFIGS 8
+
 /* Renders the same rotating views with every configuration, frame by frame
- * in turn, so that all of them see the same load on a shared machine. */
+ * in turn, and (vp not NULL) VolPack's fast path on the same view after
+ * them, so that all of them see the same load on a shared machine; vp_ms:
+ * VolPack's median. */
 static void run_splatd(render_context *ctx, const bench_volume *bv, const run_config *cfg, int ncfg,
-                       int frames, run_result *res)
+                       bench_vp *vp, int frames, run_result *res, double *vp_ms, double *vp_best)
 {
     render_params p;
     bench_params(&p, bv->v);
     uint8_t *img = malloc((size_t)IMG * IMG * 4);
-    static double t[8][MAX_FRAMES], c[8][9][MAX_FRAMES];
+    static double t[MAX_CONFIGS][MAX_FRAMES], c[MAX_CONFIGS][9][MAX_FRAMES], tv[MAX_FRAMES];
     sp_err err;
+    if (vp)
+        bench_vp_frame(vp, 0); /* warm-up */
     for (int q = 0; q < ncfg; q++) { /* warm-up: classification, lists, plans */
         p.workers = cfg[q].workers;
         p.blocks_per_worker = cfg[q].blocks;
+        p.kernel = cfg[q].kernel;
         for (int k = 0; k < 4; k++) {
             view_of_frame(k, &p.azimuth, &p.elevation);
             if (render_frame(ctx, bv->v, &p, img, NULL, &err)) {
@@ -65,10 +77,11 @@ static void run_splatd(render_context *ctx, const bench_volume *bv, const run_co
             }
         }
     }
-    for (int k = 0; k < frames; k++)
+    for (int k = 0; k < frames; k++) {
         for (int q = 0; q < ncfg; q++) {
             p.workers = cfg[q].workers;
             p.blocks_per_worker = cfg[q].blocks;
+            p.kernel = cfg[q].kernel;
             view_of_frame(k, &p.azimuth, &p.elevation);
             render_stats st;
             double t0 = now_ms();
@@ -86,12 +99,19 @@ static void run_splatd(render_context *ctx, const bench_volume *bv, const run_co
                 c[q][m][k] = row[m];
             res[q].splats = (double)st.splats;
         }
+        tv[k] = vp ? bench_vp_frame(vp, k) : NAN;
+    }
+    *vp_ms = vp ? median(tv, frames) : NAN;
+    *vp_best = vp ? min_of(tv, frames) : NAN;
     for (int q = 0; q < ncfg; q++) {
         run_result *r = &res[q];
-        double ratio[MAX_FRAMES];
-        for (int k = 0; k < frames; k++)
-            ratio[k] = t[0][k] / t[q][k];
+        double ratio[MAX_FRAMES], ratio_vp[MAX_FRAMES];
+        for (int k = 0; k < frames; k++) {
+            ratio[k] = t[cfg[q].base][k] / t[q][k];
+            ratio_vp[k] = t[q][k] / tv[k];
+        }
         r->paired = median(ratio, frames);
+        r->paired_vp = vp ? median(ratio_vp, frames) : NAN;
         r->ms = median(t[q], frames);
         r->best = min_of(t[q], frames);
         r->setup = median(c[q][0], frames);
@@ -145,11 +165,12 @@ static double machine_scaling(void)
 }
 
 /* Worst PSNR over a few views of (P = 2, R) against SLICE and against P = 1. */
-static void run_psnr(render_context *ctx, const bench_volume *bv, int blocks, double *vs_slice,
-                     double *vs_p1)
+static void run_psnr(render_context *ctx, const bench_volume *bv, int blocks, int kernel,
+                     double *vs_slice, double *vs_p1)
 {
     render_params p;
     bench_params(&p, bv->v);
+    p.kernel = kernel;
     uint8_t *a = malloc((size_t)IMG * IMG * 4), *b = malloc((size_t)IMG * IMG * 4),
             *c = malloc((size_t)IMG * IMG * 4);
     sp_err err;
@@ -216,45 +237,62 @@ int main(int argc, char **argv)
            frames);
     printf("machine: 2 threads of a compute loop run %.2fx as fast as 1 right now\n",
            machine_scaling());
-    printf("P1 = 1 worker (sequential), P2 Rr = 2 workers x r blocks each (balanced); speedup =\n"
-           "P1 / best P2 (medians), paired = median of P1/P2 frame by frame (robust to load\n"
-           "changing during the run); vp = VolPack RGB same colour band, vp_fast = VolPack\n"
-           "luminance; psnr: best P2 vs SLICE and vs P1 (worst of 2 views).\n");
-    printf("%-9s %6s %7s %7s %7s %7s %7s %6s %6s %7s %7s %7s %6s %6s\n", "volume", "nonemp",
-           "P1_ms", "P2R1", "P2R2", "P2R4", "speedup", "paired", "fps", "vp_ms", "vp_fast",
-           "P2/vpf", "psnrS", "psnr1");
+    printf("P1 = 1 worker (sequential), P2 Rr = 2 workers x r blocks each (balanced), for\n"
+           "KERNEL GAUSS (the default) and TENT; speedup = P1 / best P2 (medians), paired =\n"
+           "median of P1/P2 frame by frame (robust to load changing during the run); vp_fast =\n"
+           "VolPack luminance (its fastest path, the same gray band and opacity), rendered\n"
+           "between splatd's frames of each view, P2/vpf = median of best P2 / VolPack frame by\n"
+           "frame; vp = VolPack RGB same colour band (run after); psnr: best P2 vs SLICE and\n"
+           "vs P1 (worst of 2 views).\n");
+    printf("%-9s %-5s %6s %7s %7s %7s %7s %7s %6s %6s %7s %7s %7s %6s %6s\n", "volume", "kern",
+           "nonemp", "P1_ms", "P2R1", "P2R2", "P2R4", "speedup", "paired", "fps", "vp_ms",
+           "vp_fast", "P2/vpf", "psnrS", "psnr1");
+    static const int kernels[2] = {KERNEL_GAUSS, KERNEL_TENT};
+    static const char *const kernel_name[3] = {"GAUSS", "BOX", "TENT"};
+    static const int rs[3] = {1, 2, 4};
     for (int k = 0; k < nv; k++) {
         const bench_volume *bv = &vols[k];
-        static const run_config cfg[4] = {{1, 1}, {2, 1}, {2, 2}, {2, 4}};
-        static const int rs[3] = {1, 2, 4};
-        run_result res[4], r1, r2[3];
-        run_splatd(ctx, bv, cfg, 4, frames, res);
-        r1 = res[0];
-        int best = 0;
-        for (int q = 0; q < 3; q++) {
-            r2[q] = res[q + 1];
-            if (r2[q].ms < r2[best].ms)
-                best = q;
+        run_config cfg[MAX_CONFIGS];
+        int ncfg = 0;
+        for (int kk = 0; kk < 2; kk++) {
+            int base = ncfg;
+            cfg[ncfg++] = (run_config){1, 1, kernels[kk], base};
+            for (int q = 0; q < 3; q++)
+                cfg[ncfg++] = (run_config){2, rs[q], kernels[kk], base};
         }
-        double vp_best = NAN, vpf_best = NAN;
+        run_result res[MAX_CONFIGS];
+        double vpf = NAN, vpf_best = NAN, vp_best = NAN;
+        bench_vp vpc;
+        if (do_volpack)
+            bench_vp_open(&vpc, bv, 0);
+        run_splatd(ctx, bv, cfg, ncfg, do_volpack ? &vpc : NULL, frames, res, &vpf, &vpf_best);
+        if (do_volpack)
+            bench_vp_close(&vpc);
         double vp = do_volpack ? run_volpack(bv, frames, 1, &vp_best) : NAN;
-        double vpf = do_volpack ? run_volpack(bv, frames, 0, &vpf_best) : NAN;
-        double qs, q1;
-        run_psnr(ctx, bv, rs[best], &qs, &q1);
-        const run_result *b = &r2[best];
-        printf("%-9s %5.1f%% %7.2f %7.2f %7.2f %7.2f %7.2f %6.2f %6.0f %7.2f %7.2f %7.2f %6.2f "
-               "%6.2f\n",
-               bv->name, nonempty_pct(bv->v), r1.ms, r2[0].ms, r2[1].ms, r2[2].ms, r1.ms / b->ms,
-               b->paired, 1000.0 / b->ms, vp, vpf, b->ms / vpf, qs, q1);
-        printf("  fastest frames: P1 %.2f, P2 %.2f, VolPack RGB %.2f, fast %.2f ms: P2/fast %.2f\n",
-               r1.best, b->best, vp_best, vpf_best, b->best / vpf_best);
-        printf("  Table 1, P=2 R=%d (ms unless %%): setup %.2f | splat %.2f, imbalance %.1f%% "
-               "(time) %.1f%% (splats) | local compositing %.2f | final compositing %.2f, "
-               "imbalance %.1f%% | communication %.2f ms, %.0f KB | %.0f splats\n",
-               rs[best], b->setup, b->splat, b->splat_imb, b->count_imb, b->local, b->final,
-               b->final_imb, b->comm, b->comm_bytes / 1024, b->splats);
-        printf("  Table 1, P=1: setup %.2f | splat %.2f | final %.2f\n", r1.setup, r1.splat,
-               r1.final);
+        for (int kk = 0; kk < 2; kk++) {
+            const run_result *r1 = &res[4 * kk], *r2 = &res[4 * kk + 1];
+            int best = 0;
+            for (int q = 1; q < 3; q++)
+                if (r2[q].ms < r2[best].ms)
+                    best = q;
+            double qs, q1;
+            run_psnr(ctx, bv, rs[best], kernels[kk], &qs, &q1);
+            const run_result *b = &r2[best];
+            printf("%-9s %-5s %5.1f%% %7.2f %7.2f %7.2f %7.2f %7.2f %6.2f %6.0f %7.2f %7.2f %7.2f "
+                   "%6.2f %6.2f\n",
+                   bv->name, kernel_name[kernels[kk]], nonempty_pct(bv->v), r1->ms, r2[0].ms,
+                   r2[1].ms, r2[2].ms, r1->ms / b->ms, b->paired, 1000.0 / b->ms, vp, vpf,
+                   b->paired_vp, qs, q1);
+            printf("  fastest frames: P1 %.2f, P2 %.2f, VolPack fast %.2f ms: P2/fast %.2f\n",
+                   r1->best, b->best, vpf_best, b->best / vpf_best);
+            printf("  Table 1, P=2 R=%d (ms unless %%): setup %.2f | splat %.2f, imbalance %.1f%% "
+                   "(time) %.1f%% (splats) | local compositing %.2f | final compositing %.2f, "
+                   "imbalance %.1f%% | communication %.2f ms, %.0f KB | %.0f splats\n",
+                   rs[best], b->setup, b->splat, b->splat_imb, b->count_imb, b->local, b->final,
+                   b->final_imb, b->comm, b->comm_bytes / 1024, b->splats);
+            printf("  Table 1, P=1: setup %.2f | splat %.2f | final %.2f\n", r1->setup,
+                   r1->splat, r1->final);
+        }
         fflush(stdout);
     }
     render_context_free(ctx);

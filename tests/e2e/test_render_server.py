@@ -110,3 +110,24 @@ def test_workers_and_renderers_agree():
         assert mse < 65.0, mse                 # PSNR >= 30 dB
         c.ok("RENDERER SPLAT")
         assert c.render()[1] == c.render()[1]  # repeatable
+
+
+def test_kernels_agree_with_the_reference():
+    """KERNEL GAUSS, BOX and TENT each render an image that agrees with SLICE
+    (PSNR >= 30 dB) and differ from each other: the setting reaches the
+    splatter."""
+    with Server() as s:
+        c = s.client()
+        c.ok("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8")
+        c.ok("SIZE 128 128")
+        c.ok("VIEW 40 20")
+        c.ok("RENDERER SLICE")
+        ref = c.render()[1]
+        c.ok("RENDERER SPLAT")
+        images = {}
+        for k in ("GAUSS", "BOX", "TENT"):
+            assert c.cmd("KERNEL " + k.lower())[1] == "OK " + k
+            images[k] = c.render()[1]
+            mse = sum((a - b) ** 2 for a, b in zip(images[k], ref)) / len(ref)
+            assert mse < 65.0, (k, mse)
+        assert images["TENT"] != images["GAUSS"] and images["TENT"] != images["BOX"]

@@ -254,15 +254,16 @@ static void test_footprint_partition_of_unity(void **state)
     const double cases[][4] = {{1, 0, 0, 1},     {0.9, 0, 0, 0.9},   {1.3, 0, 0, 1.3},
                                {2.3, 0, 0, 2.3}, {0.8, 0.3, -0.2, 0.7}, {0.6, -0.5, 0.5, 0.6},
                                {0.4, 0, 0, 0.4}};
-    for (int kernel = 0; kernel < 2; kernel++)
+    for (int kernel = 0; kernel < 3; kernel++)
         for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
             double e = unity_error(kernel, cases[k][0], cases[k][1], cases[k][2], cases[k][3]);
             print_message("kernel %d lattice %g %g %g %g: max |sum - 1| = %.4f\n", kernel,
                           cases[k][0], cases[k][1], cases[k][2], cases[k][3], e);
             /* The box's ramp corners defeat the first-order sub-pixel
              * correction (measured 4-13%, worst on rotated lattices); the
-             * Gaussian stays near 1%. */
-            assert_true(e < (kernel == KERNEL_BOX ? 0.15 : 0.025));
+             * Gaussian stays near 1%; the tent's kinks at 0 and +-1 do the
+             * same on a rotated lattice (measured up to 3.0%). */
+            assert_true(e < (kernel == KERNEL_BOX ? 0.15 : kernel == KERNEL_TENT ? 0.04 : 0.025));
         }
 }
 

@@ -123,6 +123,7 @@ static void test_splat_quality_2(void **state) { check_views(RENDERER_SPLAT, KER
 static void test_splat_quality_4(void **state) { check_views(RENDERER_SPLAT, KERNEL_GAUSS, 4, 0.02, 1.5); }
 static void test_splat_quality_lod(void **state) { check_views(RENDERER_SPLAT, KERNEL_GAUSS, 0.5, 0.04, 3); }
 static void test_splat_box_kernel(void **state) { check_views(RENDERER_SPLAT, KERNEL_BOX, 1, 0.04, 1.5); }
+static void test_splat_tent_kernel(void **state) { check_views(RENDERER_SPLAT, KERNEL_TENT, 1, 0.02, 1.5); }
 static void test_slice_quality_1(void **state) { check_views(RENDERER_SLICE, KERNEL_GAUSS, 1, 0.02, 1.5); }
 static void test_slice_quality_low(void **state) { check_views(RENDERER_SLICE, KERNEL_GAUSS, 0.5, 0.02, 1.5); }
 static void test_slice_quality_high(void **state) { check_views(RENDERER_SLICE, KERNEL_GAUSS, 2, 0.02, 1.5); }
@@ -215,6 +216,7 @@ int main(void)
         cmocka_unit_test(test_splat_quality_1),   cmocka_unit_test(test_splat_quality_2),
         cmocka_unit_test(test_splat_quality_4),   cmocka_unit_test(test_splat_quality_lod),
         cmocka_unit_test(test_splat_box_kernel),
+        cmocka_unit_test(test_splat_tent_kernel),
         cmocka_unit_test(test_slice_quality_1),   cmocka_unit_test(test_slice_quality_low),
         cmocka_unit_test(test_slice_quality_high), cmocka_unit_test(test_splat_zoom),
         cmocka_unit_test(test_probe_depth),       cmocka_unit_test(test_background_composite),
