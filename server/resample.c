@@ -6,9 +6,13 @@
 
 #include "server/vec4.h"
 
+typedef uint8_t u8x8 __attribute__((vector_size(8)));
+typedef uint16_t u16x8 __attribute__((vector_size(16)));
+
 void resample_free(resample_buffers *b)
 {
     free(b->disp);
+    free(b->bg_row);
     free(b->row);
     free(b->packed);
     free(b->tap_index);
@@ -64,12 +68,19 @@ static inline float clamp_display(float v)
  * padded with background pixels (one column/row before, two after), so
  * that every tap lands inside it.  The vertical pass is in float; the
  * horizontal one on 8-bit pixels, two channels per 32-bit multiply. */
+static v4f display_background(const resample_job *j)
+{
+    return (v4f){(float)j->bg[0] * 255.0f, (float)j->bg[1] * 255.0f, (float)j->bg[2] * 255.0f,
+                 0.0f};
+}
+
 static int upsample_prepare(resample_buffers *b, sp_err *err)
 {
     resample_job *j = &b->job;
     const int W = j->W, H = j->H, ww = j->ww, wh = j->wh;
     const int pw = ww + 3, ph = wh + 3;
-    if (grow((void **)&b->disp, &b->disp_cap, (size_t)pw * ph * 4, sizeof(float)) ||
+    if (grow((void **)&b->bg_row, &b->bg_row_cap, (size_t)W, sizeof(uint32_t)) ||
+        grow((void **)&b->disp, &b->disp_cap, (size_t)pw * ph * 4, sizeof(float)) ||
         grow((void **)&b->packed, &b->packed_cap, (size_t)pw * j->nthreads, sizeof(uint32_t)) ||
         grow_taps(b, (size_t)W + H))
         return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
@@ -97,6 +108,13 @@ static int upsample_prepare(resample_buffers *b, sp_err *err)
             yf[c] = (float)f;
         }
     }
+    /* A row of background pixels, copied where the window is not. */
+    const v4f bg = display_background(j);
+    uint8_t bgpx[4] = {(uint8_t)(bg[0] + 0.5f), (uint8_t)(bg[1] + 0.5f), (uint8_t)(bg[2] + 0.5f), 0};
+    uint32_t bg32;
+    memcpy(&bg32, bgpx, 4);
+    for (int x = 0; x < W; x++)
+        b->bg_row[x] = bg32;
     /* The output columns [ox0, ox1) that see the window. */
     j->ox0 = W;
     j->ox1 = 0;
@@ -106,12 +124,6 @@ static int upsample_prepare(resample_buffers *b, sp_err *err)
             j->ox1 = x + 1;
         }
     return 0;
-}
-
-static v4f display_background(const resample_job *j)
-{
-    return (v4f){(float)j->bg[0] * 255.0f, (float)j->bg[1] * 255.0f, (float)j->bg[2] * 255.0f,
-                 0.0f};
 }
 
 /* Pass 1: rows [y0, y1) of the padded display image. */
@@ -148,21 +160,17 @@ static void upsample_output_rows(resample_buffers *b, int y0, int y1, uint32_t *
     const int *xi = b->tap_index, *yi = b->tap_index + W;
     const uint16_t *xf = b->tap_weight8;
     const float *yf = b->tap_weight + W;
-    const v4f bg = display_background(j);
-    uint8_t bgpx[4] = {(uint8_t)(bg[0] + 0.5f), (uint8_t)(bg[1] + 0.5f), (uint8_t)(bg[2] + 0.5f), 0};
-    uint32_t bg32;
-    memcpy(&bg32, bgpx, 4);
+    const uint8_t *bgrow = (const uint8_t *)b->bg_row;
     for (int y = y0; y < y1; y++) {
         uint8_t *o = j->out + (size_t)y * W * 4;
         int bg_row = ox0 >= ox1 || (yf[y] == 0 && (yi[y] == 0 || yi[y] == wh + 1));
-        for (int x = 0; x < W; x++) {
-            if (x == ox0 && !bg_row)
-                x = ox1; /* the covered span is written below */
-            if (x < W)
-                memcpy(o + 4 * x, &bg32, 4);
-        }
-        if (bg_row)
+        if (bg_row) {
+            memcpy(o, bgrow, (size_t)W * 4);
             continue;
+        }
+        /* the covered span [ox0, ox1) is written below */
+        memcpy(o, bgrow, (size_t)ox0 * 4);
+        memcpy(o + 4 * (size_t)ox1, bgrow, (size_t)(W - ox1) * 4);
         const float *ra = b->disp + (size_t)yi[y] * pw * 4, *rb = ra + (size_t)pw * 4;
         const v4f fy = v4_set1(yf[y]);
         for (int x = 0; x < pw; x++) {
@@ -172,7 +180,24 @@ static void upsample_output_rows(resample_buffers *b, int y0, int y1, uint32_t *
                              (uint8_t)(int)v[3]};
             memcpy(&packed[x], px, 4);
         }
-        for (int x = ox0; x < ox1; x++) {
+        /* Two pixels per step in 16-bit lanes: (a (256 - f) + b f + 128) >> 8
+         * per channel, which stays below 2^16. */
+        int x = ox0;
+        for (; x + 1 < ox1; x += 2) {
+            uint32_t pa[2] = {packed[xi[x]], packed[xi[x + 1]]};
+            uint32_t pb[2] = {packed[xi[x] + 1], packed[xi[x + 1] + 1]};
+            u8x8 a8, b8;
+            memcpy(&a8, pa, 8);
+            memcpy(&b8, pb, 8);
+            const uint16_t f0 = xf[x], f1 = xf[x + 1];
+            const u16x8 f = {f0, f0, f0, f0, f1, f1, f1, f1};
+            u16x8 v = (__builtin_convertvector(a8, u16x8) * (256 - f) +
+                       __builtin_convertvector(b8, u16x8) * f + 128) >>
+                      8;
+            u8x8 px = __builtin_convertvector(v, u8x8);
+            memcpy(o + 4 * x, &px, 8);
+        }
+        for (; x < ox1; x++) {
             uint32_t pa = packed[xi[x]], pb = packed[xi[x] + 1];
             uint32_t f = xf[x], g = 256 - f;
             uint32_t even = (((pa & 0x00FF00FFu) * g + (pb & 0x00FF00FFu) * f + 0x00800080u) >> 8) &

@@ -33,6 +33,8 @@ typedef struct resample_buffers {
     resample_job job;
     float *disp;         /* the window in display units, padded */
     size_t disp_cap;
+    uint32_t *bg_row;    /* a row of background pixels (upsampling) */
+    size_t bg_row_cap;
     float *row;          /* one interpolated row per thread */
     size_t row_cap;
     uint32_t *packed;    /* one row of 8-bit pixels per thread */
