@@ -6,7 +6,9 @@
 
 #include "server/vec4.h"
 
+typedef uint8_t u8x4 __attribute__((vector_size(4)));
 typedef uint8_t u8x8 __attribute__((vector_size(8)));
+typedef int32_t i32x4 __attribute__((vector_size(16)));
 typedef uint16_t u16x8 __attribute__((vector_size(16)));
 
 void resample_free(resample_buffers *b)
@@ -176,9 +178,9 @@ static void upsample_output_rows(resample_buffers *b, int y0, int y1, uint32_t *
         for (int x = 0; x < pw; x++) {
             v4f va = v4_load(ra + 4 * x);
             v4f v = va + fy * (v4_load(rb + 4 * x) - va) + v4_set1(0.5f);
-            uint8_t px[4] = {(uint8_t)(int)v[0], (uint8_t)(int)v[1], (uint8_t)(int)v[2],
-                             (uint8_t)(int)v[3]};
-            memcpy(&packed[x], px, 4);
+            /* in [0.5, 255.5]: truncation rounds (one vector conversion) */
+            u8x4 px = __builtin_convertvector(__builtin_convertvector(v, i32x4), u8x4);
+            memcpy(&packed[x], &px, 4);
         }
         /* Two pixels per step in 16-bit lanes: (a (256 - f) + b f + 128) >> 8
          * per channel, which stays below 2^16. */
