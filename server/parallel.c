@@ -44,7 +44,7 @@ typedef struct thread_state {
     alignas(64) splat_scratch scratch;
     int *span;                /* row spans of the block just splatted */
     size_t span_cap;
-    int first, count;         /* its blocks: thread_blocks[first .. first+count) */
+    double splat_ms;          /* its blocks' splatting time this frame */
     int stopped;              /* 1 cancelled, 2 failed */
     sp_err err;
     double before_ms, after_ms; /* its share of the stages */
@@ -81,7 +81,7 @@ struct par_state {
     int *order;               /* all the plan's blocks, front first */
     int *vis;                 /* the ones with voxels on screen, front first (rank k) */
     int nvis;
-    int *thread_blocks;       /* ranks, grouped by thread, front first */
+    atomic_int next_rank;     /* the next block (rank k of vis) a thread takes */
     float *frame;
     size_t frame_cap;
     tile_grid tg;
@@ -143,7 +143,6 @@ void par_free(par_state *ps)
     free(ps->blocks);
     free(ps->order);
     free(ps->vis);
-    free(ps->thread_blocks);
     free(ps->frame);
     free(ps->tile_n);
     free(ps->tile_seq0);
@@ -415,7 +414,13 @@ static void par_task(void *arg, int me, int nthreads)
     for (int w = me; w < ps->nworkers; w += nthreads)
         for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++)
             tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
-    for (int i = ts->first; i < ts->first + ts->count; i++) {
+    /* Work sharing: each thread takes the next block front to back, so a
+     * core that is slower or busy with other work splats fewer blocks (the
+     * 2-core VM's cores have rendered 1.6x apart).  The image does not
+     * depend on who splats a block; the plan's worker of a block is whose
+     * work it counts as (splat counts, Table 1), and the rank that would
+     * read it under MPI. */
+    for (;;) {
         if (atomic_load_explicit(&ps->stop, memory_order_relaxed))
             break;
         if (cancelled(ps)) {
@@ -423,17 +428,18 @@ static void par_task(void *arg, int me, int nthreads)
             atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
             break;
         }
-        int k = ps->thread_blocks[i], blk = ps->vis[k], w = ps->plan->worker[blk];
-        render_block *b = &ps->blocks[blk];
-        if (splat_block(f, b, &ts->scratch, &ts->err) != 0 || send_pieces(ps, ts, k, w) != 0) {
+        int k = atomic_fetch_add_explicit(&ps->next_rank, 1, memory_order_relaxed);
+        if (k >= ps->nvis)
+            break;
+        render_block *b = &ps->blocks[ps->vis[k]];
+        if (splat_block(f, b, &ts->scratch, &ts->err) != 0 || send_pieces(ps, ts, k, me) != 0) {
             if (!ts->err.code)
                 sp_fail(&ts->err, SP_INTERNAL, "out of memory cutting a block into pieces");
             ts->stopped = 2;
             atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
             break;
         }
-        ps->ws[w].splat_ms += b->splat_ms;
-        ps->ws[w].splats += b->splats;
+        ts->splat_ms += b->splat_ms;
         drain(ps, me, frame, 0);
     }
     /* Every piece has been put once every rank is past the barrier (or
@@ -588,10 +594,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
         int *v = o ? realloc(ps->vis, (size_t)nb * sizeof *v) : NULL;
         if (v)
             ps->vis = v;
-        int *tb = v ? realloc(ps->thread_blocks, (size_t)nb * sizeof *tb) : NULL;
-        if (tb)
-            ps->thread_blocks = tb;
-        if (!o || !v || !tb)
+        if (!o || !v)
             return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
         ps->blocks_cap = nb;
     }
@@ -631,33 +634,24 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     if ((rc = setup_tiles(ps, ux0, uy0, uw, uh, err)))
         return rc;
 
-    /* Threads: worker w runs on thread w mod T, its blocks front first. */
+    /* Threads: worker w's tiles are composited on thread w mod T; blocks go
+     * to whichever thread is free (par_task). */
     const int T = worker_pool_reserve(ps->pool, P < ps->max_threads ? P : ps->max_threads);
     ps->nthreads = T;
     if (T > 1 && (rc = reserve_tables(ps, T, err)))
         return rc;
     for (int t = 0; t < T; t++) {
         thread_state *ts = &ps->th[t];
-        ts->count = 0;
+        ts->splat_ms = 0;
         ts->stopped = 0;
         ts->err.code = 0;
         ts->err.text[0] = '\0';
         ts->before_ms = ts->after_ms = 0;
     }
-    for (int k = 0; k < ps->nvis; k++)
-        ps->th[plan->worker[ps->vis[k]] % T].count++;
-    for (int t = 0, at = 0; t < T; t++) {
-        ps->th[t].first = at;
-        at += ps->th[t].count;
-        ps->th[t].count = 0;
-    }
-    for (int k = 0; k < ps->nvis; k++) {
-        thread_state *ts = &ps->th[plan->worker[ps->vis[k]] % T];
-        ps->thread_blocks[ts->first + ts->count++] = k;
-    }
     for (int w = 0; w < P; w++)
         memset(&ps->ws[w], 0, sizeof ps->ws[w]);
     atomic_store_explicit(&ps->stop, 0, memory_order_relaxed);
+    atomic_store_explicit(&ps->next_rank, 0, memory_order_relaxed);
     transport_frame_desc d = {P, T, ps->inbox_bytes, ps->npieces, ps->frame, ux0, uy0, uw, uh};
     if ((rc = transport_begin_frame(ps->tp, &d, err)))
         return rc;
@@ -693,18 +687,26 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
             return sp_fail(err, RENDER_CANCELLED, "render cancelled");
 
     (void)p;
+    /* each block's work to its worker in the plan */
+    for (int k = 0; k < ps->nvis; k++) {
+        const render_block *b = &ps->blocks[ps->vis[k]];
+        worker_stats *s = &ps->ws[plan->worker[ps->vis[k]]];
+        s->splat_ms += b->splat_ms;
+        s->splats += b->splats;
+    }
     if (st) {
         double wsplat[RENDER_MAX_WORKERS], wcomp[RENDER_MAX_WORKERS];
         double tsplat[RENDER_MAX_WORKERS], tearly[RENDER_MAX_WORKERS], tlate[RENDER_MAX_WORKERS],
             tcomm[RENDER_MAX_WORKERS];
         uint64_t splats = 0, bytes = 0;
-        for (int t = 0; t < T; t++)
-            tsplat[t] = tearly[t] = tlate[t] = 0;
+        for (int t = 0; t < T; t++) {
+            tsplat[t] = ps->th[t].splat_ms;
+            tearly[t] = tlate[t] = 0;
+        }
         for (int w = 0; w < P; w++) {
             const worker_stats *s = &ps->ws[w];
             wsplat[w] = s->splat_ms;
             wcomp[w] = s->comp_early_ms + s->comp_late_ms;
-            tsplat[w % T] += s->splat_ms;
             tearly[w % T] += s->comp_early_ms;
             tlate[w % T] += s->comp_late_ms;
             st->worker_splats[w] = s->splats;

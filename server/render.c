@@ -6,6 +6,7 @@
 
 #include <math.h>
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -97,6 +98,7 @@ struct render_context {
         const render_params *p;
         double sample_units;
         int shading;
+        atomic_int next_chunk[2];   /* stage_tables: tables and profiles, stamps */
     } job;
     pool_barrier stage_sync;        /* within a stage */
 };
@@ -398,28 +400,31 @@ static int grow_floats(float **p, size_t *cap, size_t need)
 
 /* ---- per-frame tables ---------------------------------------------------------- */
 
-/* Rows [n t / T, n (t + 1) / T): thread t's share of n table entries. */
-static void band(int n, int t, int T, int *i0, int *i1)
-{
-    *i0 = (int)((long)n * t / T);
-    *i1 = (int)((long)n * (t + 1) / T);
-}
+/* Entries [i0, i1) of the colour, opacity and (after shade_prepare)
+ * shading tables, as one index range over the three (TABLE_ENTRIES). */
+#define TABLE_ENTRIES(shading) (2 * CLS_LUT_SIZE + ((shading) ? SHADE_CODES : 0))
 
-/* Thread t's share of the colour, opacity and (after shade_prepare)
- * shading tables. */
-static void tables_share(render_context *ctx, const cls_entry *e, const render_params *p,
-                         double sample_units, int shading, int t, int T)
+static void tables_range(render_context *ctx, const cls_entry *e, const render_params *p,
+                         double sample_units, int i0, int i1)
 {
-    int i0, i1;
-    band(CLS_LUT_SIZE, t, T, &i0, &i1);
-    cls_color_table_range(p->color, p->ncolor, &e->range, ctx->rgb, i0, i1);
-    cls_correct_table(e->unit_alpha + i0, i1 - i0, sample_units, ctx->alpha + i0);
-    /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
-    for (int i = i0; i < i1; i++)
-        ctx->alpha_half[i] = 1.0f - sqrtf(1.0f - ctx->alpha[i]);
-    if (shading) {
-        band(SHADE_CODES, t, T, &i0, &i1);
-        shade_fill(ctx->shade, i0, i1);
+    for (int part = 0, base = 0; part < 3 && i0 < i1; part++) {
+        int n = part < 2 ? CLS_LUT_SIZE : SHADE_CODES;
+        int a = i0 - base, b = i1 - base;
+        a = a < 0 ? 0 : a;
+        b = b > n ? n : b;
+        if (a < b) {
+            if (part == 0) {
+                cls_color_table_range(p->color, p->ncolor, &e->range, ctx->rgb, a, b);
+            } else if (part == 1) {
+                cls_correct_table(e->unit_alpha + a, b - a, sample_units, ctx->alpha + a);
+                /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
+                for (int i = a; i < b; i++)
+                    ctx->alpha_half[i] = 1.0f - sqrtf(1.0f - ctx->alpha[i]);
+            } else {
+                shade_fill(ctx->shade, a, b);
+            }
+        }
+        base += n;
     }
 }
 
@@ -429,21 +434,43 @@ static void frame_tables(render_context *ctx, const cls_entry *e, const render_p
     int shading = want_shading && p->shade_on;
     if (shading)
         shade_prepare(ctx->shade, p, vx);
-    tables_share(ctx, e, p, sample_units, shading, 0, 1);
+    tables_range(ctx, e, p, sample_units, 0, TABLE_ENTRIES(shading));
 }
 
 /* P > 1, the stages on the frame's threads (parallel.h): the tables and
- * footprint stamps, then the final image. */
+ * footprint stamps, then the final image.  The work is cut into chunks that
+ * the threads take in turn from shared counters (a slower core does less):
+ * the tables and both footprint profiles, then, once all are filled, the
+ * stamps. */
+#define TABLE_CHUNK 512
+#define STAMP_CHUNK 4
+
 static void stage_tables(void *arg, int t, int T)
 {
     render_context *ctx = arg;
-    tables_share(ctx, ctx->job.e, ctx->job.p, ctx->job.sample_units, ctx->job.shading, t, T);
-    int i0, i1;
-    band(2 * FP_PROFILE_ENTRIES, t, T, &i0, &i1);
-    footprint_fill_profile(&ctx->fp, i0, i1);
+    const int ntab = TABLE_ENTRIES(ctx->job.shading), nprof = 2 * FP_PROFILE_ENTRIES;
+    for (;;) {
+        int a = TABLE_CHUNK * atomic_fetch_add_explicit(&ctx->job.next_chunk[0], 1,
+                                                        memory_order_relaxed);
+        if (a >= ntab + nprof)
+            break;
+        int b = a + TABLE_CHUNK;
+        if (a < ntab)
+            tables_range(ctx, ctx->job.e, ctx->job.p, ctx->job.sample_units, a,
+                         b < ntab ? b : ntab);
+        if (b > ntab)
+            footprint_fill_profile(&ctx->fp, a > ntab ? a - ntab : 0,
+                                   b - ntab < nprof ? b - ntab : nprof);
+    }
     pool_barrier_wait(&ctx->stage_sync, T); /* the stamps read both profiles */
-    band(FP_STAMPS, t, T, &i0, &i1);
-    footprint_fill(&ctx->fp, i0, i1);
+    for (;;) {
+        int a = STAMP_CHUNK * atomic_fetch_add_explicit(&ctx->job.next_chunk[1], 1,
+                                                        memory_order_relaxed);
+        if (a >= FP_STAMPS)
+            break;
+        footprint_fill(&ctx->fp, a, a + STAMP_CHUNK < FP_STAMPS ? a + STAMP_CHUNK : FP_STAMPS);
+    }
+    (void)t;
 }
 
 static void stage_final_image(void *arg, int t, int T)
@@ -582,6 +609,8 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
         ctx->job.p = p;
         ctx->job.sample_units = sample_units;
         ctx->job.shading = p->shade_on;
+        atomic_store_explicit(&ctx->job.next_chunk[0], 0, memory_order_relaxed);
+        atomic_store_explicit(&ctx->job.next_chunk[1], 0, memory_order_relaxed);
         const par_stages stages = {stage_tables, stage_final_image, ctx};
         if ((rc = par_run(ctx->par, &stages, st, err)))
             return rc;

@@ -344,34 +344,51 @@ int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, in
     memcpy(j->bg, background, sizeof j->bg);
     j->out = out;
     j->nthreads = nthreads < 1 ? 1 : nthreads;
+    atomic_store_explicit(&b->next_band[0], 0, memory_order_relaxed);
+    atomic_store_explicit(&b->next_band[1], 0, memory_order_relaxed);
     if (r == 1.0)
         return 0;
     return r < 1.0 ? upsample_prepare(b, err) : downsample_prepare(b, err);
 }
 
-/* Rows [n * t / T, n * (t + 1) / T): thread t's band of n rows. */
-static void band(int n, int t, int T, int *y0, int *y1)
+/* The next band of rows [*y0, *y1) of n for this pass, or 0 when all are
+ * taken; one thread takes them all in one band. */
+static int next_band(resample_buffers *b, int pass, int n, int nthreads, int *y0, int *y1)
 {
-    *y0 = (int)((long)n * t / T);
-    *y1 = (int)((long)n * (t + 1) / T);
+    if (nthreads == 1) {
+        int first = atomic_fetch_add_explicit(&b->next_band[pass], 1, memory_order_relaxed) == 0;
+        *y0 = 0;
+        *y1 = n;
+        return first && n > 0;
+    }
+    int k = atomic_fetch_add_explicit(&b->next_band[pass], 1, memory_order_relaxed);
+    long a = (long)k * RESAMPLE_BAND_ROWS;
+    if (a >= n)
+        return 0;
+    *y0 = (int)a;
+    *y1 = a + RESAMPLE_BAND_ROWS < n ? (int)a + RESAMPLE_BAND_ROWS : n;
+    return 1;
 }
 
 void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *sync)
 {
     const resample_job *j = &b->job;
     int y0, y1;
-    band(j->H, thread, nthreads, &y0, &y1);
     if (j->r == 1.0) {
-        convert_output_rows(j, y0, y1);
+        while (next_band(b, 1, j->H, nthreads, &y0, &y1))
+            convert_output_rows(j, y0, y1);
     } else if (j->r > 1.0) {
-        downsample_output_rows(b, y0, y1, b->row + (size_t)thread * (j->ww > 0 ? j->ww : 1) * 4);
+        float *row = b->row + (size_t)thread * (j->ww > 0 ? j->ww : 1) * 4;
+        while (next_band(b, 1, j->H, nthreads, &y0, &y1))
+            downsample_output_rows(b, y0, y1, row);
     } else {
-        int d0, d1;
-        band(j->wh + 3, thread, nthreads, &d0, &d1);
-        upsample_display_rows(b, d0, d1);
+        while (next_band(b, 0, j->wh + 3, nthreads, &y0, &y1))
+            upsample_display_rows(b, y0, y1);
         if (nthreads > 1)
             pool_barrier_wait(sync, nthreads);
-        upsample_output_rows(b, y0, y1, b->packed + (size_t)thread * (j->ww + 3));
+        uint32_t *packed = b->packed + (size_t)thread * (j->ww + 3);
+        while (next_band(b, 1, j->H, nthreads, &y0, &y1))
+            upsample_output_rows(b, y0, y1, packed);
     }
 }
 

@@ -10,6 +10,7 @@
 #ifndef SPLATD_RESAMPLE_H
 #define SPLATD_RESAMPLE_H
 
+#include <stdatomic.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -43,6 +44,8 @@ typedef struct resample_buffers {
     float *tap_weight;
     uint16_t *tap_weight8;
     size_t taps_cap;
+    /* several threads: the next band of rows to take, per pass */
+    atomic_int next_band[2];
 } resample_buffers;
 
 void resample_free(resample_buffers *b);
@@ -56,10 +59,12 @@ int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, 
 
 /* The same on several threads (the render pool, DESIGN.md data flow step
  * 5): resample_prepare (one thread: memory and filter taps), then
- * resample_run on each of nthreads threads, each writing its own band of
- * output rows.  Upsampling has two passes (the padded display image, then
+ * resample_run on each of nthreads threads, which take bands of
+ * RESAMPLE_BAND_ROWS output rows in turn (a slower core takes fewer).  Upsampling has two passes (the padded display image, then
  * the output rows); between them the threads meet at `sync` (unused when
  * nthreads is 1).  The result is the same bytes for any nthreads. */
+#define RESAMPLE_BAND_ROWS 8
+
 int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
                      double r, int W, int H, const double background[3], uint8_t *out,
                      int nthreads, sp_err *err);

@@ -67,7 +67,9 @@ typedef struct transport_ops {
     /* Writes the piece (header, then hdr->h rows of hdr->w pixels read from
      * px with a row stride of `stride` floats) at offset and publishes it as
      * owner's piece `seq`.  An empty piece (w or h 0) needs no reserve;
-     * offset is then ignored.  `from` is the sending worker. */
+     * offset is then ignored.  `from` is the sending rank (the thread that
+     * splatted the block; blocks are shared out at run time); bytes to
+     * another rank than the owner's (owner mod nranks) count as traffic. */
     void (*put)(transport *t, int from, int owner, int seq, size_t offset,
                 const transport_piece *hdr, const float *px, size_t stride);
     /* Owner's piece `seq` if it has arrived (header, pixels after it), else

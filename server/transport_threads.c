@@ -97,7 +97,7 @@ static void tt_put(transport *t, int from, int owner, int seq, size_t offset,
 {
     threads_transport *tt = (threads_transport *)t;
     inbox *ib = &tt->in[owner];
-    transport_stats *st = &tt->st[from % tt->nranks].s;
+    transport_stats *st = &tt->st[from].s;
     double t0 = now_ms();
     st->pieces++;
     if (hdr->w <= 0 || hdr->h <= 0) {
@@ -113,7 +113,7 @@ static void tt_put(transport *t, int from, int owner, int seq, size_t offset,
     for (int y = 0; y < hdr->h; y++)
         memcpy(d + (size_t)y * row, px + (size_t)y * stride, row * sizeof(float));
     atomic_store_explicit(&ib->seq[seq], offset + 1, memory_order_release);
-    if (from != owner)
+    if (from != owner % tt->nranks)
         st->bytes += bytes;
     st->ms += now_ms() - t0;
 }

@@ -19,8 +19,10 @@
  *
  * Data folder: $SPLATD_SHARED_DATA, else ../shared/data.  The volumes, views
  * and VolPack set-up are bench_render's (bench_common.h). */
+#define _GNU_SOURCE /* sched_setaffinity: the per-core check */
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -164,6 +166,45 @@ static double machine_scaling(void)
     return 2 * one / two;
 }
 
+/* The cores' speed at rendering right now: P = 1 frames of bv with the
+ * thread pinned to each core in turn (median ms; NAN where it cannot be
+ * pinned).  On the 2-core VM the two cores, equal at an arithmetic loop,
+ * have been seen to render 1.6x apart (memory and cache bound work): then
+ * two workers can be at most 1 + fast/slow times faster than one on the
+ * fast core. */
+static int core_speeds(render_context *ctx, const bench_volume *bv, double ms[2])
+{
+    cpu_set_t old;
+    if (sched_getaffinity(0, sizeof old, &old) != 0)
+        return 0;
+    int n = 0;
+    for (int cpu = 0; cpu < CPU_SETSIZE && n < 2; cpu++) {
+        if (!CPU_ISSET(cpu, &old))
+            continue;
+        cpu_set_t one;
+        CPU_ZERO(&one);
+        CPU_SET(cpu, &one);
+        if (sched_setaffinity(0, sizeof one, &one) != 0)
+            break;
+        render_params p;
+        bench_params(&p, bv->v);
+        uint8_t *img = malloc((size_t)IMG * IMG * 4);
+        double t[12];
+        sp_err err;
+        for (int k = 0; k < 14; k++) {
+            view_of_frame(k, &p.azimuth, &p.elevation);
+            double t0 = now_ms();
+            render_frame(ctx, bv->v, &p, img, NULL, &err);
+            if (k >= 2)
+                t[k - 2] = now_ms() - t0;
+        }
+        free(img);
+        ms[n++] = median(t, 12);
+    }
+    sched_setaffinity(0, sizeof old, &old);
+    return n;
+}
+
 /* Worst PSNR over a few views of (P = 2, R) against SLICE and against P = 1. */
 static void run_psnr(render_context *ctx, const bench_volume *bv, int blocks, int kernel,
                      double *vs_slice, double *vs_p1)
@@ -237,6 +278,14 @@ int main(int argc, char **argv)
            frames);
     printf("machine: 2 threads of a compute loop run %.2fx as fast as 1 right now\n",
            machine_scaling());
+    if (nv > 0) {
+        double ms[2];
+        if (core_speeds(ctx, &vols[0], ms) == 2)
+            printf("cores: a P=1 frame of %s takes %.2f ms on cpu A, %.2f ms on cpu B: 2 workers "
+                   "can be at most %.2fx as fast as 1 right now\n",
+                   vols[0].name, ms[0], ms[1],
+                   1 + (ms[0] < ms[1] ? ms[0] / ms[1] : ms[1] / ms[0]));
+    }
     printf("P1 = 1 worker (sequential), P2 Rr = 2 workers x r blocks each (balanced), for\n"
            "KERNEL GAUSS (the default) and TENT; speedup = P1 / best P2 (medians), paired =\n"
            "median of P1/P2 frame by frame (robust to load changing during the run); vp_fast =\n"
