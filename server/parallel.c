@@ -42,6 +42,8 @@ typedef struct worker_stats {
 
 typedef struct thread_state {
     alignas(64) splat_scratch scratch;
+    float *img;               /* the sub-image of the block it splats (lent to it) */
+    size_t img_cap;
     int *span;                /* row spans of the block just splatted */
     size_t span_cap;
     double splat_ms;          /* its blocks' splatting time this frame */
@@ -154,6 +156,7 @@ void par_free(par_state *ps)
     free(ps->piece_seq);
     for (int t = 0; t < RENDER_MAX_WORKERS; t++) {
         splat_scratch_free(&ps->th[t].scratch);
+        free(ps->th[t].img);
         free(ps->th[t].span);
         free(ps->th[t].tables);
         free(ps->th[t].fp_w);
@@ -432,7 +435,18 @@ static void par_task(void *arg, int me, int nthreads)
         if (k >= ps->nvis)
             break;
         render_block *b = &ps->blocks[ps->vis[k]];
-        if (splat_block(f, b, &ts->scratch, &ts->err) != 0 || send_pieces(ps, ts, k, me) != 0) {
+        /* The block's sub-image is needed only until its pieces are put: it
+         * lives in the thread's own buffer, which stays in that core's
+         * cache, whichever blocks the thread takes. */
+        b->img = ts->img;
+        b->img_cap = ts->img_cap;
+        int failed = splat_block(f, b, &ts->scratch, &ts->err) != 0;
+        ts->img = b->img;
+        ts->img_cap = b->img_cap;
+        failed = failed || send_pieces(ps, ts, k, me) != 0;
+        b->img = NULL;
+        b->img_cap = 0;
+        if (failed) {
             if (!ts->err.code)
                 sp_fail(&ts->err, SP_INTERNAL, "out of memory cutting a block into pieces");
             ts->stopped = 2;
