@@ -7,13 +7,12 @@
 #include "server/vec4.h"
 
 typedef uint8_t u8x4 __attribute__((vector_size(4)));
-typedef uint8_t u8x8 __attribute__((vector_size(8)));
+typedef uint8_t u8x16 __attribute__((vector_size(16)));
 typedef int32_t i32x4 __attribute__((vector_size(16)));
-typedef uint16_t u16x8 __attribute__((vector_size(16)));
+typedef uint16_t u16x16 __attribute__((vector_size(32)));
 
 void resample_free(resample_buffers *b)
 {
-    free(b->disp);
     free(b->bg_row);
     free(b->row);
     free(b->packed);
@@ -64,33 +63,38 @@ static inline float clamp_display(float v)
     return v > 0 ? (v < 255.0f ? v : 255.0f) : 0.0f; /* also NaN -> 0 */
 }
 
-/* Bilinear upsampling (r <= 1, also r == 1).  Background and clamping are
- * applied first, on the (small) splat image: both commute with the linear
- * interpolation except where a value leaves [0, 1].  The display image is
- * padded with background pixels (one column/row before, two after), so
- * that every tap lands inside it.  The vertical pass is in float; the
- * horizontal one on 8-bit pixels, two channels per 32-bit multiply. */
 static v4f display_background(const resample_job *j)
 {
     return (v4f){(float)j->bg[0] * 255.0f, (float)j->bg[1] * 255.0f, (float)j->bg[2] * 255.0f,
                  0.0f};
 }
 
+/* Bilinear upsampling (r <= 1, also r == 1).  Background and clamping are
+ * applied first, on the (small) splat image: both commute with the linear
+ * interpolation except where a value leaves [0, 1].  The display image is
+ * padded with background pixels (one column/row before, two after), so
+ * that every tap lands inside it.  Pass 1 interpolates each padded row
+ * horizontally, in float, to the output columns that see the window, and
+ * rounds it to 8 bits: a few hundred rows of the window's height.  Pass 2
+ * interpolates between two of those rows for each output row, on 8-bit
+ * channels in 16-bit lanes, 16 bytes at a time: the output's height times
+ * its width is the large count, and it costs the least per pixel there. */
 static int upsample_prepare(resample_buffers *b, sp_err *err)
 {
     resample_job *j = &b->job;
     const int W = j->W, H = j->H, ww = j->ww, wh = j->wh;
     const int pw = ww + 3, ph = wh + 3;
     if (grow((void **)&b->bg_row, &b->bg_row_cap, (size_t)W, sizeof(uint32_t)) ||
-        grow((void **)&b->disp, &b->disp_cap, (size_t)pw * ph * 4, sizeof(float)) ||
-        grow((void **)&b->packed, &b->packed_cap, (size_t)pw * j->nthreads, sizeof(uint32_t)) ||
+        grow((void **)&b->row, &b->row_cap, (size_t)pw * 4 * j->nthreads, sizeof(float)) ||
+        grow((void **)&b->packed, &b->packed_cap, (size_t)W * ph, sizeof(uint32_t)) ||
         grow_taps(b, (size_t)W + H))
         return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
-    /* Taps: the first of two padded-image indices and the second's weight;
-     * output pixels with only padding around get (0 or n+1, weight 0). */
+    /* Taps: the first of two padded-image indices and the second's weight
+     * (x in float, y in 1/256); output pixels with only padding around get
+     * (0 or n+1, weight 0). */
     int *xi = b->tap_index, *yi = b->tap_index + W;
-    uint16_t *xf = b->tap_weight8;
-    float *yf = b->tap_weight + W;
+    float *xf = b->tap_weight;
+    uint16_t *yf = b->tap_weight8 + W;
     for (int o = 0; o < W + H; o++) {
         int isx = o < W;
         int c = isx ? o : o - W, w0 = isx ? j->wx0 : j->wy0, n = isx ? ww : wh;
@@ -104,10 +108,10 @@ static int upsample_prepare(resample_buffers *b, sp_err *err)
         }
         if (isx) {
             xi[c] = i + 1;
-            xf[c] = (uint16_t)lrint(f * 256.0);
+            xf[c] = (float)f;
         } else {
             yi[c] = i + 1;
-            yf[c] = (float)f;
+            yf[c] = (uint16_t)lrint(f * 256.0);
         }
     }
     /* A row of background pixels, copied where the window is not. */
@@ -128,14 +132,18 @@ static int upsample_prepare(resample_buffers *b, sp_err *err)
     return 0;
 }
 
-/* Pass 1: rows [y0, y1) of the padded display image. */
-static void upsample_display_rows(resample_buffers *b, int y0, int y1)
+/* Pass 1: padded rows [y0, y1) in display units, each interpolated to the
+ * output columns [ox0, ox1) as 8-bit pixels (row y at packed + y * W). */
+static void upsample_display_rows(resample_buffers *b, int y0, int y1, float *row)
 {
     const resample_job *j = &b->job;
-    const int ww = j->ww, wh = j->wh, pw = ww + 3;
+    const int W = j->W, ww = j->ww, wh = j->wh, pw = ww + 3;
+    const int ox0 = j->ox0, ox1 = j->ox1;
+    const int *xi = b->tap_index;
+    const float *xf = b->tap_weight;
     const v4f bg = display_background(j);
     for (int y = y0; y < y1; y++) {
-        float *d = b->disp + (size_t)y * pw * 4;
+        float *d = row;
         int wy = y - 1;
         for (int x = 0; x < pw; x++, d += 4) {
             int wx = x - 1;
@@ -150,18 +158,45 @@ static void upsample_display_rows(resample_buffers *b, int y0, int y1)
                 v[k] = clamp_display(v[k]);
             v4_store(d, v);
         }
+        uint32_t *out = b->packed + (size_t)y * W;
+        for (int x = ox0; x < ox1; x++) {
+            v4f va = v4_load(row + 4 * xi[x]);
+            v4f v = va + v4_set1(xf[x]) * (v4_load(row + 4 * xi[x] + 4) - va) + v4_set1(0.5f);
+            /* in [0.5, 255.5]: truncation rounds (one vector conversion) */
+            u8x4 px = __builtin_convertvector(__builtin_convertvector(v, i32x4), u8x4);
+            memcpy(&out[x], &px, 4);
+        }
     }
 }
 
-/* Pass 2: output rows [y0, y1), with this thread's row of packed pixels. */
-static void upsample_output_rows(resample_buffers *b, int y0, int y1, uint32_t *packed)
+/* (a (256 - f) + b f + 128) >> 8 per channel of n pixels: 16-bit lanes,
+ * which the sum never leaves. */
+static void lerp_rows8(uint8_t *dst, const uint8_t *ra, const uint8_t *rb, uint16_t f, int n)
+{
+    size_t bytes = (size_t)n * 4, i = 0;
+    const u16x16 fv = (u16x16){0} + f, gv = 256 - fv;
+    for (; i + 16 <= bytes; i += 16) {
+        u8x16 a8, b8;
+        memcpy(&a8, ra + i, 16);
+        memcpy(&b8, rb + i, 16);
+        u16x16 v = (__builtin_convertvector(a8, u16x16) * gv +
+                    __builtin_convertvector(b8, u16x16) * fv + 128) >>
+                   8;
+        u8x16 o = __builtin_convertvector(v, u8x16);
+        memcpy(dst + i, &o, 16);
+    }
+    for (; i < bytes; i++)
+        dst[i] = (uint8_t)((ra[i] * (256 - f) + rb[i] * f + 128) >> 8);
+}
+
+/* Pass 2: output rows [y0, y1). */
+static void upsample_output_rows(resample_buffers *b, int y0, int y1)
 {
     const resample_job *j = &b->job;
-    const int W = j->W, ww = j->ww, wh = j->wh, pw = ww + 3;
+    const int W = j->W, wh = j->wh;
     const int ox0 = j->ox0, ox1 = j->ox1;
-    const int *xi = b->tap_index, *yi = b->tap_index + W;
-    const uint16_t *xf = b->tap_weight8;
-    const float *yf = b->tap_weight + W;
+    const int *yi = b->tap_index + W;
+    const uint16_t *yf = b->tap_weight8 + W;
     const uint8_t *bgrow = (const uint8_t *)b->bg_row;
     for (int y = y0; y < y1; y++) {
         uint8_t *o = j->out + (size_t)y * W * 4;
@@ -170,45 +205,11 @@ static void upsample_output_rows(resample_buffers *b, int y0, int y1, uint32_t *
             memcpy(o, bgrow, (size_t)W * 4);
             continue;
         }
-        /* the covered span [ox0, ox1) is written below */
         memcpy(o, bgrow, (size_t)ox0 * 4);
         memcpy(o + 4 * (size_t)ox1, bgrow, (size_t)(W - ox1) * 4);
-        const float *ra = b->disp + (size_t)yi[y] * pw * 4, *rb = ra + (size_t)pw * 4;
-        const v4f fy = v4_set1(yf[y]);
-        for (int x = 0; x < pw; x++) {
-            v4f va = v4_load(ra + 4 * x);
-            v4f v = va + fy * (v4_load(rb + 4 * x) - va) + v4_set1(0.5f);
-            /* in [0.5, 255.5]: truncation rounds (one vector conversion) */
-            u8x4 px = __builtin_convertvector(__builtin_convertvector(v, i32x4), u8x4);
-            memcpy(&packed[x], &px, 4);
-        }
-        /* Two pixels per step in 16-bit lanes: (a (256 - f) + b f + 128) >> 8
-         * per channel, which stays below 2^16. */
-        int x = ox0;
-        for (; x + 1 < ox1; x += 2) {
-            uint32_t pa[2] = {packed[xi[x]], packed[xi[x + 1]]};
-            uint32_t pb[2] = {packed[xi[x] + 1], packed[xi[x + 1] + 1]};
-            u8x8 a8, b8;
-            memcpy(&a8, pa, 8);
-            memcpy(&b8, pb, 8);
-            const uint16_t f0 = xf[x], f1 = xf[x + 1];
-            const u16x8 f = {f0, f0, f0, f0, f1, f1, f1, f1};
-            u16x8 v = (__builtin_convertvector(a8, u16x8) * (256 - f) +
-                       __builtin_convertvector(b8, u16x8) * f + 128) >>
-                      8;
-            u8x8 px = __builtin_convertvector(v, u8x8);
-            memcpy(o + 4 * x, &px, 8);
-        }
-        for (; x < ox1; x++) {
-            uint32_t pa = packed[xi[x]], pb = packed[xi[x] + 1];
-            uint32_t f = xf[x], g = 256 - f;
-            uint32_t even = (((pa & 0x00FF00FFu) * g + (pb & 0x00FF00FFu) * f + 0x00800080u) >> 8) &
-                            0x00FF00FFu;
-            uint32_t odd = (((pa >> 8) & 0x00FF00FFu) * g + ((pb >> 8) & 0x00FF00FFu) * f +
-                            0x00800080u) & 0xFF00FF00u;
-            uint32_t v = even | odd;
-            memcpy(o + 4 * x, &v, 4);
-        }
+        const uint32_t *ra = b->packed + (size_t)yi[y] * W, *rb = ra + W;
+        lerp_rows8(o + 4 * (size_t)ox0, (const uint8_t *)(ra + ox0), (const uint8_t *)(rb + ox0),
+                   yf[y], ox1 - ox0);
     }
 }
 
@@ -382,13 +383,13 @@ void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *s
         while (next_band(b, 1, j->H, nthreads, &y0, &y1))
             downsample_output_rows(b, y0, y1, row);
     } else {
+        float *row = b->row + (size_t)thread * (j->ww + 3) * 4;
         while (next_band(b, 0, j->wh + 3, nthreads, &y0, &y1))
-            upsample_display_rows(b, y0, y1);
+            upsample_display_rows(b, y0, y1, row);
         if (nthreads > 1)
             pool_barrier_wait(sync, nthreads);
-        uint32_t *packed = b->packed + (size_t)thread * (j->ww + 3);
         while (next_band(b, 1, j->H, nthreads, &y0, &y1))
-            upsample_output_rows(b, y0, y1, packed);
+            upsample_output_rows(b, y0, y1);
     }
 }
 

@@ -32,13 +32,12 @@ typedef struct resample_job {
 /* Scratch memory kept between frames (no allocation per frame). */
 typedef struct resample_buffers {
     resample_job job;
-    float *disp;         /* the window in display units, padded */
-    size_t disp_cap;
     uint32_t *bg_row;    /* a row of background pixels (upsampling) */
     size_t bg_row_cap;
-    float *row;          /* one interpolated row per thread */
+    float *row;          /* one row of floats per thread */
     size_t row_cap;
-    uint32_t *packed;    /* one row of 8-bit pixels per thread */
+    uint32_t *packed;    /* upsampling: the padded window's rows, horizontally
+                            interpolated to the output's columns, 8-bit */
     size_t packed_cap;
     int *tap_index;
     float *tap_weight;
@@ -60,9 +59,10 @@ int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, 
 /* The same on several threads (the render pool, DESIGN.md data flow step
  * 5): resample_prepare (one thread: memory and filter taps), then
  * resample_run on each of nthreads threads, which take bands of
- * RESAMPLE_BAND_ROWS output rows in turn (a slower core takes fewer).  Upsampling has two passes (the padded display image, then
- * the output rows); between them the threads meet at `sync` (unused when
- * nthreads is 1).  The result is the same bytes for any nthreads. */
+ * RESAMPLE_BAND_ROWS rows in turn (a slower core takes fewer).
+ * Upsampling has two passes (the window's rows interpolated horizontally,
+ * then the output rows); between them the threads meet at `sync` (unused
+ * when nthreads is 1).  The result is the same bytes for any nthreads. */
 #define RESAMPLE_BAND_ROWS 8
 
 int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
