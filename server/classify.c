@@ -104,6 +104,19 @@ void cls_correct_table(const float *a, int n, double d_units, float *out)
         out[i] = (float)cls_correct_opacity(a[i], d_units);
 }
 
+void cls_log_clear_table(const float *a, int n, double *log_clear)
+{
+    for (int i = 0; i < n; i++)
+        log_clear[i] = a[i] <= 0 ? 0.0 : a[i] >= 1 ? -INFINITY : log1p(-(double)a[i]);
+}
+
+void cls_correct_table_log(const double *log_clear, int n, double d_units, float *out)
+{
+    /* 1 - (1-a)^d = -expm1(d log(1-a)); log_clear = -inf gives 1 */
+    for (int i = 0; i < n; i++)
+        out[i] = (float)-expm1(d_units * log_clear[i]);
+}
+
 double cls_iso_opacity(double f, double gmag, double fv, double r, double av)
 {
     if (!(av > 0) || !(r > 0) || !isfinite(f))

@@ -66,6 +66,12 @@ double cls_correct_opacity(double a, double d_units);
 /* out[i] = cls_correct_opacity(a[i], d_units) for n entries. */
 void cls_correct_table(const float *a, int n, double d_units, float *out);
 
+/* The same from log_clear[i] = log(1 - a[i]) (cls_log_clear_table, once per
+ * opacity setting): one exponential per entry and frame instead of a
+ * logarithm and an exponential. */
+void cls_log_clear_table(const float *a, int n, double *log_clear);
+void cls_correct_table_log(const double *log_clear, int n, double d_units, float *out);
+
 /* Levoy 1988, eq. 3: opacity of a voxel of value f with gradient magnitude
  * gmag (data units per unit length) for an iso-surface of value fv, transition
  * width r (units of length) and opacity av. */

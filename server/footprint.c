@@ -1,11 +1,30 @@
 #include "server/footprint.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
+/* exp(-x^2 / (2 sigma^2)) - exp(-R^2 / (2 sigma^2)) for x in [0, R], R =
+ * FP_GAUSS_RADIUS, tabulated once: a profile needs ~20 000 kernel values,
+ * and linear interpolation here is exact to 1e-7. */
+#define GAUSS_TABLE_N 4096
+static double gauss_table[GAUSS_TABLE_N + 2];
+static pthread_once_t gauss_once = PTHREAD_ONCE_INIT;
+
+static void gauss_table_init(void)
+{
+    const double s2 = 2.0 * FP_GAUSS_SIGMA * FP_GAUSS_SIGMA;
+    const double at_radius = exp(-FP_GAUSS_RADIUS * FP_GAUSS_RADIUS / s2);
+    for (int k = 0; k <= GAUSS_TABLE_N + 1; k++) {
+        double x = FP_GAUSS_RADIUS * (k > GAUSS_TABLE_N ? GAUSS_TABLE_N : k) / GAUSS_TABLE_N;
+        gauss_table[k] = exp(-x * x / s2) - at_radius;
+    }
+}
+
 void footprint_init(footprint *fp)
 {
+    pthread_once(&gauss_once, gauss_table_init);
     memset(fp, 0, sizeof *fp);
     fp->profile_kernel[0] = fp->profile_kernel[1] = -1;
 }
@@ -25,7 +44,7 @@ void footprint_free(footprint *fp)
  * support.  BOX is the cell convolved with a box of width `soft` (a
  * trapezoid), itself an exact partition of unity: it is not stretched, its
  * ramps widen instead. */
-static double raw_kernel(int kernel, double stretch, double gauss_at_radius, double u)
+static double raw_kernel(int kernel, double stretch, double u)
 {
     if (kernel == KERNEL_BOX) {
         double soft = FP_BOX_SOFT * stretch;
@@ -39,23 +58,22 @@ static double raw_kernel(int kernel, double stretch, double gauss_at_radius, dou
         return u < 1 ? 1 - u : 0.0;
     if (u >= FP_GAUSS_RADIUS)
         return 0.0;
-    const double s2 = 2.0 * FP_GAUSS_SIGMA * FP_GAUSS_SIGMA;
-    return exp(-u * u / s2) - gauss_at_radius;
+    double t = u * (GAUSS_TABLE_N / FP_GAUSS_RADIUS);
+    int k = (int)t;
+    return gauss_table[k] + (t - k) * (gauss_table[k + 1] - gauss_table[k]);
 }
 
 /* k(u) = g(u) / sum_j g(u - j): the profile divided by the sum of its
  * integer translates, so that sum_j k(u - j) = 1 for every u. */
 static double unity_kernel(int kernel, double stretch, double radius, double u)
 {
-    const double s2 = 2.0 * FP_GAUSS_SIGMA * FP_GAUSS_SIGMA;
-    const double at_radius = exp(-FP_GAUSS_RADIUS * FP_GAUSS_RADIUS / s2);
-    double g = raw_kernel(kernel, stretch, at_radius, u);
+    double g = raw_kernel(kernel, stretch, u);
     if (g <= 0)
         return 0;
     double sum = 0;
     int reach = (int)ceil(radius) + 1;
     for (int j = -reach; j <= reach; j++)
-        sum += raw_kernel(kernel, stretch, at_radius, u - j);
+        sum += raw_kernel(kernel, stretch, u - j);
     return sum > 0 ? g / sum : 0;
 }
 
@@ -81,6 +99,7 @@ static double weight_at(const footprint *fp, const double inv[2][2], double dx, 
 
 int footprint_setup(footprint *fp, int kernel, const double m[2][2], sp_err *err)
 {
+    pthread_once(&gauss_once, gauss_table_init);
     double det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
     if (!(fabs(det) > 1e-12))
         return sp_fail(err, SP_BAD_REQUEST, "footprint: the sheet is seen edge-on");
@@ -89,7 +108,10 @@ int footprint_setup(footprint *fp, int kernel, const double m[2][2], sp_err *err
     fp->kernel = kernel;
     for (int c = 0; c < 2; c++) {
         double px_per_step = hypot(m[0][c], m[1][c]);
-        double stretch = px_per_step < 1 ? 1 / px_per_step : 1;
+        /* The widening in steps of 1/128: frames of nearby views (dragging)
+         * then share their profiles, and a kernel 0.4% wider or narrower
+         * changes nothing visible. */
+        double stretch = px_per_step < 1 ? round(128.0 / px_per_step) / 128.0 : 1;
         if (kernel == KERNEL_BOX) {
             double soft = FP_BOX_SOFT * stretch > 1 ? 1 : FP_BOX_SOFT * stretch;
             fp->radius[c] = 0.5 + soft / 2;

@@ -55,6 +55,7 @@ typedef struct cls_entry {
     bool iso_on;
     double iso_value, iso_width, iso_opacity;
     float unit_alpha[CLS_LUT_SIZE]; /* opacity per unit length, by opacity index */
+    double log_clear[CLS_LUT_SIZE]; /* log(1 - unit_alpha): the per-frame correction's input */
     uint8_t keep[CLS_LUT_SIZE];     /* opacity index is not transparent */
     uint16_t *acode;                /* ISO: per-voxel opacity index; NULL: = tf */
     splat_list list[3];
@@ -181,6 +182,7 @@ static int build_opacity(cls_entry *e, const volume *v, const render_params *p, 
     }
     for (int k = 0; k < CLS_LUT_SIZE; k++)
         e->keep[k] = e->unit_alpha[k] > 0;
+    cls_log_clear_table(e->unit_alpha, CLS_LUT_SIZE, e->log_clear);
     e->nalpha = p->nalpha;
     memcpy(e->alpha, p->alpha, sizeof e->alpha);
     e->iso_on = p->iso_on;
@@ -416,7 +418,7 @@ static void tables_range(render_context *ctx, const cls_entry *e, const render_p
             if (part == 0) {
                 cls_color_table_range(p->color, p->ncolor, &e->range, ctx->rgb, a, b);
             } else if (part == 1) {
-                cls_correct_table(e->unit_alpha + a, b - a, sample_units, ctx->alpha + a);
+                cls_correct_table_log(e->log_clear + a, b - a, sample_units, ctx->alpha + a);
                 /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
                 for (int i = a; i < b; i++)
                     ctx->alpha_half[i] = 1.0f - sqrtf(1.0f - ctx->alpha[i]);

@@ -154,25 +154,39 @@ void shade_prepare(shade_table *t, const render_params *p, const view_xform *vx)
 
 void shade_fill(shade_table *t, int c0, int c1)
 {
+    /* In float: the table is float, and the dot products of unit vectors
+     * lose nothing that matters at 8-bit output (measured: the same bytes
+     * on the test volumes but for rare 1-LSB steps). */
     const shade_lights *sl = &t->lights;
     const float *spec_pow = t->spec_pow;
+    float L[2][3], H[2][3], I[2];
+    for (int i = 0; i < 2; i++) {
+        for (int a = 0; a < 3; a++) {
+            L[i][a] = (float)sl->L[i][a];
+            H[i][a] = (float)sl->H[i][a] * SHADE_SPEC_STEPS;
+        }
+        I[i] = (float)sl->I[i];
+    }
+    const float ka = (float)sl->ka, kd = (float)sl->kd, ks = (float)sl->ks;
     for (int c = c0; c < c1; c++) {
-        double n[3] = {t->normal[c][0], t->normal[c][1], t->normal[c][2]};
-        if (c == SHADE_FLAT) /* facing the viewer */
-            memcpy(n, sl->flat, sizeof n);
-        double diff = 0, spec = 0;
+        float n0 = t->normal[c][0], n1 = t->normal[c][1], n2 = t->normal[c][2];
+        if (c == SHADE_FLAT) { /* facing the viewer */
+            n0 = (float)sl->flat[0];
+            n1 = (float)sl->flat[1];
+            n2 = (float)sl->flat[2];
+        }
+        float diff = 0, spec = 0;
         for (int i = 0; i < 2; i++) {
-            const double *L = sl->L[i], *H = sl->H[i];
-            diff += sl->I[i] * fabs(n[0] * L[0] + n[1] * L[1] + n[2] * L[2]);
-            double h = fabs(n[0] * H[0] + n[1] * H[1] + n[2] * H[2]) * SHADE_SPEC_STEPS;
+            diff += I[i] * fabsf(n0 * L[i][0] + n1 * L[i][1] + n2 * L[i][2]);
+            float h = fabsf(n0 * H[i][0] + n1 * H[i][1] + n2 * H[i][2]);
             int k = (int)h;
             if (k > SHADE_SPEC_STEPS)
                 k = SHADE_SPEC_STEPS;
-            double f = h - k;
-            spec += sl->I[i] * (spec_pow[k] + f * (spec_pow[k + 1] - spec_pow[k]));
+            float f = h - (float)k;
+            spec += I[i] * (spec_pow[k] + f * (spec_pow[k + 1] - spec_pow[k]));
         }
-        t->lit[c][0] = (float)(sl->ka + sl->kd * diff);
-        t->lit[c][1] = (float)(sl->ks * spec);
+        t->lit[c][0] = ka + kd * diff;
+        t->lit[c][1] = ks * spec;
     }
 }
 

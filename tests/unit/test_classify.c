@@ -76,6 +76,22 @@ static void test_alpha_band(void **state)
 
 static void test_opacity_correction(void **state)
 {
+    /* The table from log(1 - a) equals the direct one (and 1 - (1-a)^d),
+     * including a = 0, a = 1, a > 1 and tiny a. */
+    static const float as[] = {0.0f, 1e-9f, 0.003f, 0.3f, 0.77f, 0.999f, 1.0f, 1.5f};
+    enum { NA = sizeof as / sizeof as[0] };
+    double lc[NA];
+    float direct[NA], viaLog[NA];
+    cls_log_clear_table(as, NA, lc);
+    for (double d = 0.25; d < 5; d *= 1.7) {
+        cls_correct_table(as, NA, d, direct);
+        cls_correct_table_log(lc, NA, d, viaLog);
+        for (int i = 0; i < NA; i++) {
+            double want = as[i] >= 1 ? 1.0 : 1 - pow(1 - (double)as[i], d);
+            assert_true(fabs(viaLog[i] - direct[i]) <= 1e-7 * (direct[i] + 1e-30) + 1e-12);
+            assert_true(fabs(viaLog[i] - want) <= 1e-6 * want + 1e-15);
+        }
+    }
     /* a' = 1 - (1 - a)^d */
     assert_true(fabs(cls_correct_opacity(0.3, 1) - 0.3) < 1e-12);
     assert_true(fabs(cls_correct_opacity(0.3, 2) - (1 - 0.7 * 0.7)) < 1e-12);
