@@ -71,7 +71,7 @@ struct par_state {
     /* the frame being rendered */
     splat_frame f;
     const par_stages *stages;
-    pool_barrier stage_sync;  /* between a stage and the splatting */
+    pool_barrier stage_sync;  /* before the `after` stage */
     int begun;                /* par_begin succeeded, par_run not yet called */
     double t_begin, setup_ms; /* par_begin's start and its set-up time */
     par_window win;
@@ -407,7 +407,7 @@ static void par_task(void *arg, int me, int nthreads)
         double t0 = now_ms();
         stages->before(stages->arg, me, nthreads);
         ts->before_ms = now_ms() - t0;
-        pool_barrier_wait(&ps->stage_sync, nthreads); /* the tables are complete */
+        /* `before` returns when the tables are complete (parallel.h) */
     }
     const splat_frame *f = &ps->f;
     if (nthreads > 1) {

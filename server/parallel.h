@@ -39,9 +39,12 @@ typedef struct par_window {
  * step 5): `before` fills the per-frame tables the blocks read (the splat
  * frame's footprint stamps, colour, opacity and shading tables) and
  * `after` turns the complete window into the output image.  Each is called
- * as fn(arg, thread, nthreads) on every thread, with all threads past a
- * barrier in between; NULL: nothing.  `after` is skipped when the frame
- * was cancelled or failed. */
+ * as fn(arg, thread, nthreads) on every thread; NULL: nothing.  `before`
+ * must return on each thread only when everything it fills is complete
+ * (no barrier follows it: the threads start splatting as they return, so
+ * one that woke late holds up no other).  `after` starts once all threads
+ * are past a barrier, and is skipped when the frame was cancelled or
+ * failed. */
 typedef struct par_stages {
     worker_task before, after;
     void *arg;

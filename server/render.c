@@ -6,6 +6,7 @@
 
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
@@ -100,6 +101,7 @@ struct render_context {
         double sample_units;
         int shading;
         atomic_int next_chunk[2];   /* stage_tables: tables and profiles, stamps */
+        atomic_int done_chunk[2];   /* ... and how many of them are complete */
     } job;
     pool_barrier stage_sync;        /* within a stage */
 };
@@ -443,14 +445,26 @@ static void frame_tables(render_context *ctx, const cls_entry *e, const render_p
  * footprint stamps, then the final image.  The work is cut into chunks that
  * the threads take in turn from shared counters (a slower core does less):
  * the tables and both footprint profiles, then, once all are filled, the
- * stamps. */
+ * stamps.  Threads wait for chunks to be *done*, not for each other: a
+ * thread that wakes late (~0.1 ms on this VM) finds the work done and
+ * holds nobody up. */
 #define TABLE_CHUNK 512
 #define STAMP_CHUNK 4
+
+/* Spins until *done reaches n (chunks other threads are finishing). */
+static void wait_chunks(atomic_int *done, int n)
+{
+    for (unsigned k = 0; atomic_load_explicit(done, memory_order_acquire) < n; k++)
+        if (k % 64 == 63)
+            sched_yield();
+}
 
 static void stage_tables(void *arg, int t, int T)
 {
     render_context *ctx = arg;
     const int ntab = TABLE_ENTRIES(ctx->job.shading), nprof = 2 * FP_PROFILE_ENTRIES;
+    const int nchunk = (ntab + nprof + TABLE_CHUNK - 1) / TABLE_CHUNK;
+    const int nstamp = (FP_STAMPS + STAMP_CHUNK - 1) / STAMP_CHUNK;
     for (;;) {
         int a = TABLE_CHUNK * atomic_fetch_add_explicit(&ctx->job.next_chunk[0], 1,
                                                         memory_order_relaxed);
@@ -463,16 +477,20 @@ static void stage_tables(void *arg, int t, int T)
         if (b > ntab)
             footprint_fill_profile(&ctx->fp, a > ntab ? a - ntab : 0,
                                    b - ntab < nprof ? b - ntab : nprof);
+        atomic_fetch_add_explicit(&ctx->job.done_chunk[0], 1, memory_order_release);
     }
-    pool_barrier_wait(&ctx->stage_sync, T); /* the stamps read both profiles */
+    wait_chunks(&ctx->job.done_chunk[0], nchunk); /* the stamps read both profiles */
     for (;;) {
         int a = STAMP_CHUNK * atomic_fetch_add_explicit(&ctx->job.next_chunk[1], 1,
                                                         memory_order_relaxed);
         if (a >= FP_STAMPS)
             break;
         footprint_fill(&ctx->fp, a, a + STAMP_CHUNK < FP_STAMPS ? a + STAMP_CHUNK : FP_STAMPS);
+        atomic_fetch_add_explicit(&ctx->job.done_chunk[1], 1, memory_order_release);
     }
+    wait_chunks(&ctx->job.done_chunk[1], nstamp); /* everything a block reads */
     (void)t;
+    (void)T;
 }
 
 static void stage_final_image(void *arg, int t, int T)
@@ -613,6 +631,8 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
         ctx->job.shading = p->shade_on;
         atomic_store_explicit(&ctx->job.next_chunk[0], 0, memory_order_relaxed);
         atomic_store_explicit(&ctx->job.next_chunk[1], 0, memory_order_relaxed);
+        atomic_store_explicit(&ctx->job.done_chunk[0], 0, memory_order_relaxed);
+        atomic_store_explicit(&ctx->job.done_chunk[1], 0, memory_order_relaxed);
         const par_stages stages = {stage_tables, stage_final_image, ctx};
         if ((rc = par_run(ctx->par, &stages, st, err)))
             return rc;
