@@ -147,7 +147,7 @@ int footprint_setup(footprint *fp, int kernel, const double m[2][2], sp_err *err
         fp->w = w;
         fp->cap = need;
     }
-    size_t span_need = (size_t)FP_SUB * FP_SUB * 2 * ((size_t)fp->kh + 1);
+    size_t span_need = (size_t)FP_SUB * FP_SUB * FP_SPAN_BYTES(fp->kh);
     if (span_need > fp->span_cap) {
         uint8_t *sp = realloc(fp->span, span_need);
         if (!sp)
@@ -195,8 +195,8 @@ void footprint_fill(footprint *fp, int s0, int s1)
                 wy[j * fp->kw + i] = (float)gy;
             }
         /* Rows are splatted only over their non-zero weights. */
-        uint8_t *span = fp->span + ((size_t)qy * FP_SUB + (size_t)qx) * 2 * ((size_t)fp->kh + 1);
-        int j0 = fp->kh, j1 = 0;
+        uint8_t *span = fp->span + ((size_t)qy * FP_SUB + (size_t)qx) * FP_SPAN_BYTES(fp->kh);
+        int j0 = fp->kh, j1 = 0, i0 = fp->kw, i1 = 0;
         for (int j = 0; j < fp->kh; j++) {
             int a = 0, b = fp->kw;
             while (a < b && w[j * fp->kw + a] == 0)
@@ -208,10 +208,14 @@ void footprint_fill(footprint *fp, int s0, int s1)
             if (a < b) {
                 j0 = j < j0 ? j : j0;
                 j1 = j + 1;
+                i0 = a < i0 ? a : i0;
+                i1 = b > i1 ? b : i1;
             }
         }
         span[2 * fp->kh] = (uint8_t)(j0 < j1 ? j0 : 0); /* the rows kept */
         span[2 * fp->kh + 1] = (uint8_t)j1;
+        span[2 * fp->kh + 2] = (uint8_t)(i0 < i1 ? i0 : 0); /* the columns kept */
+        span[2 * fp->kh + 3] = (uint8_t)i1;
     }
 }
 

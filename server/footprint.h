@@ -66,7 +66,8 @@ typedef struct footprint {
     size_t cap;                 /* floats allocated at w */
     uint8_t *span;              /* per stamp: for each row the first and end
                                    column of the weights kept, then the first
-                                   and end row kept (2 * (kh + 1) bytes) */
+                                   and end row kept, then the first and end
+                                   column kept in any row (FP_SPAN_BYTES) */
     size_t span_cap;
     float profile[2][FP_PROFILE_ENTRIES]; /* k(|u|) for |u| in [0, radius] */
     double stretch[2];          /* this frame's widening along u and v */
@@ -107,11 +108,15 @@ static inline const float *footprint_stamp(const footprint *fp, int qx, int qy)
     return fp->w + ((size_t)qy * FP_SUB + (size_t)qx) * 3 * (size_t)fp->stride;
 }
 
+/* Bytes of a stamp's spans. */
+#define FP_SPAN_BYTES(kh) (2 * ((size_t)(kh) + 2))
+
 /* The kept column range [span[2j], span[2j+1]) of each row j of a stamp,
- * and the kept rows [span[2kh], span[2kh+1]). */
+ * the kept rows [span[2kh], span[2kh+1]) and the columns kept in any row
+ * [span[2kh+2], span[2kh+3]). */
 static inline const uint8_t *footprint_spans(const footprint *fp, int qx, int qy)
 {
-    return fp->span + ((size_t)qy * FP_SUB + (size_t)qx) * 2 * ((size_t)fp->kh + 1);
+    return fp->span + ((size_t)qy * FP_SUB + (size_t)qx) * FP_SPAN_BYTES(fp->kh);
 }
 
 /* The 1-D profile of a kernel at lattice offset u (for tests). */

@@ -261,7 +261,7 @@ static size_t fp_w_floats(const footprint *fp)
 
 static size_t fp_span_bytes(const footprint *fp)
 {
-    return (size_t)FP_STAMPS * 2 * ((size_t)fp->kh + 1);
+    return (size_t)FP_STAMPS * FP_SPAN_BYTES(fp->kh);
 }
 
 /* Room for the copies on threads 0..T-1 (in par_begin: no allocation while

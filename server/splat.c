@@ -361,30 +361,68 @@ static int composite_row(const float *sheet, int sw, int mx, int my, int y, int 
     return newly_closed;
 }
 
-/* Adds col * w into a kw x kh stamp of the sheet (row stride in floats),
- * where w = w0 + ex * dw/dx + ey * dw/dy is the stamp
+/* A stamp as one block splats it: where its kept weights start, where
+ * their first pixel is relative to the stamp origin in the sheet buffer,
+ * and which unrolled shape writes them.  Built per block (the sheet's row
+ * stride is the block's) from the footprint's spans, so that a voxel
+ * costs one table entry instead of the span arithmetic. */
+typedef struct stamp_info {
+    const float *w;       /* weights at the first kept (row, column); d/dx, d/dy follow */
+    size_t dst_off;       /* floats from the stamp origin's pixel */
+    int kind;             /* STAMP_KIND(cols, rows), STAMP_GENERIC or STAMP_EMPTY */
+    int j0, i0;           /* first kept row and column (the generic shape) */
+    const uint8_t *span;  /* the footprint's spans of the stamp */
+} stamp_info;
+
+#define STAMP_KIND(cols, rows) (((cols) - 2) * 4 + (rows) - 2) /* 2..5 x 2..5 */
+#define STAMP_GENERIC 16
+#define STAMP_EMPTY 17
+
+static void stamp_table(const footprint *fp, size_t row_floats, stamp_info st[FP_STAMPS])
+{
+    for (int q = 0; q < FP_STAMPS; q++) {
+        const int qx = q % FP_SUB, qy = q / FP_SUB, kh = fp->kh, kw = fp->kw;
+        const uint8_t *span = footprint_spans(fp, qx, qy);
+        const int j0 = span[2 * kh], rows = span[2 * kh + 1] - j0;
+        const int i0 = span[2 * kh + 2], cols = span[2 * kh + 3] - i0;
+        stamp_info *t = &st[q];
+        t->w = footprint_stamp(fp, qx, qy) + j0 * kw + i0;
+        t->dst_off = (size_t)j0 * row_floats + 4 * (size_t)i0;
+        t->j0 = j0;
+        t->i0 = i0;
+        t->span = span;
+        t->kind = rows <= 0 || cols <= 0                              ? STAMP_EMPTY
+                  : cols >= 2 && cols <= 5 && rows >= 2 && rows <= 5 ? STAMP_KIND(cols, rows)
+                                                                     : STAMP_GENERIC;
+    }
+}
+
+/* Adds col * w into the kept box of a stamp (dst: its first pixel, row
+ * stride in floats), where w = w0 + ex * dw/dx + ey * dw/dy is the stamp
  * corrected for the centre's residual sub-pixel offset (footprint.h; near
  * the support's edge w may dip a hair below 0, which compositing tolerates:
  * pixels of alpha <= 0 are skipped and every touched pixel is cleared after
  * each sheet).  Weights are computed 4 at a time; the tables are padded, so
- * reading past a row's end is safe (those lanes are not used). */
-static inline void add_stamp(float *dst, size_t stride, const float *w0, int tstride, int kw, int kh,
-                             const uint8_t *span, v4f ex, v4f ey, v4f col)
+ * reading past a row's end is safe (those lanes are not used), and weights
+ * inside the box but outside a row's span are 0 (dropped with their
+ * derivatives), so adding them changes nothing. */
+static inline void add_stamp(float *dst, size_t stride, const stamp_info *t, int tstride, int kw,
+                             int kh, v4f ex, v4f ey, v4f col)
 {
-    const float *gx = w0 + tstride, *gy = w0 + 2 * tstride;
+    const float *w0 = t->w, *gx = w0 + tstride, *gy = w0 + 2 * tstride;
 #define WEIGHTS(k) (v4_load(w0 + (k)) + ex * v4_load(gx + (k)) + ey * v4_load(gy + (k)))
 #define ADD_PIXEL(i, wi) v4_store(d + 4 * (i), v4_load(d + 4 * (i)) + v4_set1(wi) * col)
 #define ROW2(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(2 * (j));                                                                 \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
         ADD_PIXEL(0, wa[0]);                                                                       \
         ADD_PIXEL(1, wa[1]);                                                                       \
     } while (0)
 #define ROW3(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(3 * (j));                                                                 \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
         ADD_PIXEL(0, wa[0]);                                                                       \
         ADD_PIXEL(1, wa[1]);                                                                       \
         ADD_PIXEL(2, wa[2]);                                                                       \
@@ -392,7 +430,7 @@ static inline void add_stamp(float *dst, size_t stride, const float *w0, int tst
 #define ROW4(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(4 * (j));                                                                 \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
         ADD_PIXEL(0, wa[0]);                                                                       \
         ADD_PIXEL(1, wa[1]);                                                                       \
         ADD_PIXEL(2, wa[2]);                                                                       \
@@ -401,7 +439,7 @@ static inline void add_stamp(float *dst, size_t stride, const float *w0, int tst
 #define ROW5(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(5 * (j)), wb = WEIGHTS(5 * (j) + 4);                                      \
+        v4f wa = WEIGHTS(kw * (j)), wb = WEIGHTS(kw * (j) + 4);                                    \
         ADD_PIXEL(0, wa[0]);                                                                       \
         ADD_PIXEL(1, wa[1]);                                                                       \
         ADD_PIXEL(2, wa[2]);                                                                       \
@@ -419,35 +457,37 @@ static inline void add_stamp(float *dst, size_t stride, const float *w0, int tst
         if ((KH) > 4)                                                                              \
             R(4);                                                                                  \
     } while (0)
-    /* Stamps of 3..5 x 3..5 kept pixels, the usual ones at about a pixel
-     * per voxel, are written out whole, from their first kept row. */
-    int j0 = span[2 * kh], rows = span[2 * kh + 1] - j0;
-    dst += (size_t)j0 * stride;
-    w0 += j0 * kw;
-    gx += j0 * kw;
-    gy += j0 * kw;
-    switch (kw * 8 + rows) {
-    case 2 * 8 + 2: ROWS(ROW2, 2); return;
-    case 2 * 8 + 3: ROWS(ROW2, 3); return;
-    case 3 * 8 + 2: ROWS(ROW3, 2); return;
-    case 4 * 8 + 2: ROWS(ROW4, 2); return;
-    case 3 * 8 + 3: ROWS(ROW3, 3); return;
-    case 3 * 8 + 4: ROWS(ROW3, 4); return;
-    case 3 * 8 + 5: ROWS(ROW3, 5); return;
-    case 4 * 8 + 3: ROWS(ROW4, 3); return;
-    case 4 * 8 + 4: ROWS(ROW4, 4); return;
-    case 4 * 8 + 5: ROWS(ROW4, 5); return;
-    case 5 * 8 + 3: ROWS(ROW5, 3); return;
-    case 5 * 8 + 4: ROWS(ROW5, 4); return;
-    case 5 * 8 + 5: ROWS(ROW5, 5); return;
-    default:
+    /* Stamps of 2..5 x 2..5 kept pixels, the usual ones at about a pixel
+     * per voxel, are written out whole. */
+    switch (t->kind) {
+    case STAMP_KIND(2, 2): ROWS(ROW2, 2); return;
+    case STAMP_KIND(2, 3): ROWS(ROW2, 3); return;
+    case STAMP_KIND(2, 4): ROWS(ROW2, 4); return;
+    case STAMP_KIND(2, 5): ROWS(ROW2, 5); return;
+    case STAMP_KIND(3, 2): ROWS(ROW3, 2); return;
+    case STAMP_KIND(3, 3): ROWS(ROW3, 3); return;
+    case STAMP_KIND(3, 4): ROWS(ROW3, 4); return;
+    case STAMP_KIND(3, 5): ROWS(ROW3, 5); return;
+    case STAMP_KIND(4, 2): ROWS(ROW4, 2); return;
+    case STAMP_KIND(4, 3): ROWS(ROW4, 3); return;
+    case STAMP_KIND(4, 4): ROWS(ROW4, 4); return;
+    case STAMP_KIND(4, 5): ROWS(ROW4, 5); return;
+    case STAMP_KIND(5, 2): ROWS(ROW5, 2); return;
+    case STAMP_KIND(5, 3): ROWS(ROW5, 3); return;
+    case STAMP_KIND(5, 4): ROWS(ROW5, 4); return;
+    case STAMP_KIND(5, 5): ROWS(ROW5, 5); return;
+    case STAMP_EMPTY: return;
+    default: {
+        const uint8_t *span = t->span;
+        const int j0 = t->j0, i0 = t->i0, rows = span[2 * kh + 1] - j0;
         for (int j = 0; j < rows; j++) {
             float *d = dst + (size_t)j * stride;
-            for (int i = span[2 * (j0 + j)]; i < span[2 * (j0 + j) + 1]; i++) {
+            for (int i = span[2 * (j0 + j)] - i0; i < span[2 * (j0 + j) + 1] - i0; i++) {
                 int k = j * kw + i;
                 ADD_PIXEL(i, w0[k] + ex[0] * gx[k] + ey[0] * gy[k]);
             }
         }
+    }
     }
 #undef ROWS
 #undef ROW5
@@ -513,6 +553,9 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     const float (*rgb)[3] = f->rgb;
     const float (*lit)[2] = f->lit;
     const size_t row_floats = (size_t)sw * 4;
+    float *const sheet = s->sheet;
+    stamp_info stamps[FP_STAMPS];
+    stamp_table(fp, row_floats, stamps);
     /* Voxel positions in sheet-buffer pixels; a stamp at floor(X) + ox must
      * start at >= 0 and end at <= sw (likewise in y). */
     const float xlo = (float)-ox, xhi = (float)(sw - kw - ox + 1);
@@ -590,12 +633,11 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                     col = (v4f){op * c[0], op * c[1], op * c[2], op};
                 }
                 /* The footprint: one weighted RGBA add per stamp pixel. */
-                int fx = qx & (FP_SUB - 1), fy = qy & (FP_SUB - 1);
-                const uint8_t *span = footprint_spans(fp, fx, fy);
+                const stamp_info *t = &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
                 const v4f ex = v4_set1((sub_x - (float)qx - 0.5f) * (1.0f / FP_SUB));
                 const v4f ey = v4_set1((sub_y - (float)qy - 0.5f) * (1.0f / FP_SUB));
-                add_stamp(s->sheet + origin * 4, row_floats, footprint_stamp(fp, fx, fy), tstride,
-                          kw, kh, span, ex, ey, col);
+                add_stamp(sheet + origin * 4 + t->dst_off, row_floats, t, tstride, kw, kh, ex, ey,
+                          col);
                 if (first_x == INT_MAX) {
                     first_x = sx;
                     first_y = sy;
