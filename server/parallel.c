@@ -252,7 +252,7 @@ static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mod
  * each thread copies them once per frame, in sequential order that the
  * prefetcher streams, into memory only it uses, as each T3D processor had
  * its own copy in its local memory. */
-#define TABLE_FLOATS ((size_t)CLS_LUT_SIZE * 3 + 2 * CLS_LUT_SIZE + (size_t)SHADE_CODES * 2)
+#define TABLE_FLOATS ((size_t)CLS_LUT_SIZE * 4 + 2 * CLS_LUT_SIZE + (size_t)SHADE_CODES * 2)
 
 static size_t fp_w_floats(const footprint *fp)
 {
@@ -305,12 +305,12 @@ static void replicate_tables(const par_state *ps, thread_state *ts)
 {
     const splat_frame *f = &ps->f;
     ts->f = *f;
-    float *rgb = ts->tables, *alpha = rgb + (size_t)CLS_LUT_SIZE * 3;
+    float *rgb = ts->tables, *alpha = rgb + (size_t)CLS_LUT_SIZE * 4;
     float *alpha_end = alpha + CLS_LUT_SIZE, *lit = alpha_end + CLS_LUT_SIZE;
-    memcpy(rgb, f->rgb, (size_t)CLS_LUT_SIZE * 3 * sizeof *rgb);
+    memcpy(rgb, f->rgb, (size_t)CLS_LUT_SIZE * 4 * sizeof *rgb);
     memcpy(alpha, f->alpha, CLS_LUT_SIZE * sizeof *alpha);
     memcpy(alpha_end, f->alpha_end, CLS_LUT_SIZE * sizeof *alpha_end);
-    ts->f.rgb = (const float(*)[3])rgb;
+    ts->f.rgb = (const float(*)[4])rgb;
     ts->f.alpha = alpha;
     ts->f.alpha_end = alpha_end;
     if (f->lit) {

@@ -550,7 +550,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     const splat_list *l = f->list;
     const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
     const float ert = f->ert_alpha;
-    const float (*rgb)[3] = f->rgb;
+    const float (*rgb)[4] = f->rgb;
     const float (*lit)[2] = f->lit;
     const size_t row_floats = (size_t)sw * 4;
     float *const sheet = s->sheet;
@@ -622,16 +622,16 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                     }
                 }
                 /* Classification and shading: three table lookups. */
-                float op = alpha[vx.acode];
-                const float *c = rgb[vx.tf];
+                /* premultiplied (op (c D + S), op): with c's fourth lane 0,
+                 * op (c D + S (1,1,1,0) + (0,0,0,1)) */
+                const v4f op = v4_set1(alpha[vx.acode]), c = v4_load(rgb[vx.tf]);
+                const v4f rgb_mask = {1, 1, 1, 0}, alpha_lane = {0, 0, 0, 1};
                 v4f col;
-                if (lit) {
-                    float dd = lit[vx.nrm][0], ss = lit[vx.nrm][1];
-                    col = (v4f){op * (c[0] * dd + ss), op * (c[1] * dd + ss),
-                                op * (c[2] * dd + ss), op};
-                } else {
-                    col = (v4f){op * c[0], op * c[1], op * c[2], op};
-                }
+                if (lit)
+                    col = op * (c * v4_set1(lit[vx.nrm][0]) + v4_set1(lit[vx.nrm][1]) * rgb_mask +
+                                alpha_lane);
+                else
+                    col = op * (c + alpha_lane);
                 /* The footprint: one weighted RGBA add per stamp pixel. */
                 const stamp_info *t = &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
                 const v4f ex = v4_set1((sub_x - (float)qx - 0.5f) * (1.0f / FP_SUB));

@@ -87,7 +87,7 @@ typedef struct splat_frame {
     double step[3][2];           /* splat-image offset of one step along grid axis a */
     double depth_org, depth_step[3]; /* view depth (toward the eye) likewise */
     const footprint *fp;
-    const float (*rgb)[3];       /* colour by tf index */
+    const float (*rgb)[4];       /* colour by tf index (r, g, b, 0): one vector load */
     const float *alpha;          /* opacity by acode, corrected for the sheet distance */
     const float *alpha_end;      /* the same for half that distance: the first and
                                     last slice of the domain stand for half a slab */
