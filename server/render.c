@@ -610,6 +610,11 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
     f.end_lo = 0;
     f.end_hi = e->n[axis] - 1;
     f.lit = p->shade_on ? (const float(*)[2])ctx->shade->lit : NULL;
+    /* A band whose every point is gray interpolates to a gray table, entry
+     * by entry the same operations on equal numbers (cls_color_table). */
+    f.gray = 1;
+    for (int k = 0; k < p->ncolor; k++)
+        f.gray &= p->color[k].r == p->color[k].g && p->color[k].g == p->color[k].b;
     f.clip_on = lp.clip_on;
     memcpy(f.clip_n, lp.clip_n, sizeof f.clip_n);
     f.clip_d = lp.clip_d;

@@ -325,16 +325,16 @@ static void domain_span(const sheet_domain *d, const double base[2], int y, doub
  * coordinates) into the block image; pixels outside [in0, in1) are edge
  * pixels of the domain and count with their coverage.  Returns 1 if some
  * pixel closed (passed the termination threshold). */
-static int composite_row(const float *sheet, int sw, int mx, int my, int y, int x0, int x1, int in0,
-                         int in1, const sheet_domain *dom, const double base[2], float *img, int iw,
-                         uint8_t *closed, float ert)
+static inline int composite_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
+                                int x1, int in0, int in1, const sheet_domain *dom,
+                                const double base[2], float *img, int iw, uint8_t *closed, float ert)
 {
     int newly_closed = 0;
-    const float *s = sheet + ((size_t)y * sw + x0) * 4;
+    const float *s = sheet + ((size_t)y * sw + x0) * spp;
     float *d = img + ((size_t)(y - my) * iw + (x0 - mx)) * 4;
     uint8_t *cl = closed + (size_t)y * sw + x0;
-    for (int x = x0; x < x1; x++, s += 4, d += 4, cl++) {
-        float sa = s[3];
+    for (int x = x0; x < x1; x++, s += spp, d += 4, cl++) {
+        float sa = s[spp - 1];
         if (!(sa > 0) || *cl)
             continue;
         float cover = 1.0f;
@@ -351,7 +351,9 @@ static int composite_row(const float *sheet, int sw, int mx, int my, int y, int 
         /* Partition of unity keeps sa <= 1 up to rounding. */
         if (sa > 1.0f)
             t /= sa;
-        v4f acc = v4_load(d) + v4_set1(t * cover) * v4_load(s);
+        /* a luminance sheet (spp 2) holds (L, A) for (L, L, L, A) */
+        v4f sv = spp == 4 ? v4_load(s) : (v4f){s[0], s[0], s[0], s[1]};
+        v4f acc = v4_load(d) + v4_set1(t * cover) * sv;
         v4_store(d, acc);
         if (acc[3] >= ert) {
             *cl = 1;
@@ -378,7 +380,7 @@ typedef struct stamp_info {
 #define STAMP_GENERIC 16
 #define STAMP_EMPTY 17
 
-static void stamp_table(const footprint *fp, size_t row_floats, stamp_info st[FP_STAMPS])
+static void stamp_table(const footprint *fp, size_t row_floats, int spp, stamp_info st[FP_STAMPS])
 {
     for (int q = 0; q < FP_STAMPS; q++) {
         const int qx = q % FP_SUB, qy = q / FP_SUB, kh = fp->kh, kw = fp->kw;
@@ -387,7 +389,7 @@ static void stamp_table(const footprint *fp, size_t row_floats, stamp_info st[FP
         const int i0 = span[2 * kh + 2], cols = span[2 * kh + 3] - i0;
         stamp_info *t = &st[q];
         t->w = footprint_stamp(fp, qx, qy) + j0 * kw + i0;
-        t->dst_off = (size_t)j0 * row_floats + 4 * (size_t)i0;
+        t->dst_off = (size_t)j0 * row_floats + (size_t)spp * i0;
         t->j0 = j0;
         t->i0 = i0;
         t->span = span;
@@ -498,6 +500,105 @@ static inline void add_stamp(float *dst, size_t stride, const stamp_info *t, int
 #undef WEIGHTS
 }
 
+/* add_stamp for a luminance sheet (two floats, L and A, per pixel): two
+ * pixels per vector operation.  col2 = (L, A, L, A). */
+typedef float v2f __attribute__((vector_size(8)));
+
+static inline void add_stamp_gray(float *dst, size_t stride, const stamp_info *t, int tstride,
+                                  int kw, int kh, v4f ex, v4f ey, v4f col2)
+{
+    const float *w0 = t->w, *gx = w0 + tstride, *gy = w0 + 2 * tstride;
+    const v2f col1 = {col2[0], col2[1]};
+#define WEIGHTS(k) (v4_load(w0 + (k)) + ex * v4_load(gx + (k)) + ey * v4_load(gy + (k)))
+#define ADD_PAIR(i, wa, a, b)                                                                      \
+    v4_store(d + 2 * (i),                                                                          \
+             v4_load(d + 2 * (i)) + __builtin_shufflevector(wa, wa, a, a, b, b) * col2)
+#define ADD_ONE(i, wi)                                                                             \
+    do {                                                                                           \
+        v2f p_;                                                                                    \
+        __builtin_memcpy(&p_, d + 2 * (i), sizeof p_);                                             \
+        p_ += (v2f){wi, wi} * col1;                                                                \
+        __builtin_memcpy(d + 2 * (i), &p_, sizeof p_);                                             \
+    } while (0)
+#define ROW2(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
+        ADD_PAIR(0, wa, 0, 1);                                                                     \
+    } while (0)
+#define ROW3(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
+        ADD_PAIR(0, wa, 0, 1);                                                                     \
+        ADD_ONE(2, wa[2]);                                                                         \
+    } while (0)
+#define ROW4(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
+        ADD_PAIR(0, wa, 0, 1);                                                                     \
+        ADD_PAIR(2, wa, 2, 3);                                                                     \
+    } while (0)
+#define ROW5(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j)), wb = WEIGHTS(kw * (j) + 4);                                    \
+        ADD_PAIR(0, wa, 0, 1);                                                                     \
+        ADD_PAIR(2, wa, 2, 3);                                                                     \
+        ADD_ONE(4, wb[0]);                                                                         \
+    } while (0)
+#define ROWS(R, KH)                                                                                \
+    do {                                                                                           \
+        R(0);                                                                                      \
+        R(1);                                                                                      \
+        if ((KH) > 2)                                                                              \
+            R(2);                                                                                  \
+        if ((KH) > 3)                                                                              \
+            R(3);                                                                                  \
+        if ((KH) > 4)                                                                              \
+            R(4);                                                                                  \
+    } while (0)
+    switch (t->kind) {
+    case STAMP_KIND(2, 2): ROWS(ROW2, 2); return;
+    case STAMP_KIND(2, 3): ROWS(ROW2, 3); return;
+    case STAMP_KIND(2, 4): ROWS(ROW2, 4); return;
+    case STAMP_KIND(2, 5): ROWS(ROW2, 5); return;
+    case STAMP_KIND(3, 2): ROWS(ROW3, 2); return;
+    case STAMP_KIND(3, 3): ROWS(ROW3, 3); return;
+    case STAMP_KIND(3, 4): ROWS(ROW3, 4); return;
+    case STAMP_KIND(3, 5): ROWS(ROW3, 5); return;
+    case STAMP_KIND(4, 2): ROWS(ROW4, 2); return;
+    case STAMP_KIND(4, 3): ROWS(ROW4, 3); return;
+    case STAMP_KIND(4, 4): ROWS(ROW4, 4); return;
+    case STAMP_KIND(4, 5): ROWS(ROW4, 5); return;
+    case STAMP_KIND(5, 2): ROWS(ROW5, 2); return;
+    case STAMP_KIND(5, 3): ROWS(ROW5, 3); return;
+    case STAMP_KIND(5, 4): ROWS(ROW5, 4); return;
+    case STAMP_KIND(5, 5): ROWS(ROW5, 5); return;
+    case STAMP_EMPTY: return;
+    default: {
+        const uint8_t *span = t->span;
+        const int j0 = t->j0, i0 = t->i0, rows = span[2 * kh + 1] - j0;
+        for (int j = 0; j < rows; j++) {
+            float *d = dst + (size_t)j * stride;
+            for (int i = span[2 * (j0 + j)] - i0; i < span[2 * (j0 + j) + 1] - i0; i++) {
+                int k = j * kw + i;
+                ADD_ONE(i, w0[k] + ex[0] * gx[k] + ey[0] * gy[k]);
+            }
+        }
+    }
+    }
+#undef ROWS
+#undef ROW5
+#undef ROW4
+#undef ROW3
+#undef ROW2
+#undef ADD_ONE
+#undef ADD_PAIR
+#undef WEIGHTS
+}
+
 /* Marks pixels of the block that are already opaque in front of it (the
  * frame so far) as closed; the margins are closed too.  Returns 1 if any
  * pixel of the block is closed. */
@@ -539,9 +640,13 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
      * side, so that stamps cut by the box edge need no clipping. */
     const int mx = kw, my = kh;
     const int sw = iw + 2 * mx, sh = ih + 2 * my;
+    /* A gray colour band (and white lights) makes every voxel's colour
+     * (L, L, L, A): the sheet then holds (L, A), half the floats to add,
+     * composite and clear (VolPack's luminance path does the same). */
+    const int gray = f->gray != 0, spp = gray ? 2 : 4;
     size_t npix = (size_t)sw * (size_t)sh;
     if (grow((void **)&b->img, &b->img_cap, (size_t)iw * ih * 4, sizeof(float), 0) ||
-        grow((void **)&s->sheet, &s->sheet_cap, npix * 4, sizeof(float), 1) ||
+        grow((void **)&s->sheet, &s->sheet_cap, npix * spp, sizeof(float), 1) ||
         grow((void **)&s->closed, &s->closed_cap, npix, 1, 0))
         return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
     memset(b->img, 0, (size_t)iw * ih * 4 * sizeof(float));
@@ -552,10 +657,10 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     const float ert = f->ert_alpha;
     const float (*rgb)[4] = f->rgb;
     const float (*lit)[2] = f->lit;
-    const size_t row_floats = (size_t)sw * 4;
+    const size_t row_floats = (size_t)sw * spp;
     float *const sheet = s->sheet;
     stamp_info stamps[FP_STAMPS];
-    stamp_table(fp, row_floats, stamps);
+    stamp_table(fp, row_floats, spp, stamps);
     /* Voxel positions in sheet-buffer pixels; a stamp at floor(X) + ox must
      * start at >= 0 and end at <= sw (likewise in y). */
     const float xlo = (float)-ox, xhi = (float)(sw - kw - ox + 1);
@@ -636,8 +741,12 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                 const stamp_info *t = &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
                 const v4f ex = v4_set1((sub_x - (float)qx - 0.5f) * (1.0f / FP_SUB));
                 const v4f ey = v4_set1((sub_y - (float)qy - 0.5f) * (1.0f / FP_SUB));
-                add_stamp(sheet + origin * 4 + t->dst_off, row_floats, t, tstride, kw, kh, ex, ey,
-                          col);
+                if (gray)
+                    add_stamp_gray(sheet + origin * 2 + t->dst_off, row_floats, t, tstride, kw, kh,
+                                   ex, ey, __builtin_shufflevector(col, col, 0, 3, 0, 3));
+                else
+                    add_stamp(sheet + origin * 4 + t->dst_off, row_floats, t, tstride, kw, kh, ex,
+                              ey, col);
                 if (first_x == INT_MAX) {
                     first_x = sx;
                     first_y = sy;
@@ -670,12 +779,16 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
             int rx0 = cx0, rx1 = cx1, in0 = cx0, in1 = cx1;
             domain_span(&dom, base, y, 0.5, &rx0, &rx1);
             domain_span(&dom, base, y, -0.5, &in0, &in1);
-            if (rx0 < rx1 && composite_row(s->sheet, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
-                                           b->img, iw, s->closed, ert))
+            if (rx0 < rx1 &&
+                (gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
+                                      b->img, iw, s->closed, ert)
+                      : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
+                                      b->img, iw, s->closed, ert)))
                 any_closed = 1;
         }
         for (int y = y0; y < y1; y++)
-            memset(s->sheet + ((size_t)y * sw + x0) * 4, 0, (size_t)(x1 - x0) * 4 * sizeof(float));
+            memset(s->sheet + ((size_t)y * sw + x0) * spp, 0,
+                   (size_t)(x1 - x0) * spp * sizeof(float));
     }
     b->splats = splats;
     b->culled = culled;

@@ -93,6 +93,7 @@ typedef struct splat_frame {
                                     last slice of the domain stand for half a slab */
     int end_lo, end_hi;          /* those two slices (level grid) */
     const float (*lit)[2];       /* shading D, S by normal code; NULL = SHADE OFF */
+    int gray;                    /* every rgb entry has r = g = b: a luminance sheet */
     int clip_on;
     double clip_n[3], clip_d;    /* keep n.p >= d, p in grid coordinates */
     /* The reconstruction domain: the box of the volume's outer voxel centres
@@ -121,7 +122,8 @@ typedef struct render_block {
 
 /* Per-thread scratch memory of splat_block (kept between frames). */
 typedef struct splat_scratch {
-    float *sheet;                /* always all-zero between sheets */
+    float *sheet;                /* always all-zero between sheets; 4 floats per
+                                    pixel, 2 (L, A) for a gray frame */
     size_t sheet_cap;            /* floats */
     uint8_t *closed;             /* 1 = pixel past early ray termination */
     size_t closed_cap;

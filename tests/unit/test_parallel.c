@@ -674,6 +674,57 @@ static void test_resample_threads(void **state)
     free(par);
 }
 
+/* ---- the luminance sheet ------------------------------------------------------- */
+
+/* A gray colour band splats into a luminance sheet (L, A per pixel); the
+ * same colour table with a band that is not gray everywhere (an extra
+ * point beyond the data's maximum, which no table entry reaches) splats
+ * RGBA.  Both must give the same bytes, for P = 1 and P > 1, both kernels,
+ * shading on and off. */
+static void test_gray_sheet_same_bytes(void **state)
+{
+    volume *v = load_raw("neghip_64x64x64_uint8.raw", 64);
+    assert_non_null(v);
+    render_context *ctx = render_context_new(4);
+    uint8_t *a = test_image(IMG, IMG), *b = test_image(IMG, IMG);
+    static const int cases[][2] = {{1, 1}, {2, 2}, {3, 1}};
+    int compared = 0, differs_from_colour = 0;
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++)
+        for (int kernel = KERNEL_GAUSS; kernel <= KERNEL_TENT; kernel += KERNEL_TENT)
+            for (int shade = 0; shade <= 1; shade++)
+                for (int view = 0; view < 2; view++) {
+                    render_params p;
+                    render_params_default(&p, v);
+                    p.width = p.height = IMG;
+                    p.workers = cases[c][0];
+                    p.blocks_per_worker = cases[c][1];
+                    p.kernel = kernel;
+                    p.shade_on = shade;
+                    p.azimuth = views[view][0];
+                    p.elevation = views[view][1];
+                    sp_err err;
+                    assert_true(p.ncolor >= 2 && p.ncolor < TF_MAX_POINTS);
+                    for (int k = 0; k < p.ncolor; k++)
+                        assert_true(p.color[k].r == p.color[k].g && p.color[k].g == p.color[k].b);
+                    assert_int_equal(render_frame(ctx, v, &p, a, NULL, &err), 0);
+                    p.color[p.ncolor] = (tf_color_point){v->max + 1000.0f, 1.0f, 0.5f, 1.0f};
+                    p.ncolor++;
+                    assert_int_equal(render_frame(ctx, v, &p, b, NULL, &err), 0);
+                    assert_memory_equal(a, b, (size_t)IMG * IMG * 4);
+                    /* and a band that is colour within the range looks different */
+                    p.color[p.ncolor - 2].g = 0.2f;
+                    assert_int_equal(render_frame(ctx, v, &p, b, NULL, &err), 0);
+                    differs_from_colour += memcmp(a, b, (size_t)IMG * IMG * 4) != 0;
+                    compared++;
+                }
+    assert_int_equal(compared, 3 * 2 * 2 * 2);
+    assert_int_equal(differs_from_colour, compared);
+    free(a);
+    free(b);
+    render_context_free(ctx);
+    volume_free(v);
+}
+
 /* ---- balance ------------------------------------------------------------------ */
 
 static double count_imbalance(const render_stats *st, int P)
@@ -854,7 +905,7 @@ int main(void)
         cmocka_unit_test(test_agree_synthetic),   cmocka_unit_test(test_repeat_bit_for_bit),
         cmocka_unit_test(test_balance_fuel),      cmocka_unit_test(test_balance_neghip),
         cmocka_unit_test(test_cancel),            cmocka_unit_test(test_table1_stats),
-        cmocka_unit_test(test_resample_threads),
+        cmocka_unit_test(test_resample_threads),  cmocka_unit_test(test_gray_sheet_same_bytes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
