@@ -14,6 +14,8 @@
  *     its fastest path, each view rendered between splatd's frames of it,
  *     and the frame-by-frame ratio; RGB with the same colour band after;
  *   - PSNR of P = 2 against SLICE and against P = 1.
+ * One-thread work (P = 1, VolPack) is pinned to the faster core of the
+ * moment (the VM's cores are not always equal); P = 2 uses every core.
  *
  *     build/bench/bench_parallel [--frames N] [--only name] [--no-volpack]
  *
@@ -31,6 +33,20 @@
 #include "tests/bench/bench_common.h"
 
 #define MAX_FRAMES 200
+
+/* Where one-thread work runs: the cores of this VM have rendered 1.6-1.8x
+ * apart for minutes (core_speeds).  P = 1 frames and VolPack are pinned to
+ * the faster core, P = 2 frames may use every core, so that speedups and
+ * ratios are never flattered by a single thread that landed on the slow
+ * core.  pin_cpus = 0: no pinning (it failed, or one core). */
+static cpu_set_t pin_fast, pin_all;
+static int pin_cpus;
+
+static void pin(int one_thread)
+{
+    if (pin_cpus)
+        sched_setaffinity(0, sizeof(cpu_set_t), one_thread ? &pin_fast : &pin_all);
+}
 
 /* ---- splatd ------------------------------------------------------------------ */
 
@@ -86,6 +102,7 @@ static void run_splatd(render_context *ctx, const bench_volume *bv, const run_co
             p.kernel = cfg[q].kernel;
             view_of_frame(k, &p.azimuth, &p.elevation);
             render_stats st;
+            pin(cfg[q].workers == 1);
             double t0 = now_ms();
             if (render_frame(ctx, bv->v, &p, img, &st, &err)) {
                 fprintf(stderr, "bench: %s\n", err.text);
@@ -101,6 +118,7 @@ static void run_splatd(render_context *ctx, const bench_volume *bv, const run_co
                 c[q][m][k] = row[m];
             res[q].splats = (double)st.splats;
         }
+        pin(1);
         tv[k] = vp ? bench_vp_frame(vp, k) : NAN;
     }
     *vp_ms = vp ? median(tv, frames) : NAN;
@@ -172,7 +190,7 @@ static double machine_scaling(void)
  * have been seen to render 1.6x apart (memory and cache bound work): then
  * two workers can be at most 1 + fast/slow times faster than one on the
  * fast core. */
-static int core_speeds(render_context *ctx, const bench_volume *bv, double ms[2])
+static int core_speeds(render_context *ctx, const bench_volume *bv, double ms[2], int cpus[2])
 {
     cpu_set_t old;
     if (sched_getaffinity(0, sizeof old, &old) != 0)
@@ -199,6 +217,7 @@ static int core_speeds(render_context *ctx, const bench_volume *bv, double ms[2]
                 t[k - 2] = now_ms() - t0;
         }
         free(img);
+        cpus[n] = cpu;
         ms[n++] = median(t, 12);
     }
     sched_setaffinity(0, sizeof old, &old);
@@ -280,11 +299,20 @@ int main(int argc, char **argv)
            machine_scaling());
     if (nv > 0) {
         double ms[2];
-        if (core_speeds(ctx, &vols[0], ms) == 2)
-            printf("cores: a P=1 frame of %s takes %.2f ms on cpu A, %.2f ms on cpu B: 2 workers "
-                   "can be at most %.2fx as fast as 1 right now\n",
-                   vols[0].name, ms[0], ms[1],
-                   1 + (ms[0] < ms[1] ? ms[0] / ms[1] : ms[1] / ms[0]));
+        int cpus[2];
+        if (core_speeds(ctx, &vols[0], ms, cpus) == 2) {
+            int fast = ms[0] <= ms[1] ? 0 : 1;
+            printf("cores: a P=1 frame of %s takes %.2f ms on cpu %d, %.2f ms on cpu %d: 2 "
+                   "workers can be at most %.2fx as fast as 1 right now; P=1 and VolPack run "
+                   "pinned to cpu %d\n",
+                   vols[0].name, ms[0], cpus[0], ms[1], cpus[1],
+                   1 + (ms[0] < ms[1] ? ms[0] / ms[1] : ms[1] / ms[0]), cpus[fast]);
+            if (sched_getaffinity(0, sizeof pin_all, &pin_all) == 0) {
+                CPU_ZERO(&pin_fast);
+                CPU_SET(cpus[fast], &pin_fast);
+                pin_cpus = 1;
+            }
+        }
     }
     printf("P1 = 1 worker (sequential), P2 Rr = 2 workers x r blocks each (balanced), for\n"
            "KERNEL GAUSS (the default) and TENT; speedup = P1 / best P2 (medians), paired =\n"
@@ -317,7 +345,9 @@ int main(int argc, char **argv)
         run_splatd(ctx, bv, cfg, ncfg, do_volpack ? &vpc : NULL, frames, res, &vpf, &vpf_best);
         if (do_volpack)
             bench_vp_close(&vpc);
+        pin(1);
         double vp = do_volpack ? run_volpack(bv, frames, 1, &vp_best) : NAN;
+        pin(0);
         for (int kk = 0; kk < 2; kk++) {
             const run_result *r1 = &res[4 * kk], *r2 = &res[4 * kk + 1];
             int best = 0;
