@@ -399,6 +399,8 @@ static void stamp_table(const footprint *fp, size_t row_floats, int spp, stamp_i
     }
 }
 
+typedef float v2f __attribute__((vector_size(8)));
+
 /* Adds col * w into the kept box of a stamp (dst: its first pixel, row
  * stride in floats), where w = w0 + ex * dw/dx + ey * dw/dy is the stamp
  * corrected for the centre's residual sub-pixel offset (footprint.h; near
@@ -407,46 +409,76 @@ static void stamp_table(const footprint *fp, size_t row_floats, int spp, stamp_i
  * each sheet).  Weights are computed 4 at a time; the tables are padded, so
  * reading past a row's end is safe (those lanes are not used), and weights
  * inside the box but outside a row's span are 0 (dropped with their
- * derivatives), so adding them changes nothing. */
-static inline void add_stamp(float *dst, size_t stride, const stamp_info *t, int tstride, int kw,
-                             int kh, v4f ex, v4f ey, v4f col)
+ * derivatives), so adding them changes nothing.
+ *
+ * gray: a luminance sheet (two floats, L and A, per pixel; col = (L, A, L,
+ * A)), two pixels per vector operation; else RGBA, one pixel per
+ * operation.  Callers pass a constant and the function is always inlined,
+ * so each copy keeps one sheet's code (left to the compiler it was called
+ * out of line and tested gray per pixel: +11% instructions per frame). */
+static inline __attribute__((always_inline)) void add_stamp(float *dst, size_t stride, const stamp_info *t, int tstride, int kw,
+                             int kh, v4f ex, v4f ey, v4f col, const int gray)
 {
     const float *w0 = t->w, *gx = w0 + tstride, *gy = w0 + 2 * tstride;
+    const v2f col1 = {col[0], col[1]};
 #define WEIGHTS(k) (v4_load(w0 + (k)) + ex * v4_load(gx + (k)) + ey * v4_load(gy + (k)))
+    /* RGBA: pixel i += wi col */
 #define ADD_PIXEL(i, wi) v4_store(d + 4 * (i), v4_load(d + 4 * (i)) + v4_set1(wi) * col)
+    /* luminance: pixels i, i+1 += (wa[a], wa[b]) (L, A); pixel i alone */
+#define ADD_PAIR(i, wa, a, b)                                                                      \
+    v4_store(d + 2 * (i), v4_load(d + 2 * (i)) + __builtin_shufflevector(wa, wa, a, a, b, b) * col)
+#define ADD_ONE(i, wi)                                                                             \
+    do {                                                                                           \
+        v2f p_;                                                                                    \
+        __builtin_memcpy(&p_, d + 2 * (i), sizeof p_);                                             \
+        p_ += (v2f){wi, wi} * col1;                                                                \
+        __builtin_memcpy(d + 2 * (i), &p_, sizeof p_);                                             \
+    } while (0)
+    /* one kept pixel, whatever the sheet */
+#define ADD(i, wi)                                                                                 \
+    do {                                                                                           \
+        if (gray)                                                                                  \
+            ADD_ONE(i, wi);                                                                        \
+        else                                                                                       \
+            ADD_PIXEL(i, wi);                                                                      \
+    } while (0)
+    /* pixels i and i + 1, weights wa[a] and wa[b] */
+#define ADD2(i, wa, a, b)                                                                          \
+    do {                                                                                           \
+        if (gray) {                                                                                \
+            ADD_PAIR(i, wa, a, b);                                                                 \
+        } else {                                                                                   \
+            ADD_PIXEL(i, wa[a]);                                                                   \
+            ADD_PIXEL((i) + 1, wa[b]);                                                             \
+        }                                                                                          \
+    } while (0)
 #define ROW2(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
         v4f wa = WEIGHTS(kw * (j));                                                                \
-        ADD_PIXEL(0, wa[0]);                                                                       \
-        ADD_PIXEL(1, wa[1]);                                                                       \
+        ADD2(0, wa, 0, 1);                                                                         \
     } while (0)
 #define ROW3(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
         v4f wa = WEIGHTS(kw * (j));                                                                \
-        ADD_PIXEL(0, wa[0]);                                                                       \
-        ADD_PIXEL(1, wa[1]);                                                                       \
-        ADD_PIXEL(2, wa[2]);                                                                       \
+        ADD2(0, wa, 0, 1);                                                                         \
+        ADD(2, wa[2]);                                                                             \
     } while (0)
 #define ROW4(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
         v4f wa = WEIGHTS(kw * (j));                                                                \
-        ADD_PIXEL(0, wa[0]);                                                                       \
-        ADD_PIXEL(1, wa[1]);                                                                       \
-        ADD_PIXEL(2, wa[2]);                                                                       \
-        ADD_PIXEL(3, wa[3]);                                                                       \
+        ADD2(0, wa, 0, 1);                                                                         \
+        ADD2(2, wa, 2, 3);                                                                         \
     } while (0)
 #define ROW5(j)                                                                                    \
     do {                                                                                           \
         float *d = dst + (size_t)(j) * stride;                                                     \
         v4f wa = WEIGHTS(kw * (j)), wb = WEIGHTS(kw * (j) + 4);                                    \
-        ADD_PIXEL(0, wa[0]);                                                                       \
-        ADD_PIXEL(1, wa[1]);                                                                       \
-        ADD_PIXEL(2, wa[2]);                                                                       \
-        ADD_PIXEL(3, wa[3]);                                                                       \
-        ADD_PIXEL(4, wb[0]);                                                                       \
+        ADD2(0, wa, 0, 1);                                                                         \
+        ADD2(2, wa, 2, 3);                                                                         \
+        ADD(4, wb[0]);                                                                             \
     } while (0)
 #define ROWS(R, KH)                                                                                \
     do {                                                                                           \
@@ -486,7 +518,7 @@ static inline void add_stamp(float *dst, size_t stride, const stamp_info *t, int
             float *d = dst + (size_t)j * stride;
             for (int i = span[2 * (j0 + j)] - i0; i < span[2 * (j0 + j) + 1] - i0; i++) {
                 int k = j * kw + i;
-                ADD_PIXEL(i, w0[k] + ex[0] * gx[k] + ey[0] * gy[k]);
+                ADD(i, w0[k] + ex[0] * gx[k] + ey[0] * gy[k]);
             }
         }
     }
@@ -496,106 +528,11 @@ static inline void add_stamp(float *dst, size_t stride, const stamp_info *t, int
 #undef ROW4
 #undef ROW3
 #undef ROW2
-#undef ADD_PIXEL
-#undef WEIGHTS
-}
-
-/* add_stamp for a luminance sheet (two floats, L and A, per pixel): two
- * pixels per vector operation.  col2 = (L, A, L, A). */
-typedef float v2f __attribute__((vector_size(8)));
-
-static inline void add_stamp_gray(float *dst, size_t stride, const stamp_info *t, int tstride,
-                                  int kw, int kh, v4f ex, v4f ey, v4f col2)
-{
-    const float *w0 = t->w, *gx = w0 + tstride, *gy = w0 + 2 * tstride;
-    const v2f col1 = {col2[0], col2[1]};
-#define WEIGHTS(k) (v4_load(w0 + (k)) + ex * v4_load(gx + (k)) + ey * v4_load(gy + (k)))
-#define ADD_PAIR(i, wa, a, b)                                                                      \
-    v4_store(d + 2 * (i),                                                                          \
-             v4_load(d + 2 * (i)) + __builtin_shufflevector(wa, wa, a, a, b, b) * col2)
-#define ADD_ONE(i, wi)                                                                             \
-    do {                                                                                           \
-        v2f p_;                                                                                    \
-        __builtin_memcpy(&p_, d + 2 * (i), sizeof p_);                                             \
-        p_ += (v2f){wi, wi} * col1;                                                                \
-        __builtin_memcpy(d + 2 * (i), &p_, sizeof p_);                                             \
-    } while (0)
-#define ROW2(j)                                                                                    \
-    do {                                                                                           \
-        float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(kw * (j));                                                                \
-        ADD_PAIR(0, wa, 0, 1);                                                                     \
-    } while (0)
-#define ROW3(j)                                                                                    \
-    do {                                                                                           \
-        float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(kw * (j));                                                                \
-        ADD_PAIR(0, wa, 0, 1);                                                                     \
-        ADD_ONE(2, wa[2]);                                                                         \
-    } while (0)
-#define ROW4(j)                                                                                    \
-    do {                                                                                           \
-        float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(kw * (j));                                                                \
-        ADD_PAIR(0, wa, 0, 1);                                                                     \
-        ADD_PAIR(2, wa, 2, 3);                                                                     \
-    } while (0)
-#define ROW5(j)                                                                                    \
-    do {                                                                                           \
-        float *d = dst + (size_t)(j) * stride;                                                     \
-        v4f wa = WEIGHTS(kw * (j)), wb = WEIGHTS(kw * (j) + 4);                                    \
-        ADD_PAIR(0, wa, 0, 1);                                                                     \
-        ADD_PAIR(2, wa, 2, 3);                                                                     \
-        ADD_ONE(4, wb[0]);                                                                         \
-    } while (0)
-#define ROWS(R, KH)                                                                                \
-    do {                                                                                           \
-        R(0);                                                                                      \
-        R(1);                                                                                      \
-        if ((KH) > 2)                                                                              \
-            R(2);                                                                                  \
-        if ((KH) > 3)                                                                              \
-            R(3);                                                                                  \
-        if ((KH) > 4)                                                                              \
-            R(4);                                                                                  \
-    } while (0)
-    switch (t->kind) {
-    case STAMP_KIND(2, 2): ROWS(ROW2, 2); return;
-    case STAMP_KIND(2, 3): ROWS(ROW2, 3); return;
-    case STAMP_KIND(2, 4): ROWS(ROW2, 4); return;
-    case STAMP_KIND(2, 5): ROWS(ROW2, 5); return;
-    case STAMP_KIND(3, 2): ROWS(ROW3, 2); return;
-    case STAMP_KIND(3, 3): ROWS(ROW3, 3); return;
-    case STAMP_KIND(3, 4): ROWS(ROW3, 4); return;
-    case STAMP_KIND(3, 5): ROWS(ROW3, 5); return;
-    case STAMP_KIND(4, 2): ROWS(ROW4, 2); return;
-    case STAMP_KIND(4, 3): ROWS(ROW4, 3); return;
-    case STAMP_KIND(4, 4): ROWS(ROW4, 4); return;
-    case STAMP_KIND(4, 5): ROWS(ROW4, 5); return;
-    case STAMP_KIND(5, 2): ROWS(ROW5, 2); return;
-    case STAMP_KIND(5, 3): ROWS(ROW5, 3); return;
-    case STAMP_KIND(5, 4): ROWS(ROW5, 4); return;
-    case STAMP_KIND(5, 5): ROWS(ROW5, 5); return;
-    case STAMP_EMPTY: return;
-    default: {
-        const uint8_t *span = t->span;
-        const int j0 = t->j0, i0 = t->i0, rows = span[2 * kh + 1] - j0;
-        for (int j = 0; j < rows; j++) {
-            float *d = dst + (size_t)j * stride;
-            for (int i = span[2 * (j0 + j)] - i0; i < span[2 * (j0 + j) + 1] - i0; i++) {
-                int k = j * kw + i;
-                ADD_ONE(i, w0[k] + ex[0] * gx[k] + ey[0] * gy[k]);
-            }
-        }
-    }
-    }
-#undef ROWS
-#undef ROW5
-#undef ROW4
-#undef ROW3
-#undef ROW2
+#undef ADD2
+#undef ADD
 #undef ADD_ONE
 #undef ADD_PAIR
+#undef ADD_PIXEL
 #undef WEIGHTS
 }
 
@@ -741,12 +678,12 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                 const stamp_info *t = &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
                 const v4f ex = v4_set1((sub_x - (float)qx - 0.5f) * (1.0f / FP_SUB));
                 const v4f ey = v4_set1((sub_y - (float)qy - 0.5f) * (1.0f / FP_SUB));
-                if (gray)
-                    add_stamp_gray(sheet + origin * 2 + t->dst_off, row_floats, t, tstride, kw, kh,
-                                   ex, ey, __builtin_shufflevector(col, col, 0, 3, 0, 3));
+                if (gray) /* two call sites: each inlined copy has gray constant */
+                    add_stamp(sheet + origin * 2 + t->dst_off, row_floats, t, tstride, kw, kh, ex,
+                              ey, __builtin_shufflevector(col, col, 0, 3, 0, 3), 1);
                 else
                     add_stamp(sheet + origin * 4 + t->dst_off, row_floats, t, tstride, kw, kh, ex,
-                              ey, col);
+                              ey, col, 0);
                 if (first_x == INT_MAX) {
                     first_x = sx;
                     first_y = sy;
