@@ -73,7 +73,7 @@ struct par_state {
     const par_stages *stages;
     pool_barrier stage_sync;  /* before the `after` stage */
     int begun;                /* par_begin succeeded, par_run not yet called */
-    double t_begin, setup_ms; /* par_begin's start and its set-up time */
+    double t_begin;           /* when par_begin started (Table 1 set-up) */
     par_window win;
     const render_params *p;
     const block_plan *plan;
@@ -672,7 +672,6 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     ps->win = (par_window){ps->frame, ux0, uy0, uw, uh, T};
     *win = ps->win;
     ps->t_begin = t0;
-    ps->setup_ms = now_ms() - t0;
     ps->begun = 1;
     return 0;
 }
@@ -752,13 +751,6 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         st->blocks = nb;
     }
     return 0;
-}
-
-int par_render(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
-               par_window *win, render_stats *st, sp_err *err)
-{
-    int rc = par_begin(ps, f, n, p, win, err);
-    return rc ? rc : par_run(ps, NULL, st, err);
 }
 
 void par_prewake(par_state *ps)

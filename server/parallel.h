@@ -69,8 +69,4 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
  * start spinning for it (worker_pool_prewake). */
 void par_prewake(par_state *ps);
 
-/* Both, with no stages (the tables of f filled beforehand). */
-int par_render(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
-               par_window *win, render_stats *st, sp_err *err);
-
 #endif
