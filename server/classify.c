@@ -38,13 +38,13 @@ static void locate(const double *vs, int n, double v, int *k, double *t)
 }
 
 void cls_color_table(const tf_color_point *pts, int n, const cls_range *r,
-                     float rgb[CLS_LUT_SIZE][3])
+                     float rgb[CLS_LUT_SIZE][4])
 {
     cls_color_table_range(pts, n, r, rgb, 0, CLS_LUT_SIZE);
 }
 
 void cls_color_table_range(const tf_color_point *pts, int n, const cls_range *r,
-                           float rgb[CLS_LUT_SIZE][3], int i0, int i1)
+                           float rgb[CLS_LUT_SIZE][4], int i0, int i1)
 {
     double vs[TF_MAX_POINTS];
     if (n > TF_MAX_POINTS)
@@ -52,6 +52,7 @@ void cls_color_table_range(const tf_color_point *pts, int n, const cls_range *r,
     for (int k = 0; k < n; k++)
         vs[k] = pts[k].v;
     for (int i = i0; i < i1; i++) {
+        rgb[i][3] = 0.0f;
         if (n <= 0) {
             rgb[i][0] = rgb[i][1] = rgb[i][2] = 1.0f;
             continue;

@@ -48,12 +48,13 @@ static inline uint16_t cls_index(const cls_range *r, float v)
 double cls_entry_value(const cls_range *r, int idx);
 
 /* Colour band at every entry (components 0..1), clamped to the end points
- * outside the control range. */
+ * outside the control range; each entry is (r, g, b, 0), so that a
+ * renderer loads it as one vector. */
 void cls_color_table(const tf_color_point *pts, int n, const cls_range *r,
-                     float rgb[CLS_LUT_SIZE][3]);
+                     float rgb[CLS_LUT_SIZE][4]);
 /* Entries [i0, i1) only (tables filled on several threads). */
 void cls_color_table_range(const tf_color_point *pts, int n, const cls_range *r,
-                           float rgb[CLS_LUT_SIZE][3], int i0, int i1);
+                           float rgb[CLS_LUT_SIZE][4], int i0, int i1);
 
 /* Alpha band at every entry: opacity per unit length, 0..1. */
 void cls_alpha_table(const tf_alpha_point *pts, int n, const cls_range *r,

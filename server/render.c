@@ -77,8 +77,7 @@ struct render_context {
     cls_entry cache[CLS_CACHE_ENTRIES];
     lod_entry lod[LOD_MAX_LEVEL + 1]; /* [level], for the last volume asked */
     /* per-frame tables */
-    float rgb[CLS_LUT_SIZE][3];
-    float rgb4[CLS_LUT_SIZE][4];    /* the same padded to 4 floats (the splatter's) */
+    float rgb[CLS_LUT_SIZE][4];     /* (r, g, b, 0) */
     float alpha[CLS_LUT_SIZE];
     float alpha_half[CLS_LUT_SIZE]; /* for half the sample distance */
     shade_table *shade;
@@ -420,10 +419,6 @@ static void tables_range(render_context *ctx, const cls_entry *e, const render_p
         if (a < b) {
             if (part == 0) {
                 cls_color_table_range(p->color, p->ncolor, &e->range, ctx->rgb, a, b);
-                for (int i = a; i < b; i++) {
-                    memcpy(ctx->rgb4[i], ctx->rgb[i], sizeof ctx->rgb[i]);
-                    ctx->rgb4[i][3] = 0.0f;
-                }
             } else if (part == 1) {
                 cls_correct_table_log(e->log_clear + a, b - a, sample_units, ctx->alpha + a);
                 /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
@@ -604,7 +599,7 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
                        : footprint_build(&ctx->fp, p->kernel, m, err)))
         return rc;
     f.fp = &ctx->fp;
-    f.rgb = (const float(*)[4])ctx->rgb4;
+    f.rgb = (const float(*)[4])ctx->rgb;
     f.alpha = ctx->alpha;
     f.alpha_end = ctx->alpha_half;
     f.end_lo = 0;
@@ -745,7 +740,7 @@ static void slice_setup(render_context *ctx, cls_entry *e, const render_params *
     in->nrm = e->nrm;
     in->acode = e->acode;
     in->cell_empty = e->cells;
-    in->rgb = (const float(*)[3])ctx->rgb;
+    in->rgb = (const float(*)[4])ctx->rgb;
     in->alpha = ctx->alpha;
     in->lit = shading && p->shade_on ? (const float(*)[2])ctx->shade->lit : NULL;
     in->step = step_units * vx->unit;

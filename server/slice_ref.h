@@ -22,7 +22,7 @@ typedef struct slice_input {
     const uint16_t *nrm;       /* dense normal codes */
     const uint16_t *acode;     /* dense opacity indices; NULL = tf */
     const uint8_t *cell_empty; /* per cell (corner voxel index), 1 = all 8 corners transparent */
-    const float (*rgb)[3];
+    const float (*rgb)[4];      /* colour by tf index (r, g, b, 0) */
     const float *alpha;        /* opacity by acode, corrected for `step` */
     const float (*lit)[2];       /* shading D, S by normal code; NULL = SHADE OFF */
     double step;               /* world distance between samples */

@@ -48,7 +48,7 @@ static void test_color_band(void **state)
     cls_range r;
     cls_range_init(&r, 0.0f, 4095.0f); /* entry i stands for value i */
     tf_color_point pts[3] = {{1000, 0, 0, 0}, {2000, 1, 0.5f, 0}, {3000, 1, 1, 1}};
-    static float rgb[CLS_LUT_SIZE][3];
+    static float rgb[CLS_LUT_SIZE][4];
     cls_color_table(pts, 3, &r, rgb);
     assert_true(rgb[0][0] == 0 && rgb[500][1] == 0);        /* clamped below */
     assert_true(fabs(rgb[1500][0] - 0.5) < 1e-6);           /* halfway up the first segment */
