@@ -99,9 +99,9 @@ static void render_run(job *j)
         rj->rc = sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
         goto out;
     }
-    double t0 = now_ms();
     rj->rc = render_frame(srv->render, rj->vol, &rj->rp, rgba, &rj->st, &rj->err);
-    rj->render_ms = now_ms() - t0;
+    /* The work only (render_stats.total_ms); the waits are queue_ms. */
+    rj->render_ms = rj->st.total_ms;
     if (rj->rc)
         goto out;
     double t1 = now_ms();
@@ -138,6 +138,7 @@ static void render_done(job *j)
         s->last = rj->st;
         s->last_render_ms = rj->render_ms;
         s->last_encode_ms = rj->encode_ms;
+        s->last_queue_ms = (j->started_ms - j->submitted_ms) + rj->st.queue_ms;
         s->last_frame_raw = rj->raw_len;
         if (rj->kind == JOB_SAVE) {
             s->last_frame_bytes = (size_t)rj->saved_bytes;

@@ -33,10 +33,22 @@ static int token_equal(const char *a, const char *b)
 
 int cmd_auth(conn *c, int argc, char **argv, sp_err *err)
 {
-    const char *token = c->srv->cfg.token;
+    server *srv = c->srv;
+    const char *token = srv->cfg.token;
     if (!token[0]) {
         c->sess.authed = true;
         conn_ok(c, "no authentication required");
+        return 0;
+    }
+    /* Guessing is throttled per address (auth_throttle.h): a blocked
+     * address is not even compared, and every refusal comes late. */
+    double now = now_ms();
+    int wait_s = auth_throttle_wait_s(&srv->auth, c->host, now);
+    if (wait_s > 0) {
+        char text[160];
+        snprintf(text, sizeof text, "too many wrong tokens from %s; try again in %d s", c->host,
+                 wait_s);
+        conn_err_later(c, AUTH_FAIL_DELAY_MS, SP_BUSY, text, false);
         return 0;
     }
     if (token_equal(argv[1], token)) {
@@ -47,14 +59,13 @@ int cmd_auth(conn *c, int argc, char **argv, sp_err *err)
         return 0;
     }
     c->auth_failures++;
-    log_msg(LOG_WARN, "conn %lu: wrong AUTH token from %s (%d)", c->id, c->peer,
-            c->auth_failures);
-    if (c->auth_failures >= AUTH_MAX_FAILURES) {
-        conn_err(c, SP_UNAUTHORIZED, "wrong token; too many failures, closing");
-        conn_close_after_flush(c);
-        return 0;
-    }
-    return sp_fail(err, SP_UNAUTHORIZED, "wrong token");
+    auth_throttle_fail(&srv->auth, c->host, now);
+    log_limited(&srv->log_auth, LOG_WARN, "conn %lu: wrong AUTH token from %s (%d)", c->id,
+                c->peer, c->auth_failures);
+    bool last = c->auth_failures >= AUTH_MAX_FAILURES;
+    conn_err_later(c, AUTH_FAIL_DELAY_MS, SP_UNAUTHORIZED,
+                   last ? "wrong token; too many failures, closing" : "wrong token", last);
+    return 0;
 }
 
 int cmd_quit(conn *c, int argc, char **argv, sp_err *err)
@@ -71,6 +82,7 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     server *srv = c->srv;
     conn_line(c, "STAT frames %llu", (unsigned long long)s->frames);
     conn_line(c, "STAT last_ms %.3f", s->last_render_ms);
+    conn_line(c, "STAT queue_ms %.3f", s->last_queue_ms);
     conn_line(c, "STAT setup_ms %.3f", r->setup_ms);
     conn_line(c, "STAT classify_ms %.3f", r->classify_ms);
     conn_line(c, "STAT splat_ms %.3f", r->splat_ms);
@@ -98,6 +110,12 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "STAT cache_bytes %zu", vcache_bytes(srv->cache));
     conn_line(c, "STAT cache_entries %zu", vcache_count(srv->cache));
     conn_line(c, "STAT cache_budget_bytes %zu", vcache_budget(srv->cache));
+    conn_line(c, "STAT memory_accounted_bytes %zu", vcache_live_bytes(srv->cache));
+    conn_line(c, "STAT classification_bytes %zu", vcache_charged_bytes(srv->cache));
+    conn_line(c, "STAT timeouts_idle %llu", (unsigned long long)srv->timeouts_idle);
+    conn_line(c, "STAT timeouts_line %llu", (unsigned long long)srv->timeouts_line);
+    conn_line(c, "STAT evicted_idle %llu", (unsigned long long)srv->evicted_idle);
+    conn_line(c, "STAT accept_pauses %llu", (unsigned long long)srv->accept_pauses);
     conn_line(c, "STAT total_frames %llu", (unsigned long long)srv->total_frames);
     conn_line(c, "STAT total_connections %llu", (unsigned long long)srv->total_connections);
     conn_ok_plain(c);

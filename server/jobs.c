@@ -6,6 +6,7 @@
 
 #include "server/workers.h"
 #include "shared/log.h"
+#include "shared/timing.h"
 
 struct jobq {
     pthread_mutex_t lock;
@@ -14,8 +15,9 @@ struct jobq {
     job *done_head, *done_tail; /* finished, waiting for done() on the loop */
     int pending;
     bool stop;
-    int nthreads;
-    pthread_t *threads;
+    int nthreads, max_threads;
+    int idle;                 /* threads waiting for a job */
+    pthread_t *threads;       /* max_threads of them at most */
     struct event *done_ev;    /* activated from job threads (evthread-safe) */
 };
 
@@ -37,8 +39,10 @@ static void *job_thread(void *arg)
     render_thread_lower_priority();
     pthread_mutex_lock(&q->lock);
     for (;;) {
+        q->idle++;
         while (!q->head && !q->stop)
             pthread_cond_wait(&q->wake, &q->lock);
+        q->idle--;
         if (q->stop)
             break;
         job *j = q->head;
@@ -48,6 +52,7 @@ static void *job_thread(void *arg)
         q->pending--;
         pthread_mutex_unlock(&q->lock);
         if (!atomic_load(&j->cancelled)) {
+            j->started_ms = now_ms();
             j->run(j);
             j->ran = true;
         }
@@ -77,7 +82,20 @@ static void on_done(evutil_socket_t fd, short what, void *arg)
     drain_done(arg);
 }
 
-jobq *jobq_new(struct event_base *base, int nthreads)
+/* Lock held.  Starts one more thread; false if none can be had. */
+static bool add_thread(jobq *q)
+{
+    if (q->nthreads >= q->max_threads)
+        return false;
+    if (pthread_create(&q->threads[q->nthreads], NULL, job_thread, q) != 0) {
+        log_msg(LOG_ERROR, "cannot start job thread %d", q->nthreads);
+        return false;
+    }
+    q->nthreads++;
+    return true;
+}
+
+jobq *jobq_new(struct event_base *base, int nthreads, int max_threads)
 {
     jobq *q = calloc(1, sizeof *q);
     if (!q)
@@ -85,7 +103,8 @@ jobq *jobq_new(struct event_base *base, int nthreads)
     pthread_mutex_init(&q->lock, NULL);
     pthread_cond_init(&q->wake, NULL);
     q->done_ev = event_new(base, -1, 0, on_done, q);
-    q->threads = calloc((size_t)nthreads, sizeof *q->threads);
+    q->max_threads = max_threads > nthreads ? max_threads : nthreads;
+    q->threads = calloc((size_t)q->max_threads, sizeof *q->threads);
     if (!q->done_ev || !q->threads) {
         free(q->threads);
         if (q->done_ev)
@@ -93,13 +112,10 @@ jobq *jobq_new(struct event_base *base, int nthreads)
         free(q);
         return NULL;
     }
-    for (int i = 0; i < nthreads; i++) {
-        if (pthread_create(&q->threads[i], NULL, job_thread, q) != 0) {
-            log_msg(LOG_ERROR, "cannot start job thread %d", i);
-            break;
-        }
-        q->nthreads++;
-    }
+    pthread_mutex_lock(&q->lock);
+    for (int i = 0; i < nthreads && add_thread(q); i++)
+        ;
+    pthread_mutex_unlock(&q->lock);
     if (q->nthreads == 0) {
         jobq_free(q);
         return NULL;
@@ -111,9 +127,15 @@ void jobq_submit(jobq *q, job *j)
 {
     atomic_init(&j->cancelled, false);
     j->ran = false;
+    j->submitted_ms = now_ms();
     pthread_mutex_lock(&q->lock);
     push(&q->head, &q->tail, j);
     q->pending++;
+    /* Every job gets a thread at once (up to max_threads): a long render
+     * must not hold up another client's job; the render threads take turns
+     * (fair_gate.h). */
+    if (q->idle < q->pending)
+        add_thread(q);
     pthread_cond_signal(&q->wake);
     pthread_mutex_unlock(&q->lock);
 }

@@ -4,7 +4,10 @@
  * on the event-loop thread, where it may touch connections and sessions.
  *
  * Jobs are served in FIFO order; a connection has at most one job in flight
- * (it stops reading commands until done), so clients are served fairly.
+ * (it stops reading commands until done).  The queue starts threads on
+ * demand so that every job in flight has one (up to max_threads, the
+ * client cap): a job never waits for another client's job to end; frames
+ * share the cores through the renderer's fair gate (fair_gate.h).
  * Embed `job` as the first member of a larger struct to carry a payload. */
 #ifndef SPLATD_JOBS_H
 #define SPLATD_JOBS_H
@@ -21,11 +24,12 @@ struct job {
     void (*done)(job *j);     /* loop thread; always called once (frees the job) */
     atomic_bool cancelled;    /* set by the loop when the client went away */
     bool ran;                 /* run() was executed */
+    double submitted_ms, started_ms; /* now_ms() at jobq_submit and when run() began */
     job *next;
 };
 
 /* evthread_use_pthreads() must have been called before base was created. */
-jobq *jobq_new(struct event_base *base, int nthreads);
+jobq *jobq_new(struct event_base *base, int nthreads, int max_threads);
 void jobq_submit(jobq *q, job *j);
 int jobq_pending(jobq *q);    /* queued, not yet started */
 /* Stops the threads after their current job, then calls done() on the loop

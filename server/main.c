@@ -28,7 +28,7 @@
 #define SPLATD_DEFAULT_DATA_ROOT "build/demo"
 #endif
 
-#define JOB_THREADS 2  /* one can read a file while the other renders */
+#define JOB_THREADS 2  /* started at once; more on demand, one per job in flight */
 
 static void usage(FILE *f)
 {
@@ -42,10 +42,15 @@ static void usage(FILE *f)
             "  --max-clients N    concurrent clients (default 64)\n"
             "  --cache-mb N       decoded-volume cache budget in MiB (default 1024)\n"
             "  --threads N        render worker threads (default: number of cores)\n"
+            "  --max-frame-work N pixel samples one frame may cost (default %.0e)\n"
+            "  --output-mb N      queued output per client before it is paused (default %d)\n"
+            "  --idle-timeout S   close a connection silent for S seconds (default %d; 0 = never)\n"
+            "  --line-timeout S   close a connection mid-line for S seconds (default %d)\n"
             "  --log-level L      error|warn|info|debug (default info)\n"
             "  --insecure         allow a non-loopback --bind without a token\n"
             "  --help, --version\n",
-            SPLATD_DEFAULT_DATA_ROOT);
+            SPLATD_DEFAULT_DATA_ROOT, RENDER_DEFAULT_MAX_WORK, DEFAULT_OUTPUT_MB,
+            DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LINE_TIMEOUT_S);
 }
 
 static int parse_int(const char *flag, const char *s, long lo, long hi, long *out)
@@ -144,8 +149,13 @@ int main(int argc, char **argv)
     cfg->threads = ncores > 0 ? (int)(ncores < RENDER_MAX_WORKERS ? ncores : RENDER_MAX_WORKERS) : 1;
     const char *data_root = SPLATD_DEFAULT_DATA_ROOT, *out_dir = "out", *token_file = NULL;
 
+    cfg->max_frame_work = RENDER_DEFAULT_MAX_WORK;
+    cfg->output_limit = (size_t)DEFAULT_OUTPUT_MB << 20;
+    cfg->idle_timeout_s = DEFAULT_IDLE_TIMEOUT_S;
+    cfg->line_timeout_s = DEFAULT_LINE_TIMEOUT_S;
     enum { OPT_BIND = 256, OPT_PORT, OPT_DATA, OPT_OUT, OPT_TOKEN, OPT_MAXC, OPT_CACHE,
-           OPT_THREADS, OPT_LOG, OPT_INSECURE, OPT_HELP, OPT_VERSION };
+           OPT_THREADS, OPT_LOG, OPT_INSECURE, OPT_HELP, OPT_VERSION, OPT_WORK, OPT_OUTPUT,
+           OPT_IDLE, OPT_LINE };
     static const struct option opts[] = {
         {"bind", required_argument, NULL, OPT_BIND},
         {"port", required_argument, NULL, OPT_PORT},
@@ -156,6 +166,10 @@ int main(int argc, char **argv)
         {"cache-mb", required_argument, NULL, OPT_CACHE},
         {"threads", required_argument, NULL, OPT_THREADS},
         {"log-level", required_argument, NULL, OPT_LOG},
+        {"max-frame-work", required_argument, NULL, OPT_WORK},
+        {"output-mb", required_argument, NULL, OPT_OUTPUT},
+        {"idle-timeout", required_argument, NULL, OPT_IDLE},
+        {"line-timeout", required_argument, NULL, OPT_LINE},
         {"insecure", no_argument, NULL, OPT_INSECURE},
         {"help", no_argument, NULL, OPT_HELP},
         {"version", no_argument, NULL, OPT_VERSION},
@@ -190,6 +204,33 @@ int main(int argc, char **argv)
             if (parse_int("--threads", optarg, 1, RENDER_MAX_WORKERS, &v))
                 return 2;
             cfg->threads = (int)v;
+            break;
+        case OPT_WORK: {
+            char *end;
+            errno = 0;
+            double w = strtod(optarg, &end);
+            if (*optarg == '\0' || *end != '\0' || errno || !(w >= 1e6 && w <= 1e15)) {
+                fprintf(stderr, "splatd: --max-frame-work must be a number in 1e6..1e15, got '%s'\n",
+                        optarg);
+                return 2;
+            }
+            cfg->max_frame_work = w;
+            break;
+        }
+        case OPT_OUTPUT:
+            if (parse_int("--output-mb", optarg, 1, 4096, &v))
+                return 2;
+            cfg->output_limit = (size_t)v << 20;
+            break;
+        case OPT_IDLE:
+            if (parse_int("--idle-timeout", optarg, 0, 7 * 86400, &v))
+                return 2;
+            cfg->idle_timeout_s = (int)v;
+            break;
+        case OPT_LINE:
+            if (parse_int("--line-timeout", optarg, 1, 3600, &v))
+                return 2;
+            cfg->line_timeout_s = (int)v;
             break;
         case OPT_LOG:
             if ((log_threshold = log_level_parse(optarg)) < 0) {
@@ -235,12 +276,14 @@ int main(int argc, char **argv)
     srv.base = event_base_new();
     srv.cache = vcache_new(cfg->cache_bytes);
     srv.render = render_context_new(cfg->threads);
-    srv.jobs = srv.base ? jobq_new(srv.base, JOB_THREADS) : NULL;
+    /* One job thread per client at most (+1: a refused client's close). */
+    srv.jobs = srv.base ? jobq_new(srv.base, JOB_THREADS, cfg->max_clients + 1) : NULL;
     srv.start_ms = now_ms();
     if (!srv.base || !srv.cache || !srv.render || !srv.jobs) {
         fprintf(stderr, "splatd: out of memory at start-up\n");
         return 1;
     }
+    render_context_set_budget(srv.render, srv.cache, cfg->max_frame_work);
     sp_err err = {0};
     if (net_listen(&srv, &err)) {
         fprintf(stderr, "splatd: %s\n", err.text);
@@ -257,6 +300,10 @@ int main(int argc, char **argv)
             "cache %ld MiB%s",
             SPLATD_VERSION, cfg->bind, cfg->port, cfg->data_root, cfg->out_dir, cfg->threads,
             cache_mb, cfg->token[0] ? "; AUTH required" : "");
+    /* docs/splatd.1, MEMORY: the bound the flags set. */
+    log_msg(LOG_INFO, "memory bound: cache %ld MiB + %d clients x (%zu MiB output + one frame "
+            "of at most %d MiB) ",
+            cache_mb, cfg->max_clients, cfg->output_limit >> 20, NET_MAX_FRAME_MB);
 
     event_base_dispatch(srv.base);
 

@@ -8,6 +8,7 @@
 #include <event2/bufferevent.h>
 #include <event2/event.h>
 #include <event2/listener.h>
+#include <errno.h>
 #include <netdb.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -20,25 +21,67 @@
 #include "shared/log.h"
 #include "shared/timing.h"
 
-/* Stop reading commands while more than this much output waits for a slow
- * reader; one reply may exceed it (a large frame), the next waits. */
-#define OUTPUT_HIGH_WATER (32u << 20)
-/* Stop reading from the socket while this much unprocessed input is queued
+/* Commands are not read while more than --output-mb of output waits for a
+ * slow reader; one reply may exceed it (a large frame), the next waits.
+ * Stop reading from the socket while this much unprocessed input is queued
  * (a client pipelining faster than we answer). */
 #define INPUT_HIGH_WATER (1u << 20)
+/* At the client cap, a connection silent this long gives way to a new one. */
+#define EVICT_IDLE_S 10
+/* After accept fails for want of descriptors, accepting pauses this long. */
+#define ACCEPT_PAUSE_MS 200
 
 static void conn_free(conn *c);
 static void process_input(conn *c);
+static void on_delay(evutil_socket_t fd, short what, void *arg);
+
+/* Appends text to out with every control byte (below 0x20, and 0x7f)
+ * written as \xNN: a reply line can never be split or forged by what it
+ * echoes (a file name, an attribute value, an error detail). */
+static void add_escaped(struct evbuffer *out, const char *text, size_t len)
+{
+    size_t run = 0;
+    for (size_t i = 0; i < len; i++) {
+        unsigned char ch = (unsigned char)text[i];
+        if (ch >= 0x20 && ch != 0x7f)
+            continue;
+        evbuffer_add(out, text + run, i - run);
+        char esc[5];
+        snprintf(esc, sizeof esc, "\\x%02x", ch);
+        evbuffer_add(out, esc, 4);
+        run = i + 1;
+    }
+    evbuffer_add(out, text + run, len - run);
+}
 
 static void conn_vprintf(conn *c, const char *prefix, const char *fmt, va_list ap)
 {
     if (!c->bev || c->closing)
         return;
+    char small[1024], *text = small;
+    va_list ap2;
+    va_copy(ap2, ap);
+    int n = vsnprintf(small, sizeof small, fmt, ap);
+    if (n < 0) {
+        va_end(ap2);
+        return;
+    }
+    if ((size_t)n >= sizeof small) {
+        text = malloc((size_t)n + 1);
+        if (!text) {
+            va_end(ap2);
+            return;
+        }
+        vsnprintf(text, (size_t)n + 1, fmt, ap2);
+    }
+    va_end(ap2);
     struct evbuffer *out = bufferevent_get_output(c->bev);
     if (prefix)
         evbuffer_add(out, prefix, strlen(prefix));
-    evbuffer_add_vprintf(out, fmt, ap);
+    add_escaped(out, text, (size_t)n);
     evbuffer_add(out, "\n", 1);
+    if (text != small)
+        free(text);
 }
 
 void conn_line(conn *c, const char *fmt, ...)
@@ -70,12 +113,43 @@ void conn_err(conn *c, int code, const char *fmt, ...)
     vsnprintf(text, sizeof text, fmt, ap);
     va_end(ap);
     for (char *p = text; *p; p++)
-        if (*p == '\n' || *p == '\r')
-            *p = ' ';
+        if ((unsigned char)*p < 0x20 || *p == 0x7f)
+            *p = ' '; /* the log line stays one line too */
     log_msg(LOG_INFO, "conn %lu: ERR %d %s", c->id, code, text);
     if (!c->bev || c->closing)
         return;
     evbuffer_add_printf(bufferevent_get_output(c->bev), "ERR %d %s\n", code, text);
+}
+
+static void on_delay(evutil_socket_t fd, short what, void *arg)
+{
+    conn *c = arg;
+    event_free(c->delay_ev);
+    c->delay_ev = NULL;
+    c->busy = false;
+    conn_err(c, c->delay_code, "%s", c->delay_text);
+    if (c->delay_close) {
+        conn_close_after_flush(c);
+        return;
+    }
+    process_input(c);
+}
+
+void conn_err_later(conn *c, double ms, int code, const char *text, bool close_after)
+{
+    c->delay_ev = evtimer_new(c->srv->base, on_delay, c);
+    if (!c->delay_ev) {
+        conn_err(c, code, "%s", text);
+        if (close_after)
+            conn_close_after_flush(c);
+        return;
+    }
+    c->busy = true; /* no further command until the reply is out */
+    c->delay_code = code;
+    c->delay_close = close_after;
+    snprintf(c->delay_text, sizeof c->delay_text, "%s", text);
+    struct timeval tv = {(time_t)(ms / 1000), (suseconds_t)((long)ms % 1000 * 1000)};
+    evtimer_add(c->delay_ev, &tv);
 }
 
 void conn_write(conn *c, const void *data, size_t len)
@@ -126,6 +200,12 @@ bool conn_end_job(conn *c)
 static void conn_free(conn *c)
 {
     server *srv = c->srv;
+    if (c->delay_ev) {
+        /* A held-back reply: nobody is left to read it. */
+        event_free(c->delay_ev);
+        c->delay_ev = NULL;
+        c->busy = false;
+    }
     if (c->busy) {
         /* A job still reads the session: free when its done() runs. */
         c->gone = true;
@@ -161,7 +241,7 @@ static void process_input(conn *c)
     struct evbuffer *in = bufferevent_get_input(c->bev);
     struct evbuffer *out = bufferevent_get_output(c->bev);
     while (!c->busy && !c->closing && c->bev) {
-        if (evbuffer_get_length(out) > OUTPUT_HIGH_WATER)
+        if (evbuffer_get_length(out) > c->srv->cfg.output_limit)
             break;
         size_t len;
         char *line = evbuffer_readln(in, &len, EVBUFFER_EOL_LF);
@@ -192,6 +272,15 @@ static void process_input(conn *c)
         commands_dispatch(c, line);
         free(line);
     }
+    /* An unfinished line starts the half-line clock (the sweep closes a
+     * connection that stays mid-line for --line-timeout). */
+    if (c->bev && !c->closing) {
+        bool partial = evbuffer_get_length(in) > 0 && evbuffer_search(in, "\n", 1, NULL).pos < 0;
+        if (!partial)
+            c->partial_ms = 0;
+        else if (c->partial_ms == 0)
+            c->partial_ms = now_ms();
+    }
     /* Backpressure on input: read more only while little is queued.  Reads
      * go on while a job runs, so that a client that resets its connection
      * is noticed (and its frame cancelled) at once. */
@@ -205,7 +294,17 @@ static void process_input(conn *c)
 
 static void on_read(struct bufferevent *bev, void *arg)
 {
-    process_input(arg);
+    conn *c = arg;
+    c->active_ms = now_ms();
+    process_input(c);
+}
+
+/* Output progress counts as activity: a client that reads its frames,
+ * however slowly, is not idle. */
+static void on_output_drained(struct evbuffer *buf, const struct evbuffer_cb_info *info, void *arg)
+{
+    if (info->n_deleted > 0)
+        ((conn *)arg)->active_ms = now_ms();
 }
 
 static void on_write(struct bufferevent *bev, void *arg)
@@ -237,6 +336,85 @@ static void on_event(struct bufferevent *bev, short what, void *arg)
         log_msg(LOG_DEBUG, "conn %lu: socket error", c->id);
         c->closing = true;
         conn_free(c);
+    }
+}
+
+/* At the client cap: the connection that has been silent longest (and at
+ * least EVICT_IDLE_S, with no job and nothing queued) is closed to make
+ * room, so sockets that never send cannot lock everyone out.  Returns
+ * whether one was. */
+static bool evict_idle(server *srv, conn *newc)
+{
+    conn *victim = NULL;
+    double now = now_ms();
+    for (conn *c = srv->conns; c; c = c->next) {
+        if (c == newc || c->busy || c->closing || !c->bev)
+            continue;
+        if (evbuffer_get_length(bufferevent_get_output(c->bev)) > 0)
+            continue;
+        if (now - c->active_ms < EVICT_IDLE_S * 1000.0)
+            continue;
+        if (!victim || c->active_ms < victim->active_ms)
+            victim = c;
+    }
+    if (!victim)
+        return false;
+    log_limited(&srv->log_refused, LOG_INFO,
+                "conn %lu: closed %s, silent for %.0f s, to make room for a new client",
+                victim->id, victim->peer, (now - victim->active_ms) / 1000.0);
+    srv->evicted_idle++;
+    conn_err(victim, SP_BUSY, "closed: silent for %.0f s while the server is full",
+             (now - victim->active_ms) / 1000.0);
+    conn_close_after_flush(victim);
+    return true;
+}
+
+/* Once a second: connections silent for --idle-timeout, or mid-line for
+ * --line-timeout (a slow-loris client), are closed. */
+static void on_sweep(evutil_socket_t fd, short what, void *arg)
+{
+    server *srv = arg;
+    double now = now_ms();
+    conn *c = srv->conns;
+    while (c) {
+        conn *next = c->next;
+        if (!c->busy && !c->closing && c->bev) {
+            bool queued = evbuffer_get_length(bufferevent_get_output(c->bev)) > 0;
+            if (c->partial_ms > 0 && now - c->partial_ms > srv->cfg.line_timeout_s * 1000.0) {
+                srv->timeouts_line++;
+                log_limited(&srv->log_refused, LOG_INFO,
+                            "conn %lu: closed %s: mid-line for over %d s", c->id, c->peer,
+                            srv->cfg.line_timeout_s);
+                conn_err(c, SP_BAD_REQUEST, "line not finished within %d s; closing",
+                         srv->cfg.line_timeout_s);
+                evbuffer_drain(bufferevent_get_input(c->bev),
+                               evbuffer_get_length(bufferevent_get_input(c->bev)));
+                conn_close_after_flush(c);
+            } else if (srv->cfg.idle_timeout_s > 0 &&
+                       now - c->active_ms > srv->cfg.idle_timeout_s * 1000.0) {
+                srv->timeouts_idle++;
+                log_limited(&srv->log_refused, LOG_INFO, "conn %lu: closed %s: idle for %d s",
+                            c->id, c->peer, srv->cfg.idle_timeout_s);
+                if (queued) {
+                    /* A reader that stopped reading: drop what it never took. */
+                    c->closing = true;
+                    conn_free(c);
+                } else {
+                    conn_err(c, SP_BUSY, "idle for %d s; closing", srv->cfg.idle_timeout_s);
+                    conn_close_after_flush(c);
+                }
+            }
+        }
+        c = next;
+    }
+}
+
+static void on_accept_resume(evutil_socket_t fd, short what, void *arg)
+{
+    server *srv = arg;
+    if (srv->listener && !srv->stopping) {
+        srv->accept_paused = false;
+        evconnlistener_enable(srv->listener);
     }
 }
 
@@ -273,6 +451,8 @@ static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct soc
         port = ntohs(in6->sin6_port);
     }
     snprintf(c->peer, sizeof c->peer, "%s:%d", host, port);
+    snprintf(c->host, sizeof c->host, "%s", host);
+    c->active_ms = c->opened_ms;
     session_init(&c->sess, srv);
     c->next = srv->conns;
     if (srv->conns)
@@ -281,10 +461,11 @@ static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct soc
     srv->nclients++;
     bufferevent_setcb(bev, on_read, on_write, on_event, c);
     bufferevent_setwatermark(bev, EV_READ, 0, INPUT_HIGH_WATER);
+    evbuffer_add_cb(bufferevent_get_output(bev), on_output_drained, c);
     bufferevent_enable(bev, EV_READ | EV_WRITE);
-    if (srv->nclients > srv->cfg.max_clients) {
-        log_msg(LOG_WARN, "conn %lu: refused %s: %d clients is the limit", c->id, c->peer,
-                srv->cfg.max_clients);
+    if (srv->nclients > srv->cfg.max_clients && !evict_idle(srv, c)) {
+        log_limited(&srv->log_refused, LOG_WARN, "conn %lu: refused %s: %d clients is the limit",
+                    c->id, c->peer, srv->cfg.max_clients);
         conn_err(c, SP_BUSY, "too many clients (limit %d)", srv->cfg.max_clients);
         conn_close_after_flush(c);
         return;
@@ -292,10 +473,25 @@ static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct soc
     log_msg(LOG_INFO, "conn %lu: open from %s (%d clients)", c->id, c->peer, srv->nclients);
 }
 
+/* accept(2) failed.  Out of descriptors (or kernel memory), the pending
+ * connection stays queued and the listener would be woken again at once,
+ * spinning at 100% CPU: so accepting pauses for ACCEPT_PAUSE_MS, with
+ * rate-limited log lines, and resumes by itself. */
 static void on_accept_error(struct evconnlistener *lis, void *arg)
 {
+    server *srv = arg;
     int e = EVUTIL_SOCKET_ERROR();
-    log_msg(LOG_WARN, "accept failed: %s", evutil_socket_error_to_string(e));
+    bool resources = e == EMFILE || e == ENFILE || e == ENOBUFS || e == ENOMEM;
+    log_limited(&srv->log_accept, LOG_WARN, "accept failed: %s%s",
+                evutil_socket_error_to_string(e),
+                resources ? "; not accepting for a moment" : "");
+    if (resources && srv->accept_resume_ev) {
+        evconnlistener_disable(lis);
+        srv->accept_paused = true;
+        srv->accept_pauses++;
+        struct timeval tv = {0, ACCEPT_PAUSE_MS * 1000};
+        evtimer_add(srv->accept_resume_ev, &tv);
+    }
 }
 
 int net_listen(server *srv, sp_err *err)
@@ -318,11 +514,25 @@ int net_listen(server *srv, sp_err *err)
         return sp_fail(err, SP_INTERNAL, "cannot listen on %s port %d: %s", srv->cfg.bind,
                        srv->cfg.port, evutil_socket_error_to_string(EVUTIL_SOCKET_ERROR()));
     evconnlistener_set_error_cb(srv->listener, on_accept_error);
+    srv->accept_resume_ev = evtimer_new(srv->base, on_accept_resume, srv);
+    srv->sweep_ev = event_new(srv->base, -1, EV_PERSIST, on_sweep, srv);
+    if (!srv->accept_resume_ev || !srv->sweep_ev)
+        return sp_fail(err, SP_INTERNAL, "out of memory for timers");
+    struct timeval second = {1, 0};
+    event_add(srv->sweep_ev, &second);
     return 0;
 }
 
 void net_shutdown(server *srv)
 {
+    if (srv->sweep_ev) {
+        event_free(srv->sweep_ev);
+        srv->sweep_ev = NULL;
+    }
+    if (srv->accept_resume_ev) {
+        event_free(srv->accept_resume_ev);
+        srv->accept_resume_ev = NULL;
+    }
     if (srv->listener) {
         evconnlistener_free(srv->listener);
         srv->listener = NULL;

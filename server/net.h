@@ -20,7 +20,8 @@ typedef struct conn {
     struct bufferevent *bev;
     struct conn *prev, *next;
     unsigned long id;
-    char peer[64];
+    char peer[64];            /* host:port */
+    char host[64];            /* the address alone (AUTH throttling) */
     session sess;
     bool busy;                /* a job is in flight: no further command is read */
     bool closing;             /* close once the output is flushed */
@@ -29,6 +30,12 @@ typedef struct conn {
     struct job *job;          /* the job in flight, if busy */
     int auth_failures;
     double opened_ms;
+    double active_ms;         /* last time a byte was read or written */
+    double partial_ms;        /* when the unfinished line in the input began; 0 = none */
+    struct event *delay_ev;   /* a reply held back (AUTH failures) */
+    int delay_code;
+    char delay_text[256];
+    bool delay_close;         /* close after the held-back reply */
     unsigned long commands;
 } conn;
 
@@ -41,6 +48,9 @@ void conn_line(conn *c, const char *fmt, ...) __attribute__((format(printf, 2, 3
 void conn_ok(conn *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 void conn_ok_plain(conn *c); /* "OK" alone */
 void conn_err(conn *c, int code, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+/* Answers `ERR code text` only after ms milliseconds, reading no command
+ * meanwhile (a wrong AUTH token); then closes if close_after. */
+void conn_err_later(conn *c, double ms, int code, const char *text, bool close_after);
 void conn_write(conn *c, const void *data, size_t len);
 /* Close after the pending output has been written. */
 void conn_close_after_flush(conn *c);

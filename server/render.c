@@ -8,11 +8,13 @@
 #include <pthread.h>
 #include <sched.h>
 #include <stdatomic.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "server/classify.h"
 #include "server/colormap.h"
+#include "server/fair_gate.h"
 #include "server/footprint.h"
 #include "server/lod.h"
 #include "server/parallel.h"
@@ -20,6 +22,7 @@
 #include "server/shade.h"
 #include "server/slice_ref.h"
 #include "server/splat.h"
+#include "server/vcache.h"
 #include "server/view.h"
 #include "shared/timing.h"
 
@@ -31,7 +34,7 @@
 #define ERT_ALPHA 0.98f                /* early ray termination (splatting) */
 #define SLICE_STOP_ALPHA 0.999f        /* the reference goes further */
 #define SLICE_STEP 0.5                 /* reference step in units, at QUALITY 1 */
-#define CLS_CACHE_ENTRIES 4 /* a few volumes, or one at several levels of detail */
+#define CLS_CACHE_ENTRIES 4 /* unused entries kept: a few volumes, or one at several levels of detail */
 #define MAX_BLOCKS (RENDER_MAX_WORKERS * 64)
 
 /* ---- classification cache -------------------------------------------------
@@ -41,9 +44,28 @@
  * non-transparent voxels (and the SLICE cell map).  The colour band and the
  * lights are applied per frame through 4096- and 16k-entry tables, so
  * changing them rebuilds nothing. */
+/* Level 1's arrays, shared by the entries of one (volume, spacing) that
+ * differ in opacity (two clients with different alpha bands on one
+ * volume).  refs and ready under the context's lock. */
+typedef struct cls_codes {
+    int refs;
+    int ready;                      /* 0 building, 1 built, -1 failed */
+    uint16_t *tf, *nrm;
+    size_t charged;                 /* bytes accounted in the memory budget */
+} cls_codes;
+
+/* An entry is used by every frame that pinned it (pins, under the
+ * context's lock) and is changed only while unpinned, or by its builder
+ * while `state` says so; its lazily built parts (lists, cells) are built
+ * under its own `lazy` lock. */
+enum { CLS_BUILDING = 0, CLS_READY = 1, CLS_FAILED = -1 };
 typedef struct cls_entry {
-    int used;
+    int pins;
+    int state;
     uint64_t last_use;
+    cls_codes *codes;
+    pthread_mutex_t lazy;
+    size_t charged;                 /* bytes of acode, lists, cells in the budget */
     uint64_t vol_id;
     int n[3];
     double spacing[3];
@@ -60,22 +82,16 @@ typedef struct cls_entry {
     uint8_t keep[CLS_LUT_SIZE];     /* opacity index is not transparent */
     uint16_t *acode;                /* ISO: per-voxel opacity index; NULL: = tf */
     splat_list list[3];
-    int list_ready[3];
+    atomic_int list_ready[3];
     uint8_t *cells;                 /* SLICE empty-cell map, lazily */
+    atomic_int cells_ready;
 } cls_entry;
 
-/* A coarse copy of a volume for low QUALITY (lod.h). */
-typedef struct lod_entry {
-    uint64_t src_id;
-    volume *v;
-} lod_entry;
-
-struct render_context {
-    pthread_mutex_t lock;
-    int max_threads;
-    uint64_t clock;
-    cls_entry cache[CLS_CACHE_ENTRIES];
-    lod_entry lod[LOD_MAX_LEVEL + 1]; /* [level], for the last volume asked */
+/* One frame's workspace: the per-frame tables and buffers.  A frame takes
+ * a slot for its duration, so frames of different clients run at once
+ * (fair_gate.h interleaves them); slots are made on demand and kept. */
+typedef struct render_slot {
+    struct render_slot *next_free;
     /* per-frame tables */
     float rgb[CLS_LUT_SIZE][4];     /* (r, g, b, 0) */
     float alpha[CLS_LUT_SIZE];
@@ -104,32 +120,115 @@ struct render_context {
         atomic_int done_chunk[2];   /* ... and how many of them are complete */
     } job;
     pool_barrier stage_sync;        /* within a stage */
+} render_slot;
+
+struct render_context {
+    pthread_mutex_t lock;           /* the classification cache and the free slots */
+    pthread_cond_t built;           /* an entry or its codes finished building */
+    int max_threads;
+    uint64_t clock;
+    vcache *budget;                 /* the memory budget; coarse copies live there */
+    cls_entry **cls;                /* the classification cache */
+    int ncls, cls_cap;
+    render_slot *free_slots;
+    int own_budget;                 /* budget is a private unbounded one */
+    fair_gate gate;
+    double max_work;               /* pixels x samples a frame may cost */
 };
 
-static void opacity_free(cls_entry *e)
+/* Accounts bytes of classification in the memory budget (vcache.h); when
+ * they do not fit, unused cache entries are dropped and it is tried again.
+ * *acct grows by what was charged. */
+static void cls_drop_unused(render_context *ctx, int keep);
+
+static int cls_charge(render_context *ctx, size_t bytes, size_t *acct, sp_err *err)
+{
+    if (!ctx->budget || bytes == 0)
+        return 0;
+    if (vcache_charge(ctx->budget, bytes, err) != 0) {
+        pthread_mutex_lock(&ctx->lock);
+        cls_drop_unused(ctx, 0);
+        pthread_mutex_unlock(&ctx->lock);
+        int rc = vcache_charge(ctx->budget, bytes, err);
+        if (rc)
+            return rc;
+    }
+    *acct += bytes;
+    return 0;
+}
+
+static void cls_uncharge(render_context *ctx, size_t *acct)
+{
+    if (ctx->budget && *acct)
+        vcache_uncharge(ctx->budget, *acct);
+    *acct = 0;
+}
+
+static void opacity_free(render_context *ctx, cls_entry *e)
 {
     for (int a = 0; a < 3; a++) {
         splat_list_free(&e->list[a]);
-        e->list_ready[a] = 0;
+        atomic_store(&e->list_ready[a], 0);
     }
     free(e->acode);
     free(e->cells);
     e->acode = NULL;
     e->cells = NULL;
+    atomic_store(&e->cells_ready, 0);
     e->have_opacity = 0;
+    cls_uncharge(ctx, &e->charged);
 }
 
-static void entry_free(cls_entry *e)
+/* Lock held. */
+static void codes_unref(render_context *ctx, cls_codes *c)
 {
-    opacity_free(e);
-    free(e->tf);
-    free(e->nrm);
-    memset(e, 0, sizeof *e);
+    if (!c || --c->refs > 0)
+        return;
+    free(c->tf);
+    free(c->nrm);
+    cls_uncharge(ctx, &c->charged);
+    free(c);
+}
+
+/* Lock held; e is unpinned and out of the cache. */
+static void entry_free(render_context *ctx, cls_entry *e)
+{
+    opacity_free(ctx, e);
+    codes_unref(ctx, e->codes);
+    pthread_mutex_destroy(&e->lazy);
+    free(e);
+}
+
+static void cls_remove(render_context *ctx, int k)
+{
+    cls_entry *e = ctx->cls[k];
+    ctx->cls[k] = ctx->cls[--ctx->ncls];
+    entry_free(ctx, e);
+}
+
+/* Lock held.  Drops unpinned entries, least recently used first, until at
+ * most `keep` of them are left. */
+static void cls_drop_unused(render_context *ctx, int keep)
+{
+    for (;;) {
+        int unused = 0, lru = -1;
+        for (int k = 0; k < ctx->ncls; k++) {
+            cls_entry *c = ctx->cls[k];
+            if (c->pins || c->state == CLS_BUILDING)
+                continue;
+            unused++;
+            if (lru < 0 || c->last_use < ctx->cls[lru]->last_use)
+                lru = k;
+        }
+        if (unused <= keep || lru < 0)
+            return;
+        cls_remove(ctx, lru);
+    }
 }
 
 static int same_opacity(const cls_entry *e, const render_params *p)
 {
-    if (!e->have_opacity || e->iso_on != p->iso_on)
+    if (e->iso_on != p->iso_on)
         return 0;
     if (p->iso_on)
         return e->iso_value == p->iso_value && e->iso_width == p->iso_width &&
@@ -138,29 +237,50 @@ static int same_opacity(const cls_entry *e, const render_params *p)
            memcmp(e->alpha, p->alpha, sizeof p->alpha[0] * (size_t)p->nalpha) == 0;
 }
 
-static int build_voxel_codes(cls_entry *e, const volume *v, const double spacing[3], sp_err *err)
+static void set_opacity_key(cls_entry *e, const render_params *p)
+{
+    e->nalpha = p->nalpha;
+    memcpy(e->alpha, p->alpha, sizeof e->alpha);
+    e->iso_on = p->iso_on;
+    e->iso_value = p->iso_value;
+    e->iso_width = p->iso_width;
+    e->iso_opacity = p->iso_opacity;
+}
+
+static int same_codes_key(const cls_entry *c, const volume *v, const render_params *p)
+{
+    return c->vol_id == v->id && c->n[0] == v->nx && c->n[1] == v->ny && c->n[2] == v->nz &&
+           memcmp(c->spacing, p->spacing, sizeof c->spacing) == 0;
+}
+
+static int build_voxel_codes(render_context *ctx, cls_codes *c, const volume *v,
+                             const double spacing[3], const cls_range *range, sp_err *err)
 {
     size_t n = (size_t)v->nx * v->ny * v->nz;
-    e->tf = malloc(n * sizeof *e->tf);
-    e->nrm = malloc(n * sizeof *e->nrm);
-    if (!e->tf || !e->nrm)
+    int rc = cls_charge(ctx, n * (sizeof *c->tf + sizeof *c->nrm), &c->charged, err);
+    if (rc)
+        return rc;
+    c->tf = malloc(n * sizeof *c->tf);
+    c->nrm = malloc(n * sizeof *c->nrm);
+    if (!c->tf || !c->nrm)
         return sp_fail(err, SP_TOO_LARGE, "not enough memory to classify the volume");
-    cls_range_init(&e->range, v->min, v->max);
     for (size_t i = 0; i < n; i++)
-        e->tf[i] = v->valid[i] && isfinite(v->value[i]) ? cls_index(&e->range, v->value[i])
+        c->tf[i] = v->valid[i] && isfinite(v->value[i]) ? cls_index(range, v->value[i])
                                                         : CLS_EMPTY;
-    shade_normals(v, spacing, e->nrm);
+    shade_normals(v, spacing, c->nrm);
     return 0;
 }
 
-static int build_opacity(cls_entry *e, const volume *v, const render_params *p, double unit,
-                         sp_err *err)
+static int build_opacity(render_context *ctx, cls_entry *e, const volume *v,
+                         const render_params *p, double unit, sp_err *err)
 {
-    opacity_free(e);
     if (p->iso_on) {
         /* Levoy 1988: the opacity depends on the gradient magnitude, so it is
          * a per-voxel code rather than a function of the value. */
         size_t n = (size_t)v->nx * v->ny * v->nz;
+        int rc = cls_charge(ctx, n * sizeof *e->acode, &e->charged, err);
+        if (rc)
+            return rc;
         e->acode = malloc(n * sizeof *e->acode);
         if (!e->acode)
             return sp_fail(err, SP_TOO_LARGE, "not enough memory to classify the volume");
@@ -185,133 +305,330 @@ static int build_opacity(cls_entry *e, const volume *v, const render_params *p, 
     for (int k = 0; k < CLS_LUT_SIZE; k++)
         e->keep[k] = e->unit_alpha[k] > 0;
     cls_log_clear_table(e->unit_alpha, CLS_LUT_SIZE, e->log_clear);
-    e->nalpha = p->nalpha;
-    memcpy(e->alpha, p->alpha, sizeof e->alpha);
-    e->iso_on = p->iso_on;
-    e->iso_value = p->iso_value;
-    e->iso_width = p->iso_width;
-    e->iso_opacity = p->iso_opacity;
     e->have_opacity = 1;
     return 0;
 }
 
-/* The classification of v under p, built or rebuilt as needed. */
+/* Lock held: waits until e is no longer being built by another frame. */
+static void wait_built(render_context *ctx, const cls_entry *e)
+{
+    while (e->state == CLS_BUILDING)
+        pthread_cond_wait(&ctx->built, &ctx->lock);
+}
+
+/* The classification of v under p, pinned for the caller (cls_unpin when
+ * the frame is done), built or rebuilt as needed.  Frames of different
+ * clients share entries; an entry another frame uses is never changed
+ * under it (a different opacity gets an entry of its own that shares the
+ * level-1 codes).  The heavy builds run outside the lock. */
 static int classification(render_context *ctx, const volume *v, const render_params *p,
                           double unit, cls_entry **out, sp_err *err)
 {
-    cls_entry *e = NULL, *lru = &ctx->cache[0];
-    for (int k = 0; k < CLS_CACHE_ENTRIES; k++) {
-        cls_entry *c = &ctx->cache[k];
-        if (c->used && c->vol_id == v->id && c->n[0] == v->nx && c->n[1] == v->ny &&
-            c->n[2] == v->nz && memcmp(c->spacing, p->spacing, sizeof c->spacing) == 0) {
-            e = c;
-            break;
+    pthread_mutex_lock(&ctx->lock);
+    cls_entry *e = NULL, *reuse = NULL;
+    cls_codes *share = NULL;
+    for (;;) {
+        e = reuse = NULL;
+        share = NULL;
+        for (int k = 0; k < ctx->ncls; k++) {
+            cls_entry *c = ctx->cls[k];
+            if (c->state == CLS_FAILED || !same_codes_key(c, v, p))
+                continue;
+            if (c->codes->ready >= 0)
+                share = c->codes;
+            if (same_opacity(c, p)) {
+                e = c;
+                break;
+            }
+            if (!c->pins && c->state == CLS_READY)
+                reuse = c;
         }
-        if (!c->used || (lru->used && c->last_use < lru->last_use))
-            lru = c;
+        if (!e)
+            break;
+        e->pins++;
+        wait_built(ctx, e);
+        if (e->state == CLS_READY) {
+            e->last_use = ++ctx->clock;
+            pthread_mutex_unlock(&ctx->lock);
+            *out = e;
+            return 0;
+        }
+        e->pins--; /* its build failed: try again (it is dropped below) */
+        for (int k = 0; k < ctx->ncls; k++)
+            if (ctx->cls[k] == e && !e->pins) {
+                cls_remove(ctx, k);
+                break;
+            }
     }
-    if (!e) {
-        e = lru;
-        entry_free(e);
+    int rc = 0;
+    cls_codes *codes = NULL;
+    int build_codes = 0;
+    if (reuse) {
+        /* An unused entry of the same volume: rebuild level 2 in place. */
+        e = reuse;
+        e->state = CLS_BUILDING;
+        e->pins = 1;
+        set_opacity_key(e, p);
+        pthread_mutex_unlock(&ctx->lock);
+        opacity_free(ctx, e);
+        codes = e->codes;
+    } else {
+        e = calloc(1, sizeof *e);
+        cls_entry **grown = ctx->ncls < ctx->cls_cap ? ctx->cls
+                            : realloc(ctx->cls, (size_t)(ctx->cls_cap + 8) * sizeof *grown);
+        if (grown && grown != ctx->cls) {
+            ctx->cls = grown;
+            ctx->cls_cap += 8;
+        }
+        if (!e || !grown || pthread_mutex_init(&e->lazy, NULL) != 0) {
+            free(e);
+            pthread_mutex_unlock(&ctx->lock);
+            return sp_fail(err, SP_INTERNAL, "out of memory for the classification");
+        }
+        if (share) {
+            codes = share;
+        } else {
+            codes = calloc(1, sizeof *codes);
+            build_codes = 1;
+        }
+        if (!codes) {
+            pthread_mutex_destroy(&e->lazy);
+            free(e);
+            pthread_mutex_unlock(&ctx->lock);
+            return sp_fail(err, SP_INTERNAL, "out of memory for the classification");
+        }
+        codes->refs++;
+        e->codes = codes;
         e->vol_id = v->id;
         e->n[0] = v->nx;
         e->n[1] = v->ny;
         e->n[2] = v->nz;
         memcpy(e->spacing, p->spacing, sizeof e->spacing);
-        int rc = build_voxel_codes(e, v, p->spacing, err);
-        if (rc) {
-            entry_free(e);
-            return rc;
-        }
-        e->used = 1;
+        cls_range_init(&e->range, v->min, v->max);
+        set_opacity_key(e, p);
+        e->state = CLS_BUILDING;
+        e->pins = 1;
+        ctx->cls[ctx->ncls++] = e;
+        cls_drop_unused(ctx, CLS_CACHE_ENTRIES);
+        pthread_mutex_unlock(&ctx->lock);
     }
+    if (build_codes)
+        rc = build_voxel_codes(ctx, codes, v, p->spacing, &e->range, err);
+    pthread_mutex_lock(&ctx->lock);
+    if (build_codes) {
+        codes->ready = rc ? -1 : 1;
+        pthread_cond_broadcast(&ctx->built);
+    }
+    /* Shared codes another frame is still building: wait for them. */
+    while (!rc && codes->ready == 0)
+        pthread_cond_wait(&ctx->built, &ctx->lock);
+    if (!rc && codes->ready < 0)
+        rc = sp_fail(err, SP_TOO_LARGE, "not enough memory to classify the volume");
+    pthread_mutex_unlock(&ctx->lock);
+    e->tf = codes->tf;
+    e->nrm = codes->nrm;
+    if (!rc)
+        rc = build_opacity(ctx, e, v, p, unit, err);
+    pthread_mutex_lock(&ctx->lock);
+    e->state = rc ? CLS_FAILED : CLS_READY;
     e->last_use = ++ctx->clock;
-    if (!same_opacity(e, p)) {
-        int rc = build_opacity(e, v, p, unit, err);
-        if (rc) {
-            entry_free(e);
-            return rc;
-        }
+    if (rc) {
+        e->pins--;
+        for (int k = 0; k < ctx->ncls; k++)
+            if (ctx->cls[k] == e && !e->pins) {
+                cls_remove(ctx, k);
+                break;
+            }
     }
+    pthread_cond_broadcast(&ctx->built);
+    pthread_mutex_unlock(&ctx->lock);
+    if (rc)
+        return rc;
     *out = e;
     return 0;
 }
 
-static int entry_list(cls_entry *e, int axis, sp_err *err)
+static void cls_unpin(render_context *ctx, cls_entry *e)
 {
-    if (e->list_ready[axis])
-        return 0;
-    int rc = splat_list_build(&e->list[axis], axis, e->n, e->tf, e->nrm, e->acode, e->keep, err);
-    if (rc)
-        return rc;
-    e->list_ready[axis] = 1;
-    return 0;
+    pthread_mutex_lock(&ctx->lock);
+    e->pins--;
+    cls_drop_unused(ctx, CLS_CACHE_ENTRIES);
+    pthread_mutex_unlock(&ctx->lock);
 }
 
-static int entry_cells(cls_entry *e, sp_err *err)
+static size_t list_bytes(const splat_list *l)
 {
-    if (e->cells)
-        return 0;
-    size_t n = 1;
-    for (int a = 0; a < 3; a++)
-        n *= (size_t)(e->n[a] > 1 ? e->n[a] - 1 : 1);
-    e->cells = malloc(n);
-    if (!e->cells)
-        return sp_fail(err, SP_TOO_LARGE, "not enough memory for the reference renderer");
-    slice_cells(e->n, e->tf, e->acode, e->keep, e->cells);
-    return 0;
+    return l->count * sizeof *l->vox +
+           ((size_t)l->nslice * l->nrow * l->nchunk + 1) * sizeof *l->chunk_start;
 }
 
-/* ---- context ----------------------------------------------------------------- */
+/* The voxel list for sheets along axis, built by the first frame that
+ * needs it (the entry is pinned: nobody frees it meanwhile). */
+static int entry_list(render_context *ctx, cls_entry *e, int axis, sp_err *err)
+{
+    if (atomic_load_explicit(&e->list_ready[axis], memory_order_acquire))
+        return 0;
+    pthread_mutex_lock(&e->lazy);
+    int rc = 0;
+    if (!atomic_load_explicit(&e->list_ready[axis], memory_order_relaxed)) {
+        rc = splat_list_build(&e->list[axis], axis, e->n, e->tf, e->nrm, e->acode, e->keep, err);
+        if (!rc && (rc = cls_charge(ctx, list_bytes(&e->list[axis]), &e->charged, err)))
+            splat_list_free(&e->list[axis]);
+        if (!rc)
+            atomic_store_explicit(&e->list_ready[axis], 1, memory_order_release);
+    }
+    pthread_mutex_unlock(&e->lazy);
+    return rc;
+}
+
+static int entry_cells(render_context *ctx, cls_entry *e, sp_err *err)
+{
+    if (atomic_load_explicit(&e->cells_ready, memory_order_acquire))
+        return 0;
+    pthread_mutex_lock(&e->lazy);
+    int rc = 0;
+    if (!atomic_load_explicit(&e->cells_ready, memory_order_relaxed)) {
+        size_t n = 1;
+        for (int a = 0; a < 3; a++)
+            n *= (size_t)(e->n[a] > 1 ? e->n[a] - 1 : 1);
+        if (!(rc = cls_charge(ctx, n, &e->charged, err))) {
+            e->cells = malloc(n);
+            if (!e->cells)
+                rc = sp_fail(err, SP_TOO_LARGE, "not enough memory for the reference renderer");
+            else {
+                slice_cells(e->n, e->tf, e->acode, e->keep, e->cells);
+                atomic_store_explicit(&e->cells_ready, 1, memory_order_release);
+            }
+        }
+    }
+    pthread_mutex_unlock(&e->lazy);
+    return rc;
+}
+
+/* ---- context and slots ------------------------------------------------------ */
+
+static void slot_free(render_slot *rs)
+{
+    if (!rs)
+        return;
+    for (int k = 0; k < rs->nblocks_alloc; k++)
+        render_block_free(&rs->blocks[k]);
+    free(rs->blocks);
+    free(rs->order);
+    splat_scratch_free(&rs->scratch);
+    footprint_free(&rs->fp);
+    free(rs->shade);
+    free(rs->accum);
+    free(rs->slice_img);
+    resample_free(&rs->resample);
+    par_free(rs->par);
+    pool_barrier_destroy(&rs->stage_sync);
+    free(rs);
+}
+
+static render_slot *slot_new(int max_threads)
+{
+    render_slot *rs = calloc(1, sizeof *rs);
+    if (!rs)
+        return NULL;
+    rs->shade = malloc(sizeof *rs->shade);
+    if (!rs->shade || pool_barrier_init(&rs->stage_sync) != 0) {
+        free(rs->shade);
+        free(rs);
+        return NULL;
+    }
+    shade_table_init(rs->shade);
+    footprint_init(&rs->fp);
+    rs->par = par_new(max_threads);
+    if (!rs->par) {
+        slot_free(rs);
+        return NULL;
+    }
+    return rs;
+}
+
+static render_slot *slot_take(render_context *ctx)
+{
+    pthread_mutex_lock(&ctx->lock);
+    render_slot *rs = ctx->free_slots;
+    if (rs)
+        ctx->free_slots = rs->next_free;
+    pthread_mutex_unlock(&ctx->lock);
+    return rs ? rs : slot_new(ctx->max_threads);
+}
+
+static void slot_give_back(render_context *ctx, render_slot *rs)
+{
+    pthread_mutex_lock(&ctx->lock);
+    rs->next_free = ctx->free_slots;
+    ctx->free_slots = rs;
+    pthread_mutex_unlock(&ctx->lock);
+}
 
 render_context *render_context_new(int max_threads)
 {
     render_context *ctx = calloc(1, sizeof *ctx);
     if (!ctx)
         return NULL;
-    ctx->shade = malloc(sizeof *ctx->shade);
-    if (!ctx->shade || pthread_mutex_init(&ctx->lock, NULL) != 0) {
-        free(ctx->shade);
-        free(ctx);
-        return NULL;
-    }
-    if (pool_barrier_init(&ctx->stage_sync) != 0) {
-        pthread_mutex_destroy(&ctx->lock);
-        free(ctx->shade);
-        free(ctx);
-        return NULL;
-    }
-    shade_table_init(ctx->shade);
-    footprint_init(&ctx->fp);
     ctx->max_threads = max_threads < 1 ? 1 : max_threads;
-    ctx->par = par_new(ctx->max_threads);
-    if (!ctx->par) {
+    ctx->max_work = RENDER_DEFAULT_MAX_WORK;
+    if (pthread_mutex_init(&ctx->lock, NULL) != 0) {
+        free(ctx);
+        return NULL;
+    }
+    if (pthread_cond_init(&ctx->built, NULL) != 0) {
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx);
+        return NULL;
+    }
+    if (fair_gate_init(&ctx->gate, ctx->max_threads) != 0) {
+        pthread_cond_destroy(&ctx->built);
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx);
+        return NULL;
+    }
+    /* Until render_context_set_budget: a private, unbounded one (tests,
+     * benchmarks). */
+    ctx->budget = vcache_new((size_t)-1);
+    ctx->own_budget = 1;
+    render_slot *rs = slot_new(ctx->max_threads);
+    if (!ctx->budget || !rs) {
+        slot_free(rs);
         render_context_free(ctx);
         return NULL;
     }
+    slot_give_back(ctx, rs);
     return ctx;
+}
+
+void render_context_set_budget(render_context *ctx, vcache *budget, double max_work)
+{
+    if (ctx->own_budget)
+        vcache_free(ctx->budget);
+    ctx->budget = budget;
+    ctx->own_budget = 0;
+    if (max_work > 0)
+        ctx->max_work = max_work;
 }
 
 void render_context_free(render_context *ctx)
 {
     if (!ctx)
         return;
-    for (int k = 0; k < CLS_CACHE_ENTRIES; k++)
-        entry_free(&ctx->cache[k]);
-    for (int k = 0; k <= LOD_MAX_LEVEL; k++)
-        volume_free(ctx->lod[k].v);
-    for (int k = 0; k < ctx->nblocks_alloc; k++)
-        render_block_free(&ctx->blocks[k]);
-    free(ctx->blocks);
-    free(ctx->order);
-    splat_scratch_free(&ctx->scratch);
-    footprint_free(&ctx->fp);
-    free(ctx->shade);
-    free(ctx->accum);
-    free(ctx->slice_img);
-    resample_free(&ctx->resample);
-    par_free(ctx->par);
-    pool_barrier_destroy(&ctx->stage_sync);
+    pthread_mutex_lock(&ctx->lock);
+    while (ctx->ncls > 0)
+        cls_remove(ctx, ctx->ncls - 1);
+    pthread_mutex_unlock(&ctx->lock);
+    free(ctx->cls);
+    while (ctx->free_slots) {
+        render_slot *rs = ctx->free_slots;
+        ctx->free_slots = rs->next_free;
+        slot_free(rs);
+    }
+    if (ctx->own_budget)
+        vcache_free(ctx->budget);
+    fair_gate_destroy(&ctx->gate);
+    pthread_cond_destroy(&ctx->built);
     pthread_mutex_destroy(&ctx->lock);
     free(ctx);
 }
@@ -408,7 +725,7 @@ static int grow_floats(float **p, size_t *cap, size_t need)
  * shading tables, as one index range over the three (TABLE_ENTRIES). */
 #define TABLE_ENTRIES(shading) (2 * CLS_LUT_SIZE + ((shading) ? SHADE_CODES : 0))
 
-static void tables_range(render_context *ctx, const cls_entry *e, const render_params *p,
+static void tables_range(render_slot *rs, const cls_entry *e, const render_params *p,
                          double sample_units, int i0, int i1)
 {
     for (int part = 0, base = 0; part < 3 && i0 < i1; part++) {
@@ -418,27 +735,27 @@ static void tables_range(render_context *ctx, const cls_entry *e, const render_p
         b = b > n ? n : b;
         if (a < b) {
             if (part == 0) {
-                cls_color_table_range(p->color, p->ncolor, &e->range, ctx->rgb, a, b);
+                cls_color_table_range(p->color, p->ncolor, &e->range, rs->rgb, a, b);
             } else if (part == 1) {
-                cls_correct_table_log(e->log_clear + a, b - a, sample_units, ctx->alpha + a);
+                cls_correct_table_log(e->log_clear + a, b - a, sample_units, rs->alpha + a);
                 /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
                 for (int i = a; i < b; i++)
-                    ctx->alpha_half[i] = 1.0f - sqrtf(1.0f - ctx->alpha[i]);
+                    rs->alpha_half[i] = 1.0f - sqrtf(1.0f - rs->alpha[i]);
             } else {
-                shade_fill(ctx->shade, a, b);
+                shade_fill(rs->shade, a, b);
             }
         }
         base += n;
     }
 }
 
-static void frame_tables(render_context *ctx, const cls_entry *e, const render_params *p,
+static void frame_tables(render_slot *rs, const cls_entry *e, const render_params *p,
                          const view_xform *vx, double sample_units, int want_shading)
 {
     int shading = want_shading && p->shade_on;
     if (shading)
-        shade_prepare(ctx->shade, p, vx);
-    tables_range(ctx, e, p, sample_units, 0, TABLE_ENTRIES(shading));
+        shade_prepare(rs->shade, p, vx);
+    tables_range(rs, e, p, sample_units, 0, TABLE_ENTRIES(shading));
 }
 
 /* P > 1, the stages on the frame's threads (parallel.h): the tables and
@@ -461,68 +778,132 @@ static void wait_chunks(atomic_int *done, int n)
 
 static void stage_tables(void *arg, int t, int T)
 {
-    render_context *ctx = arg;
-    const int ntab = TABLE_ENTRIES(ctx->job.shading), nprof = 2 * FP_PROFILE_ENTRIES;
+    render_slot *rs = arg;
+    const int ntab = TABLE_ENTRIES(rs->job.shading), nprof = 2 * FP_PROFILE_ENTRIES;
     const int nchunk = (ntab + nprof + TABLE_CHUNK - 1) / TABLE_CHUNK;
     const int nstamp = (FP_STAMPS + STAMP_CHUNK - 1) / STAMP_CHUNK;
     for (;;) {
-        int a = TABLE_CHUNK * atomic_fetch_add_explicit(&ctx->job.next_chunk[0], 1,
+        int a = TABLE_CHUNK * atomic_fetch_add_explicit(&rs->job.next_chunk[0], 1,
                                                         memory_order_relaxed);
         if (a >= ntab + nprof)
             break;
         int b = a + TABLE_CHUNK;
         if (a < ntab)
-            tables_range(ctx, ctx->job.e, ctx->job.p, ctx->job.sample_units, a,
+            tables_range(rs, rs->job.e, rs->job.p, rs->job.sample_units, a,
                          b < ntab ? b : ntab);
         if (b > ntab)
-            footprint_fill_profile(&ctx->fp, a > ntab ? a - ntab : 0,
+            footprint_fill_profile(&rs->fp, a > ntab ? a - ntab : 0,
                                    b - ntab < nprof ? b - ntab : nprof);
-        atomic_fetch_add_explicit(&ctx->job.done_chunk[0], 1, memory_order_release);
+        atomic_fetch_add_explicit(&rs->job.done_chunk[0], 1, memory_order_release);
     }
-    wait_chunks(&ctx->job.done_chunk[0], nchunk); /* the stamps read both profiles */
+    wait_chunks(&rs->job.done_chunk[0], nchunk); /* the stamps read both profiles */
     for (;;) {
-        int a = STAMP_CHUNK * atomic_fetch_add_explicit(&ctx->job.next_chunk[1], 1,
+        int a = STAMP_CHUNK * atomic_fetch_add_explicit(&rs->job.next_chunk[1], 1,
                                                         memory_order_relaxed);
         if (a >= FP_STAMPS)
             break;
-        footprint_fill(&ctx->fp, a, a + STAMP_CHUNK < FP_STAMPS ? a + STAMP_CHUNK : FP_STAMPS);
-        atomic_fetch_add_explicit(&ctx->job.done_chunk[1], 1, memory_order_release);
+        footprint_fill(&rs->fp, a, a + STAMP_CHUNK < FP_STAMPS ? a + STAMP_CHUNK : FP_STAMPS);
+        atomic_fetch_add_explicit(&rs->job.done_chunk[1], 1, memory_order_release);
     }
-    wait_chunks(&ctx->job.done_chunk[1], nstamp); /* everything a block reads */
+    wait_chunks(&rs->job.done_chunk[1], nstamp); /* everything a block reads */
     (void)t;
     (void)T;
 }
 
 static void stage_final_image(void *arg, int t, int T)
 {
-    render_context *ctx = arg;
-    resample_run(&ctx->resample, t, T, &ctx->stage_sync);
+    render_slot *rs = arg;
+    resample_run(&rs->resample, t, T, &rs->stage_sync);
+}
+
+/* ---- a frame's turns and what it holds ------------------------------------------ */
+
+/* What a frame holds while it runs, released by render_frame: its turn at
+ * the gate (fair_gate.h), its pinned classification, its coarse copy. */
+typedef struct frame_turn {
+    render_context *ctx;
+    const atomic_bool *cancel;
+    pthread_t owner;          /* the job thread: only it takes and gives turns */
+    int have_turn;
+    double queue_ms;          /* time spent waiting for turns */
+    double first_wait_ms;     /* of which for the first turn */
+    cls_entry *e;             /* pinned classification, or NULL */
+    volume *lod;              /* a held coarse copy, or NULL */
+} frame_turn;
+
+static int frame_cancelled(const frame_turn *ft)
+{
+    return ft->cancel && atomic_load_explicit(ft->cancel, memory_order_relaxed);
+}
+
+/* Takes the frame's first turn: after classification (which other frames
+ * may share) and before the splatting or resampling. */
+static int frame_take_turn(frame_turn *ft, sp_err *err)
+{
+    if (!fair_gate_enter(&ft->ctx->gate, ft->cancel, &ft->queue_ms))
+        return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+    ft->have_turn = 1;
+    ft->first_wait_ms = ft->queue_ms;
+    return 0;
+}
+
+/* A unit boundary (splat_frame.unit): stop if the client left; on the job
+ * thread, let a waiting frame have a turn. */
+static int frame_unit(void *arg)
+{
+    frame_turn *ft = arg;
+    if (frame_cancelled(ft))
+        return 1;
+    if (!ft->have_turn || !pthread_equal(pthread_self(), ft->owner))
+        return 0;
+    if (!fair_gate_yield(&ft->ctx->gate, ft->cancel, &ft->queue_ms)) {
+        ft->have_turn = 0;
+        return 1;
+    }
+    return 0;
+}
+
+static void frame_release(frame_turn *ft)
+{
+    if (ft->have_turn)
+        fair_gate_leave(&ft->ctx->gate);
+    ft->have_turn = 0;
+    if (ft->e)
+        cls_unpin(ft->ctx, ft->e);
+    ft->e = NULL;
+    vcache_release(ft->ctx->budget, ft->lod);
+    ft->lod = NULL;
 }
 
 /* ---- SPLAT ----------------------------------------------------------------------- */
 
-
-/* The coarse copy of v at a level of detail (built once, kept for the last
- * volume). */
-static int lod_volume(render_context *ctx, const volume *v, int level, const volume **out,
-                      sp_err *err)
+/* The coarse copy of v at a level of detail: shared by every frame through
+ * the volume cache (so it counts in the memory budget), held by ft. */
+static int lod_volume(frame_turn *ft, const volume *v, int level, const volume **out, sp_err *err)
 {
-    lod_entry *l = &ctx->lod[level];
-    if (!l->v || l->src_id != v->id) {
-        volume_free(l->v);
-        l->v = lod_downsample(v, level);
-        l->src_id = v->id;
-        if (!l->v)
+    char key[64];
+    snprintf(key, sizeof key, "lod|%llu|%d", (unsigned long long)v->id, level);
+    vcache *vc = ft->ctx->budget;
+    volume *l = vcache_get(vc, key);
+    if (!l) {
+        int rc = vcache_admit(vc, v->bytes >> (3 * level), err);
+        if (rc)
+            return rc;
+        l = lod_downsample(v, level);
+        if (!l)
             return sp_fail(err, SP_TOO_LARGE, "not enough memory for a coarse copy of the volume");
+        if ((rc = vcache_put(vc, key, &l, err)))
+            return rc;
     }
-    *out = l->v;
+    ft->lod = l;
+    *out = l;
     return 0;
 }
 
 /* Splats v, or its coarse copy at QUALITY's level of detail.  The camera
  * vx is always that of the full volume; coarse voxel G sits at fine grid
  * position k G + (k - 1) / 2, k = 2^level. */
-static int render_splat(render_context *ctx, const volume *v, const render_params *p,
+static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const render_params *p,
                         const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
                         sp_err *err)
 {
@@ -531,7 +912,7 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
     const volume *lv = v;
     render_params lp = *p; /* the parameters as seen on the level's grid */
     if (level > 0) {
-        if ((rc = lod_volume(ctx, v, level, &lv, err)))
+        if ((rc = lod_volume(ft, v, level, &lv, err)))
             return rc;
         for (int a = 0; a < 3; a++)
             lp.spacing[a] = p->spacing[a] * lk;
@@ -542,21 +923,24 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
     }
     cls_entry *e;
     double t_cls = now_ms();
-    if ((rc = classification(ctx, lv, &lp, vx->unit, &e, err)))
+    if ((rc = classification(ft->ctx, lv, &lp, vx->unit, &e, err)))
+        return rc;
+    ft->e = e;
+    double slice_dist;
+    int axis = view_major_axis(vx, &slice_dist);
+    if ((rc = entry_list(ft->ctx, e, axis, err)))
         return rc;
     if (st)
         st->classify_ms += now_ms() - t_cls;
-    double slice_dist;
-    int axis = view_major_axis(vx, &slice_dist);
+    if ((rc = frame_take_turn(ft, err)))
+        return rc;
     const double sample_units = lk * slice_dist / vx->unit;
     /* P > 1: the tables are filled on the pool (stage_tables) */
     const int parallel = p->workers > 1;
     if (!parallel)
-        frame_tables(ctx, e, p, vx, sample_units, 1);
+        frame_tables(rs, e, p, vx, sample_units, 1);
     else if (p->shade_on)
-        shade_prepare(ctx->shade, p, vx);
-    if ((rc = entry_list(e, axis, err)))
-        return rc;
+        shade_prepare(rs->shade, p, vx);
 
     /* The splat image: at the output's resolution, but no finer than
      * SPLAT_PIXELS_PER_VOXEL per voxel (magnification), times QUALITY. */
@@ -595,16 +979,16 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
     f.reverse = f.depth_step[axis] > 0;
     const double m[2][2] = {{f.step[f.ax_col][0], f.step[f.ax_row][0]},
                             {f.step[f.ax_col][1], f.step[f.ax_row][1]}};
-    if ((rc = parallel ? footprint_setup(&ctx->fp, p->kernel, m, err)
-                       : footprint_build(&ctx->fp, p->kernel, m, err)))
+    if ((rc = parallel ? footprint_setup(&rs->fp, p->kernel, m, err)
+                       : footprint_build(&rs->fp, p->kernel, m, err)))
         return rc;
-    f.fp = &ctx->fp;
-    f.rgb = (const float(*)[4])ctx->rgb;
-    f.alpha = ctx->alpha;
-    f.alpha_end = ctx->alpha_half;
+    f.fp = &rs->fp;
+    f.rgb = (const float(*)[4])rs->rgb;
+    f.alpha = rs->alpha;
+    f.alpha_end = rs->alpha_half;
     f.end_lo = 0;
     f.end_hi = e->n[axis] - 1;
-    f.lit = p->shade_on ? (const float(*)[2])ctx->shade->lit : NULL;
+    f.lit = p->shade_on ? (const float(*)[2])rs->shade->lit : NULL;
     /* A band whose every point is gray interpolates to a gray table, entry
      * by entry the same operations on equal numbers (cls_color_table). */
     f.gray = 1;
@@ -620,28 +1004,30 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
         f.dom_hi[a] = (nfull[a] - 1 - shift) / lk;
     }
     f.ert_alpha = ERT_ALPHA;
+    f.unit = frame_unit;
+    f.unit_arg = ft;
 
     /* P > 1: the parallel splatter (server/parallel.c) splats and
      * composites the blocks on the worker pool and hands back the window. */
     if (parallel) {
         double t_par = now_ms();
         par_window pw;
-        if ((rc = par_begin(ctx->par, &f, e->n, p, &pw, err)) ||
-            (rc = resample_prepare(&ctx->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->width,
+        if ((rc = par_begin(rs->par, &f, e->n, p, &pw, err)) ||
+            (rc = resample_prepare(&rs->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->width,
                                    p->height, p->background, out, pw.threads, err)))
             return rc;
-        ctx->job.e = e;
-        ctx->job.p = p;
-        ctx->job.sample_units = sample_units;
-        ctx->job.shading = p->shade_on;
-        atomic_store_explicit(&ctx->job.next_chunk[0], 0, memory_order_relaxed);
-        atomic_store_explicit(&ctx->job.next_chunk[1], 0, memory_order_relaxed);
-        atomic_store_explicit(&ctx->job.done_chunk[0], 0, memory_order_relaxed);
-        atomic_store_explicit(&ctx->job.done_chunk[1], 0, memory_order_relaxed);
-        const par_stages stages = {stage_tables, stage_final_image, ctx};
-        if ((rc = par_run(ctx->par, &stages, st, err)))
+        rs->job.e = e;
+        rs->job.p = p;
+        rs->job.sample_units = sample_units;
+        rs->job.shading = p->shade_on;
+        atomic_store_explicit(&rs->job.next_chunk[0], 0, memory_order_relaxed);
+        atomic_store_explicit(&rs->job.next_chunk[1], 0, memory_order_relaxed);
+        atomic_store_explicit(&rs->job.done_chunk[0], 0, memory_order_relaxed);
+        atomic_store_explicit(&rs->job.done_chunk[1], 0, memory_order_relaxed);
+        const par_stages stages = {stage_tables, stage_final_image, rs};
+        if ((rc = par_run(rs->par, &stages, st, err)))
             return rc;
-        footprint_finish(&ctx->fp);
+        footprint_finish(&rs->fp);
         if (st)
             st->setup_ms += t_par - t_start;
         return 0;
@@ -653,24 +1039,24 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
      * pixels for the blocks behind (early termination across blocks).  The
      * parallel renderer hands the same blocks to workers instead. */
     int want = splat_block_count(e->n, p->workers, p->blocks_per_worker, MAX_BLOCKS);
-    if (want > ctx->nblocks_alloc) {
-        render_block *nbl = realloc(ctx->blocks, (size_t)want * sizeof *nbl);
+    if (want > rs->nblocks_alloc) {
+        render_block *nbl = realloc(rs->blocks, (size_t)want * sizeof *nbl);
         if (!nbl)
             return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
-        memset(nbl + ctx->nblocks_alloc, 0, (size_t)(want - ctx->nblocks_alloc) * sizeof *nbl);
-        ctx->blocks = nbl;
-        render_block **no = realloc(ctx->order, (size_t)want * sizeof *no);
+        memset(nbl + rs->nblocks_alloc, 0, (size_t)(want - rs->nblocks_alloc) * sizeof *nbl);
+        rs->blocks = nbl;
+        render_block **no = realloc(rs->order, (size_t)want * sizeof *no);
         if (!no)
             return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
-        ctx->order = no;
-        ctx->nblocks_alloc = want;
+        rs->order = no;
+        rs->nblocks_alloc = want;
     }
-    int nb = splat_layout_blocks(e->n, want, ctx->blocks);
+    int nb = splat_layout_blocks(e->n, want, rs->blocks);
     int ux0 = bw, uy0 = bh, ux1 = 0, uy1 = 0;
     for (int k = 0; k < nb; k++) {
-        render_block *b = &ctx->blocks[k];
+        render_block *b = &rs->blocks[k];
         splat_block_bounds(&f, b);
-        ctx->order[k] = b;
+        rs->order[k] = b;
         if (b->x1 > b->x0 && b->y1 > b->y0) {
             ux0 = b->x0 < ux0 ? b->x0 : ux0;
             uy0 = b->y0 < uy0 ? b->y0 : uy0;
@@ -678,13 +1064,13 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
             uy1 = b->y1 > uy1 ? b->y1 : uy1;
         }
     }
-    splat_sort_blocks(ctx->order, nb);
+    splat_sort_blocks(rs->order, nb);
     int uw = ux1 > ux0 ? ux1 - ux0 : 0, uh = uy1 > uy0 ? uy1 - uy0 : 0;
-    if (grow_floats(&ctx->accum, &ctx->accum_cap, (size_t)(uw ? uw : 1) * (uh ? uh : 1) * 4))
+    if (grow_floats(&rs->accum, &rs->accum_cap, (size_t)(uw ? uw : 1) * (uh ? uh : 1) * 4))
         return sp_fail(err, SP_INTERNAL, "out of memory for the frame");
     if (nb > 1) {
-        memset(ctx->accum, 0, (size_t)uw * uh * 4 * sizeof(float));
-        f.occlusion = ctx->accum;
+        memset(rs->accum, 0, (size_t)uw * uh * 4 * sizeof(float));
+        f.occlusion = rs->accum;
         f.occ_x0 = ux0;
         f.occ_y0 = uy0;
         f.occ_w = uw;
@@ -693,23 +1079,23 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
     double t_setup = now_ms(), composite_ms = 0;
     uint64_t splats = 0;
     for (int k = 0; k < nb; k++) {
-        render_block *b = ctx->order[k];
-        if (p->cancel && atomic_load(p->cancel))
+        render_block *b = rs->order[k];
+        if (frame_unit(ft))
             return sp_fail(err, RENDER_CANCELLED, "render cancelled");
-        if ((rc = splat_block(&f, b, &ctx->scratch, err)))
+        if ((rc = splat_block(&f, b, &rs->scratch, err)))
             return rc;
         splats += b->splats;
         if (nb > 1) {
             double tc = now_ms();
-            splat_composite_blocks(&ctx->order[k], 1, ctx->accum, ux0, uy0, uw, uh);
+            splat_composite_blocks(&rs->order[k], 1, rs->accum, ux0, uy0, uw, uh);
             composite_ms += now_ms() - tc;
         }
     }
     double t_splat = now_ms() - composite_ms;
     /* One block: its sub-image is the frame. */
-    const float *frame = nb == 1 ? ctx->blocks[0].img : ctx->accum;
+    const float *frame = nb == 1 ? rs->blocks[0].img : rs->accum;
     double t_comp = now_ms();
-    if ((rc = resample_to_output(&ctx->resample, frame, ux0, uy0, uw, uh, r, p->width, p->height,
+    if ((rc = resample_to_output(&rs->resample, frame, ux0, uy0, uw, uh, r, p->width, p->height,
                                  p->background, out, err)))
         return rc;
     double t_end = now_ms();
@@ -728,11 +1114,11 @@ static int render_splat(render_context *ctx, const volume *v, const render_param
 
 /* ---- SLICE ----------------------------------------------------------------------- */
 
-static void slice_setup(render_context *ctx, cls_entry *e, const render_params *p,
+static void slice_setup(render_slot *rs, cls_entry *e, const render_params *p,
                         const view_xform *vx, int shading, slice_input *in)
 {
     double step_units = SLICE_STEP / p->quality;
-    frame_tables(ctx, e, p, vx, step_units, shading);
+    frame_tables(rs, e, p, vx, step_units, shading);
     memset(in, 0, sizeof *in);
     in->vx = vx;
     memcpy(in->n, e->n, sizeof in->n);
@@ -740,9 +1126,9 @@ static void slice_setup(render_context *ctx, cls_entry *e, const render_params *
     in->nrm = e->nrm;
     in->acode = e->acode;
     in->cell_empty = e->cells;
-    in->rgb = (const float(*)[4])ctx->rgb;
-    in->alpha = ctx->alpha;
-    in->lit = shading && p->shade_on ? (const float(*)[2])ctx->shade->lit : NULL;
+    in->rgb = (const float(*)[4])rs->rgb;
+    in->alpha = rs->alpha;
+    in->lit = shading && p->shade_on ? (const float(*)[2])rs->shade->lit : NULL;
     in->step = step_units * vx->unit;
     in->clip_on = p->clip_on;
     memcpy(in->clip_n, p->clip_n, sizeof in->clip_n);
@@ -750,26 +1136,60 @@ static void slice_setup(render_context *ctx, cls_entry *e, const render_params *
     in->stop_alpha = SLICE_STOP_ALPHA;
 }
 
-static int render_slice(render_context *ctx, cls_entry *e, const render_params *p,
+/* A SLICE unit: this many ray samples (~5 ms on one core), so that a
+ * frame gives up its turn and sees a cancellation this often. */
+#define SLICE_UNIT_SAMPLES (256 * 1024)
+
+/* Samples along the longest ray through the volume's bounding box: the
+ * box's diagonal over the step (both in world units). */
+static double slice_samples_per_ray(const view_xform *vx, const int n[3], const render_params *p)
+{
+    double d2 = 0;
+    for (int a = 0; a < 3; a++) {
+        double len = (n[a] > 1 ? n[a] - 1 : 1) * p->spacing[a];
+        d2 += len * len;
+    }
+    double step = SLICE_STEP / p->quality * vx->unit;
+    return sqrt(d2) / (step > 0 ? step : 1) + 1;
+}
+
+static int render_slice(render_slot *rs, frame_turn *ft, const volume *v, const render_params *p,
                         const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
                         sp_err *err)
 {
-    int rc = entry_cells(e, err);
+    cls_entry *e;
+    int rc = classification(ft->ctx, v, p, vx->unit, &e, err);
     if (rc)
         return rc;
+    ft->e = e;
+    if ((rc = entry_cells(ft->ctx, e, err)))
+        return rc;
+    double t_cls = now_ms();
+    if (st)
+        st->classify_ms = t_cls - t_start;
+    if ((rc = frame_take_turn(ft, err)))
+        return rc;
     slice_input in;
-    slice_setup(ctx, e, p, vx, 1, &in);
-    size_t n = (size_t)p->width * p->height * 4;
-    if (grow_floats(&ctx->slice_img, &ctx->slice_cap, n))
-        return sp_fail(err, SP_INTERNAL, "out of memory for the frame");
+    slice_setup(rs, e, p, vx, 1, &in);
+    size_t npx = (size_t)p->width * p->height;
+    if (grow_floats(&rs->slice_img, &rs->slice_cap, npx * 4))
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a %dx%d frame", p->width, p->height);
     double t_setup = now_ms();
-    slice_render(&in, ctx->slice_img);
+    const int n[3] = {v->nx, v->ny, v->nz};
+    double per_ray = slice_samples_per_ray(vx, n, p);
+    size_t unit = (size_t)(SLICE_UNIT_SAMPLES / per_ray);
+    unit = unit < 16 ? 16 : unit;
+    for (size_t i = 0; i < npx; i += unit) {
+        if (frame_unit(ft))
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+        slice_render_pixels(&in, rs->slice_img, i, i + unit < npx ? i + unit : npx);
+    }
     double t_render = now_ms();
-    if ((rc = resample_to_output(&ctx->resample, ctx->slice_img, 0, 0, p->width, p->height, 1.0,
+    if ((rc = resample_to_output(&rs->resample, rs->slice_img, 0, 0, p->width, p->height, 1.0,
                                  p->width, p->height, p->background, out, err)))
         return rc;
     if (st) {
-        st->setup_ms = t_setup - t_start;
+        st->setup_ms = t_setup - t_cls;
         st->splat_ms = t_render - t_setup;
         st->final_composite_ms = now_ms() - t_render;
         st->workers = 1;
@@ -780,6 +1200,27 @@ static int render_slice(render_context *ctx, cls_entry *e, const render_params *
 
 /* ---- public calls -------------------------------------------------------------- */
 
+double render_frame_work(const volume *v, const render_params *p)
+{
+    view_xform vx;
+    view_setup(&vx, p, v->nx, v->ny, v->nz);
+    const int n[3] = {v->nx, v->ny, v->nz};
+    if (p->renderer == RENDERER_SLICE)
+        return (double)p->width * p->height * slice_samples_per_ray(&vx, n, p);
+    /* The splatter composites every sheet over (at most) the splat image,
+     * which is no finer than the data nor than the output, times QUALITY
+     * (render_splat's r). */
+    double slice_dist;
+    int axis = view_major_axis(&vx, &slice_dist);
+    double s_out = vx.scale, s_data = SPLAT_PIXELS_PER_VOXEL / vx.unit;
+    double r = p->quality * (s_out < s_data ? s_out : s_data) / s_out;
+    double area = (double)p->width * p->height * r * r;
+    if (area > SPLAT_MAX_PIXELS)
+        area = SPLAT_MAX_PIXELS;
+    int level = lod_level(p->quality, v);
+    return area * (double)(n[axis] >> level) + (double)p->width * p->height;
+}
+
 int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,
                  render_stats *st, sp_err *err)
 {
@@ -788,27 +1229,39 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
         return rc;
     if (!ctx || !out)
         return sp_fail(err, SP_INTERNAL, "render: no context or output");
+    double work = render_frame_work(v, p);
+    if (work > ctx->max_work)
+        return sp_fail(err, SP_TOO_LARGE,
+                       "frame would cost %.3g pixel samples, over the limit of %.3g "
+                       "(--max-frame-work); lower SIZE or QUALITY",
+                       work, ctx->max_work);
+    render_slot *rs = slot_take(ctx);
+    if (!rs)
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a frame");
     render_stats local;
     memset(&local, 0, sizeof local);
-    pthread_mutex_lock(&ctx->lock);
+    frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self()};
     double t0 = now_ms();
     if (p->renderer == RENDERER_SPLAT && p->workers > 1)
-        par_prewake(ctx->par);
+        par_prewake(rs->par);
     view_xform vx;
     view_setup(&vx, p, v->nx, v->ny, v->nz);
     if (p->renderer == RENDERER_SLICE) {
-        cls_entry *e;
-        rc = classification(ctx, v, p, vx.unit, &e, err);
-        double t1 = now_ms();
-        local.classify_ms = t1 - t0;
-        if (!rc)
-            rc = render_slice(ctx, e, p, &vx, out, &local, t1, err);
+        rc = render_slice(rs, &ft, v, p, &vx, out, &local, t0, err);
     } else {
-        rc = render_splat(ctx, v, p, &vx, out, &local, t0, err);
+        rc = render_splat(rs, &ft, v, p, &vx, out, &local, t0, err);
         local.setup_ms -= local.classify_ms;
     }
-    local.total_ms = now_ms() - t0;
-    pthread_mutex_unlock(&ctx->lock);
+    frame_release(&ft);
+    slot_give_back(ctx, rs);
+    /* The work only: turns waited for are queue time (the first turn is
+     * taken at the end of the set-up, the others during the splatting). */
+    local.queue_ms = ft.queue_ms;
+    local.total_ms = now_ms() - t0 - ft.queue_ms;
+    local.setup_ms -= ft.first_wait_ms;
+    local.splat_ms -= ft.queue_ms - ft.first_wait_ms;
+    if (local.splat_ms < 0)
+        local.splat_ms = 0;
     if (st)
         *st = local;
     return rc;
@@ -871,21 +1324,25 @@ int render_probe(render_context *ctx, const volume *v, const render_params *p, i
     if (px < 0 || py < 0 || px >= p->width || py >= p->height)
         return sp_fail(err, SP_BAD_REQUEST, "pixel %d %d outside the %dx%d image", px, py,
                        p->width, p->height);
-    pthread_mutex_lock(&ctx->lock);
+    render_slot *rs = slot_take(ctx);
+    if (!rs)
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a probe");
     view_xform vx;
     view_setup(&vx, p, v->nx, v->ny, v->nz);
     cls_entry *e;
     rc = classification(ctx, v, p, vx.unit, &e, err);
-    if (!rc)
-        rc = entry_cells(e, err);
+    if (!rc && (rc = entry_cells(ctx, e, err)))
+        cls_unpin(ctx, e);
     int found = 0;
     double g[3] = {0, 0, 0};
     if (!rc) {
+        /* One ray: no turn is needed (less work than a unit). */
         slice_input in;
-        slice_setup(ctx, e, p, &vx, 0, &in);
+        slice_setup(rs, e, p, &vx, 0, &in);
         found = slice_probe(&in, px + 0.5, py + 0.5, 0.5, g);
+        cls_unpin(ctx, e);
     }
-    pthread_mutex_unlock(&ctx->lock);
+    slot_give_back(ctx, rs);
     if (rc)
         return rc;
     if (!found)

@@ -67,11 +67,13 @@ typedef struct render_params {
     int renderer;                     /* enum render_method */
     int workers, blocks_per_worker;   /* parallel decomposition (P, R) */
     int assign;                       /* enum render_assign (default BALANCED) */
-    const atomic_bool *cancel;        /* checked between blocks; NULL = never */
+    const atomic_bool *cancel;        /* checked at every unit (sheet, block, SLICE pixel run);
+                                         NULL = never */
 } render_params;
 
 /* Timings and counts of the last frame, named as in the T3D paper's Table 1. */
 typedef struct render_stats {
+    double queue_ms;                  /* waiting for turns (other clients' frames) */
     double total_ms, setup_ms, classify_ms, splat_ms, splat_imbalance_pct;
     double local_composite_ms, final_composite_ms, final_imbalance_pct;
     double communication_ms;
@@ -84,10 +86,27 @@ typedef struct render_stats {
 } render_stats;
 
 typedef struct render_context render_context;
+struct vcache;
 
-/* max_threads: the pool size cap (--threads). */
+/* The default per-frame work limit (render_frame_work): about 20 s of one
+ * core on the SLICE reference, under a second of splatting. */
+#define RENDER_DEFAULT_MAX_WORK 1e9
+
+/* max_threads: the pool size cap (--threads); also how many frames compute
+ * at once (fair_gate.h).  Frames from several threads run concurrently,
+ * each in a workspace of its own, sharing the classification cache. */
 render_context *render_context_new(int max_threads);
 void render_context_free(render_context *ctx);
+/* Counts the classification arrays and coarse copies in budget's memory
+ * budget (vcache_charge), and sets the per-frame work limit (<= 0: keep).
+ * Without it a context uses a private unbounded budget. */
+void render_context_set_budget(render_context *ctx, struct vcache *budget, double max_work);
+
+/* What a frame costs, in pixel samples: SLICE, pixels x samples along the
+ * longest ray; SPLAT, splat-image pixels x sheets (each sheet is composited
+ * over its box) plus the output pixels.  render_frame refuses (413) a frame
+ * over the limit. */
+double render_frame_work(const volume *v, const render_params *p);
 
 /* Fills p with the defaults for volume v (VIEW 0 0, ZOOM 1, 512x512, gray
  * colour band and a ramp alpha band over [v->min, v->max], shading on with
@@ -96,8 +115,9 @@ void render_params_default(render_params *p, const volume *v);
 
 /* Renders v into out (width*height*4 bytes, rows top first: r g b a, with
  * the background already composited into r g b and a = accumulated
- * opacity).  Thread-safe with respect to other calls on the same context
- * (serialised inside).  Errors: 400 bad params, 413 too large, 500. */
+ * opacity).  Thread-safe: frames on different threads run at once and
+ * take turns at unit boundaries (fair_gate.h).  Errors: 400 bad params,
+ * 413 too large (image, work limit, memory budget), 500, RENDER_CANCELLED. */
 int render_frame(render_context *ctx, const volume *v, const render_params *p,
                  uint8_t *out, render_stats *st, sp_err *err);
 

@@ -8,6 +8,15 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "server/auth_throttle.h"
+#include "shared/log.h"
+
+#define DEFAULT_OUTPUT_MB 8         /* a few 512x512 frames, one 1024x1024 raw one */
+#define DEFAULT_IDLE_TIMEOUT_S 300
+#define DEFAULT_LINE_TIMEOUT_S 10
+/* The largest frame a reply carries: 4096 x 4096 x 4 bytes (rgba8 raw). */
+#define NET_MAX_FRAME_MB 64
+
 struct event_base;
 struct evconnlistener;
 struct event;
@@ -24,6 +33,10 @@ typedef struct server_config {
     size_t cache_bytes;
     int threads;              /* render workers (--threads), default = cores */
     bool insecure;
+    double max_frame_work;    /* --max-frame-work: pixel samples per frame */
+    size_t output_limit;      /* --output-mb: queued output that pauses a client */
+    int idle_timeout_s;       /* --idle-timeout, 0 = never */
+    int line_timeout_s;       /* --line-timeout: mid-line */
     unsigned file_mode;       /* mode of files SAVE writes: 0666 & ~umask */
 } server_config;
 
@@ -40,6 +53,14 @@ typedef struct server {
     double start_ms;
     uint64_t total_connections, total_frames, total_bytes_sent;
     bool stopping;
+    /* hostile-client defences (net.c) */
+    struct event *sweep_ev;        /* once a second: idle and half-line timeouts */
+    struct event *accept_resume_ev; /* re-enables accepting after descriptors ran out */
+    bool accept_paused;
+    uint64_t accept_pauses;
+    auth_throttle auth;
+    log_limit log_accept, log_auth, log_refused;
+    uint64_t timeouts_idle, timeouts_line, evicted_idle;
 } server;
 
 #endif

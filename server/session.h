@@ -27,6 +27,7 @@ typedef struct session {
     uint64_t frames;
     render_stats last;
     double last_render_ms, last_encode_ms;
+    double last_queue_ms;     /* waiting for a thread and for turns (fair_gate.h) */
     size_t last_frame_raw, last_frame_bytes;
     uint64_t bytes_sent;
 } session;

@@ -173,14 +173,18 @@ static int march(const slice_input *in, double X, double Y, float out[4], double
     return 0;
 }
 
-void slice_render(const slice_input *in, float *img)
+void slice_render_pixels(const slice_input *in, float *img, size_t i0, size_t i1)
 {
     const view_xform *vx = in->vx;
-    for (int y = 0; y < vx->height; y++)
-        for (int x = 0; x < vx->width; x++) {
-            float *p = img + ((size_t)y * vx->width + x) * 4;
-            march(in, x + 0.5, y + 0.5, p, 0, NULL);
-        }
+    for (size_t i = i0; i < i1; i++) {
+        int y = (int)(i / (size_t)vx->width), x = (int)(i % (size_t)vx->width);
+        march(in, x + 0.5, y + 0.5, img + i * 4, 0, NULL);
+    }
+}
+
+void slice_render(const slice_input *in, float *img)
+{
+    slice_render_pixels(in, img, 0, (size_t)in->vx->width * (size_t)in->vx->height);
 }
 
 int slice_probe(const slice_input *in, double X, double Y, double threshold, double g[3])

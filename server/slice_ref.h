@@ -34,6 +34,10 @@ typedef struct slice_input {
 /* Renders every pixel of vx's image into img (width*height premultiplied
  * RGBA floats, rows top first). */
 void slice_render(const slice_input *in, float *img);
+/* The same for pixels [i0, i1) in row-major order only (a unit of work:
+ * render.c renders a frame as runs of pixels, between which other frames
+ * take turns and a cancelled frame stops). */
+void slice_render_pixels(const slice_input *in, float *img, size_t i0, size_t i1);
 
 /* Marches the ray through screen point (X, Y) and reports the grid point of
  * the first sample at which the accumulated opacity reaches `threshold`.

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "server/render.h"
 #include "shared/timing.h"
 
 /* ---- voxel lists --------------------------------------------------------- */
@@ -622,6 +623,10 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
 
     int nsl = b->hi[a] - b->lo[a];
     for (int k = 0; k < nsl; k++) {
+        /* A unit boundary (fair_gate.h): another client's frame may take a
+         * turn here, and a frame whose client left stops here. */
+        if (f->unit && f->unit(f->unit_arg) != 0)
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
         int sl = f->reverse ? b->hi[a] - 1 - k : b->lo[a] + k;
         const float *alpha = sl == f->end_lo || sl == f->end_hi ? f->alpha_end : f->alpha;
         /* The sheet's dirty box (stamp origins): positions are linear along

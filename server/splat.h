@@ -107,6 +107,11 @@ typedef struct splat_frame {
      * or past ert_alpha there are closed from the start.  NULL: none. */
     const float *occlusion;      /* premultiplied RGBA, alpha used */
     int occ_x0, occ_y0, occ_w, occ_h; /* its window in the splat image */
+    /* Optional: called before every sheet of a block, on whichever thread
+     * splats it (the frame's unit boundary: render.c's frame_unit); a
+     * non-zero return stops the block with RENDER_CANCELLED.  NULL: none. */
+    int (*unit)(void *arg);
+    void *unit_arg;
 } splat_frame;
 
 typedef struct render_block {

@@ -3,8 +3,16 @@
  * A volume's refs counts its holders, the cache itself being one while the
  * volume is an entry.  Eviction drops the cache's reference only, so a
  * render still using an evicted volume keeps it alive; the last
- * vcache_release frees it.  The budget bounds the bytes of entries (what
- * vcache_bytes reports), not evicted volumes still in use.
+ * vcache_release frees it.
+ *
+ * The budget bounds everything the cache has handed out, not only its
+ * entries (docs/design.md, "Memory"): `live` counts the bytes of every
+ * volume that passed through vcache_put and is not yet freed (cached,
+ * held by a session, or both) plus what other holders charged
+ * (vcache_charge: the renderer's classification arrays).  Only entries
+ * that nobody but the cache holds are evicted to make room, since
+ * evicting a held one frees nothing; when that is not enough, the new
+ * volume or charge is refused with 413.
  *
  * Lookups walk the list: entries are whole decoded volumes, so a budget of
  * a few GB holds tens to hundreds of them, and a walk of that length is
@@ -23,7 +31,9 @@ typedef struct vc_entry {
 struct vcache {
     pthread_mutex_t lock;
     size_t budget;
-    size_t bytes;
+    size_t bytes;                   /* bytes of entries */
+    size_t live;                    /* bytes of every accounted volume alive, plus charges */
+    size_t charged;                 /* of which vcache_charge */
     size_t count;
     vc_entry *head, *tail;          /* head = most recently used */
 };
@@ -79,9 +89,35 @@ static void remove_entry(vcache *c, vc_entry *e)
     unlink_entry(c, e);
     c->bytes -= e->v->bytes;
     c->count--;
-    if (--e->v->refs == 0)
+    if (--e->v->refs == 0) {
+        c->live -= e->v->bytes;
         volume_free(e->v);
+    }
     free(e);
+}
+
+/* Evicts least recently used entries that only the cache holds until
+ * `need` more bytes fit under the budget (lock held).  Returns whether
+ * they fit. */
+static int make_room(vcache *c, size_t need)
+{
+    vc_entry *e = c->tail;
+    while (e && c->live + need > c->budget) {
+        vc_entry *prev = e->prev;
+        if (e->v->refs == 1)
+            remove_entry(c, e);
+        e = prev;
+    }
+    return c->live + need <= c->budget;
+}
+
+static int over_budget(const vcache *c, size_t need, const char *what, sp_err *err)
+{
+    const double mb = 1024.0 * 1024.0;
+    return sp_fail(err, SP_TOO_LARGE,
+                   "%s needs %.1f MB; the memory budget (--cache-mb) is %.1f MB and %.1f MB "
+                   "of it is in use by open sessions and renders",
+                   what, (double)need / mb, (double)c->budget / mb, (double)c->live / mb);
 }
 
 void vcache_free(vcache *c)
@@ -111,12 +147,42 @@ volume *vcache_get(vcache *c, const char *key)
     return v;
 }
 
-int vcache_admit(const vcache *c, size_t bytes, sp_err *err)
+int vcache_admit(vcache *c, size_t bytes, sp_err *err)
 {
     if (bytes > c->budget)
         return sp_fail(err, SP_TOO_LARGE, "volume needs %.1f MB, more than the cache budget of %.1f MB",
                        (double)bytes / (1024.0 * 1024.0), (double)c->budget / (1024.0 * 1024.0));
-    return 0;
+    /* What could be freed: entries only the cache holds. */
+    pthread_mutex_lock(&c->lock);
+    size_t evictable = 0;
+    for (vc_entry *e = c->head; e; e = e->next)
+        if (e->v->refs == 1)
+            evictable += e->v->bytes;
+    int rc = c->live - evictable + bytes > c->budget ? over_budget(c, bytes, "volume", err) : 0;
+    pthread_mutex_unlock(&c->lock);
+    return rc;
+}
+
+int vcache_charge(vcache *c, size_t bytes, sp_err *err)
+{
+    pthread_mutex_lock(&c->lock);
+    int rc = 0;
+    if (!make_room(c, bytes))
+        rc = over_budget(c, bytes, "classification", err);
+    else {
+        c->live += bytes;
+        c->charged += bytes;
+    }
+    pthread_mutex_unlock(&c->lock);
+    return rc;
+}
+
+void vcache_uncharge(vcache *c, size_t bytes)
+{
+    pthread_mutex_lock(&c->lock);
+    c->live -= bytes;
+    c->charged -= bytes;
+    pthread_mutex_unlock(&c->lock);
 }
 
 int vcache_put(vcache *c, const char *key, volume **v, sp_err *err)
@@ -150,8 +216,16 @@ int vcache_put(vcache *c, const char *key, volume **v, sp_err *err)
         *v = NULL;
         return sp_fail(err, SP_INTERNAL, "out of memory");
     }
-    while (c->tail && c->bytes + nv->bytes > c->budget)
-        remove_entry(c, c->tail);
+    if (!make_room(c, nv->bytes)) {
+        rc = over_budget(c, nv->bytes, "volume", err);
+        pthread_mutex_unlock(&c->lock);
+        free(e);
+        free(k);
+        volume_free(nv);
+        *v = NULL;
+        return rc;
+    }
+    c->live += nv->bytes;
     free(nv->key);
     nv->key = k;
     nv->refs = 2; /* the cache's and the caller's */
@@ -175,9 +249,27 @@ void vcache_release(vcache *c, volume *v)
     }
     pthread_mutex_lock(&c->lock);
     int left = --v->refs;
+    if (left == 0)
+        c->live -= v->bytes; /* an evicted volume's last holder */
     pthread_mutex_unlock(&c->lock);
     if (left == 0)
         volume_free(v);
+}
+
+size_t vcache_live_bytes(vcache *c)
+{
+    pthread_mutex_lock(&c->lock);
+    size_t b = c->live;
+    pthread_mutex_unlock(&c->lock);
+    return b;
+}
+
+size_t vcache_charged_bytes(vcache *c)
+{
+    pthread_mutex_lock(&c->lock);
+    size_t b = c->charged;
+    pthread_mutex_unlock(&c->lock);
+    return b;
 }
 
 size_t vcache_bytes(vcache *c)

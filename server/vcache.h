@@ -1,7 +1,10 @@
 /* The volume cache: decoded (file, variable, time) volumes in an LRU with a
  * byte budget (--cache-mb).  Clients opening the same file share one copy.
  * Thread-safe (one mutex); entries are reference counted, so an entry
- * evicted while a render still uses it lives until its last release. */
+ * evicted while a render still uses it lives until its last release.
+ * The budget bounds every byte it accounts: cached volumes, volumes that
+ * sessions still hold after eviction, and charges by other holders (the
+ * renderer's classification arrays, coarse copies); see vcache.c. */
 #ifndef SPLATD_VCACHE_H
 #define SPLATD_VCACHE_H
 
@@ -27,14 +30,22 @@ volume *vcache_get(vcache *c, const char *key);
  * budget (v is freed). */
 int vcache_put(vcache *c, const char *key, volume **v, sp_err *err);
 
-/* Would a volume of this many bytes ever fit?  (413 before reading.) */
-int vcache_admit(const vcache *c, size_t bytes, sp_err *err);
+/* Would a volume of this many bytes fit now, after evicting every entry
+ * that only the cache holds?  (413 before reading.) */
+int vcache_admit(vcache *c, size_t bytes, sp_err *err);
+
+/* Accounts `bytes` held outside the cache against the budget, evicting
+ * unheld entries to make room; 413 (nothing charged) if they cannot fit. */
+int vcache_charge(vcache *c, size_t bytes, sp_err *err);
+void vcache_uncharge(vcache *c, size_t bytes);
 
 /* Drops one reference (NULL v: nothing).  With c == NULL it releases a
  * volume that dataset_load decoded without a cache. */
 void vcache_release(vcache *c, volume *v);
 
 size_t vcache_bytes(vcache *c);   /* bytes held by cached entries */
+size_t vcache_live_bytes(vcache *c);    /* every accounted byte alive (<= budget) */
+size_t vcache_charged_bytes(vcache *c); /* of which vcache_charge */
 size_t vcache_count(vcache *c);
 size_t vcache_budget(const vcache *c);
 

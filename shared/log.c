@@ -17,7 +17,7 @@ int log_level_parse(const char *name)
     return -1;
 }
 
-void log_msg(enum log_level level, const char *fmt, ...)
+static void log_vmsg(enum log_level level, const char *fmt, va_list ap)
 {
     if ((int)level > log_threshold)
         return;
@@ -29,11 +29,8 @@ void log_msg(enum log_level level, const char *fmt, ...)
     int n = snprintf(line, sizeof line, "%04d-%02d-%02dT%02d:%02d:%02d.%03ldZ splatd %s: ",
                      tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min,
                      tm.tm_sec, ts.tv_nsec / 1000000, level_names[level]);
-    va_list ap;
-    va_start(ap, fmt);
     if (n > 0 && (size_t)n < sizeof line)
         vsnprintf(line + n, sizeof line - (size_t)n, fmt, ap);
-    va_end(ap);
     /* One fputs per line keeps lines from different threads whole. */
     size_t len = strlen(line);
     if (len + 1 < sizeof line) {
@@ -41,4 +38,35 @@ void log_msg(enum log_level level, const char *fmt, ...)
         line[len + 1] = '\0';
     }
     fputs(line, stderr);
+}
+
+void log_msg(enum log_level level, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    log_vmsg(level, fmt, ap);
+    va_end(ap);
+}
+
+void log_limited(log_limit *l, enum log_level level, const char *fmt, ...)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    double now = (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec / 1e6;
+    if (l->lines == 0 || now - l->window_start_ms > LOG_LIMIT_WINDOW_MS) {
+        if (l->suppressed)
+            log_msg(level, "(%lu more lines like the next were not logged)", l->suppressed);
+        l->window_start_ms = now;
+        l->lines = 0;
+        l->suppressed = 0;
+    }
+    if (l->lines >= LOG_LIMIT_LINES) {
+        l->suppressed++;
+        return;
+    }
+    l->lines++;
+    va_list ap;
+    va_start(ap, fmt);
+    log_vmsg(level, fmt, ap);
+    va_end(ap);
 }

@@ -205,11 +205,12 @@ def test_eight_clients_rendering_different_datasets_get_their_own_frames_fairly(
     try:
         with Server(data_root=root) as s:
             # Each dataset's frame rendered alone first.
-            alone = []
+            alone, alone_ms = [], []
             for k, (name, shape) in enumerate(DATASETS):
                 c = s.client()
                 setup_client(c, k, name, shape)
                 alone.append(c.render()[1])
+                alone_ms.append(min(timed_render(c) for _ in range(3)))
                 c.ok("QUIT")
             clients = [s.client() for _ in DATASETS]
             for k, (name, shape) in enumerate(DATASETS):
@@ -219,11 +220,13 @@ def test_eight_clients_rendering_different_datasets_get_their_own_frames_fairly(
             results = [[] for _ in DATASETS]
             errors = []
             go = threading.Barrier(len(DATASETS))
+            started = []
 
             def run(k):
                 try:
                     c = clients[k]
                     go.wait(30)
+                    started.append(time.perf_counter())
                     c.send("RENDER\n" * nframes)     # pipelined: served one at a time
                     for i in range(nframes):
                         data, st = c.reply()
@@ -244,11 +247,16 @@ def test_eight_clients_rendering_different_datasets_get_their_own_frames_fairly(
                 for px in results[k]:
                     assert px == alone[k], "client %d (%s): frame differs from its render alone" \
                         % (k, DATASETS[k][0])
-            # FIFO service, one job per connection: nobody gets a fourth frame
-            # before everybody has had a first.
-            last_first = max(arrivals[(k, 0)] for k in range(len(DATASETS)))
-            first_fourth = min(arrivals[(k, 3)] for k in range(len(DATASETS)))
-            assert last_first < first_fourth, (last_first, first_fourth)
+            # The frames share the cores in turns (server/fair_gate.h): nobody
+            # starves.  Every client's first frame arrives within the time
+            # the eight first frames take one after another (the sum of their
+            # times alone), with a margin for the turns and a loaded machine.
+            t0 = min(started)
+            serial_ms = sum(alone_ms)
+            firsts = [(arrivals[(k, 0)] - t0) * 1000.0 for k in range(len(DATASETS))]
+            print("8 clients: first frames after %s ms; one after another alone: %.1f ms"
+                  % (", ".join("%.1f" % f for f in firsts), serial_ms))
+            assert max(firsts) <= 2.0 * serial_ms + 250.0, (firsts, serial_ms)
             c = s.client()
             assert c.cmd("PING") == ([], "OK PONG")
     finally:
