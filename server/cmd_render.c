@@ -151,7 +151,10 @@ static void render_done(job *j)
             int n = frame_header(hdr, sizeof hdr, id, rj->rp.width, rj->rp.height, rj->pixfmt,
                                  rj->encoding, rj->payload_len);
             conn_write(c, hdr, (size_t)n);
-            conn_write(c, rj->payload, rj->payload_len);
+            /* The payload is handed over, not copied: a frame queued for a
+             * slow reader exists once. */
+            conn_write_owned(c, rj->payload, rj->payload_len);
+            rj->payload = NULL;
             s->last_frame_bytes = rj->payload_len;
             s->bytes_sent += (uint64_t)n + rj->payload_len;
             c->srv->total_bytes_sent += (uint64_t)n + rj->payload_len;

@@ -5,6 +5,7 @@
 #include <event2/thread.h>
 #include <getopt.h>
 #include <limits.h>
+#include <malloc.h>
 #include <netdb.h>
 #include <netinet/in.h>
 #include <signal.h>
@@ -268,6 +269,12 @@ int main(int argc, char **argv)
     umask(mask);
     cfg->file_mode = 0666 & ~mask;
 
+    /* Frames and volumes are large, short-lived buffers made on many job
+     * threads: with glibc's sliding mmap threshold they would end up in
+     * per-thread arenas and stay resident after use.  A fixed threshold
+     * maps every buffer over 1 MiB, and unmaps it when freed (the memory
+     * bound, docs/splatd.1, holds for RSS, not only for what is in use). */
+    mallopt(M_MMAP_THRESHOLD, 1 << 20);
     signal(SIGPIPE, SIG_IGN);
     if (evthread_use_pthreads() != 0) {
         fprintf(stderr, "splatd: libevent has no pthreads support\n");

@@ -159,6 +159,18 @@ void conn_write(conn *c, const void *data, size_t len)
     evbuffer_add(bufferevent_get_output(c->bev), data, len);
 }
 
+static void free_owned(const void *data, size_t len, void *arg)
+{
+    free((void *)data);
+}
+
+void conn_write_owned(conn *c, void *data, size_t len)
+{
+    if (!c->bev || c->closing ||
+        evbuffer_add_reference(bufferevent_get_output(c->bev), data, len, free_owned, NULL) != 0)
+        free(data);
+}
+
 void conn_close_after_flush(conn *c)
 {
     if (!c->bev) {
@@ -340,19 +352,23 @@ static void on_event(struct bufferevent *bev, short what, void *arg)
 }
 
 /* At the client cap: the connection that has been silent longest (and at
- * least EVICT_IDLE_S, with no job and nothing queued) is closed to make
+ * least EVICT_IDLE_S or half --idle-timeout, whichever is shorter, with no
+ * job and nothing queued) is closed to make
  * room, so sockets that never send cannot lock everyone out.  Returns
  * whether one was. */
 static bool evict_idle(server *srv, conn *newc)
 {
     conn *victim = NULL;
     double now = now_ms();
+    double min_idle_ms = EVICT_IDLE_S * 1000.0;
+    if (srv->cfg.idle_timeout_s > 0 && srv->cfg.idle_timeout_s * 500.0 < min_idle_ms)
+        min_idle_ms = srv->cfg.idle_timeout_s * 500.0; /* half the idle timeout */
     for (conn *c = srv->conns; c; c = c->next) {
         if (c == newc || c->busy || c->closing || !c->bev)
             continue;
         if (evbuffer_get_length(bufferevent_get_output(c->bev)) > 0)
             continue;
-        if (now - c->active_ms < EVICT_IDLE_S * 1000.0)
+        if (now - c->active_ms < min_idle_ms)
             continue;
         if (!victim || c->active_ms < victim->active_ms)
             victim = c;

@@ -52,6 +52,9 @@ void conn_err(conn *c, int code, const char *fmt, ...) __attribute__((format(pri
  * meanwhile (a wrong AUTH token); then closes if close_after. */
 void conn_err_later(conn *c, double ms, int code, const char *text, bool close_after);
 void conn_write(conn *c, const void *data, size_t len);
+/* Queues malloc'ed data without a copy; it is freed once written (or at
+ * once if the connection is gone). */
+void conn_write_owned(conn *c, void *data, size_t len);
 /* Close after the pending output has been written. */
 void conn_close_after_flush(conn *c);
 

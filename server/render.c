@@ -133,11 +133,12 @@ struct render_context {
     render_slot *free_slots;
     int own_budget;                 /* budget is a private unbounded one */
     fair_gate gate;
+    atomic_int frames_running;      /* frames inside render_frame (STATS) */
     double max_work;               /* pixels x samples a frame may cost */
 };
 
-/* Accounts bytes of classification in the memory budget (vcache.h); when
- * they do not fit, unused cache entries are dropped and it is tried again.
+/* Accounts bytes of classification in the memory budget (vcache.h; when
+ * they do not fit, the budget's reclaim drops unused entries first).
  * *acct grows by what was charged. */
 static void cls_drop_unused(render_context *ctx, int keep);
 
@@ -145,14 +146,9 @@ static int cls_charge(render_context *ctx, size_t bytes, size_t *acct, sp_err *e
 {
     if (!ctx->budget || bytes == 0)
         return 0;
-    if (vcache_charge(ctx->budget, bytes, err) != 0) {
-        pthread_mutex_lock(&ctx->lock);
-        cls_drop_unused(ctx, 0);
-        pthread_mutex_unlock(&ctx->lock);
-        int rc = vcache_charge(ctx->budget, bytes, err);
-        if (rc)
-            return rc;
-    }
+    int rc = vcache_charge(ctx->budget, bytes, err); /* drops unused entries first if needed */
+    if (rc)
+        return rc;
     *acct += bytes;
     return 0;
 }
@@ -601,11 +597,21 @@ render_context *render_context_new(int max_threads)
     return ctx;
 }
 
+/* The budget's reclaim: unused classification entries go. */
+static void reclaim_unused(void *arg)
+{
+    render_context *ctx = arg;
+    pthread_mutex_lock(&ctx->lock);
+    cls_drop_unused(ctx, 0);
+    pthread_mutex_unlock(&ctx->lock);
+}
+
 void render_context_set_budget(render_context *ctx, vcache *budget, double max_work)
 {
     if (ctx->own_budget)
         vcache_free(ctx->budget);
     ctx->budget = budget;
+    vcache_set_reclaim(budget, reclaim_unused, ctx);
     ctx->own_budget = 0;
     if (max_work > 0)
         ctx->max_work = max_work;
@@ -1238,6 +1244,7 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     render_slot *rs = slot_take(ctx);
     if (!rs)
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a frame");
+    atomic_fetch_add(&ctx->frames_running, 1);
     render_stats local;
     memset(&local, 0, sizeof local);
     frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self()};
@@ -1254,6 +1261,7 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     }
     frame_release(&ft);
     slot_give_back(ctx, rs);
+    atomic_fetch_sub(&ctx->frames_running, 1);
     /* The work only: turns waited for are queue time (the first turn is
      * taken at the end of the set-up, the others during the splatting). */
     local.queue_ms = ft.queue_ms;
@@ -1352,4 +1360,9 @@ int render_probe(render_context *ctx, const volume *v, const render_params *p, i
     out->z = g[2];
     out->value = probe_value(v, g);
     return 0;
+}
+
+int render_frames_running(render_context *ctx)
+{
+    return atomic_load(&ctx->frames_running);
 }

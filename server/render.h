@@ -108,6 +108,9 @@ void render_context_set_budget(render_context *ctx, struct vcache *budget, doubl
  * over the limit. */
 double render_frame_work(const volume *v, const render_params *p);
 
+/* Frames being rendered now, waiting for turns included (STATS). */
+int render_frames_running(render_context *ctx);
+
 /* Fills p with the defaults for volume v (VIEW 0 0, ZOOM 1, 512x512, gray
  * colour band and a ramp alpha band over [v->min, v->max], shading on with
  * two lights on opposite sides, SPLAT, GAUSS, quality 1, spacing from v). */

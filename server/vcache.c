@@ -36,7 +36,31 @@ struct vcache {
     size_t charged;                 /* of which vcache_charge */
     size_t count;
     vc_entry *head, *tail;          /* head = most recently used */
+    void (*reclaim)(void *arg);     /* drops charges nobody uses (vcache_set_reclaim) */
+    void *reclaim_arg;
 };
+
+void vcache_set_reclaim(vcache *c, void (*reclaim)(void *arg), void *arg)
+{
+    c->reclaim = reclaim;
+    c->reclaim_arg = arg;
+}
+
+/* Lock held: make_room, and if that is not enough, asks the charging
+ * holder to drop what no frame uses (with the lock released: the holder
+ * uncharges), then tries again. */
+static int make_room(vcache *c, size_t need);
+static int make_room_reclaiming(vcache *c, size_t need)
+{
+    if (make_room(c, need))
+        return 1;
+    if (!c->reclaim)
+        return 0;
+    pthread_mutex_unlock(&c->lock);
+    c->reclaim(c->reclaim_arg);
+    pthread_mutex_lock(&c->lock);
+    return make_room(c, need);
+}
 
 vcache *vcache_new(size_t budget_bytes)
 {
@@ -152,7 +176,10 @@ int vcache_admit(vcache *c, size_t bytes, sp_err *err)
     if (bytes > c->budget)
         return sp_fail(err, SP_TOO_LARGE, "volume needs %.1f MB, more than the cache budget of %.1f MB",
                        (double)bytes / (1024.0 * 1024.0), (double)c->budget / (1024.0 * 1024.0));
-    /* What could be freed: entries only the cache holds. */
+    /* What could be freed: entries only the cache holds, and unused
+     * classification. */
+    if (c->reclaim)
+        c->reclaim(c->reclaim_arg);
     pthread_mutex_lock(&c->lock);
     size_t evictable = 0;
     for (vc_entry *e = c->head; e; e = e->next)
@@ -167,7 +194,7 @@ int vcache_charge(vcache *c, size_t bytes, sp_err *err)
 {
     pthread_mutex_lock(&c->lock);
     int rc = 0;
-    if (!make_room(c, bytes))
+    if (!make_room_reclaiming(c, bytes))
         rc = over_budget(c, bytes, "classification", err);
     else {
         c->live += bytes;
@@ -216,7 +243,7 @@ int vcache_put(vcache *c, const char *key, volume **v, sp_err *err)
         *v = NULL;
         return sp_fail(err, SP_INTERNAL, "out of memory");
     }
-    if (!make_room(c, nv->bytes)) {
+    if (!make_room_reclaiming(c, nv->bytes)) {
         rc = over_budget(c, nv->bytes, "volume", err);
         pthread_mutex_unlock(&c->lock);
         free(e);

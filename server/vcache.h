@@ -38,6 +38,9 @@ int vcache_admit(vcache *c, size_t bytes, sp_err *err);
  * unheld entries to make room; 413 (nothing charged) if they cannot fit. */
 int vcache_charge(vcache *c, size_t bytes, sp_err *err);
 void vcache_uncharge(vcache *c, size_t bytes);
+/* reclaim(arg) drops the charges that nothing uses now (the renderer's
+ * unused classification entries) when a volume or charge does not fit. */
+void vcache_set_reclaim(vcache *c, void (*reclaim)(void *arg), void *arg);
 
 /* Drops one reference (NULL v: nothing).  With c == NULL it releases a
  * volume that dataset_load decoded without a cache. */
