@@ -217,7 +217,8 @@ def test_memory_budget_counts_volumes_held_by_sessions():
                      peak_kb / 1024, base_kb / 1024 + budget_mb + margin_mb))
             assert accounted <= budget
             assert opened >= 2 and refused >= 1, (opened, refused)
-            assert peak_kb / 1024 <= base_kb / 1024 + budget_mb + margin_mb, peak_kb
+            if not SANITIZED:     # ASan's quarantine and shadow memory are not ours
+                assert peak_kb / 1024 <= base_kb / 1024 + budget_mb + margin_mb, peak_kb
             # A client that closes its dataset frees room for another.
             for c in clients:
                 c.close()
@@ -334,7 +335,8 @@ def test_slow_readers_pin_at_most_the_output_limit_each():
               "the old 32 MiB queue limit would allow %d MB)"
               % (nclients, output_mb, base_kb / 1024, rss_kb / 1024, bound_mb,
                  nclients * (32 + frame_mb)))
-        assert (rss_kb - base_kb) / 1024 <= bound_mb
+        if not SANITIZED:         # ASan's quarantine and shadow memory are not ours
+            assert (rss_kb - base_kb) / 1024 <= bound_mb
         assert watcher.cmd("PING") == ([], "OK PONG")
         for c in readers:
             c.close()
