@@ -16,6 +16,7 @@ int fair_gate_init(fair_gate *g, int cap)
     g->cap = cap < 1 ? 1 : cap;
     g->running = g->waiting = 0;
     g->next_ticket = g->admit = 0;
+    g->nabandoned = 0;
     if (pthread_mutex_init(&g->lock, NULL) != 0)
         return -1;
     pthread_condattr_t ca;
@@ -41,16 +42,39 @@ static bool is_cancelled(const atomic_bool *cancel)
     return cancel && atomic_load_explicit(cancel, memory_order_relaxed);
 }
 
+/* Lock held.  Moves admission past tickets whose waiters have left. */
+static void skip_abandoned(fair_gate *g)
+{
+    for (int k = 0; k < g->nabandoned;) {
+        if (g->abandoned[k] == g->admit) {
+            g->abandoned[k] = g->abandoned[--g->nabandoned];
+            g->admit++;
+            k = 0; /* the next ticket may have left too */
+        } else {
+            k++;
+        }
+    }
+}
+
 /* Lock held.  Waits until ticket t is the next to be admitted and a turn is
- * free.  A cancelled waiter leaves the queue: since tickets are admitted in
- * order, it takes its turn and gives it back at once, so the queue moves on. */
+ * free.  A cancelled waiter leaves the queue at once: its ticket is marked
+ * abandoned and admission skips it (if the small table of abandoned
+ * tickets is full, it waits for its turn and gives it back at once). */
 static bool wait_turn(fair_gate *g, uint64_t t, const atomic_bool *cancel)
 {
     g->waiting++;
     bool cancelled = false;
     while (!(g->admit == t && g->running < g->cap)) {
-        if (!cancelled && is_cancelled(cancel))
-            cancelled = true; /* keep the ticket order: leave when admitted */
+        if (!cancelled && is_cancelled(cancel)) {
+            cancelled = true;
+            if (g->nabandoned < FAIR_GATE_MAX_ABANDONED) {
+                g->abandoned[g->nabandoned++] = t;
+                g->waiting--;
+                skip_abandoned(g);
+                pthread_cond_broadcast(&g->turn);
+                return false;
+            }
+        }
         struct timespec ts;
         clock_gettime(CLOCK_MONOTONIC, &ts);
         ts.tv_nsec += (long)GATE_POLL_MS * 1000000L;
@@ -62,6 +86,7 @@ static bool wait_turn(fair_gate *g, uint64_t t, const atomic_bool *cancel)
     }
     g->waiting--;
     g->admit++;
+    skip_abandoned(g);
     if (cancelled || is_cancelled(cancel)) {
         pthread_cond_broadcast(&g->turn);
         return false;

@@ -19,6 +19,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#define FAIR_GATE_MAX_ABANDONED 256
+
 typedef struct fair_gate {
     pthread_mutex_t lock;
     pthread_cond_t turn;
@@ -27,6 +29,9 @@ typedef struct fair_gate {
     int waiting;
     uint64_t next_ticket;     /* the ticket the next arrival gets */
     uint64_t admit;           /* the lowest ticket not yet admitted */
+    /* tickets of waiters that left (cancelled): admission skips them */
+    uint64_t abandoned[FAIR_GATE_MAX_ABANDONED];
+    int nabandoned;
 } fair_gate;
 
 int fair_gate_init(fair_gate *g, int cap);

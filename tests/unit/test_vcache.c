@@ -1,6 +1,7 @@
-/* The volume cache: LRU order, the byte budget, reference counts that keep
- * an evicted volume alive, 413 for a volume larger than the budget, a
- * racing duplicate insert, and many threads at once.  Run under ASan, any
+/* The volume cache: LRU order, the byte budget over cached and held
+ * volumes and charges (held ones are never evicted), 413 for a volume
+ * larger than the budget, a racing duplicate insert, and many threads at
+ * once.  Run under ASan, any
  * use after free or leak of a volume fails the test. */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -96,21 +97,87 @@ static void test_budget_eviction(void **state)
     vcache_free(c);
 }
 
-static void test_refcount_keeps_evicted_alive(void **state)
+/* The budget bounds held volumes too: a volume a session holds is never
+ * evicted to make room (that would free nothing) and counts until its last
+ * holder lets go; a new volume that does not fit beside the held ones is
+ * refused. */
+static void test_held_volumes_count_against_the_budget(void **state)
 {
     (void)state;
-    vcache *c = vcache_new(VOL_BYTES);
-    volume *held = put(c, "first", 7);   /* kept by "a render" */
-    volume *second = put(c, "second", 8); /* evicts "first" from the cache */
-    assert_null(vcache_get(c, "first"));
-    assert_int_equal(vcache_count(c), 1);
-    assert_int_equal(vcache_bytes(c), VOL_BYTES);
-    /* The evicted volume is still whole (ASan would flag a freed one). */
+    vcache *c = vcache_new(2 * VOL_BYTES);
+    volume *held = put(c, "first", 7);         /* kept by "a session" */
+    vcache_release(c, put(c, "second", 8));    /* only the cache holds it */
+    assert_int_equal(vcache_live_bytes(c), 2 * VOL_BYTES);
+    volume *third = put(c, "third", 9);        /* evicts "second", not "first" */
+    assert_null(vcache_get(c, "second"));
+    volume *again = vcache_get(c, "first");
+    assert_ptr_equal(again, held);
+    vcache_release(c, again);
+    /* Both held now: a fourth does not fit, and nothing is evicted. */
+    volume *v = make(1);
+    sp_err err;
+    assert_int_equal(vcache_put(c, "fourth", &v, &err), 413);
+    assert_null(v);
+    assert_non_null(strstr(err.text, "in use"));
+    assert_int_equal(vcache_admit(c, VOL_BYTES, &err), 413);
+    assert_int_equal(vcache_count(c), 2);
+    assert_int_equal(vcache_live_bytes(c), 2 * VOL_BYTES);
     for (int i = 0; i < 1000; i++)
         assert_true(held->value[i] == 7.0f && held->valid[i] == 1);
-    assert_int_equal(held->refs, 1);
-    vcache_release(c, held); /* the last reference: freed now */
-    vcache_release(c, second);
+    /* One holder lets go: its volume can now make room. */
+    vcache_release(c, held);
+    assert_int_equal(vcache_admit(c, VOL_BYTES, &err), 0);
+    vcache_release(c, put(c, "fourth", 4));
+    assert_null(vcache_get(c, "first"));
+    assert_true(vcache_live_bytes(c) <= vcache_budget(c));
+    vcache_release(c, third);
+    vcache_free(c);
+}
+
+static int reclaimed;
+static size_t reclaim_bytes;
+static vcache *reclaim_cache;
+static void reclaim(void *arg)
+{
+    (void)arg;
+    reclaimed++;
+    if (reclaim_bytes) {
+        vcache_uncharge(reclaim_cache, reclaim_bytes);
+        reclaim_bytes = 0;
+    }
+}
+
+/* Charges (the renderer's classification) share the budget: they evict
+ * unheld volumes, are refused when they cannot fit, and the holder's
+ * reclaim callback is asked to drop unused charges before a refusal. */
+static void test_charges_share_the_budget(void **state)
+{
+    (void)state;
+    vcache *c = vcache_new(3 * VOL_BYTES);
+    sp_err err;
+    vcache_release(c, put(c, "A", 1));
+    volume *b = put(c, "B", 2);                 /* held */
+    assert_int_equal(vcache_charge(c, VOL_BYTES, &err), 0);
+    assert_int_equal(vcache_charged_bytes(c), VOL_BYTES);
+    assert_int_equal(vcache_live_bytes(c), 3 * VOL_BYTES);
+    /* Another charge evicts A (unheld), not B. */
+    assert_int_equal(vcache_charge(c, VOL_BYTES, &err), 0);
+    assert_null(vcache_get(c, "A"));
+    assert_int_equal(vcache_count(c), 1);
+    /* Full of held and charged bytes: refused, after asking to reclaim. */
+    assert_int_equal(vcache_charge(c, 1, &err), 413);
+    assert_int_equal(vcache_live_bytes(c), 3 * VOL_BYTES);
+    reclaim_cache = c;
+    vcache_set_reclaim(c, reclaim, NULL);
+    reclaimed = 0;
+    reclaim_bytes = VOL_BYTES;                  /* the holder can drop one charge */
+    assert_int_equal(vcache_charge(c, VOL_BYTES, &err), 0);
+    assert_int_equal(reclaimed, 1);
+    assert_int_equal(vcache_charged_bytes(c), 2 * VOL_BYTES);
+    vcache_uncharge(c, 2 * VOL_BYTES);
+    assert_int_equal(vcache_live_bytes(c), VOL_BYTES);
+    vcache_release(c, b);
+    assert_int_equal(vcache_live_bytes(c), VOL_BYTES); /* still cached */
     vcache_free(c);
 }
 
@@ -223,7 +290,8 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_lru_order),
         cmocka_unit_test(test_budget_eviction),
-        cmocka_unit_test(test_refcount_keeps_evicted_alive),
+        cmocka_unit_test(test_held_volumes_count_against_the_budget),
+        cmocka_unit_test(test_charges_share_the_budget),
         cmocka_unit_test(test_too_large_is_413),
         cmocka_unit_test(test_duplicate_put_returns_existing),
         cmocka_unit_test(test_uncached_release),

@@ -1,0 +1,201 @@
+/* Frames of different clients at once (docs/design.md, "Fairness"): one
+ * render context, several threads rendering at the same time with
+ * different classifications of the same volume (so the shared
+ * classification cache holds entries side by side that share level-1
+ * codes), SPLAT with P = 1 and P = 2, SLICE and a coarse level of detail.
+ * Every concurrent frame is bit for bit the frame the same parameters give
+ * alone.  Also: cancellation mid-frame and the work limit.  (Run under
+ * TSan by hand: make CC=clang EXTRA_CFLAGS=-fsanitize=thread ...) */
+#include <pthread.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <unistd.h>
+
+#include <cmocka.h>
+
+#include "render_test_util.h"
+#include "server/vcache.h"
+#include "shared/timing.h"
+
+#define IMG 160
+#define NCASES 6
+#define ROUNDS 4
+
+static volume *vol;
+
+static volume *make_blobs(int n)
+{
+    volume *v = volume_alloc(n, n, n);
+    size_t i = 0;
+    for (int z = 0; z < n; z++)
+        for (int y = 0; y < n; y++)
+            for (int x = 0; x < n; x++, i++) {
+                double dx = x - n * 0.4, dy = y - n * 0.55, dz = z - n * 0.5;
+                double d2 = dx * dx + dy * dy + dz * dz;
+                double ex = x - n * 0.7, ey = y - n * 0.3, ez = z - n * 0.6;
+                double e2 = ex * ex + ey * ey + ez * ez;
+                v->value[i] = (float)(100.0 * exp(-d2 / (0.04 * n * n)) +
+                                      60.0 * exp(-e2 / (0.01 * n * n)));
+                v->valid[i] = 1;
+            }
+    volume_finish_stats(v);
+    return v;
+}
+
+static void case_params(render_params *p, int k)
+{
+    test_params(p, vol, IMG, IMG);
+    p->azimuth = 20 + 15 * k;
+    p->elevation = 10 + 5 * k;
+    p->shade_on = k % 2;
+    p->nalpha = 2;
+    p->alpha[0] = (tf_alpha_point){vol->min + 5.0f * k, 0.0f};
+    p->alpha[1] = (tf_alpha_point){vol->max, 0.2f + 0.05f * k};
+    switch (k) {
+    case 1: p->workers = 2; p->blocks_per_worker = 2; break;
+    case 2: p->renderer = RENDERER_SLICE; break;
+    case 3: p->quality = 0.5; break;             /* a coarse copy (lod.h) */
+    case 4: p->alpha[0] = (tf_alpha_point){vol->min, 0.0f}; /* same as case 0's band */
+            p->alpha[1] = (tf_alpha_point){vol->max, 0.2f}; break;
+    case 5: p->iso_on = true; p->iso_value = 50; p->iso_width = 2; p->iso_opacity = 0.7; break;
+    default: break;
+    }
+}
+
+static render_context *ctx;
+static uint8_t *reference[NCASES];
+static int mismatches[NCASES];
+
+static void *render_case(void *arg)
+{
+    int k = (int)(intptr_t)arg;
+    render_params p;
+    case_params(&p, k);
+    uint8_t *img = test_image(IMG, IMG);
+    for (int r = 0; r < ROUNDS; r++) {
+        sp_err err;
+        render_stats st;
+        if (render_frame(ctx, vol, &p, img, &st, &err) != 0 ||
+            memcmp(img, reference[k], (size_t)IMG * IMG * 4) != 0)
+            mismatches[k]++;
+    }
+    free(img);
+    return NULL;
+}
+
+static void test_concurrent_frames_equal_frames_alone(void **state)
+{
+    (void)state;
+    vol = make_blobs(48);
+    /* References: each case alone, in a context of its own. */
+    for (int k = 0; k < NCASES; k++) {
+        render_context *alone = render_context_new(2);
+        render_params p;
+        case_params(&p, k);
+        reference[k] = test_image(IMG, IMG);
+        sp_err err;
+        assert_int_equal(render_frame(alone, vol, &p, reference[k], NULL, &err), 0);
+        render_context_free(alone);
+    }
+    /* A budget, so that the classification and coarse copies are charged. */
+    vcache *budget = vcache_new(256u << 20);
+    ctx = render_context_new(2);
+    render_context_set_budget(ctx, budget, 0);
+    pthread_t t[NCASES];
+    for (int k = 0; k < NCASES; k++)
+        pthread_create(&t[k], NULL, render_case, (void *)(intptr_t)k);
+    for (int k = 0; k < NCASES; k++)
+        pthread_join(t[k], NULL);
+    for (int k = 0; k < NCASES; k++) {
+        print_message("case %d: %d of %d concurrent frames differ from the frame alone\n", k,
+                      mismatches[k], ROUNDS);
+        assert_int_equal(mismatches[k], 0);
+    }
+    size_t charged = vcache_charged_bytes(budget);
+    print_message("classification and coarse copies accounted: %zu bytes\n",
+                  charged + vcache_bytes(budget));
+    assert_true(charged >= (size_t)48 * 48 * 48 * 4); /* at least one level-1 code set */
+    render_context_free(ctx);
+    assert_int_equal(vcache_charged_bytes(budget), 0); /* all given back */
+    vcache_free(budget);
+    for (int k = 0; k < NCASES; k++)
+        free(reference[k]);
+    volume_free(vol);
+}
+
+static atomic_bool cancel;
+static int cancel_rc;
+static double cancel_ms;
+
+static void *big_slice(void *arg)
+{
+    render_params *p = arg;
+    uint8_t *img = test_image(p->width, p->height);
+    sp_err err;
+    double t0 = now_ms();
+    cancel_rc = render_frame(ctx, vol, p, img, NULL, &err);
+    cancel_ms = now_ms() - t0;
+    free(img);
+    return NULL;
+}
+
+static void test_a_cancelled_frame_stops_within_a_unit(void **state)
+{
+    (void)state;
+    vol = make_blobs(64);
+    ctx = render_context_new(2);
+    render_params p;
+    test_params(&p, vol, 2048, 2048);
+    p.renderer = RENDERER_SLICE; /* 2048^2 x 220 samples: under the default work limit */
+    atomic_store(&cancel, false);
+    p.cancel = &cancel;
+    pthread_t t;
+    pthread_create(&t, NULL, big_slice, &p);
+    usleep(300000);
+    double t0 = now_ms();
+    atomic_store(&cancel, true);
+    pthread_join(t, NULL);
+    double stop_ms = now_ms() - t0;
+    print_message("2048x2048 SLICE cancelled after %.0f ms: stopped %.1f ms later\n", cancel_ms,
+                  stop_ms);
+    assert_int_equal(cancel_rc, RENDER_CANCELLED);
+    assert_true(cancel_ms >= 300);
+    assert_true(stop_ms < 100);
+    render_context_free(ctx);
+    volume_free(vol);
+}
+
+static void test_work_limit(void **state)
+{
+    (void)state;
+    vol = make_blobs(32);
+    ctx = render_context_new(1);
+    render_params p;
+    test_params(&p, vol, 4096, 4096);
+    p.renderer = RENDERER_SLICE;
+    double work = render_frame_work(vol, &p);
+    /* pixels x samples along the diagonal: 4096^2 x (31 sqrt 3 / 0.5 + 1) */
+    double expect = 4096.0 * 4096.0 * (31.0 * sqrt(3.0) / 0.5 + 1.0);
+    assert_true(fabs(work - expect) < 1e-6 * expect);
+    render_context_set_budget(ctx, vcache_new(64u << 20), work * 0.99);
+    uint8_t *img = test_image(16, 16);
+    sp_err err;
+    assert_int_equal(render_frame(ctx, vol, &p, img, NULL, &err), SP_TOO_LARGE);
+    assert_non_null(strstr(err.text, "--max-frame-work"));
+    p.width = p.height = 16;
+    assert_int_equal(render_frame(ctx, vol, &p, img, NULL, &err), 0);
+    free(img);
+    render_context_free(ctx);
+    volume_free(vol);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_concurrent_frames_equal_frames_alone),
+        cmocka_unit_test(test_a_cancelled_frame_stops_within_a_unit),
+        cmocka_unit_test(test_work_limit),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
