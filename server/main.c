@@ -44,13 +44,15 @@ static void usage(FILE *f)
             "  --cache-mb N       decoded-volume cache budget in MiB (default 1024)\n"
             "  --threads N        render worker threads (default: number of cores)\n"
             "  --max-frame-work N pixel samples one frame may cost (default %.0e)\n"
+            "  --frame-mb N       workspace of all frames in flight, MiB (default %d)\n"
             "  --output-mb N      queued output per client before it is paused (default %d)\n"
             "  --idle-timeout S   close a connection silent for S seconds (default %d; 0 = never)\n"
             "  --line-timeout S   close a connection mid-line for S seconds (default %d)\n"
             "  --log-level L      error|warn|info|debug (default info)\n"
             "  --insecure         allow a non-loopback --bind without a token\n"
             "  --help, --version\n",
-            SPLATD_DEFAULT_DATA_ROOT, RENDER_DEFAULT_MAX_WORK, DEFAULT_OUTPUT_MB,
+            SPLATD_DEFAULT_DATA_ROOT, RENDER_DEFAULT_MAX_WORK, RENDER_DEFAULT_FRAME_MB,
+            DEFAULT_OUTPUT_MB,
             DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LINE_TIMEOUT_S);
 }
 
@@ -145,7 +147,7 @@ int main(int argc, char **argv)
     snprintf(cfg->bind, sizeof cfg->bind, "127.0.0.1");
     cfg->port = 7528;
     cfg->max_clients = 64;
-    long cache_mb = 1024;
+    long cache_mb = 1024, frame_mb = RENDER_DEFAULT_FRAME_MB;
     long ncores = sysconf(_SC_NPROCESSORS_ONLN);
     cfg->threads = ncores > 0 ? (int)(ncores < RENDER_MAX_WORKERS ? ncores : RENDER_MAX_WORKERS) : 1;
     const char *data_root = SPLATD_DEFAULT_DATA_ROOT, *out_dir = "out", *token_file = NULL;
@@ -156,7 +158,7 @@ int main(int argc, char **argv)
     cfg->line_timeout_s = DEFAULT_LINE_TIMEOUT_S;
     enum { OPT_BIND = 256, OPT_PORT, OPT_DATA, OPT_OUT, OPT_TOKEN, OPT_MAXC, OPT_CACHE,
            OPT_THREADS, OPT_LOG, OPT_INSECURE, OPT_HELP, OPT_VERSION, OPT_WORK, OPT_OUTPUT,
-           OPT_IDLE, OPT_LINE };
+           OPT_IDLE, OPT_LINE, OPT_FRAME_MB };
     static const struct option opts[] = {
         {"bind", required_argument, NULL, OPT_BIND},
         {"port", required_argument, NULL, OPT_PORT},
@@ -169,6 +171,7 @@ int main(int argc, char **argv)
         {"log-level", required_argument, NULL, OPT_LOG},
         {"max-frame-work", required_argument, NULL, OPT_WORK},
         {"output-mb", required_argument, NULL, OPT_OUTPUT},
+        {"frame-mb", required_argument, NULL, OPT_FRAME_MB},
         {"idle-timeout", required_argument, NULL, OPT_IDLE},
         {"line-timeout", required_argument, NULL, OPT_LINE},
         {"insecure", no_argument, NULL, OPT_INSECURE},
@@ -218,6 +221,11 @@ int main(int argc, char **argv)
             cfg->max_frame_work = w;
             break;
         }
+        case OPT_FRAME_MB:
+            if (parse_int("--frame-mb", optarg, 16, 1L << 22, &v))
+                return 2;
+            frame_mb = v;
+            break;
         case OPT_OUTPUT:
             if (parse_int("--output-mb", optarg, 1, 4096, &v))
                 return 2;
@@ -291,6 +299,7 @@ int main(int argc, char **argv)
         return 1;
     }
     render_context_set_budget(srv.render, srv.cache, cfg->max_frame_work);
+    render_context_set_frame_mb(srv.render, (size_t)frame_mb);
     sp_err err = {0};
     if (net_listen(&srv, &err)) {
         fprintf(stderr, "splatd: %s\n", err.text);
@@ -308,9 +317,11 @@ int main(int argc, char **argv)
             SPLATD_VERSION, cfg->bind, cfg->port, cfg->data_root, cfg->out_dir, cfg->threads,
             cache_mb, cfg->token[0] ? "; AUTH required" : "");
     /* docs/splatd.1, MEMORY: the bound the flags set. */
-    log_msg(LOG_INFO, "memory bound: cache %ld MiB + %d clients x (%zu MiB output + one frame "
-            "of at most %d MiB) ",
-            cache_mb, cfg->max_clients, cfg->output_limit >> 20, NET_MAX_FRAME_MB);
+    log_msg(LOG_INFO, "memory bound (docs/splatd.1, MEMORY): cache %ld + frames %ld + %d clients "
+            "x (%zu output + %d frame + 1 input) MiB = %ld MiB",
+            cache_mb, frame_mb, cfg->max_clients, cfg->output_limit >> 20, NET_MAX_FRAME_MB,
+            cache_mb + frame_mb +
+                (long)cfg->max_clients * ((long)(cfg->output_limit >> 20) + NET_MAX_FRAME_MB + 1));
 
     event_base_dispatch(srv.base);
 

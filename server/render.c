@@ -8,6 +8,7 @@
 #include <pthread.h>
 #include <sched.h>
 #include <stdatomic.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -92,6 +93,7 @@ typedef struct cls_entry {
  * (fair_gate.h interleaves them); slots are made on demand and kept. */
 typedef struct render_slot {
     struct render_slot *next_free;
+    size_t frame_bytes;             /* the workspace estimate of its last frame */
     /* per-frame tables */
     float rgb[CLS_LUT_SIZE][4];     /* (r, g, b, 0) */
     float alpha[CLS_LUT_SIZE];
@@ -131,7 +133,11 @@ struct render_context {
     cls_entry **cls;                /* the classification cache */
     int ncls, cls_cap;
     render_slot *free_slots;
+    int nfree_slots;
     int own_budget;                 /* budget is a private unbounded one */
+    /* frame workspaces: what frames in flight may hold at once */
+    pthread_cond_t mem_freed;
+    size_t frame_mem_cap, frame_mem_used;
     fair_gate gate;
     atomic_int frames_running;      /* frames inside render_frame (STATS) */
     double max_work;               /* pixels x samples a frame may cost */
@@ -547,17 +553,74 @@ static render_slot *slot_take(render_context *ctx)
 {
     pthread_mutex_lock(&ctx->lock);
     render_slot *rs = ctx->free_slots;
-    if (rs)
+    if (rs) {
         ctx->free_slots = rs->next_free;
+        ctx->nfree_slots--;
+    }
     pthread_mutex_unlock(&ctx->lock);
     return rs ? rs : slot_new(ctx->max_threads);
 }
 
+/* A slot that served a frame larger than 1024 x 1024 is not kept (its
+ * buffers are sized for that frame and would stay resident), nor are more
+ * idle slots than frames can compute at once: idle slots hold at most
+ * (--threads + 1) x SLOT_KEEP_BYTES. */
+#define SLOT_KEEP_BYTES (80u << 20)
+
 static void slot_give_back(render_context *ctx, render_slot *rs)
 {
     pthread_mutex_lock(&ctx->lock);
-    rs->next_free = ctx->free_slots;
-    ctx->free_slots = rs;
+    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES && ctx->nfree_slots <= ctx->max_threads;
+    if (keep) {
+        rs->next_free = ctx->free_slots;
+        ctx->free_slots = rs;
+        ctx->nfree_slots++;
+    }
+    pthread_mutex_unlock(&ctx->lock);
+    if (!keep)
+        slot_free(rs);
+}
+
+/* Waits until `bytes` of frame workspace fit beside the frames in flight
+ * (any frame that fits goes: a small frame does not wait behind a large
+ * one that does not).  0, RENDER_CANCELLED, or 413 if it never could. */
+static int frame_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel,
+                             double *waited_ms, sp_err *err)
+{
+    if (bytes > ctx->frame_mem_cap)
+        return sp_fail(err, SP_TOO_LARGE,
+                       "frame needs about %.0f MB of workspace, more than --frame-mb %.0f",
+                       (double)bytes / 1048576.0, (double)ctx->frame_mem_cap / 1048576.0);
+    double t0 = now_ms();
+    int rc = 0;
+    pthread_mutex_lock(&ctx->lock);
+    while (ctx->frame_mem_used + bytes > ctx->frame_mem_cap) {
+        if (cancel && atomic_load_explicit(cancel, memory_order_relaxed)) {
+            rc = sp_fail(err, RENDER_CANCELLED, "render cancelled");
+            break;
+        }
+        struct timespec ts;
+        clock_gettime(CLOCK_REALTIME, &ts);
+        ts.tv_nsec += 20 * 1000000L;
+        if (ts.tv_nsec >= 1000000000L) {
+            ts.tv_sec++;
+            ts.tv_nsec -= 1000000000L;
+        }
+        pthread_cond_timedwait(&ctx->mem_freed, &ctx->lock, &ts);
+    }
+    if (!rc)
+        ctx->frame_mem_used += bytes;
+    pthread_mutex_unlock(&ctx->lock);
+    if (waited_ms)
+        *waited_ms += now_ms() - t0;
+    return rc;
+}
+
+static void frame_mem_release(render_context *ctx, size_t bytes)
+{
+    pthread_mutex_lock(&ctx->lock);
+    ctx->frame_mem_used -= bytes;
+    pthread_cond_broadcast(&ctx->mem_freed);
     pthread_mutex_unlock(&ctx->lock);
 }
 
@@ -572,7 +635,14 @@ render_context *render_context_new(int max_threads)
         free(ctx);
         return NULL;
     }
+    ctx->frame_mem_cap = (size_t)RENDER_DEFAULT_FRAME_MB << 20;
     if (pthread_cond_init(&ctx->built, NULL) != 0) {
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx);
+        return NULL;
+    }
+    if (pthread_cond_init(&ctx->mem_freed, NULL) != 0) {
+        pthread_cond_destroy(&ctx->built);
         pthread_mutex_destroy(&ctx->lock);
         free(ctx);
         return NULL;
@@ -606,6 +676,11 @@ static void reclaim_unused(void *arg)
     pthread_mutex_unlock(&ctx->lock);
 }
 
+void render_context_set_frame_mb(render_context *ctx, size_t mb)
+{
+    ctx->frame_mem_cap = mb << 20;
+}
+
 void render_context_set_budget(render_context *ctx, vcache *budget, double max_work)
 {
     if (ctx->own_budget)
@@ -634,6 +709,7 @@ void render_context_free(render_context *ctx)
     if (ctx->own_budget)
         vcache_free(ctx->budget);
     fair_gate_destroy(&ctx->gate);
+    pthread_cond_destroy(&ctx->mem_freed);
     pthread_cond_destroy(&ctx->built);
     pthread_mutex_destroy(&ctx->lock);
     free(ctx);
@@ -1227,6 +1303,25 @@ double render_frame_work(const volume *v, const render_params *p)
     return area * (double)(n[axis] >> level) + (double)p->width * p->height;
 }
 
+size_t render_frame_bytes(const volume *v, const render_params *p)
+{
+    double px = (double)p->width * p->height;
+    /* the caller's output buffers: RGBA, the converted pixels, the payload */
+    double bytes = px * 12;
+    if (p->renderer == RENDERER_SLICE)
+        return (size_t)(bytes + px * 4 * sizeof(float)); /* the float image */
+    view_xform vx;
+    view_setup(&vx, p, v->nx, v->ny, v->nz);
+    double s_out = vx.scale, s_data = SPLAT_PIXELS_PER_VOXEL / vx.unit;
+    double r = p->quality * (s_out < s_data ? s_out : s_data) / s_out;
+    double area = px * r * r;
+    if (area > SPLAT_MAX_PIXELS)
+        area = SPLAT_MAX_PIXELS;
+    /* RGBA floats: the accumulation, the blocks' sub-images and the sheet
+     * buffers (each at most about the splat image), the resampler's rows */
+    return (size_t)(bytes + area * 4 * sizeof(float) * 3 + px * sizeof(float));
+}
+
 int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,
                  render_stats *st, sp_err *err)
 {
@@ -1241,9 +1336,18 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
                        "frame would cost %.3g pixel samples, over the limit of %.3g "
                        "(--max-frame-work); lower SIZE or QUALITY",
                        work, ctx->max_work);
+    /* Frames in flight hold their workspaces at once, waiting for turns
+     * included: their sum is bounded (--frame-mb). */
+    size_t mem = render_frame_bytes(v, p);
+    double mem_wait_ms = 0;
+    if ((rc = frame_mem_reserve(ctx, mem, p->cancel, &mem_wait_ms, err)))
+        return rc;
     render_slot *rs = slot_take(ctx);
-    if (!rs)
+    if (!rs) {
+        frame_mem_release(ctx, mem);
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a frame");
+    }
+    rs->frame_bytes = mem;
     atomic_fetch_add(&ctx->frames_running, 1);
     render_stats local;
     memset(&local, 0, sizeof local);
@@ -1261,10 +1365,11 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     }
     frame_release(&ft);
     slot_give_back(ctx, rs);
+    frame_mem_release(ctx, mem);
     atomic_fetch_sub(&ctx->frames_running, 1);
     /* The work only: turns waited for are queue time (the first turn is
      * taken at the end of the set-up, the others during the splatting). */
-    local.queue_ms = ft.queue_ms;
+    local.queue_ms = ft.queue_ms + mem_wait_ms;
     local.total_ms = now_ms() - t0 - ft.queue_ms;
     local.setup_ms -= ft.first_wait_ms;
     local.splat_ms -= ft.queue_ms - ft.first_wait_ms;

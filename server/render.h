@@ -91,6 +91,8 @@ struct vcache;
 /* The default per-frame work limit (render_frame_work): about 20 s of one
  * core on the SLICE reference, under a second of splatting. */
 #define RENDER_DEFAULT_MAX_WORK 1e9
+/* The default bound on the workspaces of all frames in flight, MiB. */
+#define RENDER_DEFAULT_FRAME_MB 1024
 
 /* max_threads: the pool size cap (--threads); also how many frames compute
  * at once (fair_gate.h).  Frames from several threads run concurrently,
@@ -101,6 +103,14 @@ void render_context_free(render_context *ctx);
  * budget (vcache_charge), and sets the per-frame work limit (<= 0: keep).
  * Without it a context uses a private unbounded budget. */
 void render_context_set_budget(render_context *ctx, struct vcache *budget, double max_work);
+
+/* Bounds the workspaces (render_frame_bytes) of all frames in flight:
+ * a frame waits until its own fits beside the others (--frame-mb). */
+void render_context_set_frame_mb(render_context *ctx, size_t mb);
+/* The memory a frame works in, estimated from its parameters: its output
+ * buffers and the renderer's (SLICE's float image; the splatter's
+ * accumulation, sub-images and sheets at the splat image's size). */
+size_t render_frame_bytes(const volume *v, const render_params *p);
 
 /* What a frame costs, in pixel samples: SLICE, pixels x samples along the
  * longest ray; SPLAT, splat-image pixels x sheets (each sheet is composited

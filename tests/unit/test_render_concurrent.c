@@ -190,12 +190,62 @@ static void test_work_limit(void **state)
     volume_free(vol);
 }
 
+/* --frame-mb: a frame whose workspace alone is over the bound is refused;
+ * frames that fit only one at a time wait for each other, and all finish. */
+static void *render_one(void *arg)
+{
+    render_params *p = arg;
+    uint8_t *img = test_image(p->width, p->height);
+    sp_err err;
+    render_stats st;
+    if (render_frame(ctx, vol, p, img, &st, &err) != 0)
+        mismatches[0]++;
+    else if (st.queue_ms > 20)
+        mismatches[1]++; /* counts frames that waited */
+    free(img);
+    return NULL;
+}
+
+static void test_frame_workspace_bound(void **state)
+{
+    (void)state;
+    vol = make_blobs(48);
+    ctx = render_context_new(2);
+    render_params p;
+    test_params(&p, vol, 1024, 1024);
+    p.renderer = RENDERER_SLICE;
+    size_t need = render_frame_bytes(vol, &p);
+    assert_int_equal(need, (size_t)1024 * 1024 * (12 + 16)); /* output + float image */
+    render_context_set_frame_mb(ctx, (need >> 20) - 1);
+    uint8_t *img = test_image(16, 16);
+    sp_err err;
+    assert_int_equal(render_frame(ctx, vol, &p, img, NULL, &err), SP_TOO_LARGE);
+    assert_non_null(strstr(err.text, "--frame-mb"));
+    /* Room for one such frame at a time: four at once all finish, and
+     * three of them waited for the workspace. */
+    render_context_set_frame_mb(ctx, (need >> 20) + 1);
+    mismatches[0] = mismatches[1] = 0;
+    pthread_t t[4];
+    for (int k = 0; k < 4; k++)
+        pthread_create(&t[k], NULL, render_one, &p);
+    for (int k = 0; k < 4; k++)
+        pthread_join(t[k], NULL);
+    print_message("4 frames of %.0f MB with room for one: %d failed, %d waited\n",
+                  need / 1048576.0, mismatches[0], mismatches[1]);
+    assert_int_equal(mismatches[0], 0);
+    assert_true(mismatches[1] >= 3);
+    free(img);
+    render_context_free(ctx);
+    volume_free(vol);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_concurrent_frames_equal_frames_alone),
         cmocka_unit_test(test_a_cancelled_frame_stops_within_a_unit),
         cmocka_unit_test(test_work_limit),
+        cmocka_unit_test(test_frame_workspace_bound),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
