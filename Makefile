@@ -15,7 +15,7 @@ BUILD   ?= build
 BIN     ?= bin
 VERSION := 0.1.0
 
-SERVER_PKGS := libevent libevent_pthreads netcdf zlib libpng
+SERVER_PKGS := libevent libevent_pthreads netcdf hdf5 zlib libpng
 CLIENT_PKGS := x11 xext zlib libpng
 
 # Recursive (=) so pkg-config runs only when a recipe needs it, after deps.

@@ -3,16 +3,19 @@
 #include "server/dataset.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <netcdf.h>
 
 #include "server/cf_decode.h"
 #include "server/dataset_internal.h"
+#include "server/hdf5_guard.h"
 #include "server/minc_scale.h"
 #include "server/nc_attr_text.h"
 #include "server/nc_classic_size.h"
@@ -343,14 +346,78 @@ static int read_metadata(dataset *ds, sp_err *err)
     return nc_attrs_read(ncid, NC_GLOBAL, &ds->gattrs, &ds->ngattrs, err);
 }
 
+/* The file as stat saw it: another inode, or the same rewritten in place
+ * (size, modification time, or status-change time, which no user can set
+ * back), is another file. */
+bool ds_same_file(const struct stat *a, const struct stat *b)
+{
+    return a->st_dev == b->st_dev && a->st_ino == b->st_ino && a->st_size == b->st_size &&
+           a->st_mtim.tv_sec == b->st_mtim.tv_sec && a->st_mtim.tv_nsec == b->st_mtim.tv_nsec &&
+           a->st_ctim.tv_sec == b->st_ctim.tv_sec && a->st_ctim.tv_nsec == b->st_ctim.tv_nsec;
+}
+
+/* 409 unless the file open as fd is still the one st describes. */
+static int still_the_file(int fd, const struct stat *st, const char *relpath, sp_err *err)
+{
+    struct stat now;
+    if (fstat(fd, &now) != 0 || !ds_same_file(&now, st))
+        return sp_fail(err, SP_CONFLICT, "%s changed since it was opened; OPEN it again", relpath);
+    return 0;
+}
+
 /* Opens ds->abspath and reads its metadata into ds; the lock is held.  On
- * failure the file is closed again (ds->ncid = -1). */
-static int open_file(dataset *ds, const struct stat *st, sp_err *err)
+ * failure the file is closed again (ds->ncid = -1).
+ *
+ * The file is opened once, as a descriptor, and checked to be the one st
+ * describes; the HDF5 guard (in the reader) and libnetcdf then open that
+ * descriptor's file through /proc/self/fd/N, not the name, so a file
+ * renamed over the name meanwhile is never the one read.  A fstat after
+ * the metadata read closes the other gap, a rewrite in place: any write
+ * since st was taken changes the status-change time, so a file whose bytes
+ * changed between the check and libnetcdf's reads is refused (409).  The
+ * bytes libnetcdf reads at nc_open (every group, link and dataset object
+ * header: its external-storage lists, layouts, link targets) are thus the
+ * bytes the guard checked; a later rewrite cannot add another file to an
+ * open dataset, whose layout HDF5 holds from its H5Dopen in nc_open.  The
+ * daemon's own metadata read (dataset_open_netcdf) gets the same checks:
+ * it reads the very file the reader checked, unchanged. */
+static int open_file(dataset *ds, const struct stat *st, bool guard, sp_err *err)
 {
     const char *relpath = ds->relpath;
+    /* O_NONBLOCK: a FIFO renamed over the name must not block the open. */
+    int fd = open(ds->abspath, O_RDONLY | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
+    if (fd < 0) {
+        int e = errno;
+        if (e == ENOENT || e == ENOTDIR)
+            return sp_fail(err, SP_NOT_FOUND, "no such file: %s", relpath);
+        if (e == EACCES || e == EPERM)
+            return sp_fail(err, SP_FORBIDDEN, "permission denied: %s", relpath);
+        if (e == EMFILE || e == ENFILE || e == ENOMEM)
+            return sp_fail(err, SP_BUSY, "cannot open %s now: %s; try again later", relpath, strerror(e));
+        return sp_fail(err, SP_BAD_REQUEST, "cannot open %s: %s", relpath, strerror(e));
+    }
+    int rc = still_the_file(fd, st, relpath, err);
+    if (!rc && guard)
+        rc = hdf5_guard_check(fd, relpath, err);
+    if (rc) {
+        close(fd);
+        return rc;
+    }
+    char path[64];
+    snprintf(path, sizeof path, "/proc/self/fd/%d", fd);
     int ncid;
-    int status = nc_open(ds->abspath, NC_NOWRITE, &ncid);
+    int status = nc_open(path, NC_NOWRITE, &ncid);
     if (status != NC_NOERR) {
+        /* libnetcdf does not tell a lack of descriptors from a damaged
+         * file; a dup of the same file does. */
+        int probe = dup(fd), e = errno;
+        if (probe >= 0)
+            close(probe);
+        close(fd);
+        if (probe < 0 && (e == EMFILE || e == ENFILE))
+            return sp_fail(err, SP_BUSY, "cannot open %s now: %s; try again later", relpath, strerror(e));
+        if (status == NC_ENOMEM)
+            return sp_fail(err, SP_BUSY, "cannot open %s now: out of memory; try again later", relpath);
         if (status == ENOENT)
             return sp_fail(err, SP_NOT_FOUND, "no such file: %s", relpath);
         if (status == EACCES)
@@ -362,7 +429,7 @@ static int open_file(dataset *ds, const struct stat *st, sp_err *err)
     }
     ds->ncid = ncid;
 
-    int rc = 0, format = 0;
+    int format = 0;
     nc_inq_format(ncid, &format);
     if (format == NC_FORMAT_CLASSIC || format == NC_FORMAT_64BIT_OFFSET || format == NC_FORMAT_CDF5) {
         uint64_t need = 0, header = 0;
@@ -378,6 +445,9 @@ static int open_file(dataset *ds, const struct stat *st, sp_err *err)
     }
     if (!rc)
         rc = read_metadata(ds, err);
+    if (!rc)
+        rc = still_the_file(fd, st, relpath, err);
+    close(fd);
     if (rc) {
         nc_close(ds->ncid);
         ds->ncid = -1;
@@ -387,7 +457,7 @@ static int open_file(dataset *ds, const struct stat *st, sp_err *err)
 
 int ds_open_in_reader(dataset *ds, const struct stat *st, sp_err *err)
 {
-    return open_file(ds, st, err);
+    return open_file(ds, st, true, err);
 }
 
 int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out, sp_err *err)
@@ -413,7 +483,7 @@ int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out,
         return rc;
     }
     nc_lock();
-    rc = open_file(ds, &st, err);
+    rc = open_file(ds, &st, false, err);
     if (!rc) {
         nc_close(ds->ncid);
         ds->ncid = -1;

@@ -2,6 +2,7 @@
 #ifndef SPLATD_DATASET_INTERNAL_H
 #define SPLATD_DATASET_INTERNAL_H
 
+#include <stdbool.h>
 #include <sys/stat.h>
 
 #include "server/dataset.h"
@@ -16,8 +17,15 @@ int ds_check_file(const char *abspath, const char *relpath, char resolved[4096],
 int ds_new(const char *relpath, const char *resolved, const struct stat *st, dataset **out,
            sp_err *err);
 
+/* True when a and b (stat results) describe the same file unchanged:
+ * device, inode, size, modification and status-change times. */
+bool ds_same_file(const struct stat *a, const struct stat *b);
+
 /* dataset.c, for the reader process (nc_reader.c): opens the netCDF file of
- * ds (from ds_new) and reads all its metadata, leaving it open; and loads
+ * ds (from ds_new), checks it with the HDF5 guard (hdf5_guard.h: 403 for a
+ * file whose data would come from other files) and reads all its metadata,
+ * leaving it open (409 when the file is no longer the one st describes,
+ * before or after the read); and loads
  * variable var at time index t (of the variable's own time dimension) into
  * a new private volume. */
 int ds_open_in_reader(dataset *ds, const struct stat *st, sp_err *err);

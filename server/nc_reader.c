@@ -45,6 +45,11 @@ extern char **environ;
 #define LOAD_BYTES_PER_S (16.0 * 1024 * 1024)
 #define REQUEST_MAGIC 0x6e637271u /* "ncrq" */
 #define REPLY_MAGIC 0x6e637270u   /* "ncrp" */
+#define READY_MAGIC 0x6e637279u   /* "ncry": the reader's first word, once it is up */
+/* For tests only (docs/design.md, "Failures"): a reader started with this
+ * variable set exits with status 1 before it says it is ready, as one that
+ * cannot start (its libraries fail to load, memory runs out) does. */
+#define TEST_FAIL_START_ENV "SPLATD_TEST_READER_FAIL_START"
 
 enum { REQ_OPEN = 1, REQ_LOAD = 2, REQ_FAULT = 3 };
 
@@ -55,7 +60,7 @@ typedef struct reader_request {
     uint64_t t;
     /* REQ_OPEN: the file as the daemon's stat saw it */
     uint64_t dev, ino;
-    int64_t size, mtime_s, mtime_ns;
+    int64_t size, mtime_s, mtime_ns, ctime_s, ctime_ns;
     char relpath[sizeof ((dataset *)0)->relpath];
     char abspath[sizeof ((dataset *)0)->abspath];
 } reader_request;
@@ -229,8 +234,12 @@ static int reader_open(const reader_request *req, dataset **ds, sp_err *err)
 {
     struct stat now;
     if (stat(req->abspath, &now) != 0 || (uint64_t)now.st_dev != req->dev || (uint64_t)now.st_ino != req->ino ||
-        now.st_size != req->size || now.st_mtim.tv_sec != req->mtime_s || now.st_mtim.tv_nsec != req->mtime_ns)
+        now.st_size != req->size || now.st_mtim.tv_sec != req->mtime_s || now.st_mtim.tv_nsec != req->mtime_ns ||
+        now.st_ctim.tv_sec != req->ctime_s || now.st_ctim.tv_nsec != req->ctime_ns)
         return sp_fail(err, SP_CONFLICT, "%s changed since it was opened; OPEN it again", req->relpath);
+    /* ds_open_in_reader opens the file once more, checks that descriptor
+     * against now (so against the daemon's stat), runs the HDF5 guard on
+     * it and has libnetcdf read that same file. */
     int rc = ds_new(req->relpath, req->abspath, &now, ds, err);
     return rc ? rc : ds_open_in_reader(*ds, &now, err);
 }
@@ -300,6 +309,13 @@ __attribute__((constructor)) static void nc_reader_entry(void)
         _exit(1);
     reader_setup(fd);
     warm_up();
+    const char *fail = getenv(TEST_FAIL_START_ENV);
+    if (fail && strcmp(fail, "1") == 0)
+        _exit(1);
+    /* Up: from here on a death is the file's doing (nc_reader.h). */
+    uint32_t ready = READY_MAGIC;
+    if (write_full(fd, &ready, sizeof ready) != 0)
+        _exit(3);
     _exit(reader_main(fd));
 }
 
@@ -483,12 +499,61 @@ static int request(nc_reader *r, const reader_request *req, const char *relpath,
     return sp_fail(err, known ? rep.rc : SP_INTERNAL, "%s", rep.text);
 }
 
+/* Waits for the word a reader sends once it is up (after its set-up and
+ * warm-up, before any request).  One that dies or stays silent before it
+ * has not started: it is reaped and that is 503, the machine's state (out
+ * of processes, memory or descriptors), not the file's. */
+static int await_ready(nc_reader *r, const char *relpath, sp_err *err)
+{
+    double timeout_s = nc_reader_timeout_s();
+    uint32_t word = 0;
+    int io = io_with_deadline(r->fd, &word, sizeof word, false, now_ms() + timeout_s * 1e3);
+    if (io == 0 && word == READY_MAGIC)
+        return 0;
+    if (io == -2) {
+        reap(r);
+        return sp_fail(err, SP_BUSY,
+                       "cannot start a reader process for %s: it was not ready within %g s; try again later",
+                       relpath, timeout_s);
+    }
+    int status = 0;
+    if (io == -1) {
+        /* EOF: it is dead or dying; wait for it to say how. */
+        while (waitpid(r->pid, &status, 0) < 0 && errno == EINTR)
+            ;
+        r->pid = -1;
+    }
+    reap(r);
+    if (io == -1 && WIFSIGNALED(status))
+        return sp_fail(err, SP_BUSY,
+                       "cannot start a reader process for %s: it was killed by signal %d before it was ready; "
+                       "try again later",
+                       relpath, WTERMSIG(status));
+    if (io == -1 && WIFEXITED(status))
+        return sp_fail(err, SP_BUSY,
+                       "cannot start a reader process for %s: it exited with status %d before it was ready; "
+                       "try again later",
+                       relpath, WEXITSTATUS(status));
+    return sp_fail(err, SP_BUSY, "cannot start a reader process for %s: it sent no greeting; try again later",
+                   relpath);
+}
+
 /* Starts the process and has it open the file (relpath: as the dataset
- * starting it names it); on failure it is reaped.  r->lock is held. */
+ * starting it names it); on failure it is reaped.  r->lock is held.  A
+ * reader that does not come up is replaced once (the spare may have died
+ * while it waited, the OOM killer's first choice): two failures in a row
+ * are 503. */
 static int start(nc_reader *r, const char *relpath, sp_err *err)
 {
     snprintf(r->open.relpath, sizeof r->open.relpath, "%s", relpath);
-    int rc = spawn_reader(r, err);
+    int rc = 0;
+    for (int attempt = 0; attempt < 2; attempt++) {
+        rc = spawn_reader(r, err);
+        if (rc)
+            return rc;
+        if (!(rc = await_ready(r, relpath, err)))
+            break;
+    }
     if (rc)
         return rc;
     rc = request(r, &r->open, relpath, "", nc_reader_timeout_s(), SP_BAD_REQUEST, NULL, err);
@@ -506,7 +571,8 @@ static bool same_file(const nc_reader *r, const struct stat *st)
 {
     return r->open.dev == (uint64_t)st->st_dev && r->open.ino == (uint64_t)st->st_ino &&
            r->open.size == (int64_t)st->st_size && r->open.mtime_s == (int64_t)st->st_mtim.tv_sec &&
-           r->open.mtime_ns == (int64_t)st->st_mtim.tv_nsec;
+           r->open.mtime_ns == (int64_t)st->st_mtim.tv_nsec && r->open.ctime_s == (int64_t)st->st_ctim.tv_sec &&
+           r->open.ctime_ns == (int64_t)st->st_ctim.tv_nsec;
 }
 
 /* Ends a reader no dataset uses any more. */
@@ -549,6 +615,8 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
         r->open.size = (int64_t)st->st_size;
         r->open.mtime_s = (int64_t)st->st_mtim.tv_sec;
         r->open.mtime_ns = (int64_t)st->st_mtim.tv_nsec;
+        r->open.ctime_s = (int64_t)st->st_ctim.tv_sec;
+        r->open.ctime_ns = (int64_t)st->st_ctim.tv_nsec;
         snprintf(r->open.abspath, sizeof r->open.abspath, "%s", ds->abspath);
         r->next = registry;
         registry = r;
