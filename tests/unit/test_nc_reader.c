@@ -394,6 +394,99 @@ static void test_one_reader_per_file_none_left_behind(void **state)
     assert_int_equal(zombies, 0);
 }
 
+/* Bytes rewritten in place with the modification time set back: the same
+ * inode, size and mtime, but a new status-change time, which no user can
+ * set back; a restarted reader refuses the file. */
+static void test_rewrite_with_mtime_set_back(void **state)
+{
+    (void)state;
+    char src[4096], path[4096];
+    shared_path("geocat_NCEP_06_climo.nc", src, sizeof src);
+    snprintf(path, sizeof path, "%s/ncep-rewrite.nc", scratch);
+    assert_int_equal(copy_prefix(src, path, (size_t)-1), 0);
+    struct stat before, after;
+    assert_int_equal(stat(path, &before), 0);
+    dataset *ds = open_path(path);
+    volume *v = load(ds, "T", 0);
+    vcache_release(NULL, v);
+    usleep(20000); /* past the file system's timestamp granularity */
+    int fd = open(path, O_WRONLY);
+    assert_true(fd >= 0);
+    char zero[4] = {0};
+    assert_int_equal(pwrite(fd, zero, sizeof zero, before.st_size - 4), 4);
+    close(fd);
+    struct timespec times[2] = {before.st_atim, before.st_mtim};
+    assert_int_equal(utimensat(AT_FDCWD, path, times, 0), 0);
+    assert_int_equal(stat(path, &after), 0);
+    assert_int_equal(after.st_ino, before.st_ino);
+    assert_int_equal(after.st_size, before.st_size);
+    assert_int_equal(after.st_mtim.tv_sec, before.st_mtim.tv_sec);
+    assert_int_equal(after.st_mtim.tv_nsec, before.st_mtim.tv_nsec);
+    assert_true(after.st_ctim.tv_sec != before.st_ctim.tv_sec || after.st_ctim.tv_nsec != before.st_ctim.tv_nsec);
+    assert_int_equal(nc_reader_test_fault(ds->reader, NC_READER_FAULT_EXIT_NOW), 0);
+    wait_dead(nc_reader_pid(ds->reader));
+    sp_err err;
+    v = NULL;
+    assert_int_equal(dataset_load(ds, dataset_find_var(ds, "T"), 0, NULL, &v, &err), SP_CONFLICT);
+    assert_string_equal(err.text, "test.nc changed since it was opened; OPEN it again");
+    assert_null(v);
+    dataset_close(ds);
+}
+
+/* A reader that dies before it is up (here: told to by the test-only
+ * variable, as one whose libraries fail to load or that runs out of memory
+ * at start-up) is the machine's state, 503, not a damaged file (400); for
+ * an OPEN and for the restart before a load alike; and nothing is left
+ * behind: with the variable gone the same file opens and loads. */
+static void test_reader_that_fails_to_start_is_503(void **state)
+{
+    (void)state;
+    dataset *ds = open_wrf();
+    volume *ref = load(ds, "QVAPOR", 1);
+    setenv("SPLATD_TEST_READER_FAIL_START", "1", 1);
+    /* The spare started before may still be healthy: one OPEN of another
+     * file uses it up (and starts the next spare, which inherits the
+     * variable). */
+    char path[4096];
+    shared_path("nibabel_minc1_4d.mnc", path, sizeof path);
+    sp_err err;
+    dataset *other = NULL;
+    int rc = dataset_open_netcdf(path, "minc.nc", &other, &err);
+    assert_true(rc == 0 || rc == SP_BUSY);
+    dataset_close(other);
+    /* Every reader started from now on fails. */
+    shared_path("geocat_NCEP_06_climo.nc", path, sizeof path);
+    other = NULL;
+    assert_int_equal(dataset_open_netcdf(path, "ncep.nc", &other, &err), SP_BUSY);
+    assert_null(other);
+    assert_string_equal(err.text, "cannot start a reader process for ncep.nc: it exited with status 1 before it "
+                                  "was ready; try again later");
+    /* The running reader is unaffected; once it is gone, its restart fails
+     * the same way. */
+    volume *v = load(ds, "QVAPOR", 1);
+    expect_same(ref, v);
+    vcache_release(NULL, v);
+    assert_int_equal(nc_reader_test_fault(ds->reader, NC_READER_FAULT_EXIT_NOW), 0);
+    wait_dead(nc_reader_pid(ds->reader));
+    v = NULL;
+    assert_int_equal(dataset_load(ds, dataset_find_var(ds, "QVAPOR"), 1, NULL, &v, &err), SP_BUSY);
+    assert_null(v);
+    assert_string_equal(err.text, "cannot start a reader process for test.nc: it exited with status 1 before it "
+                                  "was ready; try again later");
+    unsetenv("SPLATD_TEST_READER_FAIL_START");
+    /* The spare now is one of the failing ones: the start replaces it. */
+    v = load(ds, "QVAPOR", 1);
+    expect_same(ref, v);
+    vcache_release(NULL, v);
+    other = open_path(path);
+    dataset_close(other);
+    vcache_release(NULL, ref);
+    dataset_close(ds);
+    int zombies;
+    assert_int_equal(children(&zombies), 1); /* the spare */
+    assert_int_equal(zombies, 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -403,6 +496,8 @@ int main(void)
         cmocka_unit_test(test_hang_during_a_load),
         cmocka_unit_test(test_idle_reader_death_is_silent),
         cmocka_unit_test(test_file_changed_since_open),
+        cmocka_unit_test(test_rewrite_with_mtime_set_back),
+        cmocka_unit_test(test_reader_that_fails_to_start_is_503),
         cmocka_unit_test(test_readers_hold_no_inherited_sockets),
         cmocka_unit_test(test_one_reader_per_file_none_left_behind),
     };
