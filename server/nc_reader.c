@@ -7,6 +7,8 @@
  * the daemon's volume.  The daemon waits with poll and a deadline; EOF on
  * the socket means the reader died (it never closes it otherwise), and
  * waitpid says how. */
+/* memfd_create (the warm-up) */
+#define _GNU_SOURCE
 #include "server/nc_reader.h"
 
 #include <dirent.h>
@@ -21,6 +23,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -32,6 +35,7 @@
 #endif
 
 #include "server/dataset_internal.h"
+#include "server/hdf5_guard.h"
 #include "shared/timing.h"
 
 extern char **environ;
@@ -213,6 +217,15 @@ static void warm_up(void)
     NC_memio mem = {0};
     if (nc_close_memio(ncid, &mem) != NC_NOERR)
         return;
+    /* The HDF5 guard's walk, too, on the same bytes (a memory file: the
+     * guard reads through a descriptor). */
+    int mfd = memfd_create("warm-up", MFD_CLOEXEC);
+    if (mfd >= 0) {
+        sp_err ignored;
+        if (write_full(mfd, mem.memory, mem.size) == 0)
+            hdf5_guard_check(mfd, "warm-up", &ignored);
+        close(mfd);
+    }
     if (nc_open_mem("warm-up", NC_NOWRITE, mem.size, mem.memory, &ncid) == NC_NOERR) {
         char name[NC_MAX_NAME + 1], text[8];
         nc_type type;

@@ -4,7 +4,7 @@
 # Usage: tools/deps.sh [build|test|bench]   (test implies build, bench implies test)
 set -e
 want=${1:-build}
-pkgs="build-essential pkg-config libevent-dev libnetcdf-dev zlib1g-dev libpng-dev libx11-dev libxext-dev"
+pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev"
 case "$want" in
   test|bench) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd" ;;
 esac
