@@ -76,7 +76,12 @@ typedef struct dataset {
  * (Added: the open and the metadata are first done in the dataset's reader
  * process, nc_reader.h, and only then repeated here; a file that crashes or
  * hangs the reader is 400 "<file>: damaged netCDF file (the reader crashed:
- * signal N)" or 400 "<file>: the reader did not finish within S s ...".) */
+ * signal N)" or 400 "<file>: the reader did not finish within S s ...".)
+ * (Added: 403 "<file>: dataset 'T' uses external storage (...)" and the
+ * like for an HDF5 file whose data would come from other files, checked
+ * in the reader before libnetcdf reads it, hdf5_guard.h; 409 when the file
+ * is replaced or rewritten while it is being opened; 503 when no reader
+ * process can be started or the daemon is out of descriptors or memory.) */
 int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out, sp_err *err);
 
 /* Opens a raw brick of nx*ny*nz elements of type "uint8", "uint16", "int16"

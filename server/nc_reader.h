@@ -30,18 +30,29 @@ typedef struct nc_reader nc_reader;
  * it at OPEN) and has it open the file and read its metadata as
  * dataset_open_netcdf does; or gives ds the running reader of the same file
  * (it has done that already).  Returns what that open returned (with its
- * text), or:
+ * text: 403 from the HDF5 guard, hdf5_guard.h, for a file whose data would
+ * come from other files), or:
  *   400 "<file>: damaged netCDF file (the reader crashed: signal N)" (or
  *       "exit status N": a library that calls exit(), a sanitizer report);
  *   400 "<file>: the reader did not finish within S s ..." (killed);
  *   409 when the file is no longer the one stat saw;
- *   503 when no process can be started. */
+ *   503 when no process can be started: "cannot start a reader process:
+ *       <strerror>" (socketpair or posix_spawn failed), or "cannot start a
+ *       reader process for <file>: it exited with status N before it was
+ *       ready; try again later" (or "was killed by signal N", "was not
+ *       ready within S s"): a reader that dies before its first word
+ *       (sent once it is up, before any request) has not started, which is
+ *       the machine's state, not the file's.  Two such in a row (the spare,
+ *       then a fresh one) are needed for the 503.
+ * $SPLATD_TEST_READER_FAIL_START=1 in the environment (tests only) makes
+ * every reader started exit with status 1 before it is up. */
 int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, sp_err *err);
 
 /* Has the reader read and decode variable var (an index valid in ds) at
  * time index t (of the variable's own time dimension) into v, allocated
  * with the variable's nx*ny*nz voxels.  A reader that died is started again
- * first (the file must still be the one opened: else 409).  Errors: those of
+ * first (the file must still be the one opened: else 409; a reader that
+ * does not come up: 503, as for nc_reader_start).  Errors: those of
  * the load in the reader (500 read failure, with libnetcdf's reason); 400
  * "... (the reader crashed reading <var> at time <t>: signal N)"; 500 when
  * it runs past its bound (nc_reader_timeout_s() + 1 s per 16 MiB of
@@ -49,7 +60,8 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
  * in parallel. */
 int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, volume *v, sp_err *err);
 
-/* Datasets of one file (same device, inode, size and modification time)
+/* Datasets of one file (same device, inode, size, modification and
+ * status-change time)
  * share one reader; nc_reader_start of such a file is nc_reader_stop'ped
  * once per call.  The last stop ends the process (SIGKILL: it holds nothing
  * to flush) and frees r. */
