@@ -349,7 +349,7 @@ static int read_metadata(dataset *ds, sp_err *err)
 /* The file as stat saw it: another inode, or the same rewritten in place
  * (size, modification time, or status-change time, which no user can set
  * back), is another file. */
-bool ds_same_file(const struct stat *a, const struct stat *b)
+static bool same_file(const struct stat *a, const struct stat *b)
 {
     return a->st_dev == b->st_dev && a->st_ino == b->st_ino && a->st_size == b->st_size &&
            a->st_mtim.tv_sec == b->st_mtim.tv_sec && a->st_mtim.tv_nsec == b->st_mtim.tv_nsec &&
@@ -360,7 +360,7 @@ bool ds_same_file(const struct stat *a, const struct stat *b)
 static int still_the_file(int fd, const struct stat *st, const char *relpath, sp_err *err)
 {
     struct stat now;
-    if (fstat(fd, &now) != 0 || !ds_same_file(&now, st))
+    if (fstat(fd, &now) != 0 || !same_file(&now, st))
         return sp_fail(err, SP_CONFLICT, "%s changed since it was opened; OPEN it again", relpath);
     return 0;
 }

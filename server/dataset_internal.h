@@ -2,7 +2,6 @@
 #ifndef SPLATD_DATASET_INTERNAL_H
 #define SPLATD_DATASET_INTERNAL_H
 
-#include <stdbool.h>
 #include <sys/stat.h>
 
 #include "server/dataset.h"
@@ -16,10 +15,6 @@ int ds_check_file(const char *abspath, const char *relpath, char resolved[4096],
 /* A new, empty dataset with relpath/abspath/cache_id set (no dims or vars). */
 int ds_new(const char *relpath, const char *resolved, const struct stat *st, dataset **out,
            sp_err *err);
-
-/* True when a and b (stat results) describe the same file unchanged:
- * device, inode, size, modification and status-change times. */
-bool ds_same_file(const struct stat *a, const struct stat *b);
 
 /* dataset.c, for the reader process (nc_reader.c): opens the netCDF file of
  * ds (from ds_new), checks it with the HDF5 guard (hdf5_guard.h: 403 for a
