@@ -5,7 +5,8 @@ are refused with ERR 403 naming the feature and the object, and the daemon
 keeps serving.  The files are written by tests/tools/gen_hdf5_external.c
 with the HDF5 API; the outside values are 1000..1063, the inside ones
 0..63.  Without the guard (server/hdf5_guard.c) ext_storage.nc, ext_link.nc
-and virtual.nc open and RANGE answers "1000 1063": the outside bytes.
+and virtual.nc open and RANGE answers "1000 1063": the outside bytes (the
+user-defined link made libnetcdf fail, 400, as the FIFO ones made it hang).
 
 Also: a daemon out of file descriptors answers 503 (the machine's state),
 not 400 (a damaged file), when it cannot start a reader or open the file
@@ -36,6 +37,7 @@ REFUSED = {
                     "file)",
     "fifo_virtual.nc": "fifo_virtual.nc: dataset 'T' is a virtual dataset (its data would be read from "
                        "other files)",
+    "ud_link.nc": "ud_link.nc: link 'T' is of a user-defined type (it could reach into another file)",
 }
 
 READER_TIMEOUT_S = 5

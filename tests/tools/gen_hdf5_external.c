@@ -19,6 +19,8 @@
  *                     storage (secret.raw)
  *   fifo_link.nc      /T is an external link into the FIFO
  *   fifo_virtual.nc   /T is a virtual dataset mapping the FIFO
+ *   ud_link.nc        /T is a link of a user-defined type (class 200: its
+ *                     traversal could open anything)
  *   good.nc           plain HDF5: /T 4x4x4 = 0..63 and a soft link /S -> /T
  *   good4.nc          netCDF-4 made by libnetcdf only: var "good" = 0..63
  * Exit status 0, or 1 with a message. */
@@ -97,6 +99,16 @@ static hid_t virtual_dcpl(const char *source)
     CHECK(H5Sclose(vspace));
     CHECK(H5Sclose(sspace));
     return dcpl;
+}
+
+/* The user-defined link class: traversal refused (a reader of the file
+ * knows nothing of it anyway; it needs to be registered only to create
+ * the link). */
+#define UD_CLASS ((H5L_type_t)200)
+static hid_t ud_traverse(const char *name, hid_t group, const void *data, size_t size, hid_t lapl, hid_t dxpl)
+{
+    (void)name, (void)group, (void)data, (void)size, (void)lapl, (void)dxpl;
+    return -1;
 }
 
 /* A netCDF-4 file made by libnetcdf: dims z, y, x and float good(z, y, x). */
@@ -183,6 +195,15 @@ int main(int argc, char **argv)
     dcpl = virtual_dcpl(source);
     dataset(file, "T", dcpl, NULL);
     CHECK(H5Pclose(dcpl));
+    CHECK(H5Fclose(file));
+
+    /* A user-defined link. */
+    const H5L_class_t ud = {.version = H5L_LINK_CLASS_T_VERS, .id = UD_CLASS, .comment = "splatd test",
+                            .trav_func = ud_traverse};
+    CHECK(H5Lregister(&ud));
+    file = create(root, "ud_link.nc", H5P_DEFAULT);
+    static const char target[] = "/etc/passwd";
+    CHECK(H5Lcreate_ud(file, "T", UD_CLASS, target, sizeof target, H5P_DEFAULT, H5P_DEFAULT));
     CHECK(H5Fclose(file));
 
     /* (d) controls. */
