@@ -6,7 +6,9 @@
  * data is a list of other files), a virtual dataset (H5D_VIRTUAL: a mapping
  * of datasets in other files), an external link (H5Lcreate_external: an
  * object of another file appears in this one) or a user-defined link type.
- * libnetcdf follows all of them, so a file inside the data root could serve
+ * libnetcdf follows the first three (an unregistered user-defined link
+ * type makes its open fail, but a registered one's traversal code could
+ * open anything), so a file inside the data root could serve
  * /etc/passwd, or any file the daemon can read, through RANGE, HISTOGRAM or
  * a rendering.  The guard opens the file with HDF5 itself, read-only, walks
  * every link and every object reachable from the root group, and refuses
