@@ -1,0 +1,3 @@
+build-tsan/proto/tokenize.o: proto/tokenize.c proto/tokenize.h
+
+proto/tokenize.h:

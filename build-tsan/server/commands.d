@@ -1,0 +1,28 @@
+build-tsan/server/commands.o: server/commands.c server/commands.h \
+  server/net.h server/server.h server/auth_throttle.h shared/log.h \
+  server/session.h server/dataset.h server/vcache.h server/volume.h \
+  shared/error.h server/render.h proto/tokenize.h
+
+server/commands.h:
+
+server/net.h:
+
+server/server.h:
+
+server/auth_throttle.h:
+
+shared/log.h:
+
+server/session.h:
+
+server/dataset.h:
+
+server/vcache.h:
+
+server/volume.h:
+
+shared/error.h:
+
+server/render.h:
+
+proto/tokenize.h:

@@ -1,0 +1,5 @@
+build-tsan/server/lod.o: server/lod.c server/lod.h server/volume.h
+
+server/lod.h:
+
+server/volume.h:

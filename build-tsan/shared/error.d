@@ -1,0 +1,3 @@
+build-tsan/shared/error.o: shared/error.c shared/error.h
+
+shared/error.h:
