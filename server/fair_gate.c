@@ -1,8 +1,10 @@
-/* Fair turns for concurrent frames: a ticket queue (arrival order) with
- * `cap` frames admitted at once.  See fair_gate.h. */
+/* Fair turns for concurrent frames: a FIFO of waiters, each with a
+ * condition variable of its own, and `cap` turns.  A turn that is given up
+ * is handed straight to the waiter at the head (one wake-up, no herd), and
+ * a frame gives its turn up at a unit boundary only after it has held it
+ * for a quantum.  See fair_gate.h. */
 #include "server/fair_gate.h"
 
-#include <errno.h>
 #include <time.h>
 
 #include "shared/timing.h"
@@ -15,25 +17,12 @@ int fair_gate_init(fair_gate *g, int cap)
 {
     g->cap = cap < 1 ? 1 : cap;
     g->running = g->waiting = 0;
-    g->next_ticket = g->admit = 0;
-    g->nabandoned = 0;
-    if (pthread_mutex_init(&g->lock, NULL) != 0)
-        return -1;
-    pthread_condattr_t ca;
-    pthread_condattr_init(&ca);
-    pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
-    int rc = pthread_cond_init(&g->turn, &ca);
-    pthread_condattr_destroy(&ca);
-    if (rc != 0) {
-        pthread_mutex_destroy(&g->lock);
-        return -1;
-    }
-    return 0;
+    g->head = g->tail = NULL;
+    return pthread_mutex_init(&g->lock, NULL) != 0 ? -1 : 0;
 }
 
 void fair_gate_destroy(fair_gate *g)
 {
-    pthread_cond_destroy(&g->turn);
     pthread_mutex_destroy(&g->lock);
 }
 
@@ -42,38 +31,54 @@ static bool is_cancelled(const atomic_bool *cancel)
     return cancel && atomic_load_explicit(cancel, memory_order_relaxed);
 }
 
-/* Lock held.  Moves admission past tickets whose waiters have left. */
-static void skip_abandoned(fair_gate *g)
+/* Lock held: `weight` threads' worth of turns are given up; admit waiters
+ * from the head, in order, while their weight fits. */
+static void hand_over(fair_gate *g, int weight)
 {
-    for (int k = 0; k < g->nabandoned;) {
-        if (g->abandoned[k] == g->admit) {
-            g->abandoned[k] = g->abandoned[--g->nabandoned];
-            g->admit++;
-            k = 0; /* the next ticket may have left too */
-        } else {
-            k++;
-        }
+    g->running -= weight;
+    fair_gate_waiter *w;
+    while ((w = g->head) && g->running + w->weight <= g->cap) {
+        g->head = w->next;
+        if (!g->head)
+            g->tail = NULL;
+        g->waiting--;
+        g->running += w->weight;
+        w->admitted = true;
+        pthread_cond_signal(&w->wake);
     }
 }
 
-/* Lock held.  Waits until ticket t is the next to be admitted and a turn is
- * free.  A cancelled waiter leaves the queue at once: its ticket is marked
- * abandoned and admission skips it (if the small table of abandoned
- * tickets is full, it waits for its turn and gives it back at once). */
-static bool wait_turn(fair_gate *g, uint64_t t, const atomic_bool *cancel)
+/* Lock held: queues the caller and waits for a turn to be handed to it.
+ * A cancelled waiter takes itself out of the queue. */
+static bool wait_turn(fair_gate *g, int weight, const atomic_bool *cancel)
 {
+    fair_gate_waiter w = {.next = NULL, .admitted = false, .weight = weight};
+    pthread_condattr_t ca;
+    pthread_condattr_init(&ca);
+    pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
+    pthread_cond_init(&w.wake, &ca);
+    pthread_condattr_destroy(&ca);
+    if (g->tail)
+        g->tail->next = &w;
+    else
+        g->head = &w;
+    g->tail = &w;
     g->waiting++;
-    bool cancelled = false;
-    while (!(g->admit == t && g->running < g->cap)) {
-        if (!cancelled && is_cancelled(cancel)) {
-            cancelled = true;
-            if (g->nabandoned < FAIR_GATE_MAX_ABANDONED) {
-                g->abandoned[g->nabandoned++] = t;
-                g->waiting--;
-                skip_abandoned(g);
-                pthread_cond_broadcast(&g->turn);
-                return false;
+    while (!w.admitted) {
+        if (is_cancelled(cancel)) {
+            /* Out of the queue (it is in it: only admission removes it). */
+            fair_gate_waiter **p = &g->head, *prev = NULL;
+            while (*p != &w) {
+                prev = *p;
+                p = &(*p)->next;
             }
+            *p = w.next;
+            if (g->tail == &w)
+                g->tail = prev;
+            g->waiting--;
+            pthread_cond_destroy(&w.wake);
+            hand_over(g, 0); /* it may have been the head that did not fit */
+            return false;
         }
         struct timespec ts;
         clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -82,55 +87,74 @@ static bool wait_turn(fair_gate *g, uint64_t t, const atomic_bool *cancel)
             ts.tv_sec++;
             ts.tv_nsec -= 1000000000L;
         }
-        pthread_cond_timedwait(&g->turn, &g->lock, &ts);
+        pthread_cond_timedwait(&w.wake, &g->lock, &ts);
     }
-    g->waiting--;
-    g->admit++;
-    skip_abandoned(g);
-    if (cancelled || is_cancelled(cancel)) {
-        pthread_cond_broadcast(&g->turn);
+    pthread_cond_destroy(&w.wake);
+    if (is_cancelled(cancel)) {
+        hand_over(g, weight); /* admitted, but its client has left: pass it on */
         return false;
     }
-    g->running++;
-    pthread_cond_broadcast(&g->turn); /* the next ticket may fit too */
     return true;
 }
 
-bool fair_gate_enter(fair_gate *g, const atomic_bool *cancel, double *waited_ms)
+static int clamp_weight(const fair_gate *g, int weight)
 {
+    return weight < 1 ? 1 : weight > g->cap ? g->cap : weight;
+}
+
+bool fair_gate_enter(fair_gate *g, int weight, const atomic_bool *cancel, double *waited_ms,
+                     double *turn_start_ms)
+{
+    weight = clamp_weight(g, weight);
     double t0 = now_ms();
     pthread_mutex_lock(&g->lock);
-    uint64_t t = g->next_ticket++;
-    bool ok = wait_turn(g, t, cancel);
+    bool ok = true;
+    if (g->running + weight <= g->cap && !g->head)
+        g->running += weight;
+    else
+        ok = wait_turn(g, weight, cancel);
     pthread_mutex_unlock(&g->lock);
+    double t1 = now_ms();
     if (waited_ms)
-        *waited_ms += now_ms() - t0;
+        *waited_ms += t1 - t0;
+    if (turn_start_ms)
+        *turn_start_ms = t1;
     return ok;
 }
 
-void fair_gate_leave(fair_gate *g)
+void fair_gate_leave(fair_gate *g, int weight)
 {
+    weight = clamp_weight(g, weight);
     pthread_mutex_lock(&g->lock);
-    g->running--;
-    pthread_cond_broadcast(&g->turn);
+    hand_over(g, weight);
     pthread_mutex_unlock(&g->lock);
 }
 
-bool fair_gate_yield(fair_gate *g, const atomic_bool *cancel, double *waited_ms)
+bool fair_gate_yield(fair_gate *g, int weight, const atomic_bool *cancel, double *waited_ms,
+                     double *turn_start_ms)
 {
-    pthread_mutex_lock(&g->lock);
-    if (g->waiting == 0) {
-        pthread_mutex_unlock(&g->lock);
-        return !is_cancelled(cancel);
-    }
+    weight = clamp_weight(g, weight);
+    if (is_cancelled(cancel))
+        return false;
     double t0 = now_ms();
-    g->running--;
-    uint64_t t = g->next_ticket++;
-    pthread_cond_broadcast(&g->turn);
-    bool ok = wait_turn(g, t, cancel);
+    if (turn_start_ms && t0 - *turn_start_ms < FAIR_GATE_QUANTUM_MS)
+        return true; /* its quantum is not over */
+    pthread_mutex_lock(&g->lock);
+    if (!g->head) {
+        pthread_mutex_unlock(&g->lock);
+        if (turn_start_ms)
+            *turn_start_ms = t0; /* nobody waits: a new quantum */
+        return true;
+    }
+    hand_over(g, weight);
+    bool ok = g->running + weight <= g->cap && !g->head ? (g->running += weight, true)
+                                                       : wait_turn(g, weight, cancel);
     pthread_mutex_unlock(&g->lock);
+    double t1 = now_ms();
     if (waited_ms)
-        *waited_ms += now_ms() - t0;
+        *waited_ms += t1 - t0;
+    if (turn_start_ms)
+        *turn_start_ms = t1;
     return ok;
 }
 

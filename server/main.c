@@ -277,12 +277,14 @@ int main(int argc, char **argv)
     umask(mask);
     cfg->file_mode = 0666 & ~mask;
 
-    /* Frames and volumes are large, short-lived buffers made on many job
-     * threads: with glibc's sliding mmap threshold they would end up in
-     * per-thread arenas and stay resident after use.  A fixed threshold
-     * maps every buffer over 1 MiB, and unmaps it when freed (the memory
-     * bound, docs/splatd.1, holds for RSS, not only for what is in use). */
-    mallopt(M_MMAP_THRESHOLD, 1 << 20);
+    /* Frames are large, short-lived buffers made on many job threads (up to
+     * one per client): with an arena per thread, each would keep its own
+     * free memory resident.  A few shared arenas keep the heap compact
+     * (30 slow readers of 4 MiB frames: 190 MB of RSS against 300 MB with
+     * glibc's default; a fixed mmap threshold did no better and made every
+     * frame fault its buffers in again, costing 20-35% of the throughput
+     * of 20 concurrent clients). */
+    mallopt(M_ARENA_MAX, 4);
     signal(SIGPIPE, SIG_IGN);
     if (evthread_use_pthreads() != 0) {
         fprintf(stderr, "splatd: libevent has no pthreads support\n");

@@ -561,16 +561,18 @@ static render_slot *slot_take(render_context *ctx)
     return rs ? rs : slot_new(ctx->max_threads);
 }
 
-/* A slot that served a frame larger than 1024 x 1024 is not kept (its
- * buffers are sized for that frame and would stay resident), nor are more
- * idle slots than frames can compute at once: idle slots hold at most
- * (--threads + 1) x SLOT_KEEP_BYTES. */
-#define SLOT_KEEP_BYTES (80u << 20)
+/* A slot that served a frame of over SLOT_KEEP_BYTES (larger than about
+ * 700 x 700) is not kept (its buffers are sized for that frame and would
+ * stay resident), nor are more than max(SLOT_KEEP_MIN, 2 x --threads) idle
+ * slots: idle slots hold at most that many x SLOT_KEEP_BYTES. */
+#define SLOT_KEEP_BYTES (32u << 20)
+#define SLOT_KEEP_MIN 8 /* idle slots kept: at least this many, or 2 x --threads */
 
 static void slot_give_back(render_context *ctx, render_slot *rs)
 {
     pthread_mutex_lock(&ctx->lock);
-    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES && ctx->nfree_slots <= ctx->max_threads;
+    int keep_slots = 2 * ctx->max_threads > SLOT_KEEP_MIN ? 2 * ctx->max_threads : SLOT_KEEP_MIN;
+    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES && ctx->nfree_slots < keep_slots;
     if (keep) {
         rs->next_free = ctx->free_slots;
         ctx->free_slots = rs;
@@ -907,8 +909,10 @@ typedef struct frame_turn {
     const atomic_bool *cancel;
     pthread_t owner;          /* the job thread: only it takes and gives turns */
     int have_turn;
+    int weight;               /* threads it computes on (fair_gate.h) */
     double queue_ms;          /* time spent waiting for turns */
     double first_wait_ms;     /* of which for the first turn */
+    double turn_start_ms;     /* when the turn held began (the quantum) */
     cls_entry *e;             /* pinned classification, or NULL */
     volume *lod;              /* a held coarse copy, or NULL */
 } frame_turn;
@@ -922,7 +926,8 @@ static int frame_cancelled(const frame_turn *ft)
  * may share) and before the splatting or resampling. */
 static int frame_take_turn(frame_turn *ft, sp_err *err)
 {
-    if (!fair_gate_enter(&ft->ctx->gate, ft->cancel, &ft->queue_ms))
+    if (!fair_gate_enter(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
+                         &ft->turn_start_ms))
         return sp_fail(err, RENDER_CANCELLED, "render cancelled");
     ft->have_turn = 1;
     ft->first_wait_ms = ft->queue_ms;
@@ -938,7 +943,8 @@ static int frame_unit(void *arg)
         return 1;
     if (!ft->have_turn || !pthread_equal(pthread_self(), ft->owner))
         return 0;
-    if (!fair_gate_yield(&ft->ctx->gate, ft->cancel, &ft->queue_ms)) {
+    if (!fair_gate_yield(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
+                         &ft->turn_start_ms)) {
         ft->have_turn = 0;
         return 1;
     }
@@ -948,7 +954,7 @@ static int frame_unit(void *arg)
 static void frame_release(frame_turn *ft)
 {
     if (ft->have_turn)
-        fair_gate_leave(&ft->ctx->gate);
+        fair_gate_leave(&ft->ctx->gate, ft->weight);
     ft->have_turn = 0;
     if (ft->e)
         cls_unpin(ft->ctx, ft->e);
@@ -1351,7 +1357,8 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     atomic_fetch_add(&ctx->frames_running, 1);
     render_stats local;
     memset(&local, 0, sizeof local);
-    frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self()};
+    frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self(),
+                     .weight = p->renderer == RENDERER_SPLAT ? p->workers : 1};
     double t0 = now_ms();
     if (p->renderer == RENDERER_SPLAT && p->workers > 1)
         par_prewake(rs->par);
