@@ -1,7 +1,9 @@
 /* Dataset and metadata commands: LIST, OPEN, INFO, DIMS, VARS, ATTRS, VAR,
- * TIME, RANGE, HISTOGRAM.  OPEN, VAR and TIME read from disk, so they run as
- * jobs; the session changes only when the job succeeded (a failed command
- * changes nothing). */
+ * TIME, RANGE, HISTOGRAM.  LIST, OPEN, VAR and TIME read from disk and
+ * HISTOGRAM reads every voxel, so they run as jobs (nothing slow on the
+ * event loop); the session changes only when the job succeeded (a failed
+ * command changes nothing).  RANGE answers from the volume's precomputed
+ * min/max/counts. */
 #include <dirent.h>
 #include <limits.h>
 #include <math.h>
@@ -20,10 +22,18 @@
 #include "shared/log.h"
 #include "shared/timing.h"
 
-/* ---- LIST ---------------------------------------------------------------- */
+/* ---- LIST: a job ------------------------------------------------------------
+ *
+ * The walk reads directories, so it runs on a job thread like OPEN.  It does
+ * not descend into symlinked directories (a symlink to a regular file inside
+ * the root is listed under the link's name), so symlink loops cannot make
+ * it revisit a folder; bind mounts are bounded by the depth cap.  Besides
+ * the caps on depth and count it stops after a time budget; a listing cut
+ * by any cap answers `OK <count> truncated` (docs/protocol.md). */
 
 #define LIST_MAX_FILES 10000
 #define LIST_MAX_DEPTH 8
+#define LIST_BUDGET_MS 2000.0
 
 static bool is_volume_file(const char *name)
 {
@@ -42,50 +52,83 @@ typedef struct list_entry {
     long long bytes;
 } list_entry;
 
-typedef struct list_acc {
+typedef struct list_job {
+    job base;
+    conn *c;
+    char root[PATH_MAX];
+    char arg[1024];           /* the folder asked for, "" = the root */
+    double budget_ms;
+    /* results */
     list_entry *v;
     size_t n, cap;
-    const char *root;
-} list_acc;
+    double deadline;
+    bool truncated;
+    int rc;
+    sp_err err;
+} list_job;
 
-static void list_walk(list_acc *acc, const char *abs, const char *rel, int depth)
+static bool list_add(list_job *lj, const char *rel, long long bytes)
 {
-    if (depth > LIST_MAX_DEPTH || acc->n >= LIST_MAX_FILES)
+    if (lj->n == lj->cap) {
+        size_t cap = lj->cap ? lj->cap * 2 : 64;
+        list_entry *nv = realloc(lj->v, cap * sizeof *nv);
+        if (!nv)
+            return false;
+        lj->v = nv;
+        lj->cap = cap;
+    }
+    lj->v[lj->n].rel = strdup(rel);
+    lj->v[lj->n].bytes = bytes;
+    if (!lj->v[lj->n].rel)
+        return false;
+    lj->n++;
+    return true;
+}
+
+/* abs is the folder's real path (no symlinks: the walk never enters one). */
+static void list_walk(list_job *lj, const char *abs, const char *rel, int depth)
+{
+    if (depth > LIST_MAX_DEPTH) {
+        lj->truncated = true;
         return;
+    }
     DIR *d = opendir(abs);
     if (!d)
         return;
     struct dirent *de;
-    while ((de = readdir(d)) && acc->n < LIST_MAX_FILES) {
-        if (de->d_name[0] == '.')
-            continue; /* hidden files, ".", ".." */
-        char childrel[PATH_MAX];
-        int n = snprintf(childrel, sizeof childrel, "%s%s%s", rel, rel[0] ? "/" : "", de->d_name);
-        if (n < 0 || (size_t)n >= sizeof childrel)
+    while ((de = readdir(d))) {
+        if (lj->n >= LIST_MAX_FILES || now_ms() > lj->deadline) {
+            lj->truncated = true;
+            break;
+        }
+        /* Hidden files, ".", "..", and names a reply line cannot carry. */
+        if (!path_name_listable(de->d_name))
             continue;
-        /* Resolve through the same policy as OPEN: symlinks leaving the
-         * root are not listed. */
-        char real[PATH_MAX];
-        if (path_resolve_under(acc->root, childrel, real, sizeof real, NULL) != 0)
+        char childrel[PATH_MAX], childabs[PATH_MAX];
+        int n = snprintf(childrel, sizeof childrel, "%s%s%s", rel, rel[0] ? "/" : "", de->d_name);
+        int m = snprintf(childabs, sizeof childabs, "%s/%s", abs, de->d_name);
+        if (n < 0 || (size_t)n >= 1024 || m < 0 || (size_t)m >= sizeof childabs)
             continue;
         struct stat st;
-        if (stat(real, &st) != 0)
+        if (lstat(childabs, &st) != 0)
             continue;
+        if (S_ISLNK(st.st_mode)) {
+            /* Same policy as OPEN (inside the root, a listable target);
+             * a link to a folder is not followed. */
+            char real[PATH_MAX];
+            if (path_resolve_under(lj->root, childrel, real, sizeof real, NULL) != 0 ||
+                stat(real, &st) != 0 || !S_ISREG(st.st_mode))
+                continue;
+        }
         if (S_ISDIR(st.st_mode)) {
-            list_walk(acc, real, childrel, depth + 1);
+            list_walk(lj, childabs, childrel, depth + 1);
+            if (lj->truncated && (lj->n >= LIST_MAX_FILES || now_ms() > lj->deadline))
+                break;
         } else if (S_ISREG(st.st_mode) && is_volume_file(de->d_name)) {
-            if (acc->n == acc->cap) {
-                size_t cap = acc->cap ? acc->cap * 2 : 64;
-                list_entry *nv = realloc(acc->v, cap * sizeof *nv);
-                if (!nv)
-                    break;
-                acc->v = nv;
-                acc->cap = cap;
+            if (!list_add(lj, childrel, (long long)st.st_size)) {
+                lj->truncated = true;
+                break;
             }
-            acc->v[acc->n].rel = strdup(childrel);
-            acc->v[acc->n].bytes = (long long)st.st_size;
-            if (acc->v[acc->n].rel)
-                acc->n++;
         }
     }
     closedir(d);
@@ -96,38 +139,78 @@ static int entry_cmp(const void *a, const void *b)
     return strcmp(((const list_entry *)a)->rel, ((const list_entry *)b)->rel);
 }
 
+static void list_run(job *j)
+{
+    list_job *lj = (list_job *)j;
+    char start[PATH_MAX];
+    if (lj->arg[0]) {
+        lj->rc = path_resolve_under(lj->root, lj->arg, start, sizeof start, &lj->err);
+        if (lj->rc)
+            return;
+        struct stat st;
+        if (stat(start, &st) != 0 || !S_ISDIR(st.st_mode)) {
+            lj->rc = sp_fail(&lj->err, SP_BAD_REQUEST, "LIST: not a directory: %s", lj->arg);
+            return;
+        }
+    } else {
+        snprintf(start, sizeof start, "%s", lj->root);
+    }
+    lj->deadline = now_ms() + lj->budget_ms;
+    list_walk(lj, start, lj->arg, 0);
+    qsort(lj->v, lj->n, sizeof *lj->v, entry_cmp);
+}
+
+static void list_done(job *j)
+{
+    list_job *lj = (list_job *)j;
+    conn *c = lj->c;
+    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+        if (lj->rc) {
+            conn_err(c, lj->rc, "%s", lj->err.text);
+        } else {
+            for (size_t i = 0; i < lj->n; i++)
+                conn_line(c, "FILE %s %lld", lj->v[i].rel, lj->v[i].bytes);
+            conn_ok(c, "%zu%s", lj->n, lj->truncated ? " truncated" : "");
+        }
+    }
+    for (size_t i = 0; i < lj->n; i++)
+        free(lj->v[i].rel);
+    free(lj->v);
+    free(lj);
+    conn_end_job(c);
+}
+
+/* SPLATD_LIST_BUDGET_MS overrides the time budget (tests). */
+static double list_budget_ms(void)
+{
+    const char *env = getenv("SPLATD_LIST_BUDGET_MS");
+    char *end;
+    double v = env ? strtod(env, &end) : 0;
+    if (env && *env && *end == '\0' && v >= 0 && v <= 3600e3)
+        return v;
+    return LIST_BUDGET_MS;
+}
+
 int cmd_list(conn *c, int argc, char **argv, sp_err *err)
 {
-    const char *root = c->srv->cfg.data_root;
-    char start[PATH_MAX];
-    const char *rel = "";
-    if (argc == 2 && strcmp(argv[1], ".") != 0) {
-        int rc = path_resolve_under(root, argv[1], start, sizeof start, err);
-        if (rc)
-            return rc;
-        struct stat st;
-        if (stat(start, &st) != 0 || !S_ISDIR(st.st_mode))
-            return sp_fail(err, SP_BAD_REQUEST, "LIST: not a directory: %s", argv[1]);
-        rel = argv[1];
-    } else {
-        snprintf(start, sizeof start, "%s", root);
-    }
+    const char *arg = argc == 2 && strcmp(argv[1], ".") != 0 ? argv[1] : "";
+    if (strlen(arg) >= sizeof ((list_job *)0)->arg)
+        return sp_fail(err, SP_BAD_REQUEST, "path too long");
+    list_job *lj = calloc(1, sizeof *lj);
+    if (!lj)
+        return sp_fail(err, SP_INTERNAL, "out of memory");
+    lj->base.run = list_run;
+    lj->base.done = list_done;
+    lj->c = c;
+    snprintf(lj->root, sizeof lj->root, "%s", c->srv->cfg.data_root);
     /* Keep "dir/" from producing "dir//file". */
-    char relbuf[PATH_MAX];
-    snprintf(relbuf, sizeof relbuf, "%s", rel);
-    size_t rl = strlen(relbuf);
-    while (rl > 0 && relbuf[rl - 1] == '/')
-        relbuf[--rl] = '\0';
-    list_acc acc = {.root = root};
-    list_walk(&acc, start, relbuf, 0);
-    qsort(acc.v, acc.n, sizeof *acc.v, entry_cmp);
-    for (size_t i = 0; i < acc.n; i++) {
-        conn_line(c, "FILE %s %lld", acc.v[i].rel, acc.v[i].bytes);
-        free(acc.v[i].rel);
-    }
-    free(acc.v);
-    conn_ok(c, "%zu", acc.n);
-    return 0;
+    snprintf(lj->arg, sizeof lj->arg, "%s", arg);
+    size_t rl = strlen(lj->arg);
+    while (rl > 0 && lj->arg[rl - 1] == '/')
+        lj->arg[--rl] = '\0';
+    lj->budget_ms = list_budget_ms();
+    conn_begin_job(c, &lj->base);
+    return CMD_ASYNC;
 }
 
 /* ---- OPEN / VAR / TIME: load jobs ----------------------------------------- */
@@ -472,18 +555,22 @@ int cmd_range(conn *c, int argc, char **argv, sp_err *err)
 
 #define HISTOGRAM_MAX_BINS 4096
 
-int cmd_histogram(conn *c, int argc, char **argv, sp_err *err)
+/* HISTOGRAM reads every voxel (~50 ms for 600x600x160), so it is a job.  The
+ * session's volume cannot change while the connection waits for it. */
+typedef struct hist_job {
+    job base;
+    conn *c;
+    const volume *vol;
+    long bins;
+    size_t *count;
+} hist_job;
+
+static void hist_run(job *j)
 {
-    int rc = need_volume(c, "HISTOGRAM", err);
-    if (rc)
-        return rc;
-    long bins = 64;
-    if (argc == 2 && (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, HISTOGRAM_MAX_BINS, &bins, err)))
-        return rc;
-    const volume *v = c->sess.vol;
-    size_t *count = calloc((size_t)bins, sizeof *count);
-    if (!count)
-        return sp_fail(err, SP_INTERNAL, "out of memory");
+    hist_job *hj = (hist_job *)j;
+    const volume *v = hj->vol;
+    long bins = hj->bins;
+    size_t *count = hj->count;
     double lo = v->min, hi = v->max, width = (hi - lo) / (double)bins;
     size_t n = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
     for (size_t i = 0; i < n; i++) {
@@ -497,10 +584,47 @@ int cmd_histogram(conn *c, int argc, char **argv, sp_err *err)
             b = 0;
         count[b]++;
     }
-    for (long b = 0; b < bins; b++)
-        conn_line(c, "BIN %.9g %.9g %zu", lo + width * (double)b,
-                  b == bins - 1 ? hi : lo + width * (double)(b + 1), count[b]);
-    free(count);
-    conn_ok(c, "%ld", bins);
-    return 0;
+}
+
+static void hist_done(job *j)
+{
+    hist_job *hj = (hist_job *)j;
+    conn *c = hj->c;
+    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+        const volume *v = hj->vol;
+        long bins = hj->bins;
+        double lo = v->min, hi = v->max, width = (hi - lo) / (double)bins;
+        for (long b = 0; b < bins; b++)
+            conn_line(c, "BIN %.9g %.9g %zu", lo + width * (double)b,
+                      b == bins - 1 ? hi : lo + width * (double)(b + 1), hj->count[b]);
+        conn_ok(c, "%ld", bins);
+    }
+    free(hj->count);
+    free(hj);
+    conn_end_job(c);
+}
+
+int cmd_histogram(conn *c, int argc, char **argv, sp_err *err)
+{
+    int rc = need_volume(c, "HISTOGRAM", err);
+    if (rc)
+        return rc;
+    long bins = 64;
+    if (argc == 2 && (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, HISTOGRAM_MAX_BINS, &bins, err)))
+        return rc;
+    hist_job *hj = calloc(1, sizeof *hj);
+    size_t *count = calloc((size_t)bins, sizeof *count);
+    if (!hj || !count) {
+        free(hj);
+        free(count);
+        return sp_fail(err, SP_INTERNAL, "out of memory");
+    }
+    hj->base.run = hist_run;
+    hj->base.done = hist_done;
+    hj->c = c;
+    hj->vol = c->sess.vol;
+    hj->bins = bins;
+    hj->count = count;
+    conn_begin_job(c, &hj->base);
+    return CMD_ASYNC;
 }
