@@ -43,7 +43,10 @@ typedef struct render_job {
 } render_job;
 
 /* Writes pixels to out_dir/name through a temporary file in the same folder
- * and rename(2), so a reader never sees a partial image. */
+ * and rename(2), so a reader never sees a partial image.  The image goes
+ * through mkstemp's descriptor and its size comes from fstat on it: the
+ * temporary name is never opened again, so swapping another file in under
+ * that name cannot redirect the write or the byte count. */
 static int save_atomically(const char *out_dir, mode_t mode, const char *name, const uint8_t *px, int w, int h,
                            int channels, char *path_out, long long *bytes, sp_err *err)
 {
@@ -57,11 +60,22 @@ static int save_atomically(const char *out_dir, mode_t mode, const char *name, c
     /* mkstemp makes the file 0600; an image is for sharing, like any file
      * created under the process umask (read once at start-up). */
     fchmod(fd, mode);
-    close(fd);
+    FILE *f = fdopen(fd, "wb");
+    if (!f) {
+        int e = errno;
+        close(fd);
+        unlink(tmp);
+        return sp_fail(err, SP_INTERNAL, "cannot write in the output folder: %s", strerror(e));
+    }
     size_t n = strlen(name);
     bool png = n > 4 && strcmp(name + n - 4, ".png") == 0;
-    int rc = png ? image_write_png(tmp, px, w, h, channels, err)
-                 : image_write_ppm(tmp, px, w, h, channels, err);
+    int rc = png ? image_write_png_file(f, px, w, h, channels, err)
+                 : image_write_ppm_file(f, px, w, h, channels, err);
+    struct stat st;
+    if (rc == 0 && fstat(fd, &st) != 0)
+        rc = sp_fail(err, SP_INTERNAL, "cannot stat the saved image: %s", strerror(errno));
+    if (fclose(f) != 0 && rc == 0) /* closes fd */
+        rc = sp_fail(err, SP_INTERNAL, "cannot write in the output folder: %s", strerror(errno));
     if (rc) {
         unlink(tmp);
         return rc;
@@ -71,13 +85,7 @@ static int save_atomically(const char *out_dir, mode_t mode, const char *name, c
         unlink(tmp);
         return sp_fail(err, SP_INTERNAL, "cannot rename into the output folder: %s", strerror(e));
     }
-    FILE *f = fopen(final, "rb");
-    *bytes = 0;
-    if (f) {
-        fseek(f, 0, SEEK_END);
-        *bytes = ftell(f);
-        fclose(f);
-    }
+    *bytes = (long long)st.st_size;
     snprintf(path_out, PATH_MAX, "%s", name);
     return 0;
 }

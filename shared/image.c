@@ -38,22 +38,17 @@ static void on_png_warning(png_structp png, png_const_charp msg)
     (void)msg;
 }
 
-int image_write_png(const char *path, const uint8_t *px, int w, int h, int channels, sp_err *err)
+int image_write_png_file(FILE *f, const uint8_t *px, int w, int h, int channels, sp_err *err)
 {
     int rc = check_args("PNG", px, w, h, channels, err);
     if (rc)
         return rc;
-    FILE *f = fopen(path, "wb");
-    if (!f)
-        return sp_fail(err, SP_INTERNAL, "cannot write %s: %s", path, strerror(errno));
     /* volatile: these are read after a longjmp. */
     png_failure *volatile fail = calloc(1, sizeof(png_failure));
     png_structp volatile png = NULL;
     png_infop volatile info = NULL;
-    if (!fail) {
-        fclose(f);
+    if (!fail)
         return sp_fail(err, SP_INTERNAL, "out of memory writing PNG");
-    }
     png = png_create_write_struct(PNG_LIBPNG_VER_STRING, fail, on_png_error, on_png_warning);
     if (png)
         info = png_create_info_struct(png);
@@ -62,14 +57,12 @@ int image_write_png(const char *path, const uint8_t *px, int w, int h, int chann
         png_infop i = info;
         png_destroy_write_struct(p ? &p : NULL, i ? &i : NULL);
         free(fail);
-        fclose(f);
         return sp_fail(err, SP_INTERNAL, "out of memory writing PNG");
     }
     if (setjmp(fail->jump)) {
         png_structp p = png;
         png_infop i = info;
         png_destroy_write_struct(&p, &i);
-        fclose(f);
         rc = sp_fail(err, SP_INTERNAL, "PNG write failed: %s", fail->text);
         free(fail);
         return rc;
@@ -92,19 +85,17 @@ int image_write_png(const char *path, const uint8_t *px, int w, int h, int chann
         png_destroy_write_struct(&p, &i);
     }
     free(fail);
-    if (fclose(f) != 0)
-        return sp_fail(err, SP_INTERNAL, "cannot write %s: %s", path, strerror(errno));
+    if (fflush(f) != 0 || ferror(f))
+        return sp_fail(err, SP_INTERNAL, "PNG write failed: %s", strerror(errno));
     return 0;
 }
 
-int image_write_ppm(const char *path, const uint8_t *px, int w, int h, int channels, sp_err *err)
+int image_write_ppm_file(FILE *f, const uint8_t *px, int w, int h, int channels, sp_err *err)
 {
     int rc = check_args("PPM", px, w, h, channels, err);
     if (rc)
         return rc;
-    FILE *f = fopen(path, "wb");
-    if (!f)
-        return sp_fail(err, SP_INTERNAL, "cannot write %s: %s", path, strerror(errno));
+    errno = 0;
     int ok = fprintf(f, "P6\n%d %d\n255\n", w, h) > 0;
     uint8_t *row = malloc((size_t)w * 3);
     if (!row)
@@ -120,9 +111,37 @@ int image_write_ppm(const char *path, const uint8_t *px, int w, int h, int chann
         ok = fwrite(row, 3, (size_t)w, f) == (size_t)w;
     }
     free(row);
-    int close_failed = fclose(f) != 0;
-    if (!ok || close_failed)
-        return sp_fail(err, SP_INTERNAL, "cannot write %s: %s", path,
+    if (ok && fflush(f) != 0)
+        ok = 0;
+    if (!ok)
+        return sp_fail(err, SP_INTERNAL, "PPM write failed: %s",
                        errno ? strerror(errno) : "short write");
     return 0;
+}
+
+typedef int (*write_fn)(FILE *, const uint8_t *, int, int, int, sp_err *);
+
+static int write_path(write_fn fn, const char *what, const char *path, const uint8_t *px, int w,
+                      int h, int channels, sp_err *err)
+{
+    int rc = check_args(what, px, w, h, channels, err);
+    if (rc)
+        return rc;
+    FILE *f = fopen(path, "wb");
+    if (!f)
+        return sp_fail(err, SP_INTERNAL, "cannot write %s: %s", path, strerror(errno));
+    rc = fn(f, px, w, h, channels, err);
+    if (fclose(f) != 0 && rc == 0)
+        rc = sp_fail(err, SP_INTERNAL, "cannot write %s: %s", path, strerror(errno));
+    return rc;
+}
+
+int image_write_png(const char *path, const uint8_t *px, int w, int h, int channels, sp_err *err)
+{
+    return write_path(image_write_png_file, "PNG", path, px, w, h, channels, err);
+}
+
+int image_write_ppm(const char *path, const uint8_t *px, int w, int h, int channels, sp_err *err)
+{
+    return write_path(image_write_ppm_file, "PPM", path, px, w, h, channels, err);
 }

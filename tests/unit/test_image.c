@@ -119,13 +119,52 @@ static void test_bad_arguments(void **state)
     assert_int_equal(image_write_ppm(path, px, 2, 2, 1, &err), SP_INTERNAL);
 }
 
+/* The stream variants write the same bytes as the path ones into a stream
+ * the caller owns (SAVE's mkstemp descriptor), leaving it open. */
+static void test_stream_variants(void **state)
+{
+    char a[128], b[128];
+    uint8_t *px = pattern(3);
+    sp_err err;
+    for (int png = 0; png < 2; png++) {
+        snprintf(a, sizeof a, "%s/path.%s", dir, png ? "png" : "ppm");
+        snprintf(b, sizeof b, "%s/stream.%s", dir, png ? "png" : "ppm");
+        assert_int_equal(png ? image_write_png(a, px, W, H, 3, &err)
+                             : image_write_ppm(a, px, W, H, 3, &err), 0);
+        FILE *f = fopen(b, "wb");
+        assert_non_null(f);
+        assert_int_equal(png ? image_write_png_file(f, px, W, H, 3, &err)
+                             : image_write_ppm_file(f, px, W, H, 3, &err), 0);
+        /* still open and flushed: the size is visible through the fd */
+        long pos = ftell(f);
+        assert_true(pos > (png ? 8 : W * H * 3));
+        assert_int_equal(fclose(f), 0);
+        static uint8_t ba[1 << 16], bb[1 << 16];
+        FILE *fa = fopen(a, "rb"), *fb = fopen(b, "rb");
+        size_t na = fread(ba, 1, sizeof ba, fa), nb = fread(bb, 1, sizeof bb, fb);
+        fclose(fa);
+        fclose(fb);
+        assert_int_equal(na, (size_t)pos);
+        assert_int_equal(na, nb);
+        assert_memory_equal(ba, bb, na);
+    }
+    /* a stream that cannot be written: 500, not a crash */
+    FILE *ro = fopen(a, "rb");
+    assert_non_null(ro);
+    assert_int_equal(image_write_ppm_file(ro, px, W, H, 3, &err), SP_INTERNAL);
+    assert_int_equal(image_write_png_file(ro, px, W, H, 3, &err), SP_INTERNAL);
+    fclose(ro);
+    assert_int_equal(image_write_png_file(stdout, px, 0, H, 3, &err), SP_BAD_REQUEST);
+    free(px);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_png_gray), cmocka_unit_test(test_png_rgb),
         cmocka_unit_test(test_png_rgba), cmocka_unit_test(test_ppm_gray),
         cmocka_unit_test(test_ppm_rgb),  cmocka_unit_test(test_ppm_rgba),
-        cmocka_unit_test(test_bad_arguments),
+        cmocka_unit_test(test_bad_arguments),  cmocka_unit_test(test_stream_variants),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
