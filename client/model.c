@@ -250,8 +250,13 @@ long long model_apply(model *m, const char *line)
         size_t pos = 0;
         m->open[0] = '\0';
         append(m->open, sizeof m->open, &pos, "OPEN");
-        for (int i = 1; i < nw; i++)
-            append(m->open, sizeof m->open, &pos, " %s", w[i]);
+        for (int i = 1; i < nw; i++) {
+            /* back to one protocol word each (a quoted path stays quoted) */
+            char word[2 * 1024 + 3];
+            if (!proto_quote_word(w[i], word, sizeof word))
+                return -1;
+            append(m->open, sizeof m->open, &pos, " %s", word);
+        }
         m->var[0] = '\0';
         m->time = 0;
         return CHBIT(CH_OPEN) | CHBIT(CH_VAR) | CHBIT(CH_TIME);

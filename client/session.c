@@ -14,6 +14,7 @@
 #include "client/app.h"
 #include "client/config.h"
 #include "client/trace.h"
+#include "proto/tokenize.h"
 #include "shared/timing.h"
 
 void app_message(app *a, bool error, const char *fmt, ...)
@@ -185,8 +186,11 @@ static bool raw_open_line(const char *path, char *out, size_t n)
         if (sscanf(p, "_%ldx%ldx%ld_%15[a-z0-9]%n", &nx, &ny, &nz, type, &used) == 4) {
             for (unsigned t = 0; t < 4; t++)
                 if (!strncmp(type, types[t], strlen(types[t]))) {
-                    snprintf(out, n, "OPEN %s %ld %ld %ld %s", path, nx, ny, nz, types[t]);
-                    return true;
+                    char word[2 * 1024 + 3];
+                    if (!proto_quote_word(path, word, sizeof word))
+                        return false;
+                    int k = snprintf(out, n, "OPEN %s %ld %ld %ld %s", word, nx, ny, nz, types[t]);
+                    return k > 0 && (size_t)k < n;
                 }
         }
     }
@@ -203,11 +207,16 @@ static bool is_netcdf_name(const char *path)
     return false;
 }
 
+/* The path goes in as one protocol word: quoted if it holds a space
+ * (docs/protocol.md, "Names"). */
 static bool open_line_for(const char *path, char *out, size_t n)
 {
     if (is_netcdf_name(path)) {
-        snprintf(out, n, "OPEN %s", path);
-        return true;
+        char word[2 * 1024 + 3];
+        if (!proto_quote_word(path, word, sizeof word))
+            return false;
+        int k = snprintf(out, n, "OPEN %s", word);
+        return k > 0 && (size_t)k < n;
     }
     return raw_open_line(path, out, n);
 }
@@ -423,10 +432,15 @@ static void handle_list(app *a)
     strlist_clear(&a->files);
     strlist_clear(&a->file_paths);
     for (int i = 0; i < a->collect.n; i++) {
-        char path[1024];
-        unsigned long long bytes = 0;
-        if (sscanf(a->collect.s[i], "FILE %1023s %llu", path, &bytes) < 1)
+        /* FILE <name> <bytes>; a name with spaces comes quoted, so it is
+         * split by the protocol's own tokenizer, not by sscanf. */
+        char copy[PROTO_MAX_LINE + 1], *w[4];
+        snprintf(copy, sizeof copy, "%s", a->collect.s[i]);
+        if (proto_tokenize(copy, w, 4) != 3 || strcmp(w[0], "FILE") != 0 || strlen(w[1]) >= 1024)
             continue;
+        const char *path = w[1];
+        long sz;
+        unsigned long long bytes = proto_parse_long(w[2], &sz) && sz >= 0 ? (unsigned long long)sz : 0;
         char text[1100];
         if (bytes >= 1u << 20)
             snprintf(text, sizeof text, "%s  %.1fM", path, (double)bytes / (1 << 20));

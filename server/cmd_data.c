@@ -13,6 +13,7 @@
 #include <strings.h>
 #include <sys/stat.h>
 
+#include "proto/tokenize.h"
 #include "server/args.h"
 #include "server/commands.h"
 #include "server/dataset.h"
@@ -168,8 +169,10 @@ static void list_done(job *j)
         if (lj->rc) {
             conn_err(c, lj->rc, "%s", lj->err.text);
         } else {
+            char word[2 * 1024 + 3];
             for (size_t i = 0; i < lj->n; i++)
-                conn_line(c, "FILE %s %lld", lj->v[i].rel, lj->v[i].bytes);
+                if (proto_quote_word(lj->v[i].rel, word, sizeof word))
+                    conn_line(c, "FILE %s %lld", word, lj->v[i].bytes);
             conn_ok(c, "%zu%s", lj->n, lj->truncated ? " truncated" : "");
         }
     }
@@ -294,11 +297,13 @@ static void load_done(job *j)
     if (new_var)
         session_reset_classification(s);
     if (lj->kind == LOAD_OPEN) {
+        char word[2 * sizeof s->ds->relpath + 3];
+        proto_quote_word(s->ds->relpath, word, sizeof word);
         if (s->var < 0)
-            conn_ok(c, "%s - 0 0 0 %zu (no renderable variable)", s->ds->relpath, s->ds->nt);
+            conn_ok(c, "%s - 0 0 0 %zu (no renderable variable)", word, s->ds->nt);
         else {
-            char prefix[1100];
-            snprintf(prefix, sizeof prefix, "%s ", s->ds->relpath);
+            char prefix[sizeof word + 1];
+            snprintf(prefix, sizeof prefix, "%s ", word);
             reply_var(c, prefix);
         }
     } else if (lj->kind == LOAD_VAR) {
@@ -499,7 +504,9 @@ int cmd_info(conn *c, int argc, char **argv, sp_err *err)
 {
     const session *s = &c->sess;
     const dataset *ds = s->ds;
-    conn_line(c, "DATASET %s", ds->relpath);
+    char word[2 * sizeof ds->relpath + 3];
+    proto_quote_word(ds->relpath, word, sizeof word);
+    conn_line(c, "DATASET %s", word);
     conn_line(c, "FORMAT %s", ds->format);
     for (int i = 0; i < ds->ndims; i++)
         line_dim(c, &ds->dims[i]);

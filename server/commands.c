@@ -89,6 +89,10 @@ void commands_dispatch(conn *c, char *line)
     int n = proto_tokenize(line, words, PROTO_MAX_WORDS);
     if (n == 0)
         return; /* empty lines are ignored */
+    if (n == PROTO_BAD_QUOTE) {
+        conn_err(c, SP_BAD_REQUEST, "bad quoted word (close it; only \\\" and \\\\ escapes)");
+        return;
+    }
     if (n < 0) {
         conn_err(c, SP_BAD_REQUEST, "too many words (limit %d)", PROTO_MAX_WORDS);
         return;

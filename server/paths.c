@@ -28,7 +28,7 @@ bool path_byte_is_control(unsigned char ch)
 }
 
 /* The name rules of docs/protocol.md ("Names"), for every component of p:
- * 400 for a control character or a space, 403 for a hidden component (a
+ * 400 for a control character, 403 for a hidden component (a
  * leading '.', except "." and ".." which the caller handles). */
 static int check_components(const char *p, const char *shown, sp_err *err)
 {
@@ -36,8 +36,6 @@ static int check_components(const char *p, const char *shown, sp_err *err)
         if (path_byte_is_control(*u))
             return sp_fail(err, SP_BAD_REQUEST,
                            "names with control characters are not served");
-    if (strchr(p, ' '))
-        return sp_fail(err, SP_BAD_REQUEST, "names with spaces are not served: %s", shown);
     for (const char *s = p; *s;) {
         const char *e = strchr(s, '/');
         size_t len = e ? (size_t)(e - s) : strlen(s);
@@ -56,7 +54,7 @@ bool path_name_listable(const char *name)
     if (!name[0] || name[0] == '.')
         return false;
     for (const unsigned char *u = (const unsigned char *)name; *u; u++)
-        if (path_byte_is_control(*u) || *u == ' ' || *u == '/')
+        if (path_byte_is_control(*u) || *u == '/')
             return false;
     return true;
 }

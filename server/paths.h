@@ -14,13 +14,13 @@
  * component, a hidden component (leading '.'; "." itself is allowed) or a
  * resolved path outside root (symlink escape); 404 if it does not exist;
  * 400 for an empty or overlong path or a name with a control character
- * (byte < 0x20 or 0x7f) or a space.  The name rules apply to rel and to the
+ * (byte < 0x20 or 0x7f).  The name rules apply to rel and to the
  * resolved path below root (a symlink to ".x.nc" is hidden too); see
  * docs/protocol.md, "Names".  Error texts never echo a control character. */
 int path_resolve_under(const char *root, const char *rel, char *out, size_t outsize, sp_err *err);
 
 /* One directory entry's name as LIST may show it: not hidden, no control
- * character, no space, no '/'. */
+ * character, no '/' (spaces are fine: LIST quotes such names). */
 bool path_name_listable(const char *name);
 bool path_byte_is_control(unsigned char ch);
 

@@ -209,17 +209,15 @@ def test_list_count_cap_says_truncated():
 def test_forged_and_unlistable_names():
     root = tempfile.mkdtemp(prefix="splatd-names-")
     try:
-        shutil.copy(shared("bucky_32x32x32_uint8.raw"), os.path.join(root, "bucky.raw"))
+        brick = shared("bucky_32x32x32_uint8.raw")
+        shutil.copy(brick, os.path.join(root, "bucky.raw"))
         for bad in ("nl\nOK 99 injected.raw", "cr\rx.raw", "esc\x1b[2J.raw", "del\x7f.raw",
-                    "tab\tx.raw", "my file.raw", ".hidden.raw"):
-            shutil.copy(shared("bucky_32x32x32_uint8.raw"), os.path.join(root, bad))
-        os.mkdir(os.path.join(root, "dir with space"))
-        shutil.copy(shared("bucky_32x32x32_uint8.raw"),
-                    os.path.join(root, "dir with space", "inside.raw"))
+                    "tab\tx.raw", ".hidden.raw"):
+            shutil.copy(brick, os.path.join(root, bad))
         os.mkdir(os.path.join(root, ".hid"))
-        shutil.copy(shared("bucky_32x32x32_uint8.raw"), os.path.join(root, ".hid", "x.raw"))
+        shutil.copy(brick, os.path.join(root, ".hid", "x.raw"))
         os.mkdir(os.path.join(root, "ctl\x01dir"))
-        shutil.copy(shared("bucky_32x32x32_uint8.raw"), os.path.join(root, "ctl\x01dir", "y.raw"))
+        shutil.copy(brick, os.path.join(root, "ctl\x01dir", "y.raw"))
         # A visible link to a hidden file or to a name with a control
         # character is refused like the target's name.
         os.symlink(".hidden.raw", os.path.join(root, "to_hidden.raw"))
@@ -232,7 +230,8 @@ def test_forged_and_unlistable_names():
             # The connection is still in step: the next reply is PING's.
             assert c.cmd("PING") == ([], "OK PONG")
             # Control characters: 400 naming the reason (the name is not echoed).
-            for name in ("cr\rx.raw", "esc\x1b[2J.raw", "del\x7f.raw", "ctl\x01dir/y.raw"):
+            for name in ("cr\rx.raw", "esc\x1b[2J.raw", "del\x7f.raw", "ctl\x01dir/y.raw",
+                         "to_cr.raw"):
                 st = c.err("OPEN %s 32 32 32 uint8" % name, 400)
                 assert "control character" in st, st
                 assert "\x1b" not in st and "\r" not in st and "\x7f" not in st
@@ -244,17 +243,76 @@ def test_forged_and_unlistable_names():
                 assert "hidden" in st, st
             st = c.err("LIST .hid", 403)
             assert "hidden" in st, st
-            st = c.err("OPEN to_cr.raw 32 32 32 uint8", 400)
-            assert "control character" in st, st
-            # A name with a space is two words: it cannot be named (the
-            # protocol has no quoting), and it is not listed.
-            c.err("OPEN my file.raw", 400)
-            c.err("OPEN \"my file.raw\" 32 32 32 uint8", 400)
             # Nothing above changed the session.
             c.err("RANGE", 409)
             st = c.ok("OPEN bucky.raw 32 32 32 uint8")[1]
             assert st.startswith("bucky.raw value 32 32 32 1 ")
             assert c.cmd("PING") == ([], "OK PONG")
+    finally:
+        shutil.rmtree(root)
+
+
+def unquote(word):
+    """docs/protocol.md "Names", written out independently of the server."""
+    if not word.startswith('"'):
+        return word
+    assert word.endswith('"') and len(word) >= 2, word
+    out, i, body = [], 0, word[1:-1]
+    while i < len(body):
+        if body[i] == "\\":
+            assert body[i + 1] in '"\\', word
+            i += 1
+        out.append(body[i])
+        i += 1
+    return "".join(out)
+
+
+def test_names_with_spaces_are_listed_quoted_and_open():
+    root = tempfile.mkdtemp(prefix="splatd-spaces-")
+    try:
+        brick = shared("bucky_32x32x32_uint8.raw")
+        names = ["bucky.raw", "my file.raw", 'sp "q" \\.raw', 'q"uo\\te.raw', '"lead.raw',
+                 "dir with space/inside.raw"]
+        os.mkdir(os.path.join(root, "dir with space"))
+        for n in names:
+            shutil.copy(brick, os.path.join(root, n))
+        with Server(data_root=root) as s:
+            c = s.client()
+            data, st = c.ok("LIST")
+            assert st == "6"
+            # Sorted by name; quoted exactly when the name holds a space or
+            # starts with a quote.
+            assert data == ['FILE "\\"lead.raw" 32768',
+                            "FILE bucky.raw 32768",
+                            'FILE "dir with space/inside.raw" 32768',
+                            'FILE "my file.raw" 32768',
+                            'FILE q"uo\\te.raw 32768',
+                            'FILE "sp \\"q\\" \\\\.raw" 32768'], data
+            listed = []
+            for line in data:
+                kw, rest = line.split(" ", 1)
+                word, size = rest.rsplit(" ", 1)
+                listed.append(unquote(word))
+            assert sorted(listed) == sorted(names)
+            # Every listed word opens as it was listed, and OPEN and INFO
+            # name the file with the same word.
+            for line in data:
+                word = line.split(" ", 1)[1].rsplit(" ", 1)[0]
+                st = c.ok("OPEN %s 32 32 32 uint8" % word)[1]
+                assert st.startswith(word + " value 32 32 32 1 "), (word, st)
+                info = c.ok("INFO")[0]
+                assert info[0] == "DATASET " + word, info[:2]
+            c.ok("LIST \"dir with space\"")
+            assert c.ok("LIST \"dir with space/\"")[0] == ['FILE "dir with space/inside.raw" 32768']
+            # A malformed quoted word is 400 and changes nothing.
+            for bad in ('OPEN "my file.raw', 'OPEN "my file.raw"x 32 32 32 uint8',
+                        'OPEN "my\\x.raw" 32 32 32 uint8', 'LIST "dir'):
+                st = c.err(bad, 400)
+                assert "quoted" in st, st
+            info = c.ok("INFO")[0]
+            assert info[0] == "DATASET " + data[-1].split(" ", 1)[1].rsplit(" ", 1)[0]
+            # Unquoted, a name with a space is two words.
+            c.err("OPEN my file.raw", 400)
     finally:
         shutil.rmtree(root)
 

@@ -351,3 +351,28 @@ def test_x11_resize_sends_size_and_rerenders():
             assert sizes[-1] == "> SIZE 412 472", sizes
             check_matches_server(v, s.port, 2.0, v.wait_idle(since=n0))
 test_x11_resize_sends_size_and_rerenders.skip_sanitized = True
+
+
+def test_x11_lists_and_opens_a_name_with_spaces():
+    """LIST quotes a name with spaces; splatview parses the quoted FILE
+    line and sends the name back as one quoted word (docs/protocol.md,
+    "Names")."""
+    import tempfile
+    root = tempfile.mkdtemp(prefix="splatd-x11-spaces-")
+    try:
+        shutil.copy(harness.shared("bucky_32x32x32_uint8.raw"),
+                    os.path.join(root, "my brick_32x32x32_uint8.raw"))
+        with xharness.Xvfb(24) as x, harness.Server(data_root=root) as s:
+            with viewer(x, s.port, []) as v:
+                e = v.wait_idle()
+                sent = [m for _, m in v.sent(e)]
+                opens = [m for m in sent if m.startswith("OPEN ")]
+                assert opens == ['OPEN "my brick_32x32x32_uint8.raw" 32 32 32 uint8'], sent
+                statuses = [m for _, m in v.statuses(e)]
+                assert any(m.startswith('OK "my brick_32x32x32_uint8.raw" value 32 32 32 1 ')
+                           for m in statuses), statuses
+                assert not any(m.startswith("ERR") for m in statuses), statuses
+                check_matches_server(v, s.port, 2.0, e)
+    finally:
+        shutil.rmtree(root)
+test_x11_lists_and_opens_a_name_with_spaces.skip_sanitized = True

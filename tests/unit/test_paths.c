@@ -106,9 +106,53 @@ static void test_missing_and_empty(void **state)
     assert_non_null(strstr(e.text, ".."));
 }
 
+/* docs/protocol.md, "Names": control characters 400 (never echoed), hidden
+ * components 403 (also through a symlink), spaces allowed. */
+static void test_name_rules(void **state)
+{
+    char out[PATH_MAX], p[PATH_MAX * 2], q[PATH_MAX * 2];
+    touch(root, "with space.nc");
+    touch(root, ".hidden.nc");
+    touch(root, "ctl\x01.nc");
+    snprintf(q, sizeof q, "%s/to_hidden.nc", root);
+    assert_int_equal(symlink(".hidden.nc", q), 0);
+    snprintf(q, sizeof q, "%s/to_ctl.nc", root);
+    assert_int_equal(symlink("ctl\x01.nc", q), 0);
+    snprintf(p, sizeof p, "%s/.hdir", root);
+    mkdir(p, 0755);
+    touch(p, "in.nc");
+    assert_int_equal(resolve("with space.nc", out), 0);
+    sp_err e = {0};
+    assert_int_equal(path_resolve_under(root, "ctl\x01.nc", out, PATH_MAX, &e), SP_BAD_REQUEST);
+    assert_non_null(strstr(e.text, "control character"));
+    assert_null(strchr(e.text, '\x01'));
+    assert_int_equal(path_resolve_under(root, "to_ctl.nc", out, PATH_MAX, &e), SP_BAD_REQUEST);
+    assert_int_equal(path_resolve_under(root, "sub/x\x7f", out, PATH_MAX, &e), SP_BAD_REQUEST);
+    assert_int_equal(path_resolve_under(root, "nl\nOK 1.nc", out, PATH_MAX, &e), SP_BAD_REQUEST);
+    assert_int_equal(path_resolve_under(root, ".hidden.nc", out, PATH_MAX, &e), SP_FORBIDDEN);
+    assert_non_null(strstr(e.text, "hidden"));
+    assert_int_equal(resolve(".hdir/in.nc", out), SP_FORBIDDEN);
+    assert_int_equal(resolve("sub/.x.nc", out), SP_FORBIDDEN);
+    assert_int_equal(resolve("to_hidden.nc", out), SP_FORBIDDEN);
+    /* "." is not hidden */
+    assert_int_equal(resolve("./a.nc", out), 0);
+    assert_true(path_name_listable("with space.nc"));
+    assert_true(path_name_listable("a.nc"));
+    assert_false(path_name_listable(".hidden.nc"));
+    assert_false(path_name_listable("."));
+    assert_false(path_name_listable(""));
+    assert_false(path_name_listable("nl\nOK 99 injected.raw"));
+    assert_false(path_name_listable("del\x7f"));
+    assert_false(path_name_listable("tab\tx"));
+}
+
 static void test_output_names(void **state)
 {
     sp_err e;
+    assert_int_equal(path_check_output_name("-rf.png", &e), SP_BAD_REQUEST);
+    assert_non_null(strstr(e.text, "letter or digit"));
+    assert_int_equal(path_check_output_name("_x.png", &e), SP_BAD_REQUEST);
+    assert_int_equal(path_check_output_name("9x.ppm", &e), 0);
     assert_int_equal(path_check_output_name("frame-01.png", &e), 0);
     assert_int_equal(path_check_output_name("a_b.ppm", &e), 0);
     assert_int_equal(path_check_output_name("../x.png", &e), SP_FORBIDDEN);
@@ -127,6 +171,7 @@ int main(void)
         cmocka_unit_test(test_escapes),
         cmocka_unit_test(test_missing_and_empty),
         cmocka_unit_test(test_output_names),
+        cmocka_unit_test(test_name_rules),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

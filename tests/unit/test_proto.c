@@ -37,6 +37,59 @@ static void test_tokenize_empty_and_limit(void **state)
     assert_string_equal(w[2], "c");
 }
 
+static void test_tokenize_quoted_words(void **state)
+{
+    char line[] = "OPEN \"my file.nc\"\t\"a \\\"q\\\" \\\\b\" \"\" x\"y a\\b";
+    char *w[8];
+    int n = proto_tokenize(line, w, 8);
+    assert_int_equal(n, 6);
+    assert_string_equal(w[0], "OPEN");
+    assert_string_equal(w[1], "my file.nc");
+    assert_string_equal(w[2], "a \"q\" \\b");
+    assert_string_equal(w[3], "");
+    /* a quote or backslash inside an unquoted word is an ordinary byte */
+    assert_string_equal(w[4], "x\"y");
+    assert_string_equal(w[5], "a\\b");
+    char last[] = "OPEN \"a b\"";
+    assert_int_equal(proto_tokenize(last, w, 8), 2);
+    assert_string_equal(w[1], "a b");
+}
+
+static void test_tokenize_bad_quotes(void **state)
+{
+    const char *bad[] = {"OPEN \"unterminated", "OPEN \"a\"b", "OPEN \"a\\x\"",
+                         "OPEN \"ends in backslash\\", "\"", NULL};
+    for (int i = 0; bad[i]; i++) {
+        char line[64], *w[8];
+        snprintf(line, sizeof line, "%s", bad[i]);
+        assert_int_equal(proto_tokenize(line, w, 8), PROTO_BAD_QUOTE);
+    }
+}
+
+static void test_quote_word_round_trip(void **state)
+{
+    const char *words[] = {"plain.nc", "my file.nc", "a\"b", "\"lead", "back\\slash",
+                           "sp \"and\" \\", "", "tab\there", NULL};
+    const char *want[] = {"plain.nc", "\"my file.nc\"", "a\"b", "\"\\\"lead\"",
+                          "back\\slash", "\"sp \\\"and\\\" \\\\\"", "\"\"",
+                          "\"tab\there\"", NULL};
+    for (int i = 0; words[i]; i++) {
+        char q[64], line[80], *w[4];
+        assert_true(proto_quote_word(words[i], q, sizeof q));
+        assert_string_equal(q, want[i]);
+        snprintf(line, sizeof line, "X %s Y", q);
+        assert_int_equal(proto_tokenize(line, w, 4), 3);
+        assert_string_equal(w[1], words[i]);
+        assert_string_equal(w[2], "Y");
+    }
+    char small[6];
+    assert_true(proto_quote_word("abcde", small, sizeof small));
+    assert_false(proto_quote_word("abcdef", small, sizeof small));
+    assert_false(proto_quote_word("a b c", small, sizeof small)); /* needs 8 */
+    assert_true(proto_quote_word("a b", small, sizeof small));    /* "a b" + NUL */
+    assert_string_equal(small, "\"a b\"");
+}
+
 static void test_parse_numbers_strict(void **state)
 {
     double d;
@@ -144,6 +197,9 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_tokenize_spaces_tabs),
         cmocka_unit_test(test_tokenize_empty_and_limit),
+        cmocka_unit_test(test_tokenize_quoted_words),
+        cmocka_unit_test(test_tokenize_bad_quotes),
+        cmocka_unit_test(test_quote_word_round_trip),
         cmocka_unit_test(test_parse_numbers_strict),
         cmocka_unit_test(test_frame_header_roundtrip),
         cmocka_unit_test(test_frame_header_rejects),
