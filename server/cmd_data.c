@@ -158,7 +158,8 @@ static void list_run(job *j)
     }
     lj->deadline = now_ms() + lj->budget_ms;
     list_walk(lj, start, lj->arg, 0);
-    qsort(lj->v, lj->n, sizeof *lj->v, entry_cmp);
+    if (lj->n > 1) /* qsort's base must not be NULL, even for 0 entries */
+        qsort(lj->v, lj->n, sizeof *lj->v, entry_cmp);
 }
 
 static void list_done(job *j)

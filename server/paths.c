@@ -101,6 +101,9 @@ int path_check_output_name(const char *name, sp_err *err)
 {
     if (!name || !*name)
         return sp_fail(err, SP_BAD_REQUEST, "empty output name");
+    for (const unsigned char *u = (const unsigned char *)name; *u; u++)
+        if (path_byte_is_control(*u))
+            return sp_fail(err, SP_BAD_REQUEST, "output name has a control character");
     if (strchr(name, '/'))
         return sp_fail(err, SP_FORBIDDEN, "output name must be a plain file name, not a path: %s",
                        name);

@@ -180,15 +180,18 @@ def test_list_time_budget_truncates_and_says_so():
         for i in range(50):
             with open(os.path.join(root, "f%02d.raw" % i), "wb") as f:
                 f.write(b"\0")
-        # SPLATD_LIST_BUDGET_MS (a test hook, docs/protocol.md): 0 = stop at
+        os.mkdir(os.path.join(root, "empty"))
+        # SPLATD_LIST_BUDGET_MS (a test hook, docs/splatd.1): 0 = stop at
         # the first entry.
         with Server(data_root=root, env={"SPLATD_LIST_BUDGET_MS": "0"}) as s:
             data, st = s.client().ok("LIST")
             assert st == "0 truncated", st
             assert data == []
         with Server(data_root=root) as s:
-            data, st = s.client().ok("LIST")
+            c = s.client()
+            data, st = c.ok("LIST")
             assert st == "50" and len(data) == 50
+            assert c.ok("LIST empty") == ([], "0")
     finally:
         shutil.rmtree(root)
 

@@ -152,6 +152,10 @@ static void test_output_names(void **state)
     assert_int_equal(path_check_output_name("-rf.png", &e), SP_BAD_REQUEST);
     assert_non_null(strstr(e.text, "letter or digit"));
     assert_int_equal(path_check_output_name("_x.png", &e), SP_BAD_REQUEST);
+    assert_int_equal(path_check_output_name("\x1bx.png", &e), SP_BAD_REQUEST);
+    assert_null(strchr(e.text, '\x1b'));
+    assert_int_equal(path_check_output_name("x\r.png", &e), SP_BAD_REQUEST);
+    assert_null(strchr(e.text, '\r'));
     assert_int_equal(path_check_output_name("9x.ppm", &e), 0);
     assert_int_equal(path_check_output_name("frame-01.png", &e), 0);
     assert_int_equal(path_check_output_name("a_b.ppm", &e), 0);
