@@ -1,3 +1,0 @@
-build-tsan/shared/error.o: shared/error.c shared/error.h
-
-shared/error.h:
