@@ -296,6 +296,7 @@ int main(int argc, char **argv)
     /* One job thread per client at most (+1: a refused client's close). */
     srv.jobs = srv.base ? jobq_new(srv.base, JOB_THREADS, cfg->max_clients + 1) : NULL;
     srv.start_ms = now_ms();
+    srv.log_conns.max_lines = 1000; /* connections opened and closed: 1000 lines per 10 s */
     if (!srv.base || !srv.cache || !srv.render || !srv.jobs) {
         fprintf(stderr, "splatd: out of memory at start-up\n");
         return 1;

@@ -115,7 +115,7 @@ void conn_err(conn *c, int code, const char *fmt, ...)
     for (char *p = text; *p; p++)
         if ((unsigned char)*p < 0x20 || *p == 0x7f)
             *p = ' '; /* the log line stays one line too */
-    log_msg(LOG_INFO, "conn %lu: ERR %d %s", c->id, code, text);
+    log_limited(&c->log_errors, LOG_INFO, "conn %lu: ERR %d %s", c->id, code, text);
     if (!c->bev || c->closing)
         return;
     evbuffer_add_printf(bufferevent_get_output(c->bev), "ERR %d %s\n", code, text);
@@ -236,7 +236,8 @@ static void conn_free(conn *c)
     if (c->next)
         c->next->prev = c->prev;
     srv->nclients--;
-    log_msg(LOG_INFO, "conn %lu: closed %s after %lu commands, %.1f s", c->id, c->peer,
+    log_limited(&srv->log_conns, LOG_INFO, "conn %lu: closed %s after %lu commands, %.1f s",
+                c->id, c->peer,
             c->commands, (now_ms() - c->opened_ms) / 1000.0);
     session_clear(&c->sess, srv);
     if (c->bev)
@@ -486,7 +487,8 @@ static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct soc
         conn_close_after_flush(c);
         return;
     }
-    log_msg(LOG_INFO, "conn %lu: open from %s (%d clients)", c->id, c->peer, srv->nclients);
+    log_limited(&srv->log_conns, LOG_INFO, "conn %lu: open from %s (%d clients)", c->id, c->peer,
+                srv->nclients);
 }
 
 /* accept(2) failed.  Out of descriptors (or kernel memory), the pending

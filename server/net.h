@@ -37,6 +37,7 @@ typedef struct conn {
     char delay_text[256];
     bool delay_close;         /* close after the held-back reply */
     unsigned long commands;
+    log_limit log_errors;     /* its ERR lines in the log: a flood of bad input is not a flood of lines */
 } conn;
 
 int net_listen(server *srv, sp_err *err);

@@ -60,6 +60,7 @@ typedef struct server {
     uint64_t accept_pauses;
     auth_throttle auth;
     log_limit log_accept, log_auth, log_refused;
+    log_limit log_conns;           /* connections opened and closed: 1000 lines per window */
     uint64_t timeouts_idle, timeouts_line, evicted_idle;
 } server;
 

@@ -60,7 +60,7 @@ void log_limited(log_limit *l, enum log_level level, const char *fmt, ...)
         l->lines = 0;
         l->suppressed = 0;
     }
-    if (l->lines >= LOG_LIMIT_LINES) {
+    if (l->lines >= (l->max_lines > 0 ? l->max_lines : LOG_LIMIT_LINES)) {
         l->suppressed++;
         return;
     }

@@ -21,6 +21,7 @@ void log_msg(enum log_level level, const char *fmt, ...)
 #define LOG_LIMIT_LINES 10
 #define LOG_LIMIT_WINDOW_MS 10000.0
 typedef struct log_limit {
+    int max_lines;            /* per window; 0: LOG_LIMIT_LINES */
     double window_start_ms;
     int lines;
     unsigned long suppressed;

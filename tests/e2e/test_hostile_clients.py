@@ -387,3 +387,18 @@ def test_wrong_tokens_are_answered_late_and_throttled_per_address():
         g.close()
         log = s.log()
         assert log.count("wrong AUTH token") <= 10 + 1, log.count("wrong AUTH token")
+
+
+def test_a_flood_of_bad_commands_is_not_a_flood_of_log_lines():
+    with Server() as s:
+        c = s.client()
+        n = 3000
+        c.send("NOSUCH\n" * n)
+        for _ in range(n):
+            assert c.reply()[1].startswith("ERR 400 unknown command")
+        assert c.cmd("PING") == ([], "OK PONG")
+        log = s.log()
+        lines = log.count(": ERR 400 unknown command")
+        print("%d bad commands: %d ERR lines in the log, then %r" % (
+            n, lines, [l for l in log.splitlines() if "not logged" in l][:1]))
+        assert 1 <= lines <= 20, lines
