@@ -112,6 +112,7 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "STAT cache_budget_bytes %zu", vcache_budget(srv->cache));
     conn_line(c, "STAT memory_accounted_bytes %zu", vcache_live_bytes(srv->cache));
     conn_line(c, "STAT frames_running %d", render_frames_running(srv->render));
+    conn_line(c, "STAT frame_workspaces %d", render_workspaces(srv->render));
     conn_line(c, "STAT classification_bytes %zu", vcache_charged_bytes(srv->cache));
     conn_line(c, "STAT timeouts_idle %llu", (unsigned long long)srv->timeouts_idle);
     conn_line(c, "STAT timeouts_line %llu", (unsigned long long)srv->timeouts_line);

@@ -9,9 +9,9 @@
 
 #include "shared/timing.h"
 
-/* A waiter re-checks its cancel flag this often (a client that leaves while
- * its frame waits is noticed within this). */
-#define GATE_POLL_MS 20
+/* A waiter re-checks its cancel flag at least this often; a cancellation
+ * wakes it at once (fair_gate_wake_all), this is only a safety net. */
+#define GATE_POLL_MS 1000
 
 int fair_gate_init(fair_gate *g, int cap)
 {
@@ -164,4 +164,12 @@ int fair_gate_waiting(fair_gate *g)
     int n = g->waiting;
     pthread_mutex_unlock(&g->lock);
     return n;
+}
+
+void fair_gate_wake_all(fair_gate *g)
+{
+    pthread_mutex_lock(&g->lock);
+    for (fair_gate_waiter *w = g->head; w; w = w->next)
+        pthread_cond_signal(&w->wake);
+    pthread_mutex_unlock(&g->lock);
 }

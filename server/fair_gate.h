@@ -14,7 +14,8 @@
  * frame ahead of it, whatever their size: the units are the grain of the
  * interleaving, as the T3D splatter's blocks were the grain of its load
  * balance.  A waiting frame whose client left (cancel) leaves the queue
- * within GATE_POLL_MS. */
+ * when fair_gate_wake_all is called (render_wake_waiters, on every
+ * cancellation). */
 #ifndef SPLATD_FAIR_GATE_H
 #define SPLATD_FAIR_GATE_H
 
@@ -60,6 +61,9 @@ void fair_gate_leave(fair_gate *g, int weight);
  * it and queues again.  Returns false (and holds no turn) when cancelled. */
 bool fair_gate_yield(fair_gate *g, int weight, const atomic_bool *cancel, double *waited_ms,
                      double *turn_start_ms);
+
+/* Wakes every waiter to look at its cancel flag (a client left). */
+void fair_gate_wake_all(fair_gate *g);
 
 /* Frames waiting for a turn now. */
 int fair_gate_waiting(fair_gate *g);

@@ -278,13 +278,16 @@ int main(int argc, char **argv)
     cfg->file_mode = 0666 & ~mask;
 
     /* Frames are large, short-lived buffers made on many job threads (up to
-     * one per client): with an arena per thread, each would keep its own
-     * free memory resident.  A few shared arenas keep the heap compact
-     * (30 slow readers of 4 MiB frames: 190 MB of RSS against 300 MB with
-     * glibc's default; a fixed mmap threshold did no better and made every
-     * frame fault its buffers in again, costing 20-35% of the throughput
-     * of 20 concurrent clients). */
+     * one per client).  With an arena per thread each would keep its own
+     * free memory, and with glibc's automatic trimming a buffer freed at the
+     * top of a heap is given back and faulted in again by the next frame
+     * (page faults cost ~25 us each on this kind of VM: a 512 x 512 frame's
+     * buffers, ~0.5 ms).  So: a few shared arenas, buffers up to 32 MiB from
+     * the heap, no automatic trim; net.c's sweep trims when no frame runs
+     * (docs/design.md, "Memory bounded by the flags"). */
     mallopt(M_ARENA_MAX, 4);
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, 512 << 20);
     signal(SIGPIPE, SIG_IGN);
     if (evthread_use_pthreads() != 0) {
         fprintf(stderr, "splatd: libevent has no pthreads support\n");

@@ -18,6 +18,7 @@
 #include "proto/tokenize.h"
 #include "server/commands.h"
 #include "server/jobs.h"
+#include "server/render.h"
 #include "shared/log.h"
 #include "shared/timing.h"
 
@@ -221,8 +222,10 @@ static void conn_free(conn *c)
     if (c->busy) {
         /* A job still reads the session: free when its done() runs. */
         c->gone = true;
-        if (c->job)
+        if (c->job) {
             atomic_store(&c->job->cancelled, true);
+            render_wake_waiters(srv->render); /* if its frame waits, it stops waiting */
+        }
         if (c->bev) {
             bufferevent_free(c->bev);
             c->bev = NULL;

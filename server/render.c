@@ -134,6 +134,9 @@ struct render_context {
     int ncls, cls_cap;
     render_slot *free_slots;
     int nfree_slots;
+    int nslots;                     /* made and not freed (in use or free) */
+    double last_slot_take_ms;       /* when a frame last took a slot */
+    pthread_cond_t slot_freed;
     int own_budget;                 /* budget is a private unbounded one */
     /* frame workspaces: what frames in flight may hold at once */
     pthread_cond_t mem_freed;
@@ -549,34 +552,89 @@ static render_slot *slot_new(int max_threads)
     return rs;
 }
 
-static render_slot *slot_take(render_context *ctx)
+/* How many workspaces exist at once.  Up to SLOT_BASE (2 x --threads + 2)
+ * a frame gets one at once.  Beyond that it waits for one to be given back,
+ * as long as workspaces keep coming back (under load, frames end every few
+ * ms and the frames in flight recycle a few workspaces, as one workspace
+ * served every frame before frames ran at once); only when none has been
+ * taken for SLOT_PATIENCE_MS, i.e. every workspace is held by a long frame,
+ * is one more made, so a long frame cannot make a short one wait for it to
+ * end.  The frame-workspace budget (--frame-mb) bounds the total. */
+#define SLOT_PATIENCE_MS 20.0
+
+/* Waiters for a slot or workspace memory are woken by what they wait for
+ * and by every cancellation (render_wake_waiters); this is a safety net. */
+#define WAKE_POLL_MS 1000.0
+
+static void timed_wait(pthread_cond_t *cv, pthread_mutex_t *m, double ms)
 {
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    long ns = ts.tv_nsec + (long)(ms * 1e6);
+    ts.tv_sec += ns / 1000000000L;
+    ts.tv_nsec = ns % 1000000000L;
+    pthread_cond_timedwait(cv, m, &ts);
+}
+
+static int slot_base(const render_context *ctx)
+{
+    return 2 * ctx->max_threads + 2;
+}
+
+static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, double *waited_ms)
+{
+    double t0 = now_ms();
     pthread_mutex_lock(&ctx->lock);
-    render_slot *rs = ctx->free_slots;
-    if (rs) {
-        ctx->free_slots = rs->next_free;
-        ctx->nfree_slots--;
+    render_slot *rs = NULL;
+    bool make = false;
+    for (;;) {
+        if ((rs = ctx->free_slots)) {
+            ctx->free_slots = rs->next_free;
+            ctx->nfree_slots--;
+            break;
+        }
+        double now = now_ms();
+        if (ctx->nslots < slot_base(ctx) || now - ctx->last_slot_take_ms > SLOT_PATIENCE_MS) {
+            make = true;
+            ctx->nslots++;
+            break;
+        }
+        if (cancel && atomic_load_explicit(cancel, memory_order_relaxed))
+            break;
+        /* Wakes when a slot comes back, on a cancellation, or when the
+         * patience has run out. */
+        double left = SLOT_PATIENCE_MS - (now - ctx->last_slot_take_ms);
+        timed_wait(&ctx->slot_freed, &ctx->lock, left > 1 ? left : 1);
     }
+    ctx->last_slot_take_ms = now_ms();
     pthread_mutex_unlock(&ctx->lock);
-    return rs ? rs : slot_new(ctx->max_threads);
+    if (make && !(rs = slot_new(ctx->max_threads))) {
+        pthread_mutex_lock(&ctx->lock);
+        ctx->nslots--;
+        pthread_mutex_unlock(&ctx->lock);
+    }
+    if (waited_ms)
+        *waited_ms += now_ms() - t0;
+    return rs;
 }
 
 /* A slot that served a frame of over SLOT_KEEP_BYTES (larger than about
  * 700 x 700) is not kept (its buffers are sized for that frame and would
- * stay resident), nor are more than max(SLOT_KEEP_MIN, 2 x --threads) idle
- * slots: idle slots hold at most that many x SLOT_KEEP_BYTES. */
+ * stay resident), nor are more than SLOT_BASE idle slots: idle slots hold
+ * at most SLOT_BASE x SLOT_KEEP_BYTES. */
 #define SLOT_KEEP_BYTES (32u << 20)
-#define SLOT_KEEP_MIN 8 /* idle slots kept: at least this many, or 2 x --threads */
 
 static void slot_give_back(render_context *ctx, render_slot *rs)
 {
     pthread_mutex_lock(&ctx->lock);
-    int keep_slots = 2 * ctx->max_threads > SLOT_KEEP_MIN ? 2 * ctx->max_threads : SLOT_KEEP_MIN;
-    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES && ctx->nfree_slots < keep_slots;
+    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES && ctx->nfree_slots < slot_base(ctx);
     if (keep) {
         rs->next_free = ctx->free_slots;
         ctx->free_slots = rs;
         ctx->nfree_slots++;
+        pthread_cond_signal(&ctx->slot_freed);
+    } else {
+        ctx->nslots--;
     }
     pthread_mutex_unlock(&ctx->lock);
     if (!keep)
@@ -601,14 +659,7 @@ static int frame_mem_reserve(render_context *ctx, size_t bytes, const atomic_boo
             rc = sp_fail(err, RENDER_CANCELLED, "render cancelled");
             break;
         }
-        struct timespec ts;
-        clock_gettime(CLOCK_REALTIME, &ts);
-        ts.tv_nsec += 20 * 1000000L;
-        if (ts.tv_nsec >= 1000000000L) {
-            ts.tv_sec++;
-            ts.tv_nsec -= 1000000000L;
-        }
-        pthread_cond_timedwait(&ctx->mem_freed, &ctx->lock, &ts);
+        timed_wait(&ctx->mem_freed, &ctx->lock, WAKE_POLL_MS);
     }
     if (!rc)
         ctx->frame_mem_used += bytes;
@@ -649,6 +700,13 @@ render_context *render_context_new(int max_threads)
         free(ctx);
         return NULL;
     }
+    if (pthread_cond_init(&ctx->slot_freed, NULL) != 0) {
+        pthread_cond_destroy(&ctx->mem_freed);
+        pthread_cond_destroy(&ctx->built);
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx);
+        return NULL;
+    }
     if (fair_gate_init(&ctx->gate, ctx->max_threads) != 0) {
         pthread_cond_destroy(&ctx->built);
         pthread_mutex_destroy(&ctx->lock);
@@ -665,6 +723,7 @@ render_context *render_context_new(int max_threads)
         render_context_free(ctx);
         return NULL;
     }
+    ctx->nslots = 1;
     slot_give_back(ctx, rs);
     return ctx;
 }
@@ -711,6 +770,7 @@ void render_context_free(render_context *ctx)
     if (ctx->own_budget)
         vcache_free(ctx->budget);
     fair_gate_destroy(&ctx->gate);
+    pthread_cond_destroy(&ctx->slot_freed);
     pthread_cond_destroy(&ctx->mem_freed);
     pthread_cond_destroy(&ctx->built);
     pthread_mutex_destroy(&ctx->lock);
@@ -1022,6 +1082,11 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         st->classify_ms += now_ms() - t_cls;
     if ((rc = frame_take_turn(ft, err)))
         return rc;
+    /* The pool threads start spinning for this frame now that it computes
+     * (not while it waited for its turn), overlapping their wake-up with
+     * the set-up below. */
+    if (p->workers > 1)
+        par_prewake(rs->par);
     const double sample_units = lk * slice_dist / vx->unit;
     /* P > 1: the tables are filled on the pool (stage_tables) */
     const int parallel = p->workers > 1;
@@ -1348,9 +1413,11 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     double mem_wait_ms = 0;
     if ((rc = frame_mem_reserve(ctx, mem, p->cancel, &mem_wait_ms, err)))
         return rc;
-    render_slot *rs = slot_take(ctx);
+    render_slot *rs = slot_take(ctx, p->cancel, &mem_wait_ms);
     if (!rs) {
         frame_mem_release(ctx, mem);
+        if (p->cancel && atomic_load(p->cancel))
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a frame");
     }
     rs->frame_bytes = mem;
@@ -1360,8 +1427,6 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self(),
                      .weight = p->renderer == RENDERER_SPLAT ? p->workers : 1};
     double t0 = now_ms();
-    if (p->renderer == RENDERER_SPLAT && p->workers > 1)
-        par_prewake(rs->par);
     view_xform vx;
     view_setup(&vx, p, v->nx, v->ny, v->nz);
     if (p->renderer == RENDERER_SLICE) {
@@ -1444,7 +1509,7 @@ int render_probe(render_context *ctx, const volume *v, const render_params *p, i
     if (px < 0 || py < 0 || px >= p->width || py >= p->height)
         return sp_fail(err, SP_BAD_REQUEST, "pixel %d %d outside the %dx%d image", px, py,
                        p->width, p->height);
-    render_slot *rs = slot_take(ctx);
+    render_slot *rs = slot_take(ctx, p->cancel, NULL);
     if (!rs)
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a probe");
     view_xform vx;
@@ -1477,4 +1542,21 @@ int render_probe(render_context *ctx, const volume *v, const render_params *p, i
 int render_frames_running(render_context *ctx)
 {
     return atomic_load(&ctx->frames_running);
+}
+
+void render_wake_waiters(render_context *ctx)
+{
+    pthread_mutex_lock(&ctx->lock);
+    pthread_cond_broadcast(&ctx->slot_freed);
+    pthread_cond_broadcast(&ctx->mem_freed);
+    pthread_mutex_unlock(&ctx->lock);
+    fair_gate_wake_all(&ctx->gate);
+}
+
+int render_workspaces(render_context *ctx)
+{
+    pthread_mutex_lock(&ctx->lock);
+    int n = ctx->nslots;
+    pthread_mutex_unlock(&ctx->lock);
+    return n;
 }

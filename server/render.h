@@ -120,6 +120,12 @@ double render_frame_work(const volume *v, const render_params *p);
 
 /* Frames being rendered now, waiting for turns included (STATS). */
 int render_frames_running(render_context *ctx);
+/* A frame was cancelled: frames waiting for a turn, a workspace or its
+ * memory look at their cancel flags now. */
+void render_wake_waiters(render_context *ctx);
+
+/* Frame workspaces that exist now (in use or kept idle). */
+int render_workspaces(render_context *ctx);
 
 /* Fills p with the defaults for volume v (VIEW 0 0, ZOOM 1, 512x512, gray
  * colour band and a ramp alpha band over [v->min, v->max], shading on with

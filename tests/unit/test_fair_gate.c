@@ -169,7 +169,8 @@ static void test_a_cancelled_waiter_stops_waiting(void **state)
     wait_for_waiters(1);
     double t0 = now_ms();
     atomic_store(&cancel_flag, true);
-    /* It leaves while the turn is still held: within its poll period. */
+    fair_gate_wake_all(&gate); /* as render_wake_waiters does on a cancellation */
+    /* It leaves while the turn is still held. */
     pthread_join(t, NULL);
     double took = now_ms() - t0;
     print_message("a cancelled waiter left after %.1f ms\n", took);
