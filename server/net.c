@@ -9,6 +9,7 @@
 #include <event2/event.h>
 #include <event2/listener.h>
 #include <errno.h>
+#include <malloc.h>
 #include <netdb.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -389,12 +390,50 @@ static bool evict_idle(server *srv, conn *newc)
     return true;
 }
 
+/* Giving free heap memory back to the system: glibc's automatic trim is
+ * off (main.c: it made every frame fault its buffers in again), so the
+ * sweep does it on a job thread when no frame runs and frames ended since
+ * the last trim. */
+typedef struct trim_job {
+    job base;
+    server *srv;
+} trim_job;
+
+static void trim_run(job *j)
+{
+    malloc_trim(0);
+}
+
+static void trim_done(job *j)
+{
+    ((trim_job *)j)->srv->trim_in_flight = false;
+    free(j);
+}
+
+static void maybe_trim(server *srv)
+{
+    if (srv->trim_in_flight || srv->total_frames == srv->frames_at_last_trim ||
+        render_frames_running(srv->render) > 0)
+        return;
+    trim_job *t = calloc(1, sizeof *t);
+    if (!t)
+        return;
+    t->base.run = trim_run;
+    t->base.done = trim_done;
+    t->srv = srv;
+    srv->trim_in_flight = true;
+    srv->frames_at_last_trim = srv->total_frames;
+    jobq_submit(srv->jobs, &t->base);
+}
+
 /* Once a second: connections silent for --idle-timeout, or mid-line for
- * --line-timeout (a slow-loris client), are closed. */
+ * --line-timeout (a slow-loris client), are closed; free heap memory goes
+ * back to the system when no frame runs. */
 static void on_sweep(evutil_socket_t fd, short what, void *arg)
 {
     server *srv = arg;
     double now = now_ms();
+    maybe_trim(srv);
     conn *c = srv->conns;
     while (c) {
         conn *next = c->next;

@@ -62,6 +62,8 @@ typedef struct server {
     log_limit log_accept, log_auth, log_refused;
     log_limit log_conns;           /* connections opened and closed: 1000 lines per window */
     uint64_t timeouts_idle, timeouts_line, evicted_idle;
+    bool trim_in_flight;            /* a malloc_trim job runs (net.c) */
+    uint64_t frames_at_last_trim;
 } server;
 
 #endif
