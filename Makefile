@@ -3,6 +3,7 @@
 #   make run      install deps, build, serve the demo data on 127.0.0.1:7528
 #   make test     install deps, build, run every test (also under ASan+UBSan)
 #   make bench    benchmarks (medians, side-by-side with VolPack)
+#   make fuzz     libFuzzer harnesses, FUZZ_SECONDS (default 60) each
 #   make install PREFIX=/usr/local
 #
 # Sources are picked up by directory: server/*.c -> splatd, client/*.c ->
@@ -44,9 +45,18 @@ TOOL_BIN  := $(TOOL_SRC:tests/tools/%.c=$(BUILD)/tools/%)
 BENCH_SRC := $(wildcard tests/bench/*.c)
 BENCH_BIN := $(BENCH_SRC:tests/bench/%.c=$(BUILD)/bench/%)
 
+# Fuzz harnesses (tests/fuzz/fuzz_*.c, docs/design.md "Fuzzing"): built
+# with libFuzzer by make fuzz (FUZZ_ENGINE=1), else with a main() that
+# replays files (make test runs the corpus and the crashes through them).
+FUZZ_SRC   := $(wildcard tests/fuzz/fuzz_*.c)
+FUZZ_BIN   := $(FUZZ_SRC:tests/fuzz/%.c=$(BUILD)/fuzz/%)
+FUZZ_ENGINE ?=
+FUZZ_SECONDS ?= 60
+FUZZ_SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+
 DEMO := $(BUILD)/demo/atmos_demo.nc
 
-.PHONY: tools-bin bench-bin units all deps deps-test deps-bench run test test-unit test-e2e test-asan bench install clean
+.PHONY: tools-bin bench-bin units fuzz-bin all deps deps-test deps-bench deps-fuzz run test test-unit test-e2e test-asan bench fuzz install clean
 
 all: $(BIN)/splatd $(if $(CLIENT_SRC),$(BIN)/splatview) $(DEMO)
 
@@ -56,6 +66,8 @@ deps-test:
 	@sh tools/deps.sh test
 deps-bench:
 	@sh tools/deps.sh bench
+deps-fuzz:
+	@sh tools/deps.sh fuzz
 
 $(BUILD)/%.o: %.c
 	@mkdir -p $(dir $@)
@@ -88,7 +100,15 @@ $(BUILD)/bench/%: tests/bench/%.c tests/bench/bench_common.h $(SERVER_OBJ) $(COM
 	@mkdir -p $(dir $@)
 	$(CC) $(SERVER_CFLAGS) $(filter-out %.h,$^) -o $@ $(SERVER_LIBS) -lvolpack
 
+# A harness links the server objects and the client's network code (the
+# FRAME decoder's caller).
+$(BUILD)/fuzz/%: tests/fuzz/%.c tests/fuzz/fuzz_util.h tests/fuzz/replay_main.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/net.o
+	@mkdir -p $(dir $@)
+	$(CC) $(SERVER_CFLAGS) -DFUZZ_REPO_DIR=\"$(CURDIR)\" $(filter-out %.h tests/fuzz/replay_main.c,$^) \
+	   $(if $(FUZZ_ENGINE),-fsanitize=fuzzer,tests/fuzz/replay_main.c) -o $@ $(SERVER_LIBS)
+
 tools-bin: $(TOOL_BIN)
+fuzz-bin: $(FUZZ_BIN)
 bench-bin: $(BENCH_BIN)
 units: $(UNIT_BIN)
 
@@ -104,8 +124,17 @@ test: deps-test
 	@$(MAKE) --no-print-directory all tools-bin units
 	@$(MAKE) --no-print-directory BUILD=build-asan BIN=build-asan/bin \
 	   EXTRA_CFLAGS="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
-	   CC=clang build-asan/bin/splatd tools-bin
+	   CC=clang build-asan/bin/splatd tools-bin fuzz-bin
 	@python3 tests/run_all.py
+
+# make fuzz: each harness for FUZZ_SECONDS under libFuzzer+ASan+UBSan; new
+# crashes are copied to tests/fuzz/crashes/<harness>/ (commit them: make
+# test replays them).
+fuzz: deps-fuzz
+	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory BUILD=build-fuzz BIN=build-fuzz/bin CC=clang FUZZ_ENGINE=1 \
+	   EXTRA_CFLAGS="-fsanitize=fuzzer-no-link $(FUZZ_SAN)" fuzz-bin
+	@FUZZ_SECONDS=$(FUZZ_SECONDS) python3 tests/fuzz/run_fuzz.py build-fuzz/fuzz
 
 bench: deps-bench
 	@$(MAKE) --no-print-directory all tools-bin bench-bin
@@ -118,6 +147,6 @@ install: all
 	install -m 644 docs/*.1 $(DESTDIR)$(PREFIX)/share/man/man1/
 
 clean:
-	rm -rf build build-asan bin
+	rm -rf build build-asan build-fuzz bin
 
 -include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

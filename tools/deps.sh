@@ -1,15 +1,17 @@
 #!/bin/sh
 # Install the Debian packages splatd needs to build, test and benchmark.
 # As root it runs apt-get itself; otherwise it prints the one line to run.
-# Usage: tools/deps.sh [build|test|bench]   (test implies build, bench implies test)
+# Usage: tools/deps.sh [build|test|bench|fuzz]   (test implies build; bench and fuzz imply test)
 set -e
 want=${1:-build}
 pkgs="build-essential pkg-config libevent-dev libnetcdf-dev zlib1g-dev libpng-dev libx11-dev libxext-dev"
 case "$want" in
-  test|bench) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd" ;;
+  test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd" ;;
 esac
 case "$want" in
   bench) pkgs="$pkgs libvolpack1-dev python3-vtk9 python3-numpy" ;;
+  # libFuzzer (clang -fsanitize=fuzzer) for make fuzz
+  fuzz) pkgs="$pkgs libclang-rt-14-dev" ;;
 esac
 missing=""
 for p in $pkgs; do
