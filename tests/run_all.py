@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
 """make test's runner: cmocka unit tests, then the end-to-end suite against
-the normal build and against the ASan+UBSan build.  Ends with the line
-'N passed, N failed'.  Exit status 1 if anything failed.
+the normal build and against the ASan+UBSan build, then the fuzz corpus and
+crashes replayed through the ASan+UBSan replay builds of the fuzz harnesses
+(one PASS/FAIL per harness).  Ends with the line 'N passed, N failed'.
+Exit status 1 if anything failed.
 
-    python3 tests/run_all.py [-k substring] [--no-asan] [--only unit|e2e]
+    python3 tests/run_all.py [-k substring] [--no-asan] [--only unit|e2e|fuzz]
 """
 import argparse
 import glob
@@ -92,11 +94,46 @@ def run_e2e(label, binary, kfilter, sanitized):
                 record(full, False, traceback.format_exc()[-4000:])
 
 
+SANITIZER_REPORT = re.compile(r"ERROR: (Address|Leak|Undefined)Sanitizer|runtime error:|"
+                              r"SUMMARY: \w+Sanitizer")
+
+
+def run_fuzz_replay(kfilter):
+    """Each harness in tests/fuzz/ replays its corpus and its crashes
+    (tests/fuzz/crashes/<harness>/) once; a sanitizer report, an abort or a
+    non-zero exit fails it (docs/design.md, "Fuzzing")."""
+    for src in sorted(glob.glob(os.path.join(REPO, "tests", "fuzz", "fuzz_*.c"))):
+        harness = os.path.splitext(os.path.basename(src))[0]
+        name = harness[len("fuzz_"):]
+        full = "fuzz/%s" % name
+        if kfilter and kfilter not in full:
+            continue
+        binary = os.path.join(REPO, "build-asan", "fuzz", harness)
+        if not os.access(binary, os.X_OK):
+            record(full, False, "%s is not built (make test builds it)" % binary)
+            continue
+        dirs = [d for d in (os.path.join(REPO, "tests", "fuzz", "corpus", name),
+                            os.path.join(REPO, "tests", "fuzz", "crashes", name))
+                if os.path.isdir(d)]
+        t0 = time.time()
+        try:
+            p = subprocess.run([binary] + dirs, cwd=REPO, capture_output=True, text=True,
+                               errors="replace", timeout=600)
+        except subprocess.TimeoutExpired:
+            record(full, False, "replay did not finish within 600 s")
+            continue
+        out = p.stdout + p.stderr
+        n = len(re.findall(r"^replay \S+ \(", p.stdout, re.M))
+        ok = p.returncode == 0 and not SANITIZER_REPORT.search(out) and n > 0
+        record("%s (%d inputs, %.1fs)" % (full, n, time.time() - t0) if ok else full, ok,
+               out[-4000:])
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("-k", default="")
     ap.add_argument("--no-asan", action="store_true")
-    ap.add_argument("--only", choices=["unit", "e2e"])
+    ap.add_argument("--only", choices=["unit", "e2e", "fuzz"])
     ap.add_argument("--bin", help="run the e2e suite once against this splatd binary")
     a = ap.parse_args()
     if a.only in (None, "unit"):
@@ -108,6 +145,8 @@ def main():
         asan = os.path.join(REPO, "build-asan", "bin", "splatd")
         if not a.no_asan and os.path.exists(asan):
             run_e2e("e2e-asan", asan, a.k, True)
+    if a.only in (None, "fuzz") and not a.no_asan and not a.bin:
+        run_fuzz_replay(a.k)
     if failures:
         print("\nfailed:\n  " + "\n  ".join(failures))
     print("%d passed, %d failed" % (passed, failed))
