@@ -2,7 +2,7 @@
  * "Fuzzing").  Each input is written to a file in a temp data root and
  * opened with dataset_open_netcdf, which first has a reader process
  * (server/nc_reader.c) open it and read its metadata, then reads the
- * metadata itself; then the first and the last time step of up to four
+ * metadata itself; then the first and the last time step of up to two
  * renderable variables are loaded through that reader with dataset_load
  * (CF decoding, the cache's budget), the volumes' values are read, and the
  * dataset is closed.  An error must carry a protocol code and a text.
@@ -21,8 +21,10 @@
 #include "shared/log.h"
 #include "tests/fuzz/fuzz_util.h"
 
-#define CACHE_BYTES (32u << 20)
-#define MAX_LOADS 4
+/* The daemon's own bound on a volume is the cache budget (--cache-mb; 413
+ * above it): a small one keeps each input fast. */
+#define CACHE_BYTES (8u << 20)
+#define MAX_LOADS 2
 
 static char root_dir[512];
 static char file_path[600];
@@ -40,7 +42,9 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     (void)argc;
     (void)argv;
     log_threshold = getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR;
-    setenv("SPLATD_READER_TIMEOUT", "10", 0);
+    /* The reader's bound (nc_reader.h): a file that makes libnetcdf loop
+     * costs this much per input. */
+    setenv("SPLATD_READER_TIMEOUT", "3", 0);
     signal(SIGPIPE, SIG_IGN);
     fuzz_mkdtemp(root_dir, sizeof root_dir, "nc");
     atexit(remove_tree);
@@ -77,6 +81,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     dataset *ds = NULL;
     sp_err err = {0};
     int rc = dataset_open_netcdf(file_path, rel, &ds, &err);
+    if (getenv("FUZZ_VERBOSE"))
+        fprintf(stderr, "fuzz_netcdf: open: %d %s\n", rc, rc ? err.text : (ds ? ds->format : ""));
     if (rc) {
         check_err(rc, &err);
     } else {

@@ -69,12 +69,15 @@ def main():
                                              "crashes", "log"))
     bad = 0
     for name, execs, rate, (cov, ft), ncrash, others, rc, log in rows:
+        note = ("  (also: %s)" % ", ".join(others)) if others else ""
+        if rc != 0 and not ncrash:
+            note += "  (libFuzzer exited %d: see the log)" % rc
+            bad += 1
         print("%-10s %12d %9.1f %8s %8s %8d  %s%s" % (
-            name, execs, rate, cov, ft, ncrash, os.path.relpath(log, REPO),
-            ("  (also: %s)" % ", ".join(others)) if others else ""))
+            name, execs, rate, cov, ft, ncrash, os.path.relpath(log, REPO), note))
         bad += ncrash
-    if bad:
-        print("\n%d crash input(s) copied to tests/fuzz/crashes/<harness>/" % bad)
+    if any(r[4] for r in rows):
+        print("\n%d crash input(s) copied to tests/fuzz/crashes/<harness>/" % sum(r[4] for r in rows))
     sys.exit(1 if bad else 0)
 
 
