@@ -115,10 +115,16 @@ def run_fuzz_replay(kfilter):
         dirs = [d for d in (os.path.join(REPO, "tests", "fuzz", "corpus", name),
                             os.path.join(REPO, "tests", "fuzz", "crashes", name))
                 if os.path.isdir(d)]
+        # Full stacks for every allocation, so that tests/fuzz/lsan.supp can
+        # name the library function that leaks (libnetcdf has no frame
+        # pointers to unwind through).
+        env = dict(os.environ)
+        env["ASAN_OPTIONS"] = "fast_unwind_on_malloc=0"
+        env["LSAN_OPTIONS"] = "suppressions=" + os.path.join(REPO, "tests", "fuzz", "lsan.supp")
         t0 = time.time()
         try:
             p = subprocess.run([binary] + dirs, cwd=REPO, capture_output=True, text=True,
-                               errors="replace", timeout=600)
+                               errors="replace", timeout=600, env=env)
         except subprocess.TimeoutExpired:
             record(full, False, "replay did not finish within 600 s")
             continue

@@ -47,9 +47,17 @@ def main():
         if os.path.exists(dictionary):
             cmd.append("-dict=" + dictionary)
         print("fuzz %s: %s s ..." % (name, seconds), flush=True)
+        # Leaks inside libraries are suppressed by name (tests/fuzz/lsan.supp);
+        # naming a libnetcdf function needs full stacks on every allocation,
+        # which costs the netCDF harness little next to its reader process.
+        env = dict(os.environ)
+        env["LSAN_OPTIONS"] = "suppressions=" + os.path.join(HERE, "lsan.supp")
+        if name == "netcdf":
+            env["ASAN_OPTIONS"] = "fast_unwind_on_malloc=0"
         t0 = time.time()
         with open(log, "w") as f:
-            rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=REPO).returncode
+            rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=REPO,
+                                env=env).returncode
         elapsed = time.time() - t0
         text = open(log, errors="replace").read()
         execs = re.findall(r"stat::number_of_executed_units:\s*(\d+)", text)
