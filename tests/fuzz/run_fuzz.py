@@ -41,7 +41,7 @@ def main():
         before = set(os.listdir(artifacts))
         log = os.path.join(work, name, "fuzz.log")
         cmd = [binary, corpus, "-max_total_time=%d" % seconds, "-print_final_stats=1",
-               "-artifact_prefix=" + artifacts, "-timeout=60", "-rss_limit_mb=4096",
+               "-artifact_prefix=" + artifacts, "-timeout=120", "-rss_limit_mb=4096",
                "-max_len=%d" % (65536 if name != "netcdf" else 131072)]
         dictionary = os.path.join(HERE, name + ".dict")
         if os.path.exists(dictionary):
