@@ -51,6 +51,12 @@ def main():
         # naming a libnetcdf function needs full stacks on every allocation,
         # which costs the netCDF harness little next to its reader process.
         env = dict(os.environ)
+        # libFuzzer ends with _exit (no atexit), so the harness's temp data
+        # root goes under the work dir and is removed here.
+        tmp = os.path.join(work, name, "tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        os.makedirs(tmp)
+        env["TMPDIR"] = tmp
         env["LSAN_OPTIONS"] = "suppressions=" + os.path.join(HERE, "lsan.supp")
         if name == "netcdf":
             env["ASAN_OPTIONS"] = "fast_unwind_on_malloc=0"
@@ -59,6 +65,7 @@ def main():
             rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=REPO,
                                 env=env).returncode
         elapsed = time.time() - t0
+        shutil.rmtree(tmp, ignore_errors=True)
         text = open(log, errors="replace").read()
         execs = re.findall(r"stat::number_of_executed_units:\s*(\d+)", text)
         cov = re.findall(r"cov: (\d+) ft: (\d+)", text)
