@@ -29,7 +29,6 @@
 #define SPLATD_DEFAULT_DATA_ROOT "build/demo"
 #endif
 
-#define JOB_THREADS 2  /* started at once; more on demand, one per job in flight */
 
 static void usage(FILE *f)
 {
@@ -41,7 +40,7 @@ static void usage(FILE *f)
             "  --out-dir DIR      SAVE writes only into DIR (default ./out)\n"
             "  --token-file F     require AUTH with the token in F\n"
             "  --max-clients N    concurrent clients (default 64)\n"
-            "  --cache-mb N       decoded-volume cache budget in MiB (default 1024)\n"
+            "  --cache-mb N       memory budget for data (volumes, classification), MiB (default 1024)\n"
             "  --threads N        render worker threads (default: number of cores)\n"
             "  --max-frame-work N pixel samples one frame may cost (default %.0e)\n"
             "  --frame-mb N       workspace of all frames in flight, MiB (default %d)\n"
@@ -144,18 +143,8 @@ int main(int argc, char **argv)
     server srv;
     memset(&srv, 0, sizeof srv);
     server_config *cfg = &srv.cfg;
-    snprintf(cfg->bind, sizeof cfg->bind, "127.0.0.1");
-    cfg->port = 7528;
-    cfg->max_clients = 64;
-    long cache_mb = 1024, frame_mb = RENDER_DEFAULT_FRAME_MB;
-    long ncores = sysconf(_SC_NPROCESSORS_ONLN);
-    cfg->threads = ncores > 0 ? (int)(ncores < RENDER_MAX_WORKERS ? ncores : RENDER_MAX_WORKERS) : 1;
+    server_config_defaults(cfg);
     const char *data_root = SPLATD_DEFAULT_DATA_ROOT, *out_dir = "out", *token_file = NULL;
-
-    cfg->max_frame_work = RENDER_DEFAULT_MAX_WORK;
-    cfg->output_limit = (size_t)DEFAULT_OUTPUT_MB << 20;
-    cfg->idle_timeout_s = DEFAULT_IDLE_TIMEOUT_S;
-    cfg->line_timeout_s = DEFAULT_LINE_TIMEOUT_S;
     enum { OPT_BIND = 256, OPT_PORT, OPT_DATA, OPT_OUT, OPT_TOKEN, OPT_MAXC, OPT_CACHE,
            OPT_THREADS, OPT_LOG, OPT_INSECURE, OPT_HELP, OPT_VERSION, OPT_WORK, OPT_OUTPUT,
            OPT_IDLE, OPT_LINE, OPT_FRAME_MB };
@@ -202,7 +191,7 @@ int main(int argc, char **argv)
         case OPT_CACHE:
             if (parse_int("--cache-mb", optarg, 1, 1L << 22, &v))
                 return 2;
-            cache_mb = v;
+            cfg->cache_bytes = (size_t)v << 20;
             break;
         case OPT_THREADS:
             if (parse_int("--threads", optarg, 1, RENDER_MAX_WORKERS, &v))
@@ -224,7 +213,7 @@ int main(int argc, char **argv)
         case OPT_FRAME_MB:
             if (parse_int("--frame-mb", optarg, 16, 1L << 22, &v))
                 return 2;
-            frame_mb = v;
+            cfg->frame_bytes = (size_t)v << 20;
             break;
         case OPT_OUTPUT:
             if (parse_int("--output-mb", optarg, 1, 4096, &v))
@@ -259,7 +248,6 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
-    cfg->cache_bytes = (size_t)cache_mb << 20;
     if (resolve_dir("--data-root", data_root, 0, cfg->data_root) ||
         resolve_dir("--out-dir", out_dir, 1, cfg->out_dir))
         return 2;
@@ -277,35 +265,15 @@ int main(int argc, char **argv)
     umask(mask);
     cfg->file_mode = 0666 & ~mask;
 
-    /* Frames are large, short-lived buffers made on many job threads (up to
-     * one per client).  With an arena per thread each would keep its own
-     * free memory, and with glibc's automatic trimming a buffer freed at the
-     * top of a heap is given back and faulted in again by the next frame
-     * (page faults cost ~25 us each on this kind of VM: a 512 x 512 frame's
-     * buffers, ~0.5 ms).  So: a few shared arenas, buffers up to 32 MiB from
-     * the heap, no automatic trim; net.c's sweep trims when no frame runs
-     * (docs/design.md, "Memory bounded by the flags"). */
-    mallopt(M_ARENA_MAX, 4);
-    mallopt(M_MMAP_THRESHOLD, 32 << 20);
-    mallopt(M_TRIM_THRESHOLD, 512 << 20);
     signal(SIGPIPE, SIG_IGN);
     if (evthread_use_pthreads() != 0) {
         fprintf(stderr, "splatd: libevent has no pthreads support\n");
         return 1;
     }
-    srv.base = event_base_new();
-    srv.cache = vcache_new(cfg->cache_bytes);
-    srv.render = render_context_new(cfg->threads);
-    /* One job thread per client at most (+1: a refused client's close). */
-    srv.jobs = srv.base ? jobq_new(srv.base, JOB_THREADS, cfg->max_clients + 1) : NULL;
-    srv.start_ms = now_ms();
-    srv.log_conns.max_lines = 1000; /* connections opened and closed: 1000 lines per 10 s */
-    if (!srv.base || !srv.cache || !srv.render || !srv.jobs) {
+    if (server_start(&srv) != 0) {
         fprintf(stderr, "splatd: out of memory at start-up\n");
         return 1;
     }
-    render_context_set_budget(srv.render, srv.cache, cfg->max_frame_work);
-    render_context_set_frame_mb(srv.render, (size_t)frame_mb);
     sp_err err = {0};
     if (net_listen(&srv, &err)) {
         fprintf(stderr, "splatd: %s\n", err.text);
@@ -319,25 +287,19 @@ int main(int argc, char **argv)
     evsignal_add(srv.sigint_ev, NULL);
     evsignal_add(srv.sigterm_ev, NULL);
     log_msg(LOG_INFO, "splatd %s listening on %s port %d; data root %s; out dir %s; %d threads; "
-            "cache %ld MiB%s",
+            "cache %zu MiB%s",
             SPLATD_VERSION, cfg->bind, cfg->port, cfg->data_root, cfg->out_dir, cfg->threads,
-            cache_mb, cfg->token[0] ? "; AUTH required" : "");
-    /* docs/splatd.1, MEMORY: the bound the flags set. */
-    log_msg(LOG_INFO, "memory bound (docs/splatd.1, MEMORY): cache %ld + frames %ld + %d clients "
-            "x (%zu output + %d frame + 1 input) MiB = %ld MiB",
-            cache_mb, frame_mb, cfg->max_clients, cfg->output_limit >> 20, NET_MAX_FRAME_MB,
-            cache_mb + frame_mb +
-                (long)cfg->max_clients * ((long)(cfg->output_limit >> 20) + NET_MAX_FRAME_MB + 1));
+            cfg->cache_bytes >> 20, cfg->token[0] ? "; AUTH required" : "");
+    log_msg(LOG_INFO, "memory bound (docs/splatd.1, MEMORY): cache %zu + frames %zu + %d clients "
+            "x (%zu output + %d frame + 1 input) MiB = %zu MiB",
+            cfg->cache_bytes >> 20, cfg->frame_bytes >> 20, cfg->max_clients,
+            cfg->output_limit >> 20, NET_MAX_FRAME_MB, server_memory_bound_mb(cfg));
 
     event_base_dispatch(srv.base);
 
-    /* Finish jobs in flight (their connections are already closed), then free. */
-    jobq_free(srv.jobs);
     event_free(srv.sigint_ev);
     event_free(srv.sigterm_ev);
-    render_context_free(srv.render);
-    vcache_free(srv.cache);
-    event_base_free(srv.base);
+    server_stop(&srv);
     log_msg(LOG_INFO, "stopped");
     return 0;
 }

@@ -11,6 +11,7 @@
 #include "server/auth_throttle.h"
 #include "shared/log.h"
 
+#define DEFAULT_CACHE_MB 1024
 #define DEFAULT_OUTPUT_MB 8         /* a few 512x512 frames, one 1024x1024 raw one */
 #define DEFAULT_IDLE_TIMEOUT_S 300
 #define DEFAULT_LINE_TIMEOUT_S 10
@@ -30,7 +31,8 @@ typedef struct server_config {
     char out_dir[4096];       /* realpath of --out-dir */
     char token[256];          /* "" = no AUTH required */
     int max_clients;
-    size_t cache_bytes;
+    size_t cache_bytes;       /* --cache-mb */
+    size_t frame_bytes;       /* --frame-mb */
     int threads;              /* render workers (--threads), default = cores */
     bool insecure;
     double max_frame_work;    /* --max-frame-work: pixel samples per frame */
@@ -65,5 +67,15 @@ typedef struct server {
     bool trim_in_flight;            /* a malloc_trim job runs (net.c) */
     uint64_t frames_at_last_trim;
 } server;
+
+/* The defaults of every flag (main.c parses the flags over them). */
+void server_config_defaults(server_config *cfg);
+/* The resident-size bound the flags set, MiB (docs/splatd.1, MEMORY). */
+size_t server_memory_bound_mb(const server_config *cfg);
+/* Creates the loop, the volume cache, the render context and the job
+ * queue from srv->cfg (evthread_use_pthreads() first); -1 when out of
+ * memory.  server_stop finishes the jobs and frees them. */
+int server_start(server *srv);
+void server_stop(server *srv);
 
 #endif

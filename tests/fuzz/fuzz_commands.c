@@ -113,23 +113,18 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     snprintf(src, sizeof src, "%s/not_netcdf.nc", root_dir);
     fuzz_write_file(src, (const uint8_t *)"CDF\001garbage", 11);
 
+    /* The daemon's own defaults and start-up (server/server.c): every limit
+     * acts as it does in splatd. */
     server_config *cfg = &srv.cfg;
-    snprintf(cfg->bind, sizeof cfg->bind, "127.0.0.1");
+    server_config_defaults(cfg);
     if (!realpath(root_dir, cfg->data_root) || !realpath(out_dir, cfg->out_dir))
         fuzz_die("realpath");
-    cfg->max_clients = 64;
     cfg->cache_bytes = CACHE_BYTES;
     cfg->threads = 2;
-    cfg->file_mode = 0644;
     if (evthread_use_pthreads() != 0)
         fuzz_die("evthread_use_pthreads");
-    srv.base = event_base_new();
-    srv.cache = vcache_new(cfg->cache_bytes);
-    srv.render = render_context_new(cfg->threads);
-    srv.jobs = srv.base ? jobq_new(srv.base, 2) : NULL;
-    srv.start_ms = now_ms();
     replies = evbuffer_new();
-    if (!srv.base || !srv.cache || !srv.render || !srv.jobs || !replies)
+    if (server_start(&srv) != 0 || !replies)
         fuzz_die("server");
     nc_reader_prestart();
     return 0;
