@@ -391,9 +391,11 @@ static bool evict_idle(server *srv, conn *newc)
 }
 
 /* Giving free heap memory back to the system: glibc's automatic trim is
- * off (main.c: it made every frame fault its buffers in again), so the
- * sweep does it on a job thread when no frame runs and frames ended since
- * the last trim. */
+ * off (server.c: it gave a frame's buffers back at every free, and the
+ * next frame faulted them in again), so the sweep does it once a second on
+ * a job thread when frames ended since the last trim (200 clients: RSS
+ * 144 -> 134 MB over a soak, against 164 -> 167 MB trimming only when no
+ * frame runs, at the same throughput). */
 typedef struct trim_job {
     job base;
     server *srv;
@@ -412,8 +414,7 @@ static void trim_done(job *j)
 
 static void maybe_trim(server *srv)
 {
-    if (srv->trim_in_flight || srv->total_frames == srv->frames_at_last_trim ||
-        render_frames_running(srv->render) > 0)
+    if (srv->trim_in_flight || srv->total_frames == srv->frames_at_last_trim)
         return;
     trim_job *t = calloc(1, sizeof *t);
     if (!t)
@@ -428,7 +429,7 @@ static void maybe_trim(server *srv)
 
 /* Once a second: connections silent for --idle-timeout, or mid-line for
  * --line-timeout (a slow-loris client), are closed; free heap memory goes
- * back to the system when no frame runs. */
+ * back to the system. */
 static void on_sweep(evutil_socket_t fd, short what, void *arg)
 {
     server *srv = arg;

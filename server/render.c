@@ -88,6 +88,14 @@ typedef struct cls_entry {
     atomic_int cells_ready;
 } cls_entry;
 
+/* A frame waiting for a workspace (slot_take). */
+typedef struct slot_waiter {
+    struct slot_waiter *next;
+    pthread_cond_t wake;
+    struct render_slot *rs;         /* handed to it */
+    bool make;                      /* or: it may make one */
+} slot_waiter;
+
 /* One frame's workspace: the per-frame tables and buffers.  A frame takes
  * a slot for its duration, so frames of different clients run at once
  * (fair_gate.h interleaves them); slots are made on demand and kept. */
@@ -136,7 +144,7 @@ struct render_context {
     int nfree_slots;
     int nslots;                     /* made and not freed (in use or free) */
     double last_slot_take_ms;       /* when a frame last took a slot */
-    pthread_cond_t slot_freed;
+    slot_waiter *slot_head, *slot_tail; /* frames waiting for one, in arrival order */
     int own_budget;                 /* budget is a private unbounded one */
     /* frame workspaces: what frames in flight may hold at once */
     pthread_cond_t mem_freed;
@@ -581,32 +589,75 @@ static int slot_base(const render_context *ctx)
     return 2 * ctx->max_threads + 2;
 }
 
+/* Lock held: takes w out of the slot queue. */
+static void slot_unqueue(render_context *ctx, slot_waiter *w)
+{
+    slot_waiter **p = &ctx->slot_head, *prev = NULL;
+    while (*p && *p != w) {
+        prev = *p;
+        p = &(*p)->next;
+    }
+    if (!*p)
+        return;
+    *p = w->next;
+    if (ctx->slot_tail == w)
+        ctx->slot_tail = prev;
+}
+
+/* Workspaces are handed out in arrival order: a waiter queues and the slot
+ * given back goes straight to the first in the queue (nobody arriving later
+ * takes it first). */
 static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, double *waited_ms)
 {
     double t0 = now_ms();
     pthread_mutex_lock(&ctx->lock);
     render_slot *rs = NULL;
     bool make = false;
-    for (;;) {
-        if ((rs = ctx->free_slots)) {
-            ctx->free_slots = rs->next_free;
-            ctx->nfree_slots--;
-            break;
+    if (!ctx->slot_head && (rs = ctx->free_slots)) {
+        ctx->free_slots = rs->next_free;
+        ctx->nfree_slots--;
+    } else if (!ctx->slot_head && ctx->nslots < slot_base(ctx)) {
+        make = true;
+        ctx->nslots++;
+    } else {
+        slot_waiter w = {.next = NULL, .rs = NULL, .make = false};
+        pthread_cond_init(&w.wake, NULL);
+        if (ctx->slot_tail)
+            ctx->slot_tail->next = &w;
+        else
+            ctx->slot_head = &w;
+        ctx->slot_tail = &w;
+        for (;;) {
+            if (w.rs || w.make)
+                break;
+            if (cancel && atomic_load_explicit(cancel, memory_order_relaxed)) {
+                slot_unqueue(ctx, &w);
+                break;
+            }
+            double now = now_ms();
+            if (ctx->slot_head == &w && now - ctx->last_slot_take_ms > SLOT_PATIENCE_MS) {
+                /* None has come back for a while: every one is held by a long
+                 * frame, so one more is made. */
+                slot_unqueue(ctx, &w);
+                w.make = true;
+                ctx->nslots++;
+                break;
+            }
+            /* Woken when a slot is handed to it, on a cancellation, or when
+             * the patience has run out (the head only). */
+            double left = ctx->slot_head == &w ? SLOT_PATIENCE_MS - (now - ctx->last_slot_take_ms)
+                                               : WAKE_POLL_MS;
+            timed_wait(&w.wake, &ctx->lock, left > 1 ? left : 1);
         }
-        double now = now_ms();
-        if (ctx->nslots < slot_base(ctx) || now - ctx->last_slot_take_ms > SLOT_PATIENCE_MS) {
-            make = true;
-            ctx->nslots++;
-            break;
-        }
-        if (cancel && atomic_load_explicit(cancel, memory_order_relaxed))
-            break;
-        /* Wakes when a slot comes back, on a cancellation, or when the
-         * patience has run out. */
-        double left = SLOT_PATIENCE_MS - (now - ctx->last_slot_take_ms);
-        timed_wait(&ctx->slot_freed, &ctx->lock, left > 1 ? left : 1);
+        pthread_cond_destroy(&w.wake);
+        rs = w.rs;
+        make = w.make;
     }
-    ctx->last_slot_take_ms = now_ms();
+    if (rs || make)
+        ctx->last_slot_take_ms = now_ms();
+    /* The next waiter now measures its patience from this take. */
+    if (ctx->slot_head)
+        pthread_cond_signal(&ctx->slot_head->wake);
     pthread_mutex_unlock(&ctx->lock);
     if (make && !(rs = slot_new(ctx->max_threads))) {
         pthread_mutex_lock(&ctx->lock);
@@ -627,13 +678,25 @@ static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, do
 static void slot_give_back(render_context *ctx, render_slot *rs)
 {
     pthread_mutex_lock(&ctx->lock);
-    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES && ctx->nfree_slots < slot_base(ctx);
-    if (keep) {
+    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES;
+    slot_waiter *w = ctx->slot_head;
+    if (w) {
+        /* Straight to the first waiter: the slot itself, or (a slot sized
+         * for a large frame is not kept) the right to make a new one. */
+        ctx->slot_head = w->next;
+        if (!ctx->slot_head)
+            ctx->slot_tail = NULL;
+        if (keep)
+            w->rs = rs;
+        else
+            w->make = true; /* nslots stays: one freed, one to be made */
+        pthread_cond_signal(&w->wake);
+    } else if (keep && ctx->nfree_slots < slot_base(ctx)) {
         rs->next_free = ctx->free_slots;
         ctx->free_slots = rs;
         ctx->nfree_slots++;
-        pthread_cond_signal(&ctx->slot_freed);
     } else {
+        keep = false;
         ctx->nslots--;
     }
     pthread_mutex_unlock(&ctx->lock);
@@ -700,13 +763,7 @@ render_context *render_context_new(int max_threads)
         free(ctx);
         return NULL;
     }
-    if (pthread_cond_init(&ctx->slot_freed, NULL) != 0) {
-        pthread_cond_destroy(&ctx->mem_freed);
-        pthread_cond_destroy(&ctx->built);
-        pthread_mutex_destroy(&ctx->lock);
-        free(ctx);
-        return NULL;
-    }
+
     if (fair_gate_init(&ctx->gate, ctx->max_threads) != 0) {
         pthread_cond_destroy(&ctx->built);
         pthread_mutex_destroy(&ctx->lock);
@@ -770,7 +827,6 @@ void render_context_free(render_context *ctx)
     if (ctx->own_budget)
         vcache_free(ctx->budget);
     fair_gate_destroy(&ctx->gate);
-    pthread_cond_destroy(&ctx->slot_freed);
     pthread_cond_destroy(&ctx->mem_freed);
     pthread_cond_destroy(&ctx->built);
     pthread_mutex_destroy(&ctx->lock);
@@ -1547,7 +1603,8 @@ int render_frames_running(render_context *ctx)
 void render_wake_waiters(render_context *ctx)
 {
     pthread_mutex_lock(&ctx->lock);
-    pthread_cond_broadcast(&ctx->slot_freed);
+    for (slot_waiter *w = ctx->slot_head; w; w = w->next)
+        pthread_cond_signal(&w->wake);
     pthread_cond_broadcast(&ctx->mem_freed);
     pthread_mutex_unlock(&ctx->lock);
     fair_gate_wake_all(&ctx->gate);
