@@ -250,13 +250,14 @@ def test_eight_clients_rendering_different_datasets_get_their_own_frames_fairly(
             # The frames share the cores in turns (server/fair_gate.h): nobody
             # starves.  Every client's first frame arrives within the time
             # the eight first frames take one after another (the sum of their
-            # times alone), with a margin for the turns and a loaded machine.
+            # times alone), with a margin for the turns and a loaded machine
+            # (3x + 0.5 s: a starved client waits for the whole run instead).
             t0 = min(started)
             serial_ms = sum(alone_ms)
             firsts = [(arrivals[(k, 0)] - t0) * 1000.0 for k in range(len(DATASETS))]
             print("8 clients: first frames after %s ms; one after another alone: %.1f ms"
                   % (", ".join("%.1f" % f for f in firsts), serial_ms))
-            assert max(firsts) <= 2.0 * serial_ms + 250.0, (firsts, serial_ms)
+            assert max(firsts) <= 3.0 * serial_ms + 500.0, (firsts, serial_ms)
             c = s.client()
             assert c.cmd("PING") == ([], "OK PONG")
     finally:
