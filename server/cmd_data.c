@@ -15,6 +15,7 @@
 
 #include "proto/tokenize.h"
 #include "server/args.h"
+#include "server/cf_axes.h"
 #include "server/commands.h"
 #include "server/dataset.h"
 #include "server/jobs.h"
@@ -219,7 +220,7 @@ int cmd_list(conn *c, int argc, char **argv, sp_err *err)
 
 /* ---- OPEN / VAR / TIME: load jobs ----------------------------------------- */
 
-enum load_kind { LOAD_OPEN, LOAD_VAR, LOAD_TIME };
+enum load_kind { LOAD_OPEN, LOAD_VAR, LOAD_TIME, LOAD_FLIP };
 
 typedef struct load_job {
     job base;                 /* first: the job queue sees only this */
@@ -233,6 +234,8 @@ typedef struct load_job {
     dataset *ds;              /* OPEN: the new dataset; VAR/TIME: the session's */
     int var;
     size_t t;
+    bool flip[3];             /* FLIP's toggles the volume is loaded with */
+    int flip_axis;            /* FLIP: the axis it changed */
     volume *vol;              /* result */
     double ms;
     int rc;
@@ -251,9 +254,11 @@ static void load_run(job *j)
             return;
         lj->var = dataset_first_renderable(lj->ds);
         lj->t = 0;
+        lj->flip[0] = lj->flip[1] = lj->flip[2] = false; /* a new file: its own orientation */
     }
     if (lj->var >= 0)
-        lj->rc = dataset_load(lj->ds, lj->var, lj->t, lj->c->srv->cache, &lj->vol, &lj->err);
+        lj->rc = dataset_load_flipped(lj->ds, lj->var, lj->t, lj->flip, lj->c->srv->cache,
+                                      &lj->vol, &lj->err);
     lj->ms = now_ms() - t0;
 }
 
@@ -286,12 +291,14 @@ static void load_done(job *j)
         session_clear(s, srv);
         s->ds = lj->ds;
         s->t = 0;
+        s->flip[0] = s->flip[1] = s->flip[2] = false;
         log_msg(LOG_INFO, "conn %lu: opened %s (%s, %d vars, %zu steps) in %.1f ms", c->id,
                 s->ds->relpath, s->ds->format, s->ds->nvars, s->ds->nt, lj->ms);
     } else if (s->vol) {
         vcache_release(srv->cache, s->vol);
     }
-    bool new_var = lj->kind != LOAD_TIME;
+    bool new_var = lj->kind == LOAD_OPEN || lj->kind == LOAD_VAR;
+    memcpy(s->flip, lj->flip, sizeof s->flip);
     s->var = lj->var;
     s->t = lj->t;
     s->vol = lj->vol;
@@ -309,6 +316,8 @@ static void load_done(job *j)
         }
     } else if (lj->kind == LOAD_VAR) {
         reply_var(c, "");
+    } else if (lj->kind == LOAD_FLIP) {
+        conn_ok(c, "%c %s", "xyz"[lj->flip_axis], s->flip[lj->flip_axis] ? "ON" : "OFF");
     } else {
         const dataset *ds = s->ds;
         if (ds->time_labels && ds->time_labels[s->t])
@@ -328,6 +337,7 @@ static load_job *load_job_new(conn *c, enum load_kind kind, sp_err *err)
         return NULL;
     }
     lj->base.run = load_run;
+    memcpy(lj->flip, c->sess.flip, sizeof lj->flip); /* OPEN clears them in load_done */
     lj->base.done = load_done;
     lj->c = c;
     lj->kind = kind;
@@ -417,6 +427,31 @@ int cmd_time(conn *c, int argc, char **argv, sp_err *err)
     lj->ds = s->ds;
     lj->var = s->var;
     lj->t = (size_t)t;
+    conn_begin_job(c, &lj->base);
+    return CMD_ASYNC;
+}
+
+/* FLIP <x|y|z> ON|OFF: reverses an axis on top of what the file's
+ * coordinates say (docs/design.md, "Orientation"), for data without
+ * orientation metadata; the volume is decoded again (a job). */
+int cmd_flip(conn *c, int argc, char **argv, sp_err *err)
+{
+    session *s = &c->sess;
+    if (s->var < 0)
+        return sp_fail(err, SP_CONFLICT, "FLIP: no renderable variable selected");
+    static const char *const axes[] = {"x", "y", "z", NULL}, *const onoff[] = {"OFF", "ON", NULL};
+    int axis, on, rc;
+    if ((rc = arg_choice("FLIP", "axis", argv[1], axes, &axis, err)) ||
+        (rc = arg_choice("FLIP", "state", argv[2], onoff, &on, err)))
+        return rc;
+    load_job *lj = load_job_new(c, LOAD_FLIP, err);
+    if (!lj)
+        return SP_INTERNAL;
+    lj->ds = s->ds;
+    lj->var = s->var;
+    lj->t = s->t;
+    lj->flip[axis] = on;
+    lj->flip_axis = axis;
     conn_begin_job(c, &lj->base);
     return CMD_ASYNC;
 }
@@ -533,7 +568,27 @@ int cmd_info(conn *c, int argc, char **argv, sp_err *err)
         conn_line(c, "NOTE %s extra dimension(s) %s held at index 0", v->name, extra);
     }
     if (s->var >= 0) {
+        /* Per axis: its dimension, what its coordinate says, and whether it
+         * is shown reversed (the file's orientation, then FLIP). */
         const ds_var *v = &ds->vars[s->var];
+        bool file_flip[3];
+        dataset_axis_flips(ds, s->var, file_flip);
+        static const char *const kinds[] = {"-", "longitude", "latitude", "vertical", "coordinate"};
+        for (int k = 0; k < 3; k++) {
+            int p = v->axis_pos[k];
+            if (p < 0)
+                continue;
+            int d = v->dimids[p];
+            const cf_axis *a = ds->dim_axis ? &ds->dim_axis[d] : NULL;
+            char range[96] = "-", units[96];
+            if (a && a->kind != CF_AXIS_NONE)
+                snprintf(range, sizeof range, "%.9g..%.9g", a->first, a->last);
+            one_word(a ? a->units : "", units, sizeof units);
+            const char *up = a && a->kind == CF_AXIS_VERTICAL ? (a->up < 0 ? " down" : " up") : "";
+            conn_line(c, "AXIS %c %s %s%s %s %s %s", "xyz"[k], ds->dims[d].name,
+                      kinds[a ? a->kind : 0], up, range, units,
+                      file_flip[k] != s->flip[k] ? "FLIPPED" : "-");
+        }
         conn_line(c, "SELECTED %s %zu %zu %zu %zu %zu", v->name, s->t, v->nx, v->ny, v->nz, v->nt);
     } else {
         conn_line(c, "SELECTED - 0");

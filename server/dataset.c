@@ -13,6 +13,7 @@
 
 #include <netcdf.h>
 
+#include "server/cf_axes.h"
 #include "server/cf_decode.h"
 #include "server/dataset_internal.h"
 #include "server/hdf5_guard.h"
@@ -100,6 +101,7 @@ static void free_dataset(dataset *ds)
     free(ds->time_labels);
     free(ds->time_values);
     free(ds->dim_step);
+    free(ds->dim_axis);
     free(ds);
 }
 
@@ -234,8 +236,9 @@ static int read_metadata(dataset *ds, sp_err *err)
     int *ncdims = malloc((size_t)(ndims ? ndims : 1) * sizeof *ncdims);
     ds->dims = calloc((size_t)(ndims ? ndims : 1), sizeof *ds->dims);
     ds->dim_step = calloc((size_t)(ndims ? ndims : 1), sizeof *ds->dim_step);
+    ds->dim_axis = calloc((size_t)(ndims ? ndims : 1), sizeof *ds->dim_axis);
     ds->vars = calloc((size_t)(nvars ? nvars : 1), sizeof *ds->vars);
-    if (!ncdims || !ds->dims || !ds->dim_step || !ds->vars) {
+    if (!ncdims || !ds->dims || !ds->dim_step || !ds->dim_axis || !ds->vars) {
         free(ncdims);
         return sp_fail(err, SP_INTERNAL, "out of memory");
     }
@@ -260,6 +263,7 @@ static int read_metadata(dataset *ds, sp_err *err)
             if (unlim[u] == ncdims[i])
                 ds->dims[i].unlimited = true;
         ds->dim_step[i] = coordinate_step(ncid, ncdims[i], ds->dims[i].len);
+        cf_axis_read(ncid, ncdims[i], ds->dims[i].len, &ds->dim_axis[i]);
     }
     ds->ndims = ndims;
 
@@ -583,7 +587,24 @@ int ds_load_in_reader(dataset *ds, int var, size_t t, volume **out, sp_err *err)
     return 0;
 }
 
+void dataset_axis_flips(const dataset *ds, int var, bool flip[3])
+{
+    flip[0] = flip[1] = flip[2] = false;
+    if (!ds || var < 0 || var >= ds->nvars || !ds->dim_axis)
+        return;
+    const ds_var *v = &ds->vars[var];
+    for (int k = 0; k < 3; k++)
+        if (v->axis_pos[k] >= 0)
+            flip[k] = cf_axis_flip(&ds->dim_axis[v->dimids[v->axis_pos[k]]], k);
+}
+
 int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp_err *err)
+{
+    return dataset_load_flipped(ds, var, t, NULL, cache, out, err);
+}
+
+int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3], vcache *cache,
+                         volume **out, sp_err *err)
 {
     *out = NULL;
     if (!ds || var < 0 || var >= ds->nvars)
@@ -600,8 +621,14 @@ int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp
         return sp_fail(err, SP_BAD_REQUEST, "time index %zu out of range 0..%zu", t, nt ? nt - 1 : 0);
     size_t tv = dv->time_pos >= 0 ? t : 0;
 
+    /* The orientation (cf_axes.h): the file's own, then the user's FLIPs. */
+    bool flip[3];
+    dataset_axis_flips(ds, var, flip);
+    for (int k = 0; k < 3 && user_flip; k++)
+        flip[k] ^= user_flip[k];
     char key[sizeof ds->cache_id + 300];
-    snprintf(key, sizeof key, "%s|%s|%zu", ds->cache_id, dv->name, tv);
+    snprintf(key, sizeof key, "%s|%s|%zu|%d%d%d", ds->cache_id, dv->name, tv, flip[0], flip[1],
+             flip[2]);
     if (cache && (*out = vcache_get(cache, key)))
         return 0;
 
@@ -630,6 +657,7 @@ int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp
         volume_free(v);
         return rc;
     }
+    volume_flip(v, flip);
     dataset_spacing(ds, var, v->spacing);
     copy_text(v->var, sizeof v->var, dv->name);
     v->t = tv;

@@ -68,6 +68,7 @@ typedef struct dataset {
     double *dim_step;            /* ndims uniform coordinate steps, 0 = none (added:
                                     computed at open so dataset_spacing needs no I/O) */
     struct nc_reader *reader;    /* netCDF: the reader process (added, nc_reader.h) */
+    struct cf_axis *dim_axis;    /* ndims: what each dimension's coordinate says (cf_axes.h) */
 } dataset;
 
 /* Opens a netCDF file (read-only) and reads all its metadata.  abspath has
@@ -109,6 +110,14 @@ int dataset_first_renderable(const dataset *ds);             /* index or -1 */
  * its bound 500, a file changed since OPEN 409; the next load starts a new
  * reader.) */
 int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp_err *err);
+
+/* Which of variable var's axes (x, y, z) its coordinates say run west,
+ * south or down: dataset_load reverses those, so that every volume is
+ * +x east, +y north, +z up (cf_axes.h).  user (may be NULL): FLIP's
+ * per-axis toggles, applied on top (dataset_load_flipped). */
+void dataset_axis_flips(const dataset *ds, int var, bool flip[3]);
+int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3], vcache *cache,
+                         volume **out, sp_err *err);
 
 /* Voxel spacing of a variable from uniform 1-D coordinate variables of its
  * x, y, z dims (absolute step); 1 where there is none or it is not uniform. */

@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "server/cf_axes.h"
 #include "server/cf_decode.h"
 #include "server/dataset_internal.h"
 
@@ -82,6 +83,7 @@ int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny,
     ds->vars = calloc(1, sizeof *ds->vars);
     ds->gattrs = calloc(3, sizeof *ds->gattrs);
     ds->dim_step = calloc(3, sizeof *ds->dim_step);
+    ds->dim_axis = calloc(3, sizeof *ds->dim_axis); /* no coordinates: kind NONE, no flips */
     ds->time_values = calloc(1, sizeof *ds->time_values);
     if (!ds->dims || !ds->vars || !ds->gattrs || !ds->dim_step || !ds->time_values ||
         add_gattr(ds, "raw_type", type) || add_gattr(ds, "byte_order", "little-endian") ||

@@ -21,6 +21,7 @@ typedef struct session {
     render_params rp;         /* view + classification */
     char colormap[32];        /* preset name, or "custom" for control points */
     bool spacing_user;        /* SPACING given: keep it across VAR/TIME */
+    bool flip[3];             /* FLIP x/y/z toggles, on top of the file's orientation */
     int pixfmt, encoding, level;   /* FORMAT */
     unsigned long frame_id;
     /* last frame, for STATS */

@@ -65,3 +65,39 @@ void volume_free(volume *v)
     free(v->key);
     free(v);
 }
+
+/* Swaps voxels i and j of both arrays. */
+static void swap_voxel(volume *v, size_t i, size_t j)
+{
+    float t = v->value[i];
+    v->value[i] = v->value[j];
+    v->value[j] = t;
+    uint8_t m = v->valid[i];
+    v->valid[i] = v->valid[j];
+    v->valid[j] = m;
+}
+
+void volume_flip(volume *v, const bool flip[3])
+{
+    const size_t nx = (size_t)v->nx, ny = (size_t)v->ny, nz = (size_t)v->nz;
+    if (flip[0])
+        for (size_t z = 0; z < nz; z++)
+            for (size_t y = 0; y < ny; y++) {
+                size_t row = (z * ny + y) * nx;
+                for (size_t x = 0; x < nx / 2; x++)
+                    swap_voxel(v, row + x, row + nx - 1 - x);
+            }
+    if (flip[1])
+        for (size_t z = 0; z < nz; z++)
+            for (size_t y = 0; y < ny / 2; y++) {
+                size_t a = (z * ny + y) * nx, b = (z * ny + ny - 1 - y) * nx;
+                for (size_t x = 0; x < nx; x++)
+                    swap_voxel(v, a + x, b + x);
+            }
+    if (flip[2])
+        for (size_t z = 0; z < nz / 2; z++) {
+            size_t a = z * ny * nx, b = (nz - 1 - z) * ny * nx;
+            for (size_t i = 0; i < nx * ny; i++)
+                swap_voxel(v, a + i, b + i);
+        }
+}

@@ -5,6 +5,7 @@
 #ifndef SPLATD_VOLUME_H
 #define SPLATD_VOLUME_H
 
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -32,5 +33,7 @@ volume *volume_alloc(int nx, int ny, int nz);
  * valid=0 and value=NAN for any NaN or infinite value). */
 void volume_finish_stats(volume *v);
 void volume_free(volume *v);
+/* Reverses the voxels along each axis k with flip[k] (in place). */
+void volume_flip(volume *v, const bool flip[3]);
 
 #endif
