@@ -320,10 +320,16 @@ static void load_done(job *j)
         conn_ok(c, "%c %s", "xyz"[lj->flip_axis], s->flip[lj->flip_axis] ? "ON" : "OFF");
     } else {
         const dataset *ds = s->ds;
-        if (ds->time_labels && ds->time_labels[s->t])
+        /* A variable without the time dimension in a file whose record
+         * dimension is empty has one step and no coordinate. */
+        bool step = s->t < ds->nt;
+        if (step && ds->time_labels && ds->time_labels[s->t])
             conn_line(c, "LABEL %s", ds->time_labels[s->t]);
-        conn_ok(c, "%zu %.17g %s", s->t, ds->time_values ? ds->time_values[s->t] : (double)s->t,
-                ds->time_units[0] ? ds->time_units : "-");
+        if (step)
+            conn_ok(c, "%zu %.17g %s", s->t, ds->time_values ? ds->time_values[s->t] : (double)s->t,
+                    ds->time_units[0] ? ds->time_units : "-");
+        else
+            conn_ok(c, "%zu - -", s->t);
     }
     free(lj);
     conn_end_job(c);
@@ -396,6 +402,9 @@ int cmd_var(conn *c, int argc, char **argv, sp_err *err)
     int v = dataset_find_var(s->ds, argv[1]);
     if (v < 0)
         return sp_fail(err, SP_NOT_FOUND, "VAR: no variable '%.100s' (VARS lists them)", argv[1]);
+    if (!s->ds->vars[v].renderable && s->ds->vars[v].time_pos >= 0 && s->ds->vars[v].nt == 0)
+        return sp_fail(err, SP_CONFLICT, "VAR: '%.100s' has no time steps yet (its record "
+                       "dimension is empty)", argv[1]);
     if (!s->ds->vars[v].renderable)
         return sp_fail(err, SP_BAD_REQUEST,
                        "VAR: '%.100s' is not renderable (it needs 3 dimensions of size >= 2 "

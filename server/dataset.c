@@ -616,7 +616,7 @@ int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3]
                        "time, and a numeric type",
                        dv->name);
     /* A variable without a time dimension is the same at every step. */
-    size_t nt = dv->time_pos >= 0 ? dv->nt : ds->nt;
+    size_t nt = dv->time_pos >= 0 ? dv->nt : (ds->nt ? ds->nt : 1); /* also with 0 records */
     if (t >= nt)
         return sp_fail(err, SP_BAD_REQUEST, "time index %zu out of range 0..%zu", t, nt ? nt - 1 : 0);
     size_t tv = dv->time_pos >= 0 ? t : 0;
