@@ -79,6 +79,13 @@ int cmd_reset(conn *c, int argc, char **argv, sp_err *err)
 int cmd_spacing(conn *c, int argc, char **argv, sp_err *err)
 {
     double s[3];
+    if (argc == 1) { /* the current spacing */
+        const double *cur = c->sess.rp.spacing;
+        conn_ok(c, "%.9g %.9g %.9g", cur[0], cur[1], cur[2]);
+        return 0;
+    }
+    if (argc != 4)
+        return sp_fail(err, SP_BAD_REQUEST, "SPACING: usage: SPACING [<sx> <sy> <sz>]");
     static const char *const names[] = {"sx", "sy", "sz"};
     for (int i = 0; i < 3; i++) {
         int rc = arg_double("SPACING", names[i], argv[i + 1], 1e-6, 1e6, &s[i], err);

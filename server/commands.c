@@ -38,7 +38,7 @@ static const command command_table[] = {
     {"ZOOM", cmd_zoom, 1, 1, 0, "ZOOM <factor 0.01..100>"},
     {"PAN", cmd_pan, 2, 2, 0, "PAN <dx> <dy>  (image fractions, -10..10)"},
     {"RESET", cmd_reset, 0, 0, 0, "RESET"},
-    {"SPACING", cmd_spacing, 3, 3, 0, "SPACING <sx> <sy> <sz>"},
+    {"SPACING", cmd_spacing, 0, 3, 0, "SPACING [<sx> <sy> <sz>]  (none: the current spacing)"},
     {"COLORMAP", cmd_colormap, 1, -1, 0, "COLORMAP <gray|hot|cool|rainbow|bone> | COLORMAP <v> <r> <g> <b> [...]"},
     {"OPACITY", cmd_opacity, 2, -1, 0, "OPACITY <v> <a> [<v> <a> ...]"},
     {"ISO", cmd_iso, 1, 3, 0, "ISO <value> <width> <opacity> | ISO OFF"},

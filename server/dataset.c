@@ -519,17 +519,38 @@ int dataset_first_renderable(const dataset *ds)
     return -1;
 }
 
-void dataset_spacing(const dataset *ds, int var, double spacing[3])
+const char *dataset_spacing_why(const dataset *ds, int var, double spacing[3])
 {
     spacing[0] = spacing[1] = spacing[2] = 1.0;
     if (!ds || var < 0 || var >= ds->nvars || !ds->dim_step)
-        return;
+        return "index";
     const ds_var *v = &ds->vars[var];
+    const char *why = "index";
     for (int k = 0; k < 3; k++) {
         int p = v->axis_pos[k];
-        if (p >= 0 && ds->dim_step[v->dimids[p]] > 0)
+        if (p >= 0 && ds->dim_step[v->dimids[p]] > 0) {
             spacing[k] = ds->dim_step[v->dimids[p]];
+            why = "coordinates";
+        }
     }
+    /* A longitude-latitude grid: degrees across, levels (pressure, model
+     * levels, metres) up.  The two do not share a unit, so the vertical
+     * scale is chosen: the box's height is GEO_HEIGHT_FRACTION of its
+     * width (an exaggeration, as every atmosphere or ocean picture makes;
+     * SPACING sets another). */
+    if (ds->dim_axis && v->axis_pos[0] >= 0 && v->axis_pos[1] >= 0 && v->axis_pos[2] >= 0 &&
+        ds->dim_axis[v->dimids[v->axis_pos[0]]].kind == CF_AXIS_LON &&
+        ds->dim_axis[v->dimids[v->axis_pos[1]]].kind == CF_AXIS_LAT && v->nz >= 2) {
+        double wx = spacing[0] * (double)(v->nx - 1), wy = spacing[1] * (double)(v->ny - 1);
+        spacing[2] = GEO_HEIGHT_FRACTION * (wx > wy ? wx : wy) / (double)(v->nz - 1);
+        why = "geographic";
+    }
+    return why;
+}
+
+void dataset_spacing(const dataset *ds, int var, double spacing[3])
+{
+    dataset_spacing_why(ds, var, spacing);
 }
 
 /* Reads and decodes the hyperslab of one netCDF variable at time t into v.

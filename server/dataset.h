@@ -116,6 +116,13 @@ int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp
  * +x east, +y north, +z up (cf_axes.h).  user (may be NULL): FLIP's
  * per-axis toggles, applied on top (dataset_load_flipped). */
 void dataset_axis_flips(const dataset *ds, int var, bool flip[3]);
+
+/* The default voxel spacing of variable var (dataset_spacing) and where it
+ * comes from: "coordinates" (uniform coordinate steps), "geographic" (a
+ * longitude-latitude grid: degrees across, and a vertical scale that makes
+ * the box GEO_HEIGHT_FRACTION as high as it is wide), or "index" (1 1 1). */
+#define GEO_HEIGHT_FRACTION 0.25
+const char *dataset_spacing_why(const dataset *ds, int var, double spacing[3]);
 int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3], vcache *cache,
                          volume **out, sp_err *err);
 

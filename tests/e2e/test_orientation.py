@@ -195,3 +195,23 @@ def test_real_files_keep_their_orientation():
         c.ok("OPEN wrf-python_ci_test_file.nc")
         axes = [l for l in c.cmd("INFO")[0] if l.startswith("AXIS ")]
         assert [a.split()[-1] for a in axes] == ["-", "-", "-"], axes
+
+
+def test_geographic_grids_get_a_vertical_scale_and_spacing_answers_it():
+    """Degrees across and levels up share no unit: the default makes the
+    box a quarter as high as it is wide; INFO says so, SPACING with no
+    arguments answers the spacing in force."""
+    with Server() as s:
+        c = s.client()
+        c.ok("OPEN geocat_NCEP_06_climo.nc")
+        sp = [l for l in c.cmd("INFO")[0] if l.startswith("SPACING ")][0].split()
+        assert sp[-1] == "geographic", sp
+        sx, sy, sz = (float(x) for x in sp[1:4])
+        nx, ny, nz = 128, 64, 12
+        assert abs(sz * (nz - 1) - 0.25 * max(sx * (nx - 1), sy * (ny - 1))) < 1e-3 * sz
+        assert c.ok("SPACING")[1] == " ".join(sp[1:4])
+        c.ok("SPACING 1 1 30")
+        assert c.ok("SPACING")[1] == "1 1 30"
+        assert [l for l in c.cmd("INFO")[0] if l.startswith("SPACING ")][0].endswith(" user")
+        assert c.cmd("SPACING 1 2")[1].startswith("ERR 400")
+        assert c.ok("SPACING")[1] == "1 1 30"

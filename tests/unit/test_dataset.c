@@ -272,7 +272,9 @@ static void test_ncep(void **state)
     assert_close(v->spacing[1], (val[63] - val[0]) / 63.0);
     free(val);
     free(fill);
-    assert_true(v->spacing[2] == 1.0);
+    /* A longitude-latitude grid: the vertical scale makes the box a
+     * quarter as high as it is wide (dataset.h, GEO_HEIGHT_FRACTION). */
+    assert_close(v->spacing[2], 0.25 * fmax(127 * v->spacing[0], 63 * v->spacing[1]) / (v->nz - 1));
     vcache_release(cache, v);
 
     n = ncdump_values(path, "OMEGA", &val, &fill);
@@ -988,7 +990,10 @@ static void test_demo_dataset(void **state)
     volume *q;
     assert_int_equal(dataset_load(ds, qi, 5, cache, &q, &err), 0);
     assert_int_equal(q->nmissing, below);
-    assert_true(q->spacing[0] == 0.5 && q->spacing[1] == 0.5 && q->spacing[2] == 0.5);
+    /* 0.5 degree steps across; levels scaled so the box is a quarter as
+     * high as it is wide (GEO_HEIGHT_FRACTION), not 0.5 km per 0.5 degree */
+    assert_true(q->spacing[0] == 0.5 && q->spacing[1] == 0.5);
+    assert_close(q->spacing[2], 0.25 * 63 * 0.5 / 31.0);
     vcache_release(cache, q);
     free(lev);
     free(hgt);
