@@ -135,8 +135,11 @@ int footprint_setup(footprint *fp, int kernel, const double m[2][2], sp_err *err
     fp->oy = (int)floor(-ey - 0.5) + 1;
     fp->kw = (int)ceil(ex + 0.5) - 1 - fp->ox + 1;
     fp->kh = (int)ceil(ey + 0.5) - 1 - fp->oy + 1;
-    if (fp->kw > FP_MAX_SIDE || fp->kh > FP_MAX_SIDE)
-        return sp_fail(err, SP_TOO_LARGE, "footprint of %dx%d pixels is too large", fp->kw, fp->kh);
+    if (fp->kw > FP_MAX_SIDE || fp->kh > FP_MAX_SIDE || fp->kw * fp->kh > FP_MAX_AREA)
+        return sp_fail(err, SP_TOO_LARGE,
+                       "footprint of %dx%d pixels is too large (at most %d pixels, %d a side); "
+                       "lower QUALITY or the SPACING ratio",
+                       fp->kw, fp->kh, FP_MAX_AREA, FP_MAX_SIDE);
     /* padded so that a row's weights can be read 4 at a time past its end */
     fp->stride = ((fp->kw * fp->kh + 3) & ~3) + 4;
     size_t need = (size_t)FP_SUB * FP_SUB * 3 * (size_t)fp->stride;

@@ -48,7 +48,11 @@
 #define FP_SUB_BITS 3
 #define FP_SUB (1 << FP_SUB_BITS)   /* sub-pixel positions per pixel and axis */
 #define FP_STAMPS (FP_SUB * FP_SUB) /* stamps per frame, one per sub-pixel cell */
-#define FP_MAX_SIDE 40              /* widest stamp in pixels */
+/* The largest stamp: an elongated footprint (SPACING 1 1 100 seen from the
+ * side: 3 x ~300 pixels) is fine, a huge square one is not (the stamp table
+ * holds FP_STAMPS x 3 of them, and every worker thread copies it). */
+#define FP_MAX_SIDE 1024            /* longest side in pixels */
+#define FP_MAX_AREA 4096            /* pixels of one stamp */
 #define FP_GAUSS_SIGMA 0.5
 #define FP_GAUSS_RADIUS 1.5
 #define FP_PROFILE_N 1024
@@ -82,7 +86,8 @@ void footprint_free(footprint *fp);
 
 /* m[r][c]: screen offset (r = 0: X, r = 1: Y, in pixels of the splat
  * buffer) of one lattice step along u (c = 0) and v (c = 1).  Errors: 400
- * singular map, 413 a footprint wider than FP_MAX_SIDE, 500 no memory. */
+ * singular map, 413 a footprint longer than FP_MAX_SIDE or larger than
+ * FP_MAX_AREA, 500 no memory. */
 int footprint_build(footprint *fp, int kernel, const double m[2][2], sp_err *err);
 
 /* footprint_build in three steps, so that the tables can be filled on
