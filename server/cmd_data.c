@@ -220,7 +220,7 @@ int cmd_list(conn *c, int argc, char **argv, sp_err *err)
 
 /* ---- OPEN / VAR / TIME: load jobs ----------------------------------------- */
 
-enum load_kind { LOAD_OPEN, LOAD_VAR, LOAD_TIME, LOAD_FLIP };
+enum load_kind { LOAD_OPEN, LOAD_VAR, LOAD_TIME, LOAD_FLIP, LOAD_INDEX };
 
 typedef struct load_job {
     job base;                 /* first: the job queue sees only this */
@@ -236,6 +236,9 @@ typedef struct load_job {
     size_t t;
     bool flip[3];             /* FLIP's toggles the volume is loaded with */
     int flip_axis;            /* FLIP: the axis it changed */
+    uint64_t extra[16];       /* the extra dimensions' indices, by position of var (INDEX) */
+    int index_dim;            /* INDEX: the dataset dimension it sets, and to what */
+    uint64_t index_value;
     volume *vol;              /* result */
     double ms;
     int rc;
@@ -257,8 +260,13 @@ static void load_run(job *j)
         lj->flip[0] = lj->flip[1] = lj->flip[2] = false; /* a new file: its own orientation */
     }
     if (lj->var >= 0)
-        lj->rc = dataset_load_flipped(lj->ds, lj->var, lj->t, lj->flip, lj->c->srv->cache,
-                                      &lj->vol, &lj->err);
+    {
+        ds_selection sel;
+        memcpy(sel.flip, lj->flip, sizeof sel.flip);
+        memcpy(sel.extra, lj->extra, sizeof sel.extra);
+        lj->rc = dataset_load_sel(lj->ds, lj->var, lj->t, &sel, lj->c->srv->cache, &lj->vol,
+                                  &lj->err);
+    }
     lj->ms = now_ms() - t0;
 }
 
@@ -292,12 +300,15 @@ static void load_done(job *j)
         s->ds = lj->ds;
         s->t = 0;
         s->flip[0] = s->flip[1] = s->flip[2] = false;
+        s->dim_index = calloc((size_t)(s->ds->ndims ? s->ds->ndims : 1), sizeof *s->dim_index);
         log_msg(LOG_INFO, "conn %lu: opened %s (%s, %d vars, %zu steps) in %.1f ms", c->id,
                 s->ds->relpath, s->ds->format, s->ds->nvars, s->ds->nt, lj->ms);
     } else if (s->vol) {
         vcache_release(srv->cache, s->vol);
     }
     bool new_var = lj->kind == LOAD_OPEN || lj->kind == LOAD_VAR;
+    if (lj->kind == LOAD_INDEX && s->dim_index)
+        s->dim_index[lj->index_dim] = lj->index_value;
     memcpy(s->flip, lj->flip, sizeof s->flip);
     s->var = lj->var;
     s->t = lj->t;
@@ -316,6 +327,9 @@ static void load_done(job *j)
         }
     } else if (lj->kind == LOAD_VAR) {
         reply_var(c, "");
+    } else if (lj->kind == LOAD_INDEX) {
+        conn_ok(c, "%s %llu", s->ds->dims[lj->index_dim].name,
+                (unsigned long long)lj->index_value);
     } else if (lj->kind == LOAD_FLIP) {
         conn_ok(c, "%c %s", "xyz"[lj->flip_axis], s->flip[lj->flip_axis] ? "ON" : "OFF");
     } else {
@@ -333,6 +347,18 @@ static void load_done(job *j)
     }
     free(lj);
     conn_end_job(c);
+}
+
+/* The session's INDEX selections as the per-position indices of var. */
+static void fill_extra(load_job *lj, const session *s)
+{
+    memset(lj->extra, 0, sizeof lj->extra);
+    if (!s->dim_index || lj->var < 0)
+        return;
+    const ds_var *v = &s->ds->vars[lj->var];
+    for (int p = 0; p < v->ndims; p++)
+        if (dataset_is_extra(v, p))
+            lj->extra[p] = s->dim_index[v->dimids[p]];
 }
 
 static load_job *load_job_new(conn *c, enum load_kind kind, sp_err *err)
@@ -416,6 +442,7 @@ int cmd_var(conn *c, int argc, char **argv, sp_err *err)
     lj->ds = s->ds;
     lj->var = v;
     lj->t = s->t < s->ds->vars[v].nt ? s->t : 0;
+    fill_extra(lj, s);
     conn_begin_job(c, &lj->base);
     return CMD_ASYNC;
 }
@@ -436,6 +463,7 @@ int cmd_time(conn *c, int argc, char **argv, sp_err *err)
     lj->ds = s->ds;
     lj->var = s->var;
     lj->t = (size_t)t;
+    fill_extra(lj, s);
     conn_begin_job(c, &lj->base);
     return CMD_ASYNC;
 }
@@ -459,8 +487,46 @@ int cmd_flip(conn *c, int argc, char **argv, sp_err *err)
     lj->ds = s->ds;
     lj->var = s->var;
     lj->t = s->t;
+    fill_extra(lj, s);
     lj->flip[axis] = on;
     lj->flip_axis = axis;
+    conn_begin_job(c, &lj->base);
+    return CMD_ASYNC;
+}
+
+/* INDEX <dim> <i>: the index of an extra (non-time, non-spatial) dimension
+ * of the selected variable (ERA-Interim's `month`, an ensemble member);
+ * kept for every variable with that dimension until the next OPEN. */
+int cmd_index(conn *c, int argc, char **argv, sp_err *err)
+{
+    session *s = &c->sess;
+    if (s->var < 0)
+        return sp_fail(err, SP_CONFLICT, "INDEX: no renderable variable selected");
+    const ds_var *v = &s->ds->vars[s->var];
+    int pos = -1;
+    for (int p = 0; p < v->ndims; p++)
+        if (dataset_is_extra(v, p) && strcmp(s->ds->dims[v->dimids[p]].name, argv[1]) == 0)
+            pos = p;
+    if (pos < 0)
+        return sp_fail(err, SP_BAD_REQUEST,
+                       "INDEX: '%.100s' is not an extra dimension of %s (INFO lists them)", argv[1],
+                       v->name);
+    int d = v->dimids[pos];
+    long i;
+    long len = (long)s->ds->dims[d].len;
+    int rc = arg_long("INDEX", "index", argv[2], 0, len - 1, &i, err);
+    if (rc)
+        return rc;
+    load_job *lj = load_job_new(c, LOAD_INDEX, err);
+    if (!lj)
+        return SP_INTERNAL;
+    lj->ds = s->ds;
+    lj->var = s->var;
+    lj->t = s->t;
+    fill_extra(lj, s);
+    lj->extra[pos] = (uint64_t)i;
+    lj->index_dim = d;
+    lj->index_value = (uint64_t)i;
     conn_begin_job(c, &lj->base);
     return CMD_ASYNC;
 }
@@ -574,7 +640,8 @@ int cmd_info(conn *c, int argc, char **argv, sp_err *err)
             size_t n = strlen(extra);
             snprintf(extra + n, sizeof extra - n, "%s%s", n ? "," : "", ds->dims[v->dimids[k]].name);
         }
-        conn_line(c, "NOTE %s extra dimension(s) %s held at index 0", v->name, extra);
+        conn_line(c, "NOTE %s extra dimension(s) %s (INDEX <dim> <i> selects; EXTRA lists the "
+                  "selected variable's)", v->name, extra);
     }
     if (s->var >= 0) {
         /* Per axis: its dimension, what its coordinate says, and whether it
@@ -598,6 +665,11 @@ int cmd_info(conn *c, int argc, char **argv, sp_err *err)
                       kinds[a ? a->kind : 0], up, range, units,
                       file_flip[k] != s->flip[k] ? "FLIPPED" : "-");
         }
+        for (int p = 0; p < v->ndims; p++)
+            if (dataset_is_extra(v, p))
+                conn_line(c, "EXTRA %s %llu %zu", ds->dims[v->dimids[p]].name,
+                          (unsigned long long)(s->dim_index ? s->dim_index[v->dimids[p]] : 0),
+                          ds->dims[v->dimids[p]].len);
         double def[3];
         const char *why = dataset_spacing_why(ds, s->var, def);
         conn_line(c, "SPACING %.9g %.9g %.9g %s", s->rp.spacing[0], s->rp.spacing[1],

@@ -26,6 +26,7 @@ static const command command_table[] = {
     {"ATTRS", cmd_attrs, 0, 1, D, "ATTRS [var|GLOBAL]"},
     {"VAR", cmd_var, 1, 1, D, "VAR <name>"},
     {"TIME", cmd_time, 1, 1, D, "TIME <index>"},
+    {"INDEX", cmd_index, 2, 2, D, "INDEX <dim> <i>  (an extra dimension's index; INFO lists them)"},
     {"FLIP", cmd_flip, 2, 2, D, "FLIP <x|y|z> ON|OFF  (reverse an axis on top of the file's orientation)"},
     {"RANGE", cmd_range, 0, 0, D, "RANGE"},
     {"HISTOGRAM", cmd_histogram, 0, 1, D, "HISTOGRAM [bins 1..4096, default 64]"},

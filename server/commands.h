@@ -47,6 +47,7 @@ int cmd_attrs(conn *, int, char **, sp_err *);
 int cmd_var(conn *, int, char **, sp_err *);
 int cmd_time(conn *, int, char **, sp_err *);
 int cmd_flip(conn *, int, char **, sp_err *);
+int cmd_index(conn *, int, char **, sp_err *);
 int cmd_range(conn *, int, char **, sp_err *);
 int cmd_histogram(conn *, int, char **, sp_err *);
 int cmd_size(conn *, int, char **, sp_err *);

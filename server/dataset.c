@@ -556,7 +556,13 @@ void dataset_spacing(const dataset *ds, int var, double spacing[3])
 /* Reads and decodes the hyperslab of one netCDF variable at time t into v.
  * Only nx*ny*nz stored elements are read: time and extra dimensions have
  * count 1.  The lock is held. */
-static int load_netcdf(dataset *ds, const ds_var *var, size_t t, volume *v, sp_err *err)
+bool dataset_is_extra(const ds_var *v, int p)
+{
+    return p != v->time_pos && p != v->axis_pos[0] && p != v->axis_pos[1] && p != v->axis_pos[2];
+}
+
+static int load_netcdf(dataset *ds, const ds_var *var, size_t t, const uint64_t extra[16],
+                       volume *v, sp_err *err)
 {
     cf_rules rules;
     int rc = cf_rules_read(ds->ncid, var->varid, &rules, err);
@@ -564,7 +570,7 @@ static int load_netcdf(dataset *ds, const ds_var *var, size_t t, volume *v, sp_e
         return rc;
     size_t start[16], count[16];
     for (int p = 0; p < var->ndims; p++) {
-        start[p] = p == var->time_pos ? t : 0;
+        start[p] = p == var->time_pos ? t : extra && dataset_is_extra(var, p) ? (size_t)extra[p] : 0;
         count[p] = 1;
     }
     count[var->axis_pos[0]] = var->nx;
@@ -590,7 +596,8 @@ static int load_netcdf(dataset *ds, const ds_var *var, size_t t, volume *v, sp_e
     return minc_rescale(ds, var, t, &rules, v, &minc, err);
 }
 
-int ds_load_in_reader(dataset *ds, int var, size_t t, volume **out, sp_err *err)
+int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], volume **out,
+                      sp_err *err)
 {
     *out = NULL;
     if (var < 0 || var >= ds->nvars || !ds->vars[var].renderable || t >= ds->vars[var].nt)
@@ -599,7 +606,11 @@ int ds_load_in_reader(dataset *ds, int var, size_t t, volume **out, sp_err *err)
     volume *v = volume_alloc((int)dv->nx, (int)dv->ny, (int)dv->nz);
     if (!v)
         return sp_fail(err, SP_INTERNAL, "out of memory for %s", dv->name);
-    int rc = load_netcdf(ds, dv, t, v, err);
+    for (int p = 0; p < dv->ndims; p++)
+        if (dataset_is_extra(dv, p) && extra[p] >= ds->dims[dv->dimids[p]].len)
+            return sp_fail(err, SP_INTERNAL, "reader: index %llu of %s out of range",
+                           (unsigned long long)extra[p], ds->dims[dv->dimids[p]].name);
+    int rc = load_netcdf(ds, dv, t, extra, v, err);
     if (rc) {
         volume_free(v);
         return rc;
@@ -621,12 +632,16 @@ void dataset_axis_flips(const dataset *ds, int var, bool flip[3])
 
 int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp_err *err)
 {
-    return dataset_load_flipped(ds, var, t, NULL, cache, out, err);
+    return dataset_load_sel(ds, var, t, NULL, cache, out, err);
 }
 
-int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3], vcache *cache,
-                         volume **out, sp_err *err)
+int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
+                     volume **out, sp_err *err)
 {
+    static const ds_selection none;
+    if (!sel)
+        sel = &none;
+    const bool *user_flip = sel->flip;
     *out = NULL;
     if (!ds || var < 0 || var >= ds->nvars)
         return sp_fail(err, SP_BAD_REQUEST, "no such variable");
@@ -645,11 +660,23 @@ int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3]
     /* The orientation (cf_axes.h): the file's own, then the user's FLIPs. */
     bool flip[3];
     dataset_axis_flips(ds, var, flip);
-    for (int k = 0; k < 3 && user_flip; k++)
+    for (int k = 0; k < 3; k++)
         flip[k] ^= user_flip[k];
-    char key[sizeof ds->cache_id + 300];
-    snprintf(key, sizeof key, "%s|%s|%zu|%d%d%d", ds->cache_id, dv->name, tv, flip[0], flip[1],
-             flip[2]);
+    /* INDEX: the extra dimensions' indices, checked and in the key. */
+    char key[sizeof ds->cache_id + 600];
+    int kn = snprintf(key, sizeof key, "%s|%s|%zu|%d%d%d", ds->cache_id, dv->name, tv, flip[0],
+                      flip[1], flip[2]);
+    for (int p = 0; p < dv->ndims; p++) {
+        if (!dataset_is_extra(dv, p))
+            continue;
+        const ds_dim *d = &ds->dims[dv->dimids[p]];
+        if (sel->extra[p] >= d->len)
+            return sp_fail(err, SP_BAD_REQUEST, "index %llu of %s out of range 0..%zu",
+                           (unsigned long long)sel->extra[p], d->name, d->len ? d->len - 1 : 0);
+        if (kn > 0 && (size_t)kn < sizeof key)
+            kn += snprintf(key + kn, sizeof key - (size_t)kn, "|%d=%llu", p,
+                           (unsigned long long)sel->extra[p]);
+    }
     if (cache && (*out = vcache_get(cache, key)))
         return 0;
 
@@ -670,7 +697,7 @@ int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3]
 
     int rc;
     if (ds->reader) {
-        rc = nc_reader_load(ds->reader, ds, var, tv, v, err);
+        rc = nc_reader_load(ds->reader, ds, var, tv, sel->extra, v, err);
     } else {
         rc = raw_brick_load(ds, dv, v, err);
     }

@@ -11,6 +11,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "server/vcache.h"
 #include "server/volume.h"
@@ -114,7 +115,7 @@ int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp
 /* Which of variable var's axes (x, y, z) its coordinates say run west,
  * south or down: dataset_load reverses those, so that every volume is
  * +x east, +y north, +z up (cf_axes.h).  user (may be NULL): FLIP's
- * per-axis toggles, applied on top (dataset_load_flipped). */
+ * per-axis toggles, applied on top (dataset_load_sel). */
 void dataset_axis_flips(const dataset *ds, int var, bool flip[3]);
 
 /* The default voxel spacing of variable var (dataset_spacing) and where it
@@ -123,8 +124,21 @@ void dataset_axis_flips(const dataset *ds, int var, bool flip[3]);
  * the box GEO_HEIGHT_FRACTION as high as it is wide), or "index" (1 1 1). */
 #define GEO_HEIGHT_FRACTION 0.25
 const char *dataset_spacing_why(const dataset *ds, int var, double spacing[3]);
-int dataset_load_flipped(dataset *ds, int var, size_t t, const bool user_flip[3], vcache *cache,
-                         volume **out, sp_err *err);
+/* What of a variable a session looks at besides its time step: FLIP's
+ * per-axis toggles (on top of the file's orientation) and, per dimension
+ * position of the variable, the index of each extra dimension (INDEX;
+ * positions of time and the spatial axes are ignored). */
+typedef struct ds_selection {
+    bool flip[3];
+    uint64_t extra[16];
+} ds_selection;
+
+/* dataset_load for a selection (NULL: none); 400 for an extra index out of
+ * its dimension's range. */
+int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
+                     volume **out, sp_err *err);
+/* Whether dimension position p of var is an extra one (not time, not x/y/z). */
+bool dataset_is_extra(const ds_var *v, int p);
 
 /* Voxel spacing of a variable from uniform 1-D coordinate variables of its
  * x, y, z dims (absolute step); 1 where there is none or it is not uniform. */

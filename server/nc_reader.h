@@ -58,7 +58,8 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
  * it runs past its bound (nc_reader_timeout_s() + 1 s per 16 MiB of
  * volume).  Loads through one reader are serialised; different readers run
  * in parallel. */
-int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, volume *v, sp_err *err);
+int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, const uint64_t extra[16],
+                   volume *v, sp_err *err);
 
 /* Datasets of one file (same device, inode, size, modification and
  * status-change time)

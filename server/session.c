@@ -1,5 +1,6 @@
 #include "server/session.h"
 
+#include <stdlib.h>
 #include <string.h>
 
 #include "proto/frame.h"
@@ -36,6 +37,8 @@ void session_clear(session *s, struct server *srv)
     if (s->ds)
         dataset_close(s->ds);
     s->ds = NULL;
+    free(s->dim_index);
+    s->dim_index = NULL;
 }
 
 void session_reset_view(session *s)

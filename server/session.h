@@ -22,6 +22,7 @@ typedef struct session {
     char colormap[32];        /* preset name, or "custom" for control points */
     bool spacing_user;        /* SPACING given: keep it across VAR/TIME */
     bool flip[3];             /* FLIP x/y/z toggles, on top of the file's orientation */
+    uint64_t *dim_index;      /* INDEX: per dataset dimension, the extra index (0s), or NULL */
     int pixfmt, encoding, level;   /* FORMAT */
     unsigned long frame_id;
     /* last frame, for STATS */
