@@ -237,6 +237,7 @@ typedef struct load_job {
     bool flip[3];             /* FLIP's toggles the volume is loaded with */
     int flip_axis;            /* FLIP: the axis it changed */
     uint64_t extra[16];       /* the extra dimensions' indices, by position of var (INDEX) */
+    bool full;                /* VAR ... FULL: no preview, even if it does not fit */
     int index_dim;            /* INDEX: the dataset dimension it sets, and to what */
     uint64_t index_value;
     volume *vol;              /* result */
@@ -258,12 +259,21 @@ static void load_run(job *j)
         lj->var = dataset_first_renderable(lj->ds);
         lj->t = 0;
         lj->flip[0] = lj->flip[1] = lj->flip[2] = false; /* a new file: its own orientation */
+        lj->full = false;
     }
     if (lj->var >= 0)
     {
         ds_selection sel;
         memcpy(sel.flip, lj->flip, sizeof sel.flip);
         memcpy(sel.extra, lj->extra, sizeof sel.extra);
+        /* Larger than the budget: a strided preview that fits, unless the
+         * whole variable was asked for (VAR <name> FULL).  Fits with its
+         * classification: the volume takes 5 bytes a voxel and the
+         * renderer up to about 12 more (codes, one axis's voxel list), so
+         * the preview may take a quarter of the budget. */
+        sel.stride = lj->full ? 1
+                              : dataset_preview_stride(lj->ds, lj->var,
+                                                       vcache_budget(lj->c->srv->cache) / 4);
         lj->rc = dataset_load_sel(lj->ds, lj->var, lj->t, &sel, lj->c->srv->cache, &lj->vol,
                                   &lj->err);
     }
@@ -274,8 +284,11 @@ static void reply_var(conn *c, const char *prefix)
 {
     const session *s = &c->sess;
     const ds_var *v = &s->ds->vars[s->var];
-    conn_ok(c, "%s%s %zu %zu %zu %zu %.9g %.9g", prefix, v->name, v->nx, v->ny, v->nz, v->nt,
-            (double)s->vol->min, (double)s->vol->max);
+    char preview[32] = "";
+    if (s->vol->stride > 1)
+        snprintf(preview, sizeof preview, " PREVIEW 1/%u", s->vol->stride);
+    conn_ok(c, "%s%s %zu %zu %zu %zu %.9g %.9g%s", prefix, v->name, v->nx, v->ny, v->nz, v->nt,
+            (double)s->vol->min, (double)s->vol->max, preview);
 }
 
 static void load_done(job *j)
@@ -307,6 +320,8 @@ static void load_done(job *j)
         vcache_release(srv->cache, s->vol);
     }
     bool new_var = lj->kind == LOAD_OPEN || lj->kind == LOAD_VAR;
+    if (new_var)
+        s->full = lj->full;
     if (lj->kind == LOAD_INDEX && s->dim_index)
         s->dim_index[lj->index_dim] = lj->index_value;
     memcpy(s->flip, lj->flip, sizeof s->flip);
@@ -370,6 +385,7 @@ static load_job *load_job_new(conn *c, enum load_kind kind, sp_err *err)
     }
     lj->base.run = load_run;
     memcpy(lj->flip, c->sess.flip, sizeof lj->flip); /* OPEN clears them in load_done */
+    lj->full = c->sess.full;
     lj->base.done = load_done;
     lj->c = c;
     lj->kind = kind;
@@ -425,6 +441,14 @@ int cmd_open(conn *c, int argc, char **argv, sp_err *err)
 int cmd_var(conn *c, int argc, char **argv, sp_err *err)
 {
     session *s = &c->sess;
+    bool full = false;
+    if (argc == 3) {
+        static const char *const words[] = {"FULL", NULL};
+        int w, rc = arg_choice("VAR", "option", argv[2], words, &w, err);
+        if (rc)
+            return rc;
+        full = true;
+    }
     int v = dataset_find_var(s->ds, argv[1]);
     if (v < 0)
         return sp_fail(err, SP_NOT_FOUND, "VAR: no variable '%.100s' (VARS lists them)", argv[1]);
@@ -443,6 +467,7 @@ int cmd_var(conn *c, int argc, char **argv, sp_err *err)
     lj->var = v;
     lj->t = s->t < s->ds->vars[v].nt ? s->t : 0;
     fill_extra(lj, s);
+    lj->full = full;
     conn_begin_job(c, &lj->base);
     return CMD_ASYNC;
 }
@@ -670,6 +695,10 @@ int cmd_info(conn *c, int argc, char **argv, sp_err *err)
                 conn_line(c, "EXTRA %s %llu %zu", ds->dims[v->dimids[p]].name,
                           (unsigned long long)(s->dim_index ? s->dim_index[v->dimids[p]] : 0),
                           ds->dims[v->dimids[p]].len);
+        if (s->vol && s->vol->stride > 1)
+            conn_line(c, "PREVIEW 1/%u %d %d %d of %zu %zu %zu (VAR %s FULL for all of it)",
+                      s->vol->stride, s->vol->nx, s->vol->ny, s->vol->nz, v->nx, v->ny, v->nz,
+                      v->name);
         double def[3];
         const char *why = dataset_spacing_why(ds, s->var, def);
         conn_line(c, "SPACING %.9g %.9g %.9g %s", s->rp.spacing[0], s->rp.spacing[1],

@@ -24,7 +24,7 @@ static const command command_table[] = {
     {"DIMS", cmd_dims, 0, 0, D, "DIMS"},
     {"VARS", cmd_vars, 0, 0, D, "VARS"},
     {"ATTRS", cmd_attrs, 0, 1, D, "ATTRS [var|GLOBAL]"},
-    {"VAR", cmd_var, 1, 1, D, "VAR <name>"},
+    {"VAR", cmd_var, 1, 2, D, "VAR <name> [FULL]  (FULL: the whole variable, never a preview)"},
     {"TIME", cmd_time, 1, 1, D, "TIME <index>"},
     {"INDEX", cmd_index, 2, 2, D, "INDEX <dim> <i>  (an extra dimension's index; INFO lists them)"},
     {"FLIP", cmd_flip, 2, 2, D, "FLIP <x|y|z> ON|OFF  (reverse an axis on top of the file's orientation)"},

@@ -561,8 +561,25 @@ bool dataset_is_extra(const ds_var *v, int p)
     return p != v->time_pos && p != v->axis_pos[0] && p != v->axis_pos[1] && p != v->axis_pos[2];
 }
 
+static size_t strided(size_t n, uint32_t k)
+{
+    return k > 1 ? (n + k - 1) / k : n;
+}
+
+uint32_t dataset_preview_stride(const dataset *ds, int var, size_t budget)
+{
+    const ds_var *v = &ds->vars[var];
+    for (uint32_t k = 1; k < 1u << 16; k++) {
+        double bytes = (double)strided(v->nx, k) * (double)strided(v->ny, k) *
+                       (double)strided(v->nz, k) * (sizeof(float) + 1);
+        if (bytes <= (double)budget)
+            return k;
+    }
+    return 1u << 16;
+}
+
 static int load_netcdf(dataset *ds, const ds_var *var, size_t t, const uint64_t extra[16],
-                       volume *v, sp_err *err)
+                       uint32_t stride, volume *v, sp_err *err)
 {
     cf_rules rules;
     int rc = cf_rules_read(ds->ncid, var->varid, &rules, err);
@@ -573,16 +590,27 @@ static int load_netcdf(dataset *ds, const ds_var *var, size_t t, const uint64_t 
         start[p] = p == var->time_pos ? t : extra && dataset_is_extra(var, p) ? (size_t)extra[p] : 0;
         count[p] = 1;
     }
-    count[var->axis_pos[0]] = var->nx;
-    count[var->axis_pos[1]] = var->ny;
-    count[var->axis_pos[2]] = var->nz;
-    size_t n = var->nx * var->ny * var->nz;
+    /* A preview reads every stride-th sample along each axis (nc_get_vars). */
+    uint32_t k = stride > 1 ? stride : 1;
+    ptrdiff_t step[16];
+    for (int p = 0; p < var->ndims; p++)
+        step[p] = 1;
+    count[var->axis_pos[0]] = strided(var->nx, k);
+    count[var->axis_pos[1]] = strided(var->ny, k);
+    count[var->axis_pos[2]] = strided(var->nz, k);
+    for (int a = 0; a < 3; a++)
+        step[var->axis_pos[a]] = (ptrdiff_t)k;
+    size_t n = count[var->axis_pos[0]] * count[var->axis_pos[1]] * count[var->axis_pos[2]];
+    if (k > 1 && strcmp(var->name, "image") == 0 && dataset_find_var(ds, "image-max") >= 0)
+        return sp_fail(err, SP_TOO_LARGE, "%s: a MINC image larger than the budget has no preview "
+                       "(per-slice scaling)", var->name);
     /* Elements of at most 4 bytes are read into the value array itself and
      * decoded in place; 8-byte ones need a buffer of their own. */
     void *raw = rules.elem_size <= sizeof(float) ? (void *)v->value : malloc(n * rules.elem_size);
     if (!raw)
         return sp_fail(err, SP_INTERNAL, "out of memory reading %s", var->name);
-    int status = nc_get_vara(ds->ncid, var->varid, start, count, raw);
+    int status = k > 1 ? nc_get_vars(ds->ncid, var->varid, start, count, step, raw)
+                       : nc_get_vara(ds->ncid, var->varid, start, count, raw);
     if (status != NC_NOERR) {
         if (raw != (void *)v->value)
             free(raw);
@@ -596,21 +624,22 @@ static int load_netcdf(dataset *ds, const ds_var *var, size_t t, const uint64_t 
     return minc_rescale(ds, var, t, &rules, v, &minc, err);
 }
 
-int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], volume **out,
-                      sp_err *err)
+int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], uint32_t stride,
+                      volume **out, sp_err *err)
 {
     *out = NULL;
     if (var < 0 || var >= ds->nvars || !ds->vars[var].renderable || t >= ds->vars[var].nt)
         return sp_fail(err, SP_INTERNAL, "reader: no variable %d at time %zu", var, t);
     const ds_var *dv = &ds->vars[var];
-    volume *v = volume_alloc((int)dv->nx, (int)dv->ny, (int)dv->nz);
+    volume *v = volume_alloc((int)strided(dv->nx, stride), (int)strided(dv->ny, stride),
+                             (int)strided(dv->nz, stride));
     if (!v)
         return sp_fail(err, SP_INTERNAL, "out of memory for %s", dv->name);
     for (int p = 0; p < dv->ndims; p++)
         if (dataset_is_extra(dv, p) && extra[p] >= ds->dims[dv->dimids[p]].len)
             return sp_fail(err, SP_INTERNAL, "reader: index %llu of %s out of range",
                            (unsigned long long)extra[p], ds->dims[dv->dimids[p]].name);
-    int rc = load_netcdf(ds, dv, t, extra, v, err);
+    int rc = load_netcdf(ds, dv, t, extra, stride, v, err);
     if (rc) {
         volume_free(v);
         return rc;
@@ -677,12 +706,16 @@ int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vc
             kn += snprintf(key + kn, sizeof key - (size_t)kn, "|%d=%llu", p,
                            (unsigned long long)sel->extra[p]);
     }
+    const uint32_t k = sel->stride > 1 ? sel->stride : 1;
+    if (k > 1 && kn > 0 && (size_t)kn < sizeof key)
+        snprintf(key + kn, sizeof key - (size_t)kn, "|s%u", k);
+    const size_t vnx = strided(dv->nx, k), vny = strided(dv->ny, k), vnz = strided(dv->nz, k);
     if (cache && (*out = vcache_get(cache, key)))
         return 0;
 
     size_t n, bytes;
-    if (dv->nx > INT_MAX || dv->ny > INT_MAX || dv->nz > INT_MAX ||
-        __builtin_mul_overflow(dv->nx, dv->ny, &n) || __builtin_mul_overflow(n, dv->nz, &n) ||
+    if (vnx > INT_MAX || vny > INT_MAX || vnz > INT_MAX ||
+        __builtin_mul_overflow(vnx, vny, &n) || __builtin_mul_overflow(n, vnz, &n) ||
         __builtin_mul_overflow(n, sizeof(float) + 1, &bytes))
         return sp_fail(err, SP_TOO_LARGE, "variable %s is too large (%zu x %zu x %zu)", dv->name, dv->nx,
                        dv->ny, dv->nz);
@@ -691,15 +724,15 @@ int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vc
         if (rc)
             return rc;
     }
-    volume *v = volume_alloc((int)dv->nx, (int)dv->ny, (int)dv->nz);
+    volume *v = volume_alloc((int)vnx, (int)vny, (int)vnz);
     if (!v)
         return sp_fail(err, SP_INTERNAL, "out of memory for %s (%zu bytes)", dv->name, bytes);
 
     int rc;
     if (ds->reader) {
-        rc = nc_reader_load(ds->reader, ds, var, tv, sel->extra, v, err);
+        rc = nc_reader_load(ds->reader, ds, var, tv, sel->extra, k, v, err);
     } else {
-        rc = raw_brick_load(ds, dv, v, err);
+        rc = raw_brick_load(ds, dv, k, v, err);
     }
     if (rc) {
         volume_free(v);
@@ -707,6 +740,9 @@ int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vc
     }
     volume_flip(v, flip);
     dataset_spacing(ds, var, v->spacing);
+    for (int a = 0; a < 3; a++)
+        v->spacing[a] *= (double)k; /* a preview's samples are k voxels apart */
+    v->stride = k;
     copy_text(v->var, sizeof v->var, dv->name);
     v->t = tv;
     volume_finish_stats(v);

@@ -131,7 +131,13 @@ const char *dataset_spacing_why(const dataset *ds, int var, double spacing[3]);
 typedef struct ds_selection {
     bool flip[3];
     uint64_t extra[16];
+    uint32_t stride;        /* a preview: every stride-th sample along each axis (0, 1: all) */
 } ds_selection;
+
+/* The smallest stride k (1 = the whole variable) whose preview of var
+ * (every k-th sample along each axis, read with nc_get_vars) fits in
+ * budget bytes decoded. */
+uint32_t dataset_preview_stride(const dataset *ds, int var, size_t budget);
 
 /* dataset_load for a selection (NULL: none); 400 for an extra index out of
  * its dimension's range. */

@@ -24,10 +24,11 @@ int ds_new(const char *relpath, const char *resolved, const struct stat *st, dat
  * variable var at time index t (of the variable's own time dimension) into
  * a new private volume. */
 int ds_open_in_reader(dataset *ds, const struct stat *st, sp_err *err);
-int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], volume **out,
-                      sp_err *err);
+int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], uint32_t stride,
+                      volume **out, sp_err *err);
 
 /* raw_brick.c: reads the whole brick of ds into v (allocated nx*ny*nz). */
-int raw_brick_load(const dataset *ds, const ds_var *var, volume *v, sp_err *err);
+/* stride > 1: every stride-th sample along each axis (a preview). */
+int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume *v, sp_err *err);
 
 #endif

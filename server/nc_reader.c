@@ -63,6 +63,7 @@ typedef struct reader_request {
     uint32_t pad;
     uint64_t t;
     uint64_t extra[16];     /* REQ_LOAD: extra dimensions' indices, by position (INDEX) */
+    uint32_t stride, pad2;  /* REQ_LOAD: a preview's stride (0, 1: all) */
     /* REQ_OPEN: the file as the daemon's stat saw it */
     uint64_t dev, ino;
     int64_t size, mtime_s, mtime_ns, ctime_s, ctime_ns;
@@ -285,7 +286,7 @@ static int reader_main(int fd)
         if (req.op == REQ_OPEN)
             rep.rc = ds ? sp_fail(&err, SP_INTERNAL, "reader: already open") : reader_open(&req, &ds, &err);
         else if (req.op == REQ_LOAD && ds)
-            rep.rc = ds_load_in_reader(ds, req.var, (size_t)req.t, req.extra, &v, &err);
+            rep.rc = ds_load_in_reader(ds, req.var, (size_t)req.t, req.extra, req.stride, &v, &err);
         else
             rep.rc = sp_fail(&err, SP_INTERNAL, "reader: bad request");
         if (rep.rc)
@@ -658,7 +659,7 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
 }
 
 int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, const uint64_t extra[16],
-                   volume *v, sp_err *err)
+                   uint32_t stride, volume *v, sp_err *err)
 {
     pthread_mutex_lock(&r->lock);
     /* One that ended while idle (the OOM killer, or the death of the thread
@@ -678,6 +679,7 @@ int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, const uin
         req.var = var;
         req.t = t;
         memcpy(req.extra, extra, sizeof req.extra);
+        req.stride = stride;
         char doing[320];
         snprintf(doing, sizeof doing, "reading %s at time %zu", ds->vars[var].name, t);
         double bytes = (double)v->nx * v->ny * v->nz * (sizeof(float) + 1);

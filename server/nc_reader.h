@@ -59,7 +59,7 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
  * volume).  Loads through one reader are serialised; different readers run
  * in parallel. */
 int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, const uint64_t extra[16],
-                   volume *v, sp_err *err);
+                   uint32_t stride, volume *v, sp_err *err);
 
 /* Datasets of one file (same device, inode, size, modification and
  * status-change time)

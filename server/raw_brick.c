@@ -146,7 +146,32 @@ static void swap_bytes(unsigned char *p, size_t n, size_t es)
         }
 }
 
-int raw_brick_load(const dataset *ds, const ds_var *var, volume *v, sp_err *err)
+/* A preview of a raw brick: every k-th sample of every k-th row of every
+ * k-th slice, read row by row (1/k^2 of the file). */
+static int raw_brick_load_strided(const dataset *ds, const ds_var *var, uint32_t k, FILE *f,
+                                  volume *v, sp_err *err)
+{
+    size_t es = cf_type_size(ds->raw_type);
+    unsigned char *row = malloc(var->nx * es);
+    if (!row)
+        return sp_fail(err, SP_INTERNAL, "out of memory reading %s", ds->relpath);
+    unsigned char *dst = (unsigned char *)v->value;
+    size_t o = 0;
+    for (size_t z = 0; z < var->nz; z += k)
+        for (size_t y = 0; y < var->ny; y += k) {
+            off_t at = (off_t)(((z * var->ny) + y) * var->nx * es);
+            if (fseeko(f, at, SEEK_SET) != 0 || fread(row, es, var->nx, f) != var->nx) {
+                free(row);
+                return sp_fail(err, SP_INTERNAL, "short read of %s", ds->relpath);
+            }
+            for (size_t x = 0; x < var->nx; x += k, o++)
+                memcpy(dst + o * es, row + x * es, es);
+        }
+    free(row);
+    return 0;
+}
+
+int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume *v, sp_err *err)
 {
     size_t n = var->nx * var->ny * var->nz;
     size_t es = cf_type_size(ds->raw_type);
@@ -160,6 +185,19 @@ int raw_brick_load(const dataset *ds, const ds_var *var, volume *v, sp_err *err)
         fclose(f);
         return sp_fail(err, SP_INTERNAL, "raw brick %s changed since OPEN: needs %zu bytes, has %lld",
                        ds->relpath, expected, (long long)st.st_size);
+    }
+    if (stride > 1) {
+        int rc = raw_brick_load_strided(ds, var, stride, f, v, err);
+        fclose(f);
+        if (rc)
+            return rc;
+        size_t m = (size_t)v->nx * v->ny * v->nz;
+        if (es > 1 && !host_is_little_endian())
+            swap_bytes((unsigned char *)v->value, m, es);
+        cf_rules rules;
+        cf_rules_plain(&rules, ds->raw_type);
+        cf_decode(&rules, v->value, m, v->value, v->valid);
+        return 0;
     }
     /* The stored elements (at most 4 bytes each) go straight into the value
      * array and are decoded in place. */

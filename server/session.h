@@ -23,6 +23,7 @@ typedef struct session {
     bool spacing_user;        /* SPACING given: keep it across VAR/TIME */
     bool flip[3];             /* FLIP x/y/z toggles, on top of the file's orientation */
     uint64_t *dim_index;      /* INDEX: per dataset dimension, the extra index (0s), or NULL */
+    bool full;                /* VAR ... FULL: the whole variable, never a preview */
     int pixfmt, encoding, level;   /* FORMAT */
     unsigned long frame_id;
     /* last frame, for STATS */

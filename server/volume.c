@@ -28,6 +28,7 @@ volume *volume_alloc(int nx, int ny, int nz)
     v->nz = nz;
     v->spacing[0] = v->spacing[1] = v->spacing[2] = 1.0;
     v->bytes = n * (sizeof *v->value + 1);
+    v->stride = 1;
     v->nmissing = n;
     return v;
 }

@@ -19,6 +19,7 @@ typedef struct volume {
     size_t nvalid, nmissing;
     double spacing[3];  /* physical voxel spacing from coordinates, else 1 1 1 */
     size_t bytes;       /* memory held by value + valid */
+    unsigned stride;    /* 1, or a preview: every stride-th sample of the variable */
     char var[128];      /* variable name, for logs */
     size_t t;           /* time index */
     /* owned by vcache: */
