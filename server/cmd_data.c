@@ -267,13 +267,16 @@ static void load_run(job *j)
         memcpy(sel.flip, lj->flip, sizeof sel.flip);
         memcpy(sel.extra, lj->extra, sizeof sel.extra);
         /* Larger than the budget: a strided preview that fits, unless the
-         * whole variable was asked for (VAR <name> FULL).  Fits with its
-         * classification: the volume takes 5 bytes a voxel and the
+         * whole variable was asked for (VAR <name> FULL).  It fits with
+         * its classification: the volume takes 5 bytes a voxel and the
          * renderer up to about 12 more (codes, one axis's voxel list), so
          * the preview may take a quarter of the budget. */
-        sel.stride = lj->full ? 1
-                              : dataset_preview_stride(lj->ds, lj->var,
-                                                       vcache_budget(lj->c->srv->cache) / 4);
+        size_t budget = vcache_budget(lj->c->srv->cache);
+        const ds_var *dv = &lj->ds->vars[lj->var];
+        double whole = (double)dv->nx * (double)dv->ny * (double)dv->nz * (sizeof(float) + 1);
+        sel.stride = lj->full || whole <= (double)budget
+                         ? 1
+                         : dataset_preview_stride(lj->ds, lj->var, budget / 4);
         lj->rc = dataset_load_sel(lj->ds, lj->var, lj->t, &sel, lj->c->srv->cache, &lj->vol,
                                   &lj->err);
     }

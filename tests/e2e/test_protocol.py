@@ -382,15 +382,18 @@ def test_stats_fields():
 
 
 def test_volume_over_cache_budget_is_413():
+    """A volume over the budget opens as a preview (test_preview.py); asking
+    for the whole of it is 413 and changes nothing."""
     with Server(args=["--cache-mb", "1"]) as s:
         c = s.client()
-        st = c.err("OPEN walnut_128x96x114_uint16le.raw 128 96 114 uint16", 413)
-        assert "budget" in st or "cache" in st, st
-        c.err("INFO", 409)                      # nothing was opened
         c.ok("OPEN bucky_32x32x32_uint8.raw 32 32 32 uint8")
-        c.err("OPEN walnut_128x96x114_uint16le.raw 128 96 114 uint16", 413)
+        st = c.ok("OPEN walnut_128x96x114_uint16le.raw 128 96 114 uint16")[1]
+        assert st.endswith("PREVIEW 1/3"), st   # 7 MB decoded; 1/3 fits a quarter of 1 MB
+        st = c.err("VAR value FULL", 413)
+        assert "budget" in st or "cache" in st, st
         data, _ = c.ok("INFO")
-        assert "DATASET bucky_32x32x32_uint8.raw" in data
+        assert "DATASET walnut_128x96x114_uint16le.raw" in data
+        assert any(l.startswith("PREVIEW 1/3 43 32 38 of 128 96 114") for l in data), data
 
 
 def test_many_requests_do_not_grow_memory():
