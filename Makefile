@@ -16,7 +16,8 @@ BUILD   ?= build
 BIN     ?= bin
 VERSION := 0.1.0
 
-SERVER_PKGS := libevent libevent_pthreads netcdf hdf5 zlib libpng
+# udunits: Debian's pkg-config name for udunits2 (libudunits2-dev).
+SERVER_PKGS := libevent libevent_pthreads netcdf hdf5 zlib libpng udunits
 CLIENT_PKGS := x11 xext zlib libpng
 
 # Recursive (=) so pkg-config runs only when a recipe needs it, after deps.

@@ -311,10 +311,13 @@ static void load_done(job *j)
         reply_var(c, "");
     } else {
         const dataset *ds = s->ds;
+        double tv = ds->time_values ? ds->time_values[s->t] : (double)s->t;
+        char date[48];
         if (ds->time_labels && ds->time_labels[s->t])
             conn_line(c, "LABEL %s", ds->time_labels[s->t]);
-        conn_ok(c, "%zu %.17g %s", s->t, ds->time_values ? ds->time_values[s->t] : (double)s->t,
-                ds->time_units[0] ? ds->time_units : "-");
+        if (time_ref_date(&ds->time_ref, tv, date, sizeof date))
+            conn_line(c, "DATE %s", date);
+        conn_ok(c, "%zu %.17g %s", s->t, tv, ds->time_units[0] ? ds->time_units : "-");
     }
     free(lj);
     conn_end_job(c);
@@ -501,6 +504,25 @@ int cmd_attrs(conn *c, int argc, char **argv, sp_err *err)
     return 0;
 }
 
+/* CALENDAR <calendar|-> <first date|-> <last date|->: the calendar
+ * attribute as written ("standard" when the values have "since" units and
+ * no calendar attribute, "-" without such units) and the dates of the first
+ * and last steps, "-" when there are none (docs/protocol.md). */
+static void line_calendar(conn *c, const dataset *ds)
+{
+    const char *cal = ds->time_calendar[0]         ? ds->time_calendar
+                      : time_units_is_since(ds->time_units) ? "standard"
+                                                            : "-";
+    char first[48] = "-", last[48] = "-";
+    if (ds->time_values && ds->nt > 0) {
+        if (!time_ref_date(&ds->time_ref, ds->time_values[0], first, sizeof first))
+            snprintf(first, sizeof first, "-");
+        if (!time_ref_date(&ds->time_ref, ds->time_values[ds->nt - 1], last, sizeof last))
+            snprintf(last, sizeof last, "-");
+    }
+    conn_line(c, "CALENDAR %s %s %s", cal, first, last);
+}
+
 int cmd_info(conn *c, int argc, char **argv, sp_err *err)
 {
     const session *s = &c->sess;
@@ -518,6 +540,7 @@ int cmd_info(conn *c, int argc, char **argv, sp_err *err)
         line_attrs(c, ds->vars[i].name, ds->vars[i].attrs, ds->vars[i].nattrs);
     conn_line(c, "TIMEAXIS %s %zu %s", ds->time_dim >= 0 ? ds->dims[ds->time_dim].name : "-",
               ds->nt, ds->time_units[0] ? ds->time_units : "-");
+    line_calendar(c, ds);
     for (int i = 0; i < ds->nvars; i++) {
         const ds_var *v = &ds->vars[i];
         if (!v->renderable || v->nextra == 0)

@@ -278,6 +278,8 @@ static int read_metadata(dataset *ds, sp_err *err)
         ds->time_values = ta.values;
         ds->time_labels = ta.labels;
         snprintf(ds->time_units, sizeof ds->time_units, "%s", ta.units);
+        snprintf(ds->time_calendar, sizeof ds->time_calendar, "%s", ta.calendar);
+        ds->time_ref = ta.ref;
     } else {
         /* No time axis: one step at 0. */
         time_axis_free(&ta);

@@ -12,6 +12,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include "server/time_axis.h"
 #include "server/vcache.h"
 #include "server/volume.h"
 #include "shared/error.h"
@@ -60,6 +61,8 @@ typedef struct dataset {
     double *time_values;         /* nt values (the coordinate, else 0..nt-1) */
     char **time_labels;          /* nt labels (WRF Times) or NULL */
     char time_units[128];        /* e.g. "hours since 1970-01-01", "" */
+    char time_calendar[64];      /* the calendar attribute as written (one word), "" */
+    time_ref time_ref;           /* dates of time_values (time_ref.ok false: none) */
     char cache_id[4200];         /* abspath + size + mtime: the vcache key prefix */
     /* private */
     int ncid;                    /* -1 when closed / raw (netCDF: open only inside

@@ -1,12 +1,15 @@
 #include "server/time_axis.h"
 
 #include <ctype.h>
+#include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
 
 #include <netcdf.h>
+#include <udunits2.h>
 
 #include "server/cf_decode.h"
 
@@ -28,6 +31,164 @@ bool time_units_is_since(const char *units)
     while (isspace((unsigned char)*p))
         p++;
     return *p != '\0';
+}
+
+/* ---- units and dates (udunits2 + server/cf_calendar.c) ---------------- */
+
+/* udunits2 is not thread-safe: its unit system is loaded once and every
+ * call into it holds ut_mutex.  The system stays loaded for the life of
+ * the process. */
+static pthread_once_t ut_once = PTHREAD_ONCE_INIT;
+static pthread_mutex_t ut_mutex = PTHREAD_MUTEX_INITIALIZER;
+static ut_system *ut_sys;
+static ut_unit *ut_epoch_s; /* seconds since udunits2's epoch, 2001-01-01 UTC */
+static double ut_month_s;   /* udunits2's month (a 12th of its year) in seconds */
+
+static void ut_load(void)
+{
+    ut_set_error_message_handler(ut_ignore);
+    ut_sys = ut_read_xml(NULL); /* UDUNITS2_XML_PATH, else the installed database */
+    if (!ut_sys)
+        return;
+    ut_unit *sec = ut_get_unit_by_name(ut_sys, "second");
+    ut_unit *month = ut_parse(ut_sys, "month", UT_ASCII);
+    if (sec)
+        ut_epoch_s = ut_offset_by_time(sec, ut_encode_time(2001, 1, 1, 0, 0, 0.0));
+    cv_converter *cv = sec && month ? ut_get_converter(month, sec) : NULL;
+    if (cv)
+        ut_month_s = cv_convert_double(cv, 1.0);
+    cv_free(cv);
+    ut_free(month);
+    ut_free(sec);
+}
+
+static bool refuse(time_ref *ref, const char *why)
+{
+    ref->ok = false;
+    ref->why = why;
+    return false;
+}
+
+/* The leading "[-+]Y-M-D" of text; false if it is not written so (then
+ * udunits2's own reading of the date is used). */
+static bool parse_ymd(const char *p, long *y, int *m, int *d)
+{
+    char *end;
+    if (!isdigit((unsigned char)p[*p == '-' || *p == '+']))
+        return false;
+    long yy = strtol(p, &end, 10);
+    if (*end != '-' || !isdigit((unsigned char)end[1]))
+        return false;
+    long mm = strtol(end + 1, &end, 10);
+    if (*end != '-' || !isdigit((unsigned char)end[1]))
+        return false;
+    long dd = strtol(end + 1, &end, 10);
+    if (isdigit((unsigned char)*end) || yy < -100000 || yy > 100000 || mm < 1 || mm > 12 || dd < 1 ||
+        dd > 31)
+        return false;
+    *y = yy;
+    *m = (int)mm;
+    *d = (int)dd;
+    return true;
+}
+
+bool time_units_decode(const char *units, const char *calendar, time_ref *ref)
+{
+    memset(ref, 0, sizeof *ref);
+    ref->why = "";
+    ref->cal = cf_calendar_from_name(calendar);
+    if (!units || !time_units_is_since(units))
+        return refuse(ref, "units are not <unit> since <date>");
+    if (ref->cal == CF_CAL_NONE)
+        return refuse(ref, "calendar none");
+    if (ref->cal == CF_CAL_UNKNOWN)
+        return refuse(ref, "unknown calendar");
+    char text[512];
+    while (isspace((unsigned char)*units))
+        units++;
+    size_t n = strlen(units);
+    while (n > 0 && isspace((unsigned char)units[n - 1]))
+        n--;
+    if (n >= sizeof text)
+        return refuse(ref, "units too long");
+    memcpy(text, units, n);
+    text[n] = '\0';
+    /* The text after "since" (time_units_is_since checked the shape). */
+    const char *date = text;
+    while (isalpha((unsigned char)*date))
+        date++;
+    while (isspace((unsigned char)*date))
+        date++;
+    date += 5;
+    while (isspace((unsigned char)*date))
+        date++;
+
+    pthread_once(&ut_once, ut_load);
+    pthread_mutex_lock(&ut_mutex);
+    const char *why = NULL;
+    double t0 = 0, t1 = 0, delta = 0;
+    long y = 0;
+    int m = 0, d = 0;
+    ut_unit *u = NULL;
+    cv_converter *cv = NULL;
+    if (!ut_sys || !ut_epoch_s || !(ut_month_s > 0))
+        why = "udunits2 unit database not loaded";
+    else if (!(u = ut_parse(ut_sys, text, UT_ASCII)))
+        why = "udunits2 cannot read the units";
+    else if (!(cv = ut_get_converter(u, ut_epoch_s)))
+        why = "not a time unit";
+    else {
+        t0 = cv_convert_double(cv, 0.0);
+        t1 = cv_convert_double(cv, 1.0);
+        ref->scale_s = t1 - t0;
+        double months = ref->scale_s / ut_month_s;
+        if (!isfinite(t0) || !isfinite(ref->scale_s) || !(ref->scale_s > 0))
+            why = "not a time unit";
+        else if (months > 0.5 && fabs(months - nearbyint(months)) < 1e-6 * months)
+            /* CF-1.11 4.4: udunits2's month and year are fractions of a
+             * tropical year, not calendar months or years. */
+            why = "months or years are not fixed lengths";
+        else {
+            if (!parse_ymd(date, &y, &m, &d)) {
+                int hh, mi;
+                double ss, res;
+                int yi;
+                ut_decode_time(t0, &yi, &m, &d, &hh, &mi, &ss, &res);
+                y = yi;
+            }
+            /* What follows the date (time of day, zone) as udunits2 read
+             * it: the origin less midnight of the written date.  Both go
+             * through udunits2's own (mixed) calendar, so a date that
+             * calendar lacks (2000-02-30, 1900-02-29) cancels out. */
+            delta = t0 - ut_encode_date((int)y, m, d);
+            if (!(fabs(delta) <= 2 * 86400.0))
+                why = "udunits2 read the reference date differently";
+        }
+    }
+    cv_free(cv);
+    ut_free(u);
+    pthread_mutex_unlock(&ut_mutex);
+    if (why)
+        return refuse(ref, why);
+    if (!cf_date_valid(ref->cal, y, m, d))
+        return refuse(ref, "reference date not in the calendar");
+    if (y < cf_calendar_first_year(ref->cal) || y > 9999)
+        return refuse(ref, "reference year out of range");
+    ref->y = y;
+    ref->m = m;
+    ref->d = d;
+    ref->ref_ms = (int64_t)llround(delta * 1000.0);
+    ref->ok = true;
+    return true;
+}
+
+bool time_ref_date(const time_ref *ref, double v, char *out, size_t cap)
+{
+    if (cap)
+        out[0] = '\0';
+    if (!ref->ok)
+        return false;
+    return cf_date_iso(ref->cal, ref->y, ref->m, ref->d, ref->ref_ms, v * ref->scale_s, out, cap);
 }
 
 /* A text attribute into out (trailing NULs trimmed); false if absent. */
@@ -237,14 +398,25 @@ int time_axis_detect(int ncid, time_axis *ta, sp_err *err)
     if (vv >= 0 && nc_get_var_double(ncid, vv, ta->values) == NC_NOERR) {
         text_att(ncid, vv, "units", ta->units, sizeof ta->units);
         nc_inq_varname(ncid, vv, ta->values_from);
+        text_att(ncid, vv, "calendar", ta->calendar, sizeof ta->calendar);
+        char units[512];
+        if (text_att(ncid, vv, "units", units, sizeof units) && strlen(units) < sizeof units - 1)
+            time_units_decode(units, ta->calendar, &ta->ref);
+        else
+            refuse(&ta->ref, "no units");
     } else {
         for (size_t i = 0; i < nt; i++)
             ta->values[i] = (double)i;
         ta->units[0] = '\0';
+        refuse(&ta->ref, "no time coordinate");
     }
     for (char *p = ta->units; *p; p++)
         if ((unsigned char)*p < 0x20)
             *p = ' ';
+    /* One word on the protocol (INFO's CALENDAR line). */
+    for (char *p = ta->calendar; *p; p++)
+        if ((unsigned char)*p <= 0x20 || (unsigned char)*p >= 0x7f)
+            *p = '_';
 
     int lv = labels_var(ncid, time_dim, nvars);
     if (lv >= 0) {

@@ -4,7 +4,7 @@
 # Usage: tools/deps.sh [build|test|bench|fuzz]   (test implies build; bench and fuzz imply test)
 set -e
 want=${1:-build}
-pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev"
+pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev libudunits2-dev"
 case "$want" in
   test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd" ;;
 esac
