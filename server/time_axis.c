@@ -69,7 +69,8 @@ static bool refuse(time_ref *ref, const char *why)
     return false;
 }
 
-/* The leading "[-+]Y-M-D" of text; false if it is not written so (then
+/* The leading "[-+]Y-M-D" of text, as written (a date udunits2's calendar
+ * lacks, 2000-02-30, stays so); false if it is not written so (then
  * udunits2's own reading of the date is used). */
 static bool parse_ymd(const char *p, long *y, int *m, int *d)
 {
@@ -83,8 +84,9 @@ static bool parse_ymd(const char *p, long *y, int *m, int *d)
     if (*end != '-' || !isdigit((unsigned char)end[1]))
         return false;
     long dd = strtol(end + 1, &end, 10);
-    if (isdigit((unsigned char)*end) || yy < -100000 || yy > 100000 || mm < 1 || mm > 12 || dd < 1 ||
-        dd > 31)
+    /* Out-of-range months and days are kept: the calendar refuses them. */
+    if (isdigit((unsigned char)*end) || yy < -100000 || yy > 100000 || mm < 0 || mm > 99 || dd < 0 ||
+        dd > 99)
         return false;
     *y = yy;
     *m = (int)mm;

@@ -1,7 +1,7 @@
 /* Time-axis detection on files written here with libnetcdf: the unlimited
  * dimension, a "days since" coordinate on a fixed dimension, axis = "T", a
  * dimension named t, WRF's Times/XTIME, no time at all, and which rule
- * wins when several apply. */
+ * wins when several apply; the calendar attribute and the dates it gives. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -106,7 +106,59 @@ static void test_days_since_on_fixed_dimension(void **state)
     assert_int_equal(ta.nt, 3);
     assert_true(ta.values[1] == 31.0 && ta.values[2] == 60.0);
     assert_string_equal(ta.units, "days since 2000-01-01");
+    /* No calendar attribute: standard (2000 is a leap year). */
+    assert_string_equal(ta.calendar, "");
+    char date[64];
+    assert_true(ta.ref.ok);
+    assert_true(time_ref_date(&ta.ref, ta.values[2], date, sizeof date));
+    assert_string_equal(date, "2000-03-01T00:00:00Z");
     time_axis_free(&ta);
+}
+
+/* The values' calendar attribute, as written, decides the dates; one the
+ * daemon does not know, or month units, give none. */
+static void test_calendar_attribute(void **state)
+{
+    (void)state;
+    static const struct {
+        const char *calendar, *units, *want1; /* want1: the date of value 59.5 */
+    } cases[] = {
+        {"noleap", "days since 2001-01-01", "2001-03-01T12:00:00Z"},
+        {"all_leap", "days since 2001-01-01", "2001-02-29T12:00:00Z"},
+        {"360_day", "days since 2001-01-01", "2001-02-30T12:00:00Z"},
+        {"julian", "days since 1900-01-01", "1900-02-29T12:00:00Z"},
+        {"Gregorian", "days since 1900-01-01", "1900-03-01T12:00:00Z"},
+        {"lunar", "days since 1900-01-01", NULL},
+        {"360_day", "months since 1900-01-01", NULL},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        char path[4096], dim[NC_MAX_NAME + 1], name[32];
+        snprintf(name, sizeof name, "cal%zu.nc", i);
+        int ncid = create(name, NC_CLASSIC_MODEL, path);
+        int dt, vt;
+        NC_OK(nc_def_dim(ncid, "time", 2, &dt));
+        NC_OK(nc_def_var(ncid, "time", NC_DOUBLE, 1, &dt, &vt));
+        put_text(ncid, vt, "units", cases[i].units);
+        put_text(ncid, vt, "calendar", cases[i].calendar);
+        NC_OK(nc_enddef(ncid));
+        double v[2] = {0, 59.5};
+        NC_OK(nc_put_var_double(ncid, vt, v));
+        NC_OK(nc_close(ncid));
+
+        time_axis ta;
+        detect(path, &ta, dim);
+        assert_string_equal(ta.calendar, cases[i].calendar);
+        char date[64];
+        if (cases[i].want1) {
+            assert_true(ta.ref.ok);
+            assert_true(time_ref_date(&ta.ref, ta.values[1], date, sizeof date));
+            assert_string_equal(date, cases[i].want1);
+        } else {
+            assert_false(ta.ref.ok);
+            assert_false(time_ref_date(&ta.ref, ta.values[1], date, sizeof date));
+        }
+        time_axis_free(&ta);
+    }
 }
 
 static void test_axis_t(void **state)
@@ -208,6 +260,9 @@ static void test_wrf_times(void **state)
     assert_non_null(ta.labels);
     assert_string_equal(ta.labels[0], "2005-08-28_12:00:00");
     assert_string_equal(ta.labels[1], "2005-08-28_15:00:00");
+    char date[64];
+    assert_true(time_ref_date(&ta.ref, ta.values[1], date, sizeof date));
+    assert_string_equal(date, "2005-08-28T15:00:00Z");
     time_axis_free(&ta);
 }
 
@@ -258,6 +313,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_unlimited_dimension),
         cmocka_unit_test(test_days_since_on_fixed_dimension),
+        cmocka_unit_test(test_calendar_attribute),
         cmocka_unit_test(test_axis_t),
         cmocka_unit_test(test_named_t_without_coordinate),
         cmocka_unit_test(test_no_time_axis),
