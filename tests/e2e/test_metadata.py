@@ -159,7 +159,7 @@ def test_wrf_values_time_labels():
                 assert close(float(r[0]), lo) and close(float(r[1]), hi), (var, t, r, lo, hi)
                 assert int(r[2]) == nvalid and int(r[3]) == nmiss
         data, st = c.ok("TIME 1")
-        assert data == ["LABEL 2005-08-28_15:00:00"], data
+        assert data == ["LABEL 2005-08-28_15:00:00", "DATE 2005-08-28T15:00:00Z"], data
         c.err("TIME 4", 400)
         c.err("TIME -1", 400)
 
