@@ -391,9 +391,10 @@ static void draw_data_extras(app *a, rect r)
     char text[700];
     const widget *t = &a->widgets[WID_TIME];
     if (a->have_var && a->nt > 1)
-        snprintf(text, sizeof text, "%.200s %ldx%ldx%ld, range %.4g .. %.4g; step %ld of %ld: %.160s",
-                 a->var_ok, a->nx, a->ny, a->nz, a->vmin, a->vmax, (long)lround(a->m.time) + 1,
-                 a->nt, a->time_label);
+        /* The step and its date first: the line is clipped at the right. */
+        snprintf(text, sizeof text, "step %ld of %ld: %.160s; %.200s %ldx%ldx%ld, range %.4g .. %.4g",
+                 (long)lround(a->m.time) + 1, a->nt, a->time_label, a->var_ok, a->nx, a->ny, a->nz,
+                 a->vmin, a->vmax);
     else if (a->have_var)
         snprintf(text, sizeof text, "%.200s %ldx%ldx%ld, range %.4g .. %.4g, one time step",
                  a->var_ok, a->nx, a->ny, a->nz, a->vmin, a->vmax);

@@ -632,8 +632,10 @@ static void handle_ok(app *a, const request *r, const char *status)
     case RQ_VARS: handle_vars(a); break;
     case RQ_VAR: handle_var(a, status); break;
     case RQ_TIME: {
-        /* OK <index> <coordinate> <units or ->, after an optional LABEL line
-         * (WRF's Times strings). */
+        /* OK <index> <coordinate> <units or ->, after optional LABEL (WRF's
+         * Times strings) and DATE (ISO 8601, from the units and calendar)
+         * lines.  Shown: the date and the coordinate, else the label, else
+         * the coordinate and its units. */
         long idx = 0;
         char coord[64] = "", units[96] = "";
         if (sscanf(status, "OK %ld %63s %95[^\n]", &idx, coord, units) >= 1)
@@ -644,6 +646,11 @@ static void handle_ok(app *a, const request *r, const char *status)
         for (int i = 0; i < a->collect.n; i++)
             if (!strncmp(a->collect.s[i], "LABEL ", 6))
                 snprintf(a->time_label, sizeof a->time_label, "%s", a->collect.s[i] + 6);
+        for (int i = 0; i < a->collect.n; i++)
+            if (!strncmp(a->collect.s[i], "DATE ", 5))
+                snprintf(a->time_label, sizeof a->time_label, "%.64s (t = %s)", a->collect.s[i] + 5,
+                         coord);
+        trace("time %ld %s", idx, a->time_label);
         request_histogram(a);
         app_dirty(a, RGBIT(RG_DATA));
         break;

@@ -242,6 +242,10 @@ def test_x11_time_slider_sends_time():
             i = new.index("> TIME 3")
             oks = [m for m in new[i:] if m.startswith("< OK 3 ")]
             assert oks, new
+            # The step's date (TIME's DATE line) is what the panel shows.
+            v.wait(lambda e: any(m.startswith("time 3 ") for _, m in e), what="time label")
+            shown = [m for _, m in v.entries() if m.startswith("time 3 ")]
+            assert shown[-1] == "time 3 2005-08-28T21:00:00Z (t = 1260)", shown
             shot, got, _ = check_matches_server(v, s.port, 2.0, e)
             diff = xharness.mae_per_channel(got, before)
             assert max(diff) > 0.2, "time step 3 looks like step 0: %s" % diff
