@@ -507,7 +507,8 @@ int cmd_attrs(conn *c, int argc, char **argv, sp_err *err)
 /* CALENDAR <calendar|-> <first date|-> <last date|->: the calendar
  * attribute as written ("standard" when the values have "since" units and
  * no calendar attribute, "-" without such units) and the dates of the first
- * and last steps, "-" when there are none (docs/protocol.md). */
+ * and last steps, "-" when there are none (docs/protocol.md); with "since"
+ * units that give no dates, a NOTE line saying why. */
 static void line_calendar(conn *c, const dataset *ds)
 {
     const char *cal = ds->time_calendar[0]         ? ds->time_calendar
@@ -521,6 +522,10 @@ static void line_calendar(conn *c, const dataset *ds)
             snprintf(last, sizeof last, "-");
     }
     conn_line(c, "CALENDAR %s %s %s", cal, first, last);
+    if (time_units_is_since(ds->time_units) && !ds->time_ref.ok && ds->time_ref.why &&
+        ds->time_ref.why[0])
+        conn_line(c, "NOTE %s no dates (%s)", ds->time_dim >= 0 ? ds->dims[ds->time_dim].name : "-",
+                  ds->time_ref.why);
 }
 
 int cmd_info(conn *c, int argc, char **argv, sp_err *err)

@@ -102,10 +102,12 @@ def time_reply(c, t):
     return (dates[0] if dates else None), data, st
 
 
-def calendar_line(c):
+def calendar_line(c, notes=None):
     data, _ = c.ok("INFO")
     lines = [d for d in data if d.startswith("CALENDAR ")]
     assert len(lines) == 1, data
+    if notes is not None:
+        notes.extend(d for d in data if d.startswith("NOTE time "))
     return lines[0].split()[1:]
 
 
@@ -142,7 +144,9 @@ def test_time_dates_every_calendar():
                     got, data, st = time_reply(c, t)
                     assert got == want, (name, t, v, got, want, data)
                     assert st.split(" ", 2)[2] == units, st
-                cl = calendar_line(c)
+                notes = []
+                cl = calendar_line(c, notes)
+                assert notes == [], (name, notes)
                 assert cl == [cal or "standard", iso_days(counting, base, values[0]),
                               iso_days(counting, base, values[-1])], (name, cl)
             c.ok("OPEN hours.nc")
@@ -171,19 +175,28 @@ def test_time_dates_refused():
         write_nc(root, "nodate", "days since Jan 1979", None, [0, 1])
         with Server(data_root=root) as s:
             c = s.client()
-            for name, cal in (("months", "standard"), ("years", "360_day"), ("none", "none"),
-                              ("lunar", "lunar"), ("gap", "standard"), ("feb30", "noleap"),
-                              ("nodate", "standard")):
+            for name, cal, why in (
+                    ("months", "standard", "months or years are not fixed lengths"),
+                    ("years", "360_day", "months or years are not fixed lengths"),
+                    ("none", "none", "calendar none"),
+                    ("lunar", "lunar", "unknown calendar"),
+                    ("gap", "standard", "reference date not in the calendar"),
+                    ("feb30", "noleap", "reference date not in the calendar"),
+                    ("nodate", "standard", "udunits2 cannot read the units")):
                 c.ok("OPEN %s.nc" % name)
                 for t in (0, 1):
                     got, data, st = time_reply(c, t)
                     assert got is None and data == [], (name, data)
                     assert st.split()[:2] == [str(t), str(t)], st
-                assert calendar_line(c) == [cal, "-", "-"], name
+                notes = []
+                assert calendar_line(c, notes) == [cal, "-", "-"], name
+                assert notes == ["NOTE time no dates (%s)" % why], (name, notes)
             c.ok("OPEN huge.nc")
             assert time_reply(c, 0)[0] == "2000-01-01T00:00:00Z"
             assert time_reply(c, 1)[0] is None
-            assert calendar_line(c) == ["standard", "2000-01-01T00:00:00Z", "-"]
+            notes = []
+            assert calendar_line(c, notes) == ["standard", "2000-01-01T00:00:00Z", "-"]
+            assert notes == [], notes
             c.err("TIME 2", 400)
     finally:
         shutil.rmtree(root, ignore_errors=True)
