@@ -43,6 +43,19 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
         vc->cap = entries;
     }
     memset(vc->sat, 0, entries * sizeof *vc->sat);
+    vc->axis = l->axis;
+    vc->ax_row = l->ax_row;
+    vc->nslice = l->nslice;
+    vc->nrow = l->nrow;
+    size_t nrows = (size_t)l->nslice * (size_t)l->nrow + 1;
+    if (nrows > vc->row_cap) {
+        uint64_t *r = malloc(nrows * sizeof *r);
+        if (!r)
+            return sp_fail(err, SP_INTERNAL, "out of memory for voxel counts");
+        free(vc->row_prefix);
+        vc->row_prefix = r;
+        vc->row_cap = nrows;
+    }
     /* Cell counts at sat[c + 1], from the list (slice, row, column order). */
     int p[3];
     uint64_t total = 0;
@@ -50,6 +63,7 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
         for (int r = 0; r < l->nrow; r++) {
             size_t base = ((size_t)s * l->nrow + r) * l->nchunk;
             size_t v0 = l->chunk_start[base], v1 = l->chunk_start[base + l->nchunk];
+            vc->row_prefix[(size_t)s * l->nrow + r] = total;
             if (v0 == v1)
                 continue;
             p[l->axis] = s;
@@ -66,6 +80,7 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
             }
         }
     vc->total = total;
+    vc->row_prefix[nrows - 1] = total;
     /* Prefix sums along x, then y, then z. */
     const int X = vc->nc[0] + 1, Y = vc->nc[1] + 1, Z = vc->nc[2] + 1;
     for (int z = 1; z < Z; z++)
@@ -92,6 +107,7 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
 void voxel_counts_free(voxel_counts *vc)
 {
     free(vc->sat);
+    free(vc->row_prefix);
     memset(vc, 0, sizeof *vc);
 }
 
@@ -131,7 +147,8 @@ void assign_plan_free(block_plan *plan)
     free(plan->count);
     free(plan->worker);
     free(plan->load);
-    free(plan->node);
+    free(plan->row0);
+    free(plan->row1);
     free(plan->grid_tmp);
     memset(plan, 0, sizeof *plan);
 }
@@ -143,16 +160,18 @@ static int plan_alloc(block_plan *plan, int nblocks, int nworkers, sp_err *err)
         free(plan->hi);
         free(plan->count);
         free(plan->worker);
-        free(plan->node);
+        free(plan->row0);
+        free(plan->row1);
         free(plan->grid_tmp);
         plan->lo = malloc((size_t)nblocks * sizeof *plan->lo);
         plan->hi = malloc((size_t)nblocks * sizeof *plan->hi);
         plan->count = malloc((size_t)nblocks * sizeof *plan->count);
         plan->worker = malloc((size_t)nblocks * sizeof *plan->worker);
-        plan->node = malloc((size_t)nblocks * 2 * sizeof *plan->node);
+        plan->row0 = malloc((size_t)nblocks * sizeof *plan->row0);
+        plan->row1 = malloc((size_t)nblocks * sizeof *plan->row1);
         plan->grid_tmp = calloc((size_t)nblocks, sizeof *plan->grid_tmp);
         plan->cap = nblocks;
-        if (!plan->lo || !plan->hi || !plan->count || !plan->worker || !plan->node ||
+        if (!plan->lo || !plan->hi || !plan->count || !plan->worker || !plan->row0 || !plan->row1 ||
             !plan->grid_tmp) {
             assign_plan_free(plan);
             return sp_fail(err, SP_INTERNAL, "out of memory for the block plan");
@@ -167,164 +186,81 @@ static int plan_alloc(block_plan *plan, int nblocks, int nworkers, sp_err *err)
     return 0;
 }
 
-/* Count of the voxel box with one axis replaced by [a0, a1). */
-static uint64_t slab_count(const voxel_counts *vc, const int lo[3], const int hi[3], int axis,
-                           int a0, int a1)
+/* The first unit e in [u, U] with prefix[e] - prefix[u] > limit, minus
+ * one: the end of the longest run from u whose count is at most limit. */
+static size_t run_end(const uint64_t *prefix, size_t u, size_t U, uint64_t limit)
 {
-    int l[3] = {lo[0], lo[1], lo[2]}, h[3] = {hi[0], hi[1], hi[2]};
-    l[axis] = a0;
-    h[axis] = a1;
-    return voxel_counts_box(vc, l, h);
-}
-
-/* The best cut of box [lo, hi) along axis at a cell boundary strictly
- * inside, for a left share of `want` voxels; returns 0 if the side cannot
- * be cut.  *err_out: |left - want|. */
-static int best_cut(const voxel_counts *vc, const int lo[3], const int hi[3], int axis,
-                    double want, int *cut_out, double *err_out)
-{
-    const int side = 1 << vc->shift;
-    int first = (lo[axis] >> vc->shift) + 1; /* cell boundaries in (lo, hi) */
-    int last = (hi[axis] - 1) >> vc->shift;
-    if (last < first)
-        return 0;
-    /* left(c) = count of [lo, c * side) grows with c: binary search for the
-     * first boundary whose left share reaches want, then take the nearer of
-     * it and the one before. */
-    int a = first, b = last;
+    size_t a = u, b = U; /* prefix[a] - prefix[u] <= limit */
     while (a < b) {
-        int m = a + (b - a) / 2;
-        if ((double)slab_count(vc, lo, hi, axis, lo[axis], m * side) >= want)
-            b = m;
+        size_t m = a + (b - a + 1) / 2;
+        if (prefix[m] - prefix[u] <= limit)
+            a = m;
         else
-            a = m + 1;
+            b = m - 1;
     }
-    int best = a;
-    double e = fabs((double)slab_count(vc, lo, hi, axis, lo[axis], a * side) - want);
-    if (a > first) {
-        double e2 = fabs((double)slab_count(vc, lo, hi, axis, lo[axis], (a - 1) * side) - want);
-        if (e2 <= e) {
-            best = a - 1;
-            e = e2;
-        }
-    }
-    *cut_out = best * side;
-    *err_out = e;
-    return 1;
+    return a;
 }
 
-typedef struct kd_build {
-    block_plan *plan;
-    const voxel_counts *vc;
-} kd_build;
-
-/* Whether side a of box [lo, hi) has a cell boundary strictly inside. */
-static int cuttable(const voxel_counts *vc, const int lo[3], const int hi[3], int a)
+/* Whether units [0, U) cut into consecutive runs of count <= limit fit in
+ * m runs (each run at least one unit). */
+static int runs_fit(const uint64_t *prefix, size_t U, int m, uint64_t limit)
 {
-    return ((hi[a] - 1) >> vc->shift) >= (lo[a] >> vc->shift) + 1;
+    size_t u = 0;
+    for (int k = 0; k < m && u < U; k++) {
+        size_t e = run_end(prefix, u, U, limit);
+        if (e == u)
+            return 0; /* one unit over the limit */
+        u = e;
+    }
+    return u >= U;
 }
 
-/* The axis and plane that cut box [lo, hi) (count voxels) into a left part
- * for left_parts of `parts` blocks and the rest; 0 if it cannot be cut. */
-static int choose_cut(const kd_build *kb, const int lo[3], const int hi[3], uint64_t count,
-                      int parts, int left_parts, int *axis_out, int *cut_out)
+/* BALANCED slabs: the rows of the volume in list order (the units) cut
+ * into m consecutive runs whose largest count is the smallest possible
+ * (binary search on that count, each step a greedy pass of binary
+ * searches on the prefix counts).  Whole slices as units were measured
+ * too coarse (fuel P = 5: 17% imbalance; a slice holds several percent of
+ * the voxels), and recursive halving adds up its errors.  Returns the
+ * number of slabs. */
+static int balanced_slabs(block_plan *plan, const voxel_counts *vc, int m)
 {
-    const voxel_counts *vc = kb->vc;
-    int allowed[3], any = 0;
-    for (int a = 0; a < 3; a++) {
-        allowed[a] = cuttable(vc, lo, hi, a);
-        any |= allowed[a];
+    const int axis = vc->axis, nrow = vc->nrow;
+    const size_t U = (size_t)vc->nslice * (size_t)nrow;
+    const uint64_t *prefix = vc->row_prefix;
+    if ((size_t)m > U)
+        m = (int)U;
+    uint64_t lo = 0, hi = vc->total;
+    for (size_t u = 0; u < U; u++)
+        lo = prefix[u + 1] - prefix[u] > lo ? prefix[u + 1] - prefix[u] : lo;
+    while (lo < hi) {
+        uint64_t mid = lo + (hi - lo) / 2;
+        if (runs_fit(prefix, U, m, mid))
+            hi = mid;
+        else
+            lo = mid + 1;
     }
-    if (!any)
-        return 0;
-    int longest = 0;
-    for (int a = 0; a < 3; a++)
-        if (allowed[a] && hi[a] - lo[a] > longest)
-            longest = hi[a] - lo[a];
-    if (count == 0) {
-        /* nothing to balance: cut a longest side in proportion */
+    /* Exactly m runs of at most lo: each as long as it may be, but leaving
+     * one unit for each run still to make. */
+    size_t u = 0;
+    for (int k = 0; k < m; k++) {
+        size_t e = k == m - 1 ? U : run_end(prefix, u, U, lo);
+        size_t cap = U - (size_t)(m - 1 - k);
+        if (e > cap)
+            e = cap;
+        if (e <= u)
+            e = u + 1;
         for (int a = 0; a < 3; a++) {
-            if (!allowed[a] || hi[a] - lo[a] != longest)
-                continue;
-            const int sh = vc->shift;
-            int first = (lo[a] >> sh) + 1, last = (hi[a] - 1) >> sh;
-            long at = lrint((lo[a] + (double)(hi[a] - lo[a]) * left_parts / parts) / (1 << sh));
-            *axis_out = a;
-            *cut_out = (int)(at < first ? first : at > last ? last : at) << sh;
-            return 1;
+            plan->lo[k][a] = 0;
+            plan->hi[k][a] = vc->n[a];
         }
+        plan->lo[k][axis] = (int)(u / nrow);
+        plan->hi[k][axis] = (int)((e - 1) / nrow) + 1;
+        plan->row0[k] = (int)(u % nrow);
+        plan->row1[k] = (int)((e - 1) % nrow) + 1;
+        plan->count[k] = prefix[e] - prefix[u];
+        u = e;
     }
-    const double want = (double)count * left_parts / parts;
-    int axis = -1, cut = 0;
-    double best_err = INFINITY;
-    /* Among the sides at least half the longest (blocks stay compact), the
-     * cut nearest the wanted share; the longer side on a tie. */
-    for (int a = 0; a < 3; a++) {
-        int c;
-        double e;
-        if (!allowed[a] || 2 * (hi[a] - lo[a]) < longest || !best_cut(vc, lo, hi, a, want, &c, &e))
-            continue;
-        if (e < best_err || (e == best_err && hi[a] - lo[a] > hi[axis] - lo[axis])) {
-            best_err = e;
-            axis = a;
-            cut = c;
-        }
-    }
-    /* A short side may still be taken when it divides the count much
-     * better (a dense plane across the long side: fuel's jets): half the
-     * error, and the long side's was over 1% of the share. */
-    for (int a = 0; a < 3; a++) {
-        int c;
-        double e;
-        if (!allowed[a] || 2 * (hi[a] - lo[a]) >= longest || !best_cut(vc, lo, hi, a, want, &c, &e))
-            continue;
-        if (axis < 0 || (best_err > 0.01 * want && e < 0.5 * best_err)) {
-            best_err = e;
-            axis = a;
-            cut = c;
-        }
-    }
-    if (axis < 0)
-        return 0;
-    *axis_out = axis;
-    *cut_out = cut;
-    return 1;
-}
-
-/* Splits box [lo, hi) holding `count` voxels into `parts` blocks; returns
- * the node index. */
-static int kd_split(kd_build *kb, const int lo[3], const int hi[3], uint64_t count, int parts)
-{
-    block_plan *plan = kb->plan;
-    int me = plan->nnodes++;
-    kd_node *nd = &plan->node[me];
-    nd->child[0] = nd->child[1] = -1;
-    nd->block = -1;
-    nd->axis = nd->split = 0;
-    int axis = -1, cut = 0;
-    if (parts > 1 && !choose_cut(kb, lo, hi, count, parts, parts / 2, &axis, &cut))
-        axis = -1;
-    if (axis < 0) {
-        nd->block = plan->nblocks++;
-        memcpy(plan->lo[nd->block], lo, sizeof plan->lo[0]);
-        memcpy(plan->hi[nd->block], hi, sizeof plan->hi[0]);
-        plan->count[nd->block] = count;
-        return me;
-    }
-    int l_hi[3] = {hi[0], hi[1], hi[2]}, r_lo[3] = {lo[0], lo[1], lo[2]};
-    l_hi[axis] = cut;
-    r_lo[axis] = cut;
-    uint64_t left = voxel_counts_box(kb->vc, lo, l_hi);
-    uint64_t right = count > left ? count - left : 0;
-    /* Parts in proportion to the counts actually obtained. */
-    int left_parts = parts / 2;
-    nd->axis = axis;
-    nd->split = cut;
-    int c0 = kd_split(kb, lo, l_hi, left, left_parts);
-    int c1 = kd_split(kb, r_lo, hi, right, parts - left_parts);
-    plan->node[me].child[0] = c0;
-    plan->node[me].child[1] = c1;
-    return me;
+    return m;
 }
 
 /* Greedy largest first (Graham 1969, LPT): each block in order of
@@ -367,16 +303,19 @@ int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers
     int rc = plan_alloc(plan, nblocks, nworkers, err);
     if (rc)
         return rc;
+    const int axis = vc->axis;
     plan->mode = mode;
+    plan->axis = axis;
+    plan->ax_row = vc->ax_row;
     plan->nworkers = nworkers;
     plan->nblocks = 0;
-    plan->nnodes = 0;
-    const int zero[3] = {0, 0, 0};
     if (mode == ASSIGN_INTERLEAVED) {
-        int nb = splat_layout_blocks(vc->n, nblocks, plan->grid_tmp);
+        int nb = splat_layout_blocks(vc->n, axis, nblocks, plan->grid_tmp);
         for (int k = 0; k < nb; k++) {
             memcpy(plan->lo[k], plan->grid_tmp[k].lo, sizeof plan->lo[0]);
             memcpy(plan->hi[k], plan->grid_tmp[k].hi, sizeof plan->hi[0]);
+            plan->row0[k] = plan->grid_tmp[k].row0;
+            plan->row1[k] = plan->grid_tmp[k].row1;
             plan->count[k] = voxel_counts_box(vc, plan->lo[k], plan->hi[k]);
             plan->worker[k] = k % nworkers;
             plan->load[k % nworkers] += plan->count[k];
@@ -384,63 +323,22 @@ int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers
         plan->nblocks = nb;
         return 0;
     }
-    kd_build kb = {plan, vc};
-    kd_split(&kb, zero, vc->n, vc->total, nblocks);
+    plan->nblocks = balanced_slabs(plan, vc, nblocks);
     assign_lpt(plan);
     return 0;
 }
 
 /* ---- visibility ---------------------------------------------------------------- */
 
-static void kd_order(const block_plan *plan, int node, const double depth_step[3], int *order,
-                     int *k)
-{
-    const kd_node *nd = &plan->node[node];
-    if (nd->block >= 0) {
-        order[(*k)++] = nd->block;
-        return;
-    }
-    /* Depth grows toward the eye: the high side is in front when the depth
-     * grows along the axis.  Either side of a plane can only be hidden by
-     * the other, so near subtree first is a visibility order. */
-    int near = depth_step[nd->axis] > 0 ? 1 : 0;
-    kd_order(plan, nd->child[near], depth_step, order, k);
-    kd_order(plan, nd->child[1 - near], depth_step, order, k);
-}
-
-typedef struct depth_key {
-    double depth;
-    int block;
-} depth_key;
-
-static int nearer_first(const void *pa, const void *pb)
-{
-    const depth_key *a = pa, *b = pb;
-    if (a->depth != b->depth)
-        return a->depth < b->depth ? 1 : -1;
-    return (a->block > b->block) - (a->block < b->block);
-}
-
 void assign_visibility_order(const block_plan *plan, const double depth_step[3], int *order)
 {
-    if (plan->nnodes > 0) {
-        int k = 0;
-        kd_order(plan, 0, depth_step, order, &k);
-        return;
-    }
-    /* A uniform grid: under an orthographic view the depth of the box
-     * centres is monotone along each grid axis, so nearest centre first is
-     * a visibility order (ties: side by side, not overlapping in depth). */
-    depth_key *key = (depth_key *)(void *)plan->grid_tmp; /* fits: a render_block is larger */
-    for (int b = 0; b < plan->nblocks; b++) {
-        double d = 0;
-        for (int a = 0; a < 3; a++)
-            d += 0.5 * (plan->lo[b][a] + plan->hi[b][a] - 1) * depth_step[a];
-        key[b] = (depth_key){d, b};
-    }
-    qsort(key, (size_t)plan->nblocks, sizeof *key, nearer_first);
-    for (int b = 0; b < plan->nblocks; b++)
-        order[b] = key[b].block;
+    /* Slabs follow each other along the axis in plan order: the high side
+     * is in front when the depth grows along it.  (Blocks that share a
+     * sheet are next to each other either way: their partial sheets are
+     * added.) */
+    const int n = plan->nblocks, low_first = !(depth_step[plan->axis] > 0);
+    for (int b = 0; b < n; b++)
+        order[b] = low_first ? b : n - 1 - b;
 }
 
 double assign_imbalance_pct(const uint64_t *load, int n)

@@ -1,19 +1,28 @@
 /* Blocks and their workers (DESIGN.md, data flow step 5).
  *
- * INTERLEAVED is the T3D splatter's static scheme: a uniform grid of P x R
- * nearly cubic blocks (splat_layout_blocks) dealt out round robin, block k
- * to worker k mod P.  On sparse data it is badly balanced: the paper's
- * splat load imbalance reached 41%.
+ * Blocks are slabs: runs of whole sheets along the frame's sheet axis,
+ * spanning the volume across it, so that no sheet's footprints are split
+ * between blocks and the image equals one block's (splat.h,
+ * splat_layout_blocks; docs/design.md, "No seams").  A plan is made per
+ * sheet axis.
+ *
+ * INTERLEAVED is the T3D splatter's static scheme: P x R slabs of equal
+ * thickness (splat_layout_blocks) dealt out round robin, slab k to worker
+ * k mod P.  On sparse data it is badly balanced.
  *
  * BALANCED (the default) uses the non-empty voxel counts of the
- * classification, the splat-count estimate: the volume is cut by a k-d
- * tree into P x R blocks of (nearly) equal count (each cut along a long
- * side of its box, at the plane that divides the count in proportion to
- * the blocks on each side), and the blocks are then assigned greedily,
+ * classification, the splat-count estimate: the volume, taken as its rows
+ * in the voxel list's order (slice by slice, row by row), is cut into
+ * P x R runs of rows whose largest count is the smallest possible (the
+ * linear partition problem), and the slabs are then assigned greedily,
  * largest first, each to the least loaded worker (Graham's LPT rule).  A
- * fixed grid cannot be balanced by assignment alone: on fuel (5% non-empty)
- * a single one of 64 grid blocks holds more than 1/16 of all voxels.  The
- * k-d tree also gives the visibility order of its blocks for any view.
+ * cut may fall inside a slice: that sheet is *shared* by the two blocks,
+ * each splats its rows of it into a partial sheet that is added, not
+ * composited, to the other's before the sum is composited (splat.h,
+ * render_block).  Whole slices alone cannot be balanced: one of fuel's
+ * slices holds more voxels than 1/16 of the volume.  Uniform slabs
+ * cannot be balanced by assignment alone either.  Slabs are in visibility
+ * order along their axis, front first, for any view.
  *
  * Counts come from a summed-volume table over cells of 1, 2, 4... voxels,
  * built from the voxel list once per classification; any box's count is
@@ -36,6 +45,12 @@ typedef struct voxel_counts {
     uint32_t *sat;     /* (nc[0]+1) x (nc[1]+1) x (nc[2]+1) summed-volume table */
     size_t cap;        /* entries allocated */
     uint64_t total;
+    /* Along the list's sheet axis: the voxels before each row of each
+     * slice, in the list's order (slice, row): nslice x nrow + 1 prefix
+     * counts, so that any run of rows (a slab) counts in two lookups. */
+    int axis, ax_row, nslice, nrow;
+    uint64_t *row_prefix;
+    size_t row_cap;
 } voxel_counts;
 
 /* Counts the voxels of list l (an n[0] x n[1] x n[2] volume), keeping only
@@ -49,30 +64,24 @@ void voxel_counts_free(voxel_counts *vc);
  * 0 for a box that has voxels). */
 uint64_t voxel_counts_box(const voxel_counts *vc, const int lo[3], const int hi[3]);
 
-/* A node of the k-d tree of a BALANCED plan. */
-typedef struct kd_node {
-    int axis, split;   /* children: [lo, split) and [split, hi) along axis */
-    int child[2];      /* node indices; -1 in a leaf */
-    int block;         /* leaf: the block index; -1 inside */
-} kd_node;
-
 typedef struct block_plan {
     int mode;                 /* enum render_assign */
+    int axis, ax_row;         /* the slab axis (the list's sheet axis) and its row axis */
     int nworkers;
     int nblocks;
     int (*lo)[3], (*hi)[3];   /* block boxes [lo, hi) in voxels */
+    int *row0, *row1;         /* rows of the box's first / last slice (render_block) */
     uint64_t *count;          /* non-empty voxels per block (the estimate) */
     int *worker;              /* owner per block */
     uint64_t *load;           /* estimated splats per worker [nworkers] */
-    kd_node *node;            /* BALANCED: the tree, node 0 the root */
-    int nnodes;
     int cap;                  /* blocks allocated (nodes: 2 cap) */
-    render_block *grid_tmp;   /* INTERLEAVED: splat_layout_blocks output */
+    render_block *grid_tmp;   /* scratch: splat_layout_blocks output, sort keys */
 } block_plan;
 
-/* Cuts the n-voxel volume (counts vc) into up to `nblocks` blocks and
- * assigns them to `nworkers` workers by `mode`.  Fewer blocks result when a
- * side cannot be cut finer (a cell; SPLAT_CHUNK for the grid).  Errors: 500. */
+/* Cuts the n-voxel volume (counts vc) into up to `nblocks` slabs across
+ * the sheet axis of vc's list and assigns them to `nworkers` workers by
+ * `mode`.  Fewer blocks result when the volume cannot be cut finer (a row
+ * for BALANCED; a slice for INTERLEAVED).  Errors: 500. */
 int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers, int nblocks,
                 sp_err *err);
 void assign_plan_free(block_plan *plan);

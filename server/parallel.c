@@ -30,7 +30,7 @@ typedef struct count_entry {
     int clip_on;
     double clip_n[3], clip_d;
     voxel_counts vc;
-    int plan_ok, plan_mode, plan_workers, plan_blocks;
+    int plan_ok, plan_mode, plan_workers, plan_blocks, plan_axis;
     block_plan plan;
 } count_entry;
 
@@ -44,6 +44,8 @@ typedef struct thread_state {
     alignas(64) splat_scratch scratch;
     float *img;               /* the sub-image of the block it splats (lent to it) */
     size_t img_cap;
+    float *part[2];           /* and its partial sheets (render_block) */
+    size_t part_cap[2];
     int *span;                /* row spans of the block just splatted */
     size_t span_cap;
     double splat_ms;          /* its blocks' splatting time this frame */
@@ -86,6 +88,8 @@ struct par_state {
     atomic_int next_rank;     /* the next block (rank k of vis) a thread takes */
     float *frame;
     size_t frame_cap;
+    float *acc;               /* shared slices' partial sheets summed, per tile (frame's window) */
+    size_t acc_cap;
     tile_grid tg;
     int *tile_n;              /* pieces each tile receives */
     int *tile_seq0;           /* its first seq number at its owner */
@@ -95,9 +99,12 @@ struct par_state {
     int owner_start[RENDER_MAX_WORKERS + 1];
     int *piece_start;         /* by rank k: pieces [piece_start[k], piece_start[k+1]) */
     int *piece_tile, *piece_seq;
+    int *piece_img;           /* which image of its block: 0 body, 1 + i part[i] */
+    int *seq_sheet;           /* by seq_base[owner] + seq: the shared slice, -1 a body */
+    int seq_base[RENDER_MAX_WORKERS + 1];
     /* capacities of the arrays above, in elements */
     int cap_tile_n, cap_tile_seq0, cap_tile_cursor, cap_owner_tiles, cap_owner_rects;
-    int cap_piece_start, cap_piece_tile, cap_piece_seq;
+    int cap_piece_start, cap_piece_tile, cap_piece_seq, cap_piece_img, cap_seq_sheet;
     size_t inbox_bytes[RENDER_MAX_WORKERS];
     int npieces[RENDER_MAX_WORKERS];
     atomic_int stop;          /* a thread stopped: the others stop too */
@@ -146,6 +153,9 @@ void par_free(par_state *ps)
     free(ps->order);
     free(ps->vis);
     free(ps->frame);
+    free(ps->acc);
+    free(ps->piece_img);
+    free(ps->seq_sheet);
     free(ps->tile_n);
     free(ps->tile_seq0);
     free(ps->tile_cursor);
@@ -157,6 +167,8 @@ void par_free(par_state *ps)
     for (int t = 0; t < RENDER_MAX_WORKERS; t++) {
         splat_scratch_free(&ps->th[t].scratch);
         free(ps->th[t].img);
+        free(ps->th[t].part[0]);
+        free(ps->th[t].part[1]);
         free(ps->th[t].span);
         free(ps->th[t].tables);
         free(ps->th[t].fp_w);
@@ -227,8 +239,9 @@ static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mod
     }
     e->last_use = ++ps->clock;
     if (!e->plan_ok || e->plan_mode != mode || e->plan_workers != nworkers ||
-        e->plan_blocks != nblocks) {
+        e->plan_blocks != nblocks || e->plan_axis != f->axis) {
         e->plan_ok = 0;
+        /* slabs across the sheet axis, the list's (assign.h) */
         int rc = assign_plan(&e->plan, &e->vc, mode, nworkers, nblocks, err);
         if (rc)
             return rc;
@@ -236,6 +249,7 @@ static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mod
         e->plan_mode = mode;
         e->plan_workers = nworkers;
         e->plan_blocks = nblocks;
+        e->plan_axis = f->axis;
     }
     *out = &e->plan;
     return 0;
@@ -332,8 +346,9 @@ static int cancelled(const par_state *ps)
     return ps->p->cancel && atomic_load_explicit(ps->p->cancel, memory_order_relaxed);
 }
 
-/* Cuts the sub-image of the block of rank k along tile lines and puts each
- * piece, trimmed to its non-transparent pixels, into its owner's inbox. */
+/* Cuts the sub-images of the block of rank k along tile lines and puts
+ * each piece, trimmed to its non-transparent pixels, into its owner's
+ * inbox. */
 static int send_pieces(par_state *ps, thread_state *ts, int k, int from)
 {
     const render_block *b = &ps->blocks[ps->vis[k]];
@@ -346,9 +361,15 @@ static int send_pieces(par_state *ps, thread_state *ts, int k, int from)
         ts->span = s;
         ts->span_cap = (size_t)2 * ih;
     }
-    tile_row_spans(b->img, iw, ih, ts->span);
     const int blk[4] = {b->x0, b->y0, b->x1, b->y1};
+    int cur = -1;
+    const float *img = NULL;
     for (int i = ps->piece_start[k]; i < ps->piece_start[k + 1]; i++) {
+        if (ps->piece_img[i] != cur) { /* pieces come image by image */
+            cur = ps->piece_img[i];
+            img = cur == 0 ? b->img : b->part[cur - 1];
+            tile_row_spans(img, iw, ih, ts->span);
+        }
         int t = ps->piece_tile[i], owner = tile_owner(&ps->tg, t);
         int tr[4], box[4];
         tile_rect(&ps->tg, t, tr);
@@ -362,14 +383,16 @@ static int send_pieces(par_state *ps, thread_state *ts, int k, int from)
         hdr.w = box[2] - box[0];
         hdr.h = box[3] - box[1];
         size_t off = transport_reserve(ps->tp, owner, transport_piece_bytes(hdr.w, hdr.h));
-        const float *src = b->img + ((size_t)(box[1] - b->y0) * iw + (size_t)(box[0] - b->x0)) * 4;
+        const float *src = img + ((size_t)(box[1] - b->y0) * iw + (size_t)(box[0] - b->x0)) * 4;
         transport_put(ps->tp, from, owner, ps->piece_seq[i], off, &hdr, src, (size_t)iw * 4);
     }
     return 0;
 }
 
 /* Composites, for the workers on thread `me`, every tile's pieces that
- * have arrived in an unbroken run from its next one (visibility order). */
+ * have arrived in an unbroken run from its next one (visibility order).
+ * The pieces of a shared slice's partial sheets come one after another:
+ * they are added up in acc, and the sum is composited after the last. */
 static void drain(par_state *ps, int me, float *frame, int late)
 {
     const tile_grid *g = &ps->tg;
@@ -382,9 +405,18 @@ static void drain(par_state *ps, int me, float *frame, int late)
                     transport_poll(ps->tp, w, ps->tile_seq0[t] + ps->tile_cursor[t]);
                 if (!pc)
                     break;
-                if (pc->w > 0 && pc->h > 0)
-                    tile_composite(frame, g->x0, g->y0, g->w, pc->x0, pc->y0, pc->w, pc->h,
-                                   (const float *)(const void *)(pc + 1));
+                const int *sheet = ps->seq_sheet + ps->seq_base[w] + ps->tile_seq0[t];
+                const int c = ps->tile_cursor[t];
+                if (pc->w > 0 && pc->h > 0) {
+                    const float *px = (const float *)(const void *)(pc + 1);
+                    if (sheet[c] < 0)
+                        tile_composite(frame, g->x0, g->y0, g->w, pc->x0, pc->y0, pc->w, pc->h,
+                                       px);
+                    else
+                        tile_add(ps->acc, g->x0, g->y0, g->w, pc->x0, pc->y0, pc->w, pc->h, px);
+                }
+                if (sheet[c] >= 0 && (c + 1 == ps->tile_n[t] || sheet[c + 1] != sheet[c]))
+                    tile_flush_sheet(frame, ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
                 ps->tile_cursor[t]++;
             }
         }
@@ -415,8 +447,10 @@ static void par_task(void *arg, int me, int nthreads)
         f = &ts->f;
     }
     for (int w = me; w < ps->nworkers; w += nthreads)
-        for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++)
+        for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++) {
             tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
+            tile_clear(ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
+        }
     /* Work sharing: each thread takes the next block front to back, so a
      * core that is slower or busy with other work splats fewer blocks (the
      * 2-core VM's cores have rendered 1.6x apart).  The image does not
@@ -440,12 +474,24 @@ static void par_task(void *arg, int me, int nthreads)
          * cache, whichever blocks the thread takes. */
         b->img = ts->img;
         b->img_cap = ts->img_cap;
+        for (int i = 0; i < 2; i++) {
+            b->part[i] = ts->part[i];
+            b->part_cap[i] = ts->part_cap[i];
+        }
         int failed = splat_block(f, b, &ts->scratch, &ts->err) != 0;
         ts->img = b->img;
         ts->img_cap = b->img_cap;
+        for (int i = 0; i < 2; i++) {
+            ts->part[i] = b->part[i];
+            ts->part_cap[i] = b->part_cap[i];
+        }
         failed = failed || send_pieces(ps, ts, k, me) != 0;
         b->img = NULL;
         b->img_cap = 0;
+        for (int i = 0; i < 2; i++) {
+            b->part[i] = NULL;
+            b->part_cap[i] = 0;
+        }
         if (failed) {
             if (!ts->err.code)
                 sp_fail(&ts->err, SP_INTERNAL, "out of memory cutting a block into pieces");
@@ -497,6 +543,31 @@ static double imbalance(const double *v, int n)
     return mean > 0 ? 100.0 * (max_of(v, n) / mean - 1.0) : 0.0;
 }
 
+/* The images block b hands on, front to back (img[]: 0 its body, 1 + i
+ * its part[i]), with the slice of each partial sheet (sheet[]; -1 the
+ * body).  A block of shared slices only has no body. */
+static int block_outputs(const par_state *ps, const render_block *b, int img[3], int sheet[3])
+{
+    const int a = ps->f.axis;
+    int sh[2], n = 0;
+    splat_block_shared(b, a, ps->f.ax_row, sh);
+    const int whole = b->hi[a] - b->lo[a] - sh[0] - sh[1];
+    const int front = ps->f.reverse ? 1 : 0, back = 1 - front; /* part[1]: the last slice */
+    if (sh[front]) {
+        img[n] = 1 + front;
+        sheet[n++] = front ? b->hi[a] - 1 : b->lo[a];
+    }
+    if (whole > 0) {
+        img[n] = 0;
+        sheet[n++] = -1;
+    }
+    if (sh[back]) {
+        img[n] = 1 + back;
+        sheet[n++] = back ? b->hi[a] - 1 : b->lo[a];
+    }
+    return n;
+}
+
 static int setup_tiles(par_state *ps, int ux0, int uy0, int uw, int uh, sp_err *err)
 {
     const int P = ps->nworkers;
@@ -512,16 +583,18 @@ static int setup_tiles(par_state *ps, int ux0, int uy0, int uw, int uh, sp_err *
     memset(ps->tile_n, 0, (size_t)nt * sizeof(int));
     memset(ps->tile_cursor, 0, (size_t)nt * sizeof(int));
 
-    /* Pieces per tile: one per visible block whose box meets the tile. */
+    /* Pieces per tile: one per image of each visible block whose box meets
+     * the tile. */
     int total = 0;
     for (int k = 0; k < ps->nvis; k++) {
         const render_block *b = &ps->blocks[ps->vis[k]];
-        int tr[4];
+        int tr[4], im[3], sl[3];
+        int no = block_outputs(ps, b, im, sl);
         tile_range(g, (const int[4]){b->x0, b->y0, b->x1, b->y1}, tr);
         for (int ty = tr[1]; ty < tr[3]; ty++)
             for (int tx = tr[0]; tx < tr[2]; tx++)
-                ps->tile_n[ty * g->ntx + tx]++;
-        total += (tr[2] - tr[0]) * (tr[3] - tr[1]);
+                ps->tile_n[ty * g->ntx + tx] += no;
+        total += no * (tr[2] - tr[0]) * (tr[3] - tr[1]);
     }
     /* Tiles by owner, and each owner's seq numbers tile by tile. */
     memset(ps->owner_start, 0, sizeof ps->owner_start);
@@ -547,19 +620,28 @@ static int setup_tiles(par_state *ps, int ux0, int uy0, int uw, int uh, sp_err *
      * untrimmed pieces (trimming only shrinks them). */
     if (grow((void **)&ps->piece_tile, &ps->cap_piece_tile, total, sizeof(int)) ||
         grow((void **)&ps->piece_seq, &ps->cap_piece_seq, total, sizeof(int)) ||
+        grow((void **)&ps->piece_img, &ps->cap_piece_img, total, sizeof(int)) ||
+        grow((void **)&ps->seq_sheet, &ps->cap_seq_sheet, total, sizeof(int)) ||
         grow((void **)&ps->piece_start, &ps->cap_piece_start, ps->nvis + 1, sizeof(int)))
         return sp_fail(err, SP_INTERNAL, "out of memory for tiles");
+    ps->seq_base[0] = 0;
+    for (int w = 0; w < P; w++)
+        ps->seq_base[w + 1] = ps->seq_base[w] + ps->npieces[w];
     int i = 0;
     for (int k = 0; k < ps->nvis; k++) {
         const render_block *b = &ps->blocks[ps->vis[k]];
-        int tr[4];
+        int tr[4], im[3], sl[3];
+        int no = block_outputs(ps, b, im, sl);
         tile_range(g, (const int[4]){b->x0, b->y0, b->x1, b->y1}, tr);
         ps->piece_start[k] = i;
+        for (int o = 0; o < no; o++)
         for (int ty = tr[1]; ty < tr[3]; ty++)
             for (int tx = tr[0]; tx < tr[2]; tx++, i++) {
                 int t = ty * g->ntx + tx, w = tile_owner(g, t);
                 ps->piece_tile[i] = t;
+                ps->piece_img[i] = im[o];
                 ps->piece_seq[i] = ps->tile_seq0[t] + ps->tile_cursor[t]++;
+                ps->seq_sheet[ps->seq_base[w] + ps->piece_seq[i]] = sl[o];
                 int r[4];
                 tile_rect(g, t, r);
                 int pw = (b->x1 < r[2] ? b->x1 : r[2]) - (b->x0 > r[0] ? b->x0 : r[0]);
@@ -620,6 +702,8 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
         render_block *blk = &ps->blocks[b];
         memcpy(blk->lo, plan->lo[b], sizeof blk->lo);
         memcpy(blk->hi, plan->hi[b], sizeof blk->hi);
+        blk->row0 = plan->row0[b];
+        blk->row1 = plan->row1[b];
         blk->splats = blk->culled = 0;
         if (plan->count[b] == 0)
             continue; /* nothing to splat: no block, no pieces */
@@ -643,6 +727,14 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
         free(ps->frame);
         ps->frame = fr;
         ps->frame_cap = need;
+    }
+    if (need > ps->acc_cap) {
+        float *ac = malloc(need * sizeof *ac);
+        if (!ac)
+            return sp_fail(err, SP_INTERNAL, "out of memory for the frame");
+        free(ps->acc);
+        ps->acc = ac;
+        ps->acc_cap = need;
     }
     memset(ps->frame, 0, 4 * sizeof *ps->frame); /* the 1-pixel window of an empty frame */
     if ((rc = setup_tiles(ps, ux0, uy0, uw, uh, err)))

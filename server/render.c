@@ -1242,7 +1242,8 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         return 0;
     }
 
-    /* Blocks: P x R of them (here P = 1), splatted one after the other,
+    /* Blocks: P x R slabs of whole sheets (here P = 1; splat.h, why
+     * slabs), splatted one after the other,
      * front to back: each is composited under the
      * frame as soon as it is done, and the frame's opacity so far closes
      * pixels for the blocks behind (early termination across blocks).  The
@@ -1260,7 +1261,7 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         rs->order = no;
         rs->nblocks_alloc = want;
     }
-    int nb = splat_layout_blocks(e->n, want, rs->blocks);
+    int nb = splat_layout_blocks(e->n, axis, want, rs->blocks);
     int ux0 = bw, uy0 = bh, ux1 = 0, uy1 = 0;
     for (int k = 0; k < nb; k++) {
         render_block *b = &rs->blocks[k];

@@ -103,6 +103,11 @@ void render_block_free(render_block *b)
     free(b->img);
     b->img = NULL;
     b->img_cap = 0;
+    for (int i = 0; i < 2; i++) {
+        free(b->part[i]);
+        b->part[i] = NULL;
+        b->part_cap[i] = 0;
+    }
 }
 
 int splat_block_count(const int n[3], int workers, int blocks_per_worker, int max_blocks)
@@ -114,64 +119,29 @@ int splat_block_count(const int n[3], int workers, int blocks_per_worker, int ma
     return (int)(want < 1 ? 1 : want);
 }
 
-/* Boundary k of `parts` along a side of n voxels, rounded to SPLAT_CHUNK. */
-static int cut(int n, int k, int parts)
+int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks)
 {
-    if (k >= parts)
-        return n;
-    int c = (int)(((long)n * k / parts + SPLAT_CHUNK / 2) / SPLAT_CHUNK * SPLAT_CHUNK);
-    return c < n ? c : n;
-}
-
-int splat_layout_blocks(const int n[3], int want, render_block *blocks)
-{
+    /* Slabs: every block spans the whole volume across the sheets and a
+     * run of whole sheets along the sheet axis (splat.h: why). */
+    int ns = n[axis] > 0 ? n[axis] : 1;
     if (want < 1)
         want = 1;
-    /* The grid bx*by*bz <= want (as close to want as possible) whose blocks
-     * are the most nearly cubic; no side is cut finer than SPLAT_CHUNK. */
-    int lim[3];
-    for (int a = 0; a < 3; a++) {
-        lim[a] = (n[a] + SPLAT_CHUNK - 1) / SPLAT_CHUNK;
-        if (lim[a] < 1)
-            lim[a] = 1;
-    }
-    int best[3] = {1, 1, 1}, best_count = 0;
-    double best_cost = INFINITY;
-    for (int bx = 1; bx <= want && bx <= lim[0]; bx++)
-        for (int by = 1; bx * by <= want && by <= lim[1]; by++) {
-            int bz = want / (bx * by);
-            if (bz > lim[2])
-                bz = lim[2];
-            if (bz < 1)
-                continue;
-            int count = bx * by * bz;
-            double e[3] = {(double)n[0] / bx, (double)n[1] / by, (double)n[2] / bz};
-            double hi = fmax(e[0], fmax(e[1], e[2])), lo = fmin(e[0], fmin(e[1], e[2]));
-            double cost = hi / lo;
-            if (count > best_count || (count == best_count && cost < best_cost)) {
-                best_count = count;
-                best_cost = cost;
-                best[0] = bx;
-                best[1] = by;
-                best[2] = bz;
-            }
+    if (want > ns)
+        want = ns;
+    for (int k = 0; k < want; k++) {
+        render_block *b = &blocks[k];
+        for (int a = 0; a < 3; a++) {
+            b->lo[a] = 0;
+            b->hi[a] = n[a];
         }
-    int k = 0;
-    for (int iz = 0; iz < best[2]; iz++)
-        for (int iy = 0; iy < best[1]; iy++)
-            for (int ix = 0; ix < best[0]; ix++) {
-                const int idx[3] = {ix, iy, iz};
-                render_block *b = &blocks[k];
-                int empty = 0;
-                for (int a = 0; a < 3; a++) {
-                    b->lo[a] = cut(n[a], idx[a], best[a]);
-                    b->hi[a] = cut(n[a], idx[a] + 1, best[a]);
-                    empty |= b->hi[a] <= b->lo[a];
-                }
-                if (!empty) /* rounding can swallow a thin block */
-                    k++;
-            }
-    return k;
+        b->lo[axis] = (int)((long)ns * k / want);
+        b->hi[axis] = (int)((long)ns * (k + 1) / want);
+        int ar, ac;
+        splat_list_axes(axis, &ar, &ac);
+        b->row0 = 0;
+        b->row1 = n[ar];
+    }
+    return want;
 }
 
 void splat_block_bounds(const splat_frame *f, render_block *b)
@@ -364,6 +334,36 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
     return newly_closed;
 }
 
+/* A shared sheet's row: its pixels in [x0, x1), times their domain
+ * coverage (as composite_row weighs them), added to the partial sheet
+ * `part` as premultiplied RGBA.  Coverage is linear, so the partial sheets
+ * of a shared slice add up to the whole sheet as composite_row would see
+ * it.  Closed pixels are kept: the blocks behind see no closing either. */
+static inline void partial_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
+                               int x1, int in0, int in1, const sheet_domain *dom,
+                               const double base[2], float *part, int iw)
+{
+    const float *s = sheet + ((size_t)y * sw + x0) * spp;
+    float *d = part + ((size_t)(y - my) * iw + (x0 - mx)) * 4;
+    for (int x = x0; x < x1; x++, s += spp, d += 4) {
+        float sa = s[spp - 1];
+        if (!(sa > 0))
+            continue;
+        float cover = 1.0f;
+        if (x < in0 || x >= in1) {
+            double c = 1;
+            for (int k = 0; k < 2; k++) {
+                double t = dom->inv[k][0] * (x + 0.5 - base[0]) + dom->inv[k][1] * (y + 0.5 - base[1]);
+                double e = edge_distance(dom, k, t) + 0.5;
+                c *= e <= 0 ? 0 : e >= 1 ? 1 : e;
+            }
+            cover = (float)c;
+        }
+        v4f sv = spp == 4 ? v4_load(s) : (v4f){s[0], s[0], s[0], s[1]};
+        v4_store(d, v4_load(d) + v4_set1(cover) * sv);
+    }
+}
+
 /* A stamp as one block splats it: where its kept weights start, where
  * their first pixel is relative to the stamp origin in the sheet buffer,
  * and which unrolled shape writes them.  Built per block (the sheet's row
@@ -537,6 +537,32 @@ static inline __attribute__((always_inline)) void add_stamp(float *dst, size_t s
 #undef WEIGHTS
 }
 
+/* Whether every pixel of the kw x kh stamp rectangle at cl (rows sw bytes
+ * apart) is closed, 8 bytes at a time; tail[] keeps the bytes of a row's
+ * last word that lie inside the stamp (0xff, then 0).  The closed map has 8
+ * bytes of slack past its end (splat_block), so a last word may overrun. */
+static inline int stamp_closed(const uint8_t *cl, size_t sw, int kw, int kh, uint64_t tail)
+{
+    static const uint8_t ones[8] = {1, 1, 1, 1, 1, 1, 1, 1};
+    uint64_t all;
+    memcpy(&all, ones, 8);
+    for (int j = 0; j < kh; j++, cl += sw) {
+        int i = 0;
+        uint64_t w;
+        for (; i + 8 <= kw; i += 8) {
+            memcpy(&w, cl + i, 8);
+            if (w != all)
+                return 0;
+        }
+        if (i < kw) {
+            memcpy(&w, cl + i, 8);
+            if ((w & tail) != (all & tail))
+                return 0;
+        }
+    }
+    return 1;
+}
+
 /* Marks pixels of the block that are already opaque in front of it (the
  * frame so far) as closed; the margins are closed too.  Returns 1 if any
  * pixel of the block is closed. */
@@ -585,9 +611,19 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     size_t npix = (size_t)sw * (size_t)sh;
     if (grow((void **)&b->img, &b->img_cap, (size_t)iw * ih * 4, sizeof(float), 0) ||
         grow((void **)&s->sheet, &s->sheet_cap, npix * spp, sizeof(float), 1) ||
-        grow((void **)&s->closed, &s->closed_cap, npix, 1, 0))
+        grow((void **)&s->closed, &s->closed_cap, npix + 8, 1, 0))
         return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
     memset(b->img, 0, (size_t)iw * ih * 4 * sizeof(float));
+    /* Shared slices (render_block): the first and last slice when the rows
+     * stop short of the box's; a single slice is part[0]. */
+    splat_block_shared(b, f->axis, f->ax_row, b->shared);
+    for (int i = 0; i < 2; i++) {
+        if (!b->shared[i])
+            continue;
+        if (grow((void **)&b->part[i], &b->part_cap[i], (size_t)iw * ih * 4, sizeof(float), 0))
+            return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
+        memset(b->part[i], 0, (size_t)iw * ih * 4 * sizeof(float));
+    }
     int any_closed = init_closed(f, b, s->closed, sw, sh, mx, my);
 
     const splat_list *l = f->list;
@@ -605,7 +641,13 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     const float ylo = (float)-oy, yhi = (float)(sh - kh - oy + 1);
     const double bx = b->x0 - mx, by = b->y0 - my;
     const float cdx = (float)f->step[ac][0], cdy = (float)f->step[ac][1];
-    const size_t cl_last = (size_t)(kh - 1) * sw, cl_mid = (size_t)(kh / 2) * sw + kw / 2;
+    const size_t cl_mid = (size_t)(kh / 2) * sw + kw / 2;
+    uint64_t cl_tail;
+    {
+        uint8_t t[8] = {0};
+        memset(t, 0xff, (size_t)(kw % 8));
+        memcpy(&cl_tail, t, 8);
+    }
     /* Sheet-buffer pixel -> (column, row) lattice coordinates, for the
      * domain clip of each sheet. */
     sheet_domain dom;
@@ -629,10 +671,20 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
             return sp_fail(err, RENDER_CANCELLED, "render cancelled");
         int sl = f->reverse ? b->hi[a] - 1 - k : b->lo[a] + k;
         const float *alpha = sl == f->end_lo || sl == f->end_hi ? f->alpha_end : f->alpha;
+        /* this slice's rows, and the partial sheet it goes to (-1: none) */
+        int r_lo = b->lo[ar], r_hi = b->hi[ar], part = -1;
+        if (sl == b->lo[a] && b->row0 > r_lo)
+            r_lo = b->row0;
+        if (sl == b->hi[a] - 1 && b->row1 < r_hi)
+            r_hi = b->row1;
+        if (sl == b->lo[a] && b->shared[0])
+            part = 0;
+        else if (sl == b->hi[a] - 1 && b->shared[1])
+            part = 1;
         /* The sheet's dirty box (stamp origins): positions are linear along
          * a row, so each row's first and last splat bound it. */
         int dx0 = INT_MAX, dx1 = INT_MIN, dy0 = INT_MAX, dy1 = INT_MIN;
-        for (int r = b->lo[ar]; r < b->hi[ar]; r++) {
+        for (int r = r_lo; r < r_hi; r++) {
             int c0 = b->lo[ac], c1 = b->hi[ac];
             if (f->clip_on)
                 clip_columns(f, sl, r, &c0, &c1);
@@ -660,10 +712,15 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                 size_t origin = (size_t)sy * sw + sx;
                 if (any_closed) {
                     /* Early ray termination (Levoy 1990, carried to splatting
-                     * as in the T3D splatter): skip a voxel when the centre
-                     * and corners of its stamp are all closed. */
+                     * as in the T3D splatter): skip a voxel when every pixel
+                     * of its stamp is closed.  (Only the centre and corners
+                     * were tested before: a voxel whose stamp still covered
+                     * open pixels was dropped, up to 9/255 of colour that
+                     * the slabs behind a closing one do add, measured on
+                     * walnut; every pixel keeps the image within the 0.02
+                     * left at closing.) */
                     const uint8_t *cl = s->closed + origin;
-                    if (cl[cl_mid] && cl[0] && cl[kw - 1] && cl[cl_last] && cl[cl_last + kw - 1]) {
+                    if (cl[cl_mid] && stamp_closed(cl, (size_t)sw, kw, kh, cl_tail)) {
                         culled++;
                         continue;
                     }
@@ -721,6 +778,12 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
             int rx0 = cx0, rx1 = cx1, in0 = cx0, in1 = cx1;
             domain_span(&dom, base, y, 0.5, &rx0, &rx1);
             domain_span(&dom, base, y, -0.5, &in0, &in1);
+            if (part >= 0) {
+                if (rx0 < rx1)
+                    partial_row(s->sheet, spp, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
+                                b->part[part], iw);
+                continue;
+            }
             if (rx0 < rx1 &&
                 (gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
                                       b->img, iw, s->closed, ert)

@@ -11,7 +11,8 @@
  * Duff 1984).  Pixels whose accumulated opacity passes the early ray
  * termination threshold are closed: later voxels covering only closed pixels
  * are not splatted.  The block sub-images are finally composited front to
- * back in visibility order.  splat_block and splat_composite_blocks are the
+ * back in visibility order.  Blocks are slabs of whole sheets (see
+ * splat_layout_blocks), so that this equals splatting one block.  splat_block and splat_composite_blocks are the
  * units the parallel renderer distributes; neither touches shared state.
  *
  * Empty space is never visited voxel by voxel: the voxels to splat come from
@@ -116,6 +117,19 @@ typedef struct splat_frame {
 
 typedef struct render_block {
     int lo[3], hi[3];            /* voxel box [lo, hi) */
+    /* Rows (along the sheet's row axis) of the box's first slice lo[axis]
+     * start at row0, those of its last slice hi[axis] - 1 end at row1 (a
+     * single slice: rows [row0, row1)); [lo, hi) along the row axis is
+     * whole.  A slice cut so is *shared* with the neighbouring block: its
+     * footprints are not composited into img but added into part[0] (the
+     * first slice) or part[1] (the last; a single slice: part[0]) as
+     * premultiplied RGBA, to be summed with the other block's partial
+     * sheet before the sum is composited (Westover's sheet buffer, split
+     * across blocks).  Whole slices: row0 = 0, row1 = n[row axis]. */
+    int row0, row1;
+    float *part[2];              /* partial sheets, like img; NULL unless shared */
+    size_t part_cap[2];
+    int shared[2];               /* set by splat_block: part[i] was written */
     int x0, y0, x1, y1;          /* screen bounding box in the splat image, [x0,x1) x [y0,y1) */
     float *img;                  /* (x1-x0)*(y1-y0) premultiplied RGBA */
     size_t img_cap;              /* floats allocated */
@@ -137,11 +151,24 @@ typedef struct splat_scratch {
 void splat_scratch_free(splat_scratch *s);
 void render_block_free(render_block *b);
 
-/* Cuts an n[0] x n[1] x n[2] volume into at most `want` boxes, a grid of
- * nearly cubic blocks with sides at multiples of SPLAT_CHUNK (but the last),
- * and writes them to blocks (room for `want`).  Returns the number written
- * (>= 1). */
-int splat_layout_blocks(const int n[3], int want, render_block *blocks);
+/* Blocks are slabs: runs of whole sheets along the frame's sheet axis,
+ * spanning the volume across it (docs/design.md, "No seams").  Westover's
+ * sheet buffer adds every footprint of a sheet before the sheet is
+ * composited: a pixel's colour is over_k (sum of sheet k's footprints),
+ * and "over" does not distribute over that sum.  A block border across a
+ * sheet splits the sum in two, and the halves were composited one block
+ * after the other (and in the wrong depth order for the sheets behind):
+ * up to 68/255 off along the borders, measured.  A border between sheets
+ * splits nothing: each sheet's footprints all land in one block's sheet
+ * buffer, and compositing the slabs front to back is compositing their
+ * sheets in order, as "over" is associative: the image equals one block's
+ * (but for float rounding and early ray termination, which a block behind
+ * cannot see: < 0.02 of the colour).
+ *
+ * Cuts the n[0] x n[1] x n[2] volume into min(want, n[axis]) slabs of
+ * (nearly) equal thickness along axis, written to blocks (room for `want`).
+ * Returns the number written (>= 1). */
+int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks);
 
 /* The number of blocks a frame uses: P x R, capped at max_blocks.  (More
  * blocks than asked would lose early termination across block borders:
@@ -151,7 +178,17 @@ int splat_block_count(const int n[3], int workers, int blocks_per_worker, int ma
 /* Sets b's screen bounding box and depth for this frame. */
 void splat_block_bounds(const splat_frame *f, render_block *b);
 
-/* Splats block b into its sub-image b->img.  Errors: 500 no memory. */
+/* Which of b's slices are shared (render_block): shared[0] its first slice
+ * (or its only one), shared[1] its last. */
+static inline void splat_block_shared(const render_block *b, int axis, int ax_row, int shared[2])
+{
+    const int single = b->hi[axis] - b->lo[axis] == 1;
+    shared[0] = b->row0 > b->lo[ax_row] || (single && b->row1 < b->hi[ax_row]);
+    shared[1] = !single && b->row1 < b->hi[ax_row];
+}
+
+/* Splats block b into its sub-image b->img (and its shared slices into
+ * b->part, setting b->shared).  Errors: 500 no memory. */
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err);
 
 /* Sorts blocks front to back (nearest first). */

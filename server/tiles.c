@@ -124,6 +124,35 @@ void tile_composite(float *frame, int fx0, int fy0, int fw, int x0, int y0, int 
     }
 }
 
+void tile_add(float *acc, int fx0, int fy0, int fw, int x0, int y0, int w, int h,
+              const float *px)
+{
+    for (int y = 0; y < h; y++) {
+        const float *s = px + (size_t)y * w * 4;
+        float *d = acc + ((size_t)(y0 + y - fy0) * fw + (size_t)(x0 - fx0)) * 4;
+        for (int x = 0; x < w; x++, s += 4, d += 4)
+            v4_store(d, v4_load(d) + v4_load(s));
+    }
+}
+
+void tile_flush_sheet(float *frame, float *acc, int fx0, int fy0, int fw, const int r[4])
+{
+    for (int y = r[1]; y < r[3]; y++) {
+        size_t off = ((size_t)(y - fy0) * fw + (size_t)(r[0] - fx0)) * 4;
+        float *s = acc + off, *d = frame + off;
+        for (int x = r[0]; x < r[2]; x++, s += 4, d += 4) {
+            float sa = s[3];
+            if (!(sa > 0))
+                continue;
+            float t = 1.0f - d[3];
+            if (sa > 1.0f) /* as composite_row (splat.c) */
+                t /= sa;
+            v4_store(d, v4_load(d) + v4_set1(t) * v4_load(s));
+        }
+        memset(acc + off, 0, (size_t)(r[2] - r[0]) * 4 * sizeof(float));
+    }
+}
+
 void tile_clear(float *frame, int fx0, int fy0, int fw, const int r[4])
 {
     for (int y = r[1]; y < r[3]; y++)

@@ -54,6 +54,17 @@ int tile_piece_box(const int *span, const int blk[4], const int tile[4], int out
 void tile_composite(float *frame, int fx0, int fy0, int fw, int x0, int y0, int w, int h,
                     const float *px);
 
+/* acc += src over a w x h piece at (x0, y0) of a window like the frame's:
+ * the partial sheets of a shared slice are summed, as the footprints of a
+ * sheet are in Westover's sheet buffer (splat.h, render_block). */
+void tile_add(float *acc, int fx0, int fy0, int fw, int x0, int y0, int w, int h,
+              const float *px);
+
+/* Composites the summed sheet acc under the frame over rectangle r (as a
+ * block composites a sheet: dst += (1 - dst.alpha) sheet, the sheet's
+ * opacity capped at 1), then zeroes acc there. */
+void tile_flush_sheet(float *frame, float *acc, int fx0, int fy0, int fw, const int r[4]);
+
 /* Zeroes rectangle r of the frame window. */
 void tile_clear(float *frame, int fx0, int fy0, int fw, const int r[4]);
 

@@ -406,41 +406,59 @@ static void test_counts_exact(void **state)
         }
 }
 
-/* The earlier of two disjoint boxes must lie on the near side of some plane
- * that separates them (then the later one cannot hide it). */
-static int earlier_not_hidden(const int alo[3], const int ahi[3], const int blo[3],
-                              const int bhi[3], const double depth_step[3])
+/* Whether voxel p lies in block b of a slab plan: inside the box, and in
+ * the first / last slice only in rows [row0, ...) / [..., row1). */
+static int in_block(const block_plan *plan, int b, const int p[3])
 {
-    for (int a = 0; a < 3; a++) {
-        if (ahi[a] <= blo[a] && depth_step[a] < 0) /* A below B along a; depth falls with a */
-            return 1;
-        if (bhi[a] <= alo[a] && depth_step[a] > 0)
-            return 1;
-        if ((ahi[a] <= blo[a] || bhi[a] <= alo[a]) && depth_step[a] == 0)
-            return 1; /* side by side along the view: neither hides the other */
-    }
-    return 0;
+    const int a = plan->axis, r = plan->ax_row;
+    for (int k = 0; k < 3; k++)
+        if (p[k] < plan->lo[b][k] || p[k] >= plan->hi[b][k])
+            return 0;
+    if (p[a] == plan->lo[b][a] && p[r] < plan->row0[b])
+        return 0;
+    if (p[a] == plan->hi[b][a] - 1 && p[r] >= plan->row1[b])
+        return 0;
+    return 1;
 }
 
 static void check_plan(const block_plan *plan, const list_fixture *lf, const voxel_counts *vc,
                        int nworkers)
 {
-    const int *n = lf->n;
+    const int *n = lf->n, axis = lf->list.axis;
+    assert_int_equal(plan->axis, axis);
+    assert_int_equal(plan->ax_row, lf->list.ax_row);
     size_t nv = (size_t)n[0] * n[1] * n[2];
     uint8_t *hit = calloc(nv, 1);
     uint64_t sum = 0, load[64] = {0};
     for (int b = 0; b < plan->nblocks; b++) {
-        for (int a = 0; a < 3; a++)
+        for (int a = 0; a < 3; a++) {
             assert_true(plan->lo[b][a] >= 0 && plan->hi[b][a] <= n[a] &&
                         plan->lo[b][a] < plan->hi[b][a]);
-        for (int z = plan->lo[b][2]; z < plan->hi[b][2]; z++)
-            for (int y = plan->lo[b][1]; y < plan->hi[b][1]; y++)
-                for (int x = plan->lo[b][0]; x < plan->hi[b][0]; x++)
-                    hit[(size_t)x + (size_t)n[0] * ((size_t)y + (size_t)n[1] * z)]++;
-        assert_true(plan->count[b] == brute_count(lf, plan->lo[b], plan->hi[b]));
+            if (a != axis) /* a slab: whole rows of the sheets, no border across a row */
+                assert_true(plan->lo[b][a] == 0 && plan->hi[b][a] == n[a]);
+        }
+        uint64_t count = 0;
+        int p[3];
+        size_t i = 0;
+        for (p[2] = 0; p[2] < n[2]; p[2]++)
+            for (p[1] = 0; p[1] < n[1]; p[1]++)
+                for (p[0] = 0; p[0] < n[0]; p[0]++, i++)
+                    if (in_block(plan, b, p)) {
+                        hit[i]++;
+                        count += lf->on[i];
+                    }
+        assert_true(plan->count[b] == count);
         assert_true(plan->worker[b] >= 0 && plan->worker[b] < nworkers);
         load[plan->worker[b]] += plan->count[b];
         sum += plan->count[b];
+        /* consecutive slabs in plan order along the axis */
+        if (b > 0) {
+            int pl = plan->hi[b - 1][axis] - 1, pr = plan->row1[b - 1];
+            if (pr == n[lf->list.ax_row])
+                assert_true(plan->lo[b][axis] == pl + 1 && plan->row0[b] == 0);
+            else
+                assert_true(plan->lo[b][axis] == pl && plan->row0[b] == pr);
+        }
     }
     for (size_t i = 0; i < nv; i++)
         assert_int_equal(hit[i], 1); /* a partition */
@@ -448,54 +466,58 @@ static void check_plan(const block_plan *plan, const list_fixture *lf, const vox
     assert_true(sum == vc->total);
     for (int w = 0; w < nworkers; w++)
         assert_true(load[w] == plan->load[w]);
+    /* Visibility: front to back along the axis, whichever way it faces. */
     int *order = malloc((size_t)plan->nblocks * sizeof *order);
     for (int view = 0; view < 12; view++) {
         double ds[3];
         for (int a = 0; a < 3; a++)
             ds[a] = (double)((int)(rng() % 2001) - 1000) / 1000.0;
-        if (view == 0)
-            ds[0] = ds[1] = 0; /* along an axis */
         assign_visibility_order(plan, ds, order);
-        uint8_t *seen = calloc((size_t)plan->nblocks, 1);
-        for (int i = 0; i < plan->nblocks; i++) {
-            assert_true(order[i] >= 0 && order[i] < plan->nblocks && !seen[order[i]]);
-            seen[order[i]] = 1;
-        }
-        free(seen);
         for (int i = 0; i < plan->nblocks; i++)
-            for (int j = i + 1; j < plan->nblocks; j++) {
-                int A = order[i], B = order[j];
-                assert_true(earlier_not_hidden(plan->lo[A], plan->hi[A], plan->lo[B],
-                                               plan->hi[B], ds));
-            }
+            assert_int_equal(order[i], ds[axis] > 0 ? plan->nblocks - 1 - i : i);
     }
     free(order);
+}
+
+/* max/mean - 1 of a plan's loads, %, computed here */
+static double plan_imbalance(const block_plan *plan)
+{
+    uint64_t max = 0, sum = 0;
+    for (int w = 0; w < plan->nworkers; w++) {
+        sum += plan->load[w];
+        max = plan->load[w] > max ? plan->load[w] : max;
+    }
+    return sum ? 100.0 * ((double)max * plan->nworkers / (double)sum - 1.0) : 0.0;
 }
 
 static void test_plans(void **state)
 {
     static const int dims[][3] = {{64, 64, 64}, {45, 38, 53}, {98, 34, 34}};
-    for (int d = 0; d < 3; d++) {
-        list_fixture lf;
-        list_fixture_make(&lf, dims[d][0], dims[d][1], dims[d][2], d % 3, 12);
-        voxel_counts vc = {0};
-        sp_err err;
-        assert_int_equal(voxel_counts_build(&vc, &lf.list, lf.n, 0, NULL, 0, &err), 0);
-        static const int pr[][2] = {{1, 1}, {2, 1}, {3, 2}, {4, 4}, {7, 3}, {16, 4}};
-        for (size_t k = 0; k < sizeof pr / sizeof pr[0]; k++)
-            for (int mode = 0; mode < 2; mode++) {
-                block_plan plan = {0};
-                int P = pr[k][0], want = pr[k][0] * pr[k][1];
-                assert_int_equal(assign_plan(&plan, &vc, mode, P, want, &err), 0);
-                assert_true(plan.nblocks >= 1 && plan.nblocks <= want);
-                if (mode == ASSIGN_BALANCED)
-                    assert_int_equal(plan.nblocks, want); /* these are all cuttable */
-                check_plan(&plan, &lf, &vc, P);
-                assign_plan_free(&plan);
-            }
-        voxel_counts_free(&vc);
-        list_fixture_free(&lf);
-    }
+    for (int d = 0; d < 3; d++)
+        for (int axis = 0; axis < 3; axis++) {
+            list_fixture lf;
+            list_fixture_make(&lf, dims[d][0], dims[d][1], dims[d][2], axis, 12);
+            voxel_counts vc = {0};
+            sp_err err;
+            assert_int_equal(voxel_counts_build(&vc, &lf.list, lf.n, 0, NULL, 0, &err), 0);
+            static const int pr[][2] = {{1, 1}, {2, 1}, {3, 2}, {4, 4}, {7, 3}, {16, 4}};
+            for (size_t k = 0; k < sizeof pr / sizeof pr[0]; k++)
+                for (int mode = 0; mode < 2; mode++) {
+                    block_plan plan = {0};
+                    int P = pr[k][0], want = pr[k][0] * pr[k][1];
+                    assert_int_equal(assign_plan(&plan, &vc, mode, P, want, &err), 0);
+                    /* INTERLEAVED: whole slices, as many as there are;
+                     * BALANCED: runs of rows, all asked for */
+                    int can = mode == ASSIGN_INTERLEAVED && lf.n[axis] < want ? lf.n[axis] : want;
+                    assert_int_equal(plan.nblocks, can);
+                    check_plan(&plan, &lf, &vc, P);
+                    if (mode == ASSIGN_BALANCED) /* rows of ~1-40 voxels of >= 1000 a worker */
+                        assert_true(plan_imbalance(&plan) < 5.0);
+                    assign_plan_free(&plan);
+                }
+            voxel_counts_free(&vc);
+            list_fixture_free(&lf);
+        }
 }
 
 /* ---- images ------------------------------------------------------------------ */
