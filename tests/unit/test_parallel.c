@@ -26,9 +26,11 @@
 
 #include "render_test_util.h"
 #include "server/assign.h"
+#include "server/dataset.h"
 #include "server/resample.h"
 #include "server/tiles.h"
 #include "server/transport.h"
+#include "server/vcache.h"
 #include "shared/timing.h"
 
 #define IMG 192
@@ -592,6 +594,140 @@ static void test_agree_synthetic(void **state)
     volume_free(v);
 }
 
+/* ---- no seams ---------------------------------------------------------------- */
+
+/* An nx x ny x nz brick of uint8 (bytes 1) or little-endian uint16. */
+static volume *load_brick(const char *file, int nx, int ny, int nz, int bytes)
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        print_error("cannot open %s (set SPLATD_SHARED_DATA)\n", path);
+        return NULL;
+    }
+    size_t nv = (size_t)nx * ny * nz;
+    uint8_t *buf = malloc(nv * bytes);
+    size_t got = fread(buf, (size_t)bytes, nv, f);
+    fclose(f);
+    if (got != nv) {
+        free(buf);
+        return NULL;
+    }
+    volume *v = volume_alloc(nx, ny, nz);
+    for (size_t i = 0; i < nv; i++) {
+        v->value[i] = bytes == 1 ? buf[i] : (float)(buf[2 * i] | buf[2 * i + 1] << 8);
+        v->valid[i] = 1;
+    }
+    free(buf);
+    volume_finish_stats(v);
+    return v;
+}
+
+/* Variable var of a netCDF file at time 0, and its spacing. */
+static volume *load_netcdf(const char *file, const char *var, double spacing[3])
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
+    dataset *ds;
+    volume *v = NULL;
+    sp_err err;
+    if (dataset_open_netcdf(path, file, &ds, &err) != 0) {
+        print_error("%s: %s\n", path, err.text);
+        return NULL;
+    }
+    int k = dataset_find_var(ds, var);
+    if (k >= 0 && dataset_load(ds, k, 0, NULL, &v, &err) == 0)
+        dataset_spacing(ds, k, spacing);
+    dataset_close(ds);
+    return v;
+}
+
+/* The largest difference of one channel of one pixel, in 1/255. */
+static int worst_pixel(const uint8_t *a, const uint8_t *b, size_t n)
+{
+    int worst = 0;
+    for (size_t i = 0; i < n; i++) {
+        int d = abs((int)a[i] - (int)b[i]);
+        worst = d > worst ? d : worst;
+    }
+    return worst;
+}
+
+/* Any WORKERS P R, either assignment, gives the image of WORKERS 1 1 within
+ * 8/255 in every channel of every pixel: real data, three views (from the
+ * front, from above, oblique), the default transfer function and an opaque
+ * iso-surface.  Before blocks were slabs of whole sheet rows, footprints
+ * straddling a block border were composited block after block instead of
+ * added within their sheet: 53-68/255 (measured: neghip, geocat T). */
+static void check_no_seams(const volume *v, const double spacing[3], const char *name)
+{
+    static const double view[3][2] = {{0, 0}, {0, 90}, {35, 25}};
+    static const int pr[][2] = {{2, 1}, {2, 4}, {4, 4}, {5, 1}, {8, 2}};
+    render_context *ctx = render_context_new(8);
+    uint8_t *ref = test_image(IMG, IMG), *img = test_image(IMG, IMG);
+    int worst = 0;
+    for (int iso = 0; iso < 2; iso++)
+        for (int vw = 0; vw < 3; vw++) {
+            render_params p;
+            render_params_default(&p, v);
+            p.width = p.height = IMG;
+            memcpy(p.spacing, spacing, sizeof p.spacing);
+            p.azimuth = view[vw][0];
+            p.elevation = view[vw][1];
+            if (iso) {
+                p.iso_on = true;
+                p.iso_value = v->min + 0.4 * (v->max - v->min);
+                p.iso_width = 1.0;
+                p.iso_opacity = 1.0;
+            }
+            sp_err err;
+            p.workers = p.blocks_per_worker = 1;
+            assert_int_equal(render_frame(ctx, v, &p, ref, NULL, &err), 0);
+            for (size_t k = 0; k < sizeof pr / sizeof pr[0]; k++)
+                for (int mode = 0; mode < 2; mode++) {
+                    p.workers = pr[k][0];
+                    p.blocks_per_worker = pr[k][1];
+                    p.assign = mode;
+                    assert_int_equal(render_frame(ctx, v, &p, img, NULL, &err), 0);
+                    int d = worst_pixel(ref, img, (size_t)IMG * IMG * 4);
+                    if (d > 8)
+                        print_error("%s %s view %d WORKERS %d %d %s: worst pixel %d/255\n", name,
+                                    iso ? "iso" : "tf", vw, pr[k][0], pr[k][1],
+                                    mode ? "INTERLEAVED" : "BALANCED", d);
+                    assert_true(d <= 8);
+                    worst = d > worst ? d : worst;
+                }
+        }
+    print_message("%s: worst pixel against WORKERS 1 1: %d/255\n", name, worst);
+    free(ref);
+    free(img);
+    render_context_free(ctx);
+}
+
+static void test_no_seams(void **state)
+{
+    const double unit[3] = {1, 1, 1};
+    volume *v = load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
+    assert_non_null(v);
+    check_no_seams(v, unit, "neghip");
+    volume_free(v);
+    v = load_brick("fuel_64x64x64_uint8.raw", 64, 64, 64, 1);
+    assert_non_null(v);
+    check_no_seams(v, unit, "fuel");
+    volume_free(v);
+    v = load_brick("walnut_128x96x114_uint16le.raw", 128, 96, 114, 2);
+    assert_non_null(v);
+    check_no_seams(v, unit, "walnut");
+    volume_free(v);
+    double sp[3] = {1, 1, 1};
+    v = load_netcdf("geocat_NCEP_06_climo.nc", "T", sp);
+    assert_non_null(v);
+    assert_true(sp[0] > 2 && sp[1] > 2); /* 2.8 degrees of lon, lat per voxel */
+    check_no_seams(v, sp, "geocat_NCEP_06_climo.nc T");
+    vcache_release(NULL, v);
+}
+
 /* The same (P, R) gives the same bytes: twice on 16 threads, and on 1. */
 static void test_repeat_bit_for_bit(void **state)
 {
@@ -928,6 +1064,7 @@ int main(void)
         cmocka_unit_test(test_balance_fuel),      cmocka_unit_test(test_balance_neghip),
         cmocka_unit_test(test_cancel),            cmocka_unit_test(test_table1_stats),
         cmocka_unit_test(test_resample_threads),  cmocka_unit_test(test_gray_sheet_same_bytes),
+        cmocka_unit_test(test_no_seams),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
