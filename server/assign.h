@@ -25,8 +25,9 @@
  * order along their axis, front first, for any view.
  *
  * Counts come from a summed-volume table over cells of 1, 2, 4... voxels,
- * built from the voxel list once per classification; any box's count is
- * then eight lookups. */
+ * built from the voxel list once per classification (any box's count is
+ * then eight lookups), and the prefix counts of the list's rows (a run of
+ * rows in two). */
 #ifndef SPLATD_ASSIGN_H
 #define SPLATD_ASSIGN_H
 

@@ -1446,8 +1446,10 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
     if (area > SPLAT_MAX_PIXELS)
         area = SPLAT_MAX_PIXELS;
     /* RGBA floats: the accumulation, the blocks' sub-images and the sheet
-     * buffers (each at most about the splat image), the resampler's rows */
-    return (size_t)(bytes + area * 4 * sizeof(float) * 3 + px * sizeof(float));
+     * buffers (each at most about the splat image), the resampler's rows;
+     * P > 1 also the shared sheets' sums and two partial sheets (splat.h) */
+    const int images = p->workers > 1 ? 6 : 3;
+    return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float));
 }
 
 int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,

@@ -151,23 +151,26 @@ typedef struct splat_scratch {
 void splat_scratch_free(splat_scratch *s);
 void render_block_free(render_block *b);
 
-/* Blocks are slabs: runs of whole sheets along the frame's sheet axis,
- * spanning the volume across it (docs/design.md, "No seams").  Westover's
- * sheet buffer adds every footprint of a sheet before the sheet is
- * composited: a pixel's colour is over_k (sum of sheet k's footprints),
- * and "over" does not distribute over that sum.  A block border across a
- * sheet splits the sum in two, and the halves were composited one block
- * after the other (and in the wrong depth order for the sheets behind):
- * up to 68/255 off along the borders, measured.  A border between sheets
- * splits nothing: each sheet's footprints all land in one block's sheet
- * buffer, and compositing the slabs front to back is compositing their
- * sheets in order, as "over" is associative: the image equals one block's
- * (but for float rounding and early ray termination, which a block behind
- * cannot see: < 0.02 of the colour).
+/* Blocks are slabs: runs of whole rows of sheets along the frame's sheet
+ * axis, spanning the volume across it (docs/design.md, "No seams").
+ * Westover's sheet buffer adds every footprint of a sheet before the sheet
+ * is composited: a pixel's colour is over_k (sum of sheet k's footprints),
+ * and "over" does not distribute over that sum.  With 3-D blocks a border
+ * across a sheet split the sum in two, and the halves were composited one
+ * block after the other (and in the wrong depth order for the sheets
+ * behind): up to 68/255 off along the borders, measured.  A border between
+ * sheets splits nothing: each sheet's footprints all land in one block's
+ * sheet buffer, and compositing the slabs front to back is compositing
+ * their sheets in order, as "over" is associative.  A border inside a
+ * sheet (between two rows, for balance: assign.h) makes it shared: its
+ * two partial sheets are added before the sum is composited
+ * (render_block), which is again the one sheet buffer.  The image equals
+ * one block's but for float rounding and early ray termination, which a
+ * block behind cannot see (< 0.02 of the colour).
  *
  * Cuts the n[0] x n[1] x n[2] volume into min(want, n[axis]) slabs of
- * (nearly) equal thickness along axis, written to blocks (room for `want`).
- * Returns the number written (>= 1). */
+ * whole sheets of (nearly) equal thickness along axis, written to blocks
+ * (room for `want`).  Returns the number written (>= 1). */
 int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks);
 
 /* The number of blocks a frame uses: P x R, capped at max_blocks.  (More

@@ -13,7 +13,10 @@
  *   - VolPack (same opacity, shading and early termination): luminance on
  *     its fastest path, each view rendered between splatd's frames of it,
  *     and the frame-by-frame ratio; RGB with the same colour band after;
- *   - PSNR of P = 2 against SLICE and against P = 1.
+ *   - PSNR of P = 2 against SLICE and against P = 1;
+ *   - seams: the worst pixel of WORKERS p r (both assignments) against
+ *     WORKERS 1 1 on neghip, fuel and walnut, three views, two transfer
+ *     functions (--only seams: that table alone).
  * One-thread work (P = 1, VolPack) is pinned to the faster core of the
  * moment (the VM's cores are not always equal); P = 2 uses every core.
  *
@@ -255,6 +258,104 @@ static void run_psnr(render_context *ctx, const bench_volume *bv, int blocks, in
     free(c);
 }
 
+/* ---- seams: the image of any decomposition against WORKERS 1 1 ------------------ */
+
+/* An nx x ny x nz brick of uint8 (bytes 1) or little-endian uint16, NULL if
+ * it cannot be read. */
+static volume *seam_brick(const char *file, int nx, int ny, int nz, int bytes)
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/%s", data_dir(), file);
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    size_t nv = (size_t)nx * ny * nz;
+    uint8_t *buf = malloc(nv * bytes);
+    size_t got = buf ? fread(buf, (size_t)bytes, nv, f) : 0;
+    fclose(f);
+    if (got != nv) {
+        free(buf);
+        return NULL;
+    }
+    volume *v = volume_alloc(nx, ny, nz);
+    for (size_t i = 0; i < nv; i++) {
+        v->value[i] = bytes == 1 ? buf[i] : (float)(buf[2 * i] | buf[2 * i + 1] << 8);
+        v->valid[i] = 1;
+    }
+    free(buf);
+    volume_finish_stats(v);
+    return v;
+}
+
+/* Worst pixel (largest difference of one channel, 1/255) of WORKERS p r
+ * against WORKERS 1 1, over three views (front, above, oblique) and two
+ * transfer functions (the default, an opaque iso-surface), for the
+ * decompositions make test checks (docs/design.md, "No seams"). */
+static void seam_table(render_context *ctx)
+{
+    static const struct {
+        const char *name, *file;
+        int n[3], bytes;
+    } files[3] = {{"neghip", "neghip_64x64x64_uint8.raw", {64, 64, 64}, 1},
+                  {"fuel", "fuel_64x64x64_uint8.raw", {64, 64, 64}, 1},
+                  {"walnut", "walnut_128x96x114_uint16le.raw", {128, 96, 114}, 2}};
+    static const double view[3][2] = {{0, 0}, {0, 90}, {35, 25}};
+    static const int pr[][2] = {{2, 1}, {2, 4}, {4, 4}, {5, 1}, {8, 2}, {16, 4}};
+    const int npr = (int)(sizeof pr / sizeof pr[0]);
+    printf("seams: worst pixel (1/255, any channel) of WORKERS p r against WORKERS 1 1, %dx%d, "
+           "3 views x (default tf, iso-surface); bound 8\n%-8s", IMG, IMG, "volume");
+    for (int k = 0; k < npr; k++)
+        printf("  %2d %d B/I", pr[k][0], pr[k][1]);
+    printf("\n");
+    uint8_t *ref = malloc((size_t)IMG * IMG * 4), *img = malloc((size_t)IMG * IMG * 4);
+    for (int fi = 0; fi < 3; fi++) {
+        volume *v = seam_brick(files[fi].file, files[fi].n[0], files[fi].n[1], files[fi].n[2],
+                               files[fi].bytes);
+        if (!v) {
+            printf("%-8s (cannot read %s)\n", files[fi].name, files[fi].file);
+            continue;
+        }
+        int worst[16][2] = {{0}};
+        for (int iso = 0; iso < 2; iso++)
+            for (int vw = 0; vw < 3; vw++) {
+                render_params p;
+                bench_params(&p, v);
+                p.azimuth = view[vw][0];
+                p.elevation = view[vw][1];
+                if (iso) {
+                    p.iso_on = true;
+                    p.iso_value = v->min + 0.4 * (v->max - v->min);
+                    p.iso_width = 1.0;
+                    p.iso_opacity = 1.0;
+                }
+                sp_err err;
+                p.workers = p.blocks_per_worker = 1;
+                if (render_frame(ctx, v, &p, ref, NULL, &err))
+                    continue;
+                for (int k = 0; k < npr; k++)
+                    for (int mode = 0; mode < 2; mode++) {
+                        p.workers = pr[k][0];
+                        p.blocks_per_worker = pr[k][1];
+                        p.assign = mode;
+                        if (render_frame(ctx, v, &p, img, NULL, &err))
+                            continue;
+                        for (size_t i = 0; i < (size_t)IMG * IMG * 4; i++) {
+                            int d = abs((int)ref[i] - (int)img[i]);
+                            worst[k][mode] = d > worst[k][mode] ? d : worst[k][mode];
+                        }
+                    }
+            }
+        printf("%-8s", files[fi].name);
+        for (int k = 0; k < npr; k++)
+            printf("  %4d/%-4d", worst[k][0], worst[k][1]);
+        printf("\n");
+        volume_free(v);
+    }
+    free(ref);
+    free(img);
+    fflush(stdout);
+}
+
 /* ---- VolPack ------------------------------------------------------------------ */
 
 /* Median ms of vpShadeTable + vpRenderClassifiedVolume over the same views
@@ -374,6 +475,8 @@ int main(int argc, char **argv)
         }
         fflush(stdout);
     }
+    if (!only || !strcmp(only, "seams"))
+        seam_table(ctx);
     render_context_free(ctx);
     bench_volumes_free(vols, nv);
     return 0;
