@@ -537,28 +537,15 @@ static inline __attribute__((always_inline)) void add_stamp(float *dst, size_t s
 #undef WEIGHTS
 }
 
-/* Whether every pixel of the kw x kh stamp rectangle at cl (rows sw bytes
- * apart) is closed, 8 bytes at a time; tail[] keeps the bytes of a row's
- * last word that lie inside the stamp (0xff, then 0).  The closed map has 8
- * bytes of slack past its end (splat_block), so a last word may overrun. */
-static inline int stamp_closed(const uint8_t *cl, size_t sw, int kw, int kh, uint64_t tail)
+/* Whether every pixel a stamp writes (its spans: footprint.h) is closed;
+ * cl is the closed flag of the stamp origin, rows sw bytes apart. */
+static inline int stamp_closed(const uint8_t *cl, size_t sw, const uint8_t *span, int kh)
 {
-    static const uint8_t ones[8] = {1, 1, 1, 1, 1, 1, 1, 1};
-    uint64_t all;
-    memcpy(&all, ones, 8);
-    for (int j = 0; j < kh; j++, cl += sw) {
-        int i = 0;
-        uint64_t w;
-        for (; i + 8 <= kw; i += 8) {
-            memcpy(&w, cl + i, 8);
-            if (w != all)
+    for (int j = span[2 * kh]; j < span[2 * kh + 1]; j++) {
+        const uint8_t *r = cl + (size_t)j * sw;
+        for (int i = span[2 * j]; i < span[2 * j + 1]; i++)
+            if (!r[i])
                 return 0;
-        }
-        if (i < kw) {
-            memcpy(&w, cl + i, 8);
-            if ((w & tail) != (all & tail))
-                return 0;
-        }
     }
     return 1;
 }
@@ -611,7 +598,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     size_t npix = (size_t)sw * (size_t)sh;
     if (grow((void **)&b->img, &b->img_cap, (size_t)iw * ih * 4, sizeof(float), 0) ||
         grow((void **)&s->sheet, &s->sheet_cap, npix * spp, sizeof(float), 1) ||
-        grow((void **)&s->closed, &s->closed_cap, npix + 8, 1, 0))
+        grow((void **)&s->closed, &s->closed_cap, npix, 1, 0))
         return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
     memset(b->img, 0, (size_t)iw * ih * 4 * sizeof(float));
     /* Shared slices (render_block): the first and last slice when the rows
@@ -642,12 +629,6 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     const double bx = b->x0 - mx, by = b->y0 - my;
     const float cdx = (float)f->step[ac][0], cdy = (float)f->step[ac][1];
     const size_t cl_mid = (size_t)(kh / 2) * sw + kw / 2;
-    uint64_t cl_tail;
-    {
-        uint8_t t[8] = {0};
-        memset(t, 0xff, (size_t)(kw % 8));
-        memcpy(&cl_tail, t, 8);
-    }
     /* Sheet-buffer pixel -> (column, row) lattice coordinates, for the
      * domain clip of each sheet. */
     sheet_domain dom;
@@ -713,14 +694,17 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                 if (any_closed) {
                     /* Early ray termination (Levoy 1990, carried to splatting
                      * as in the T3D splatter): skip a voxel when every pixel
-                     * of its stamp is closed.  (Only the centre and corners
+                     * its stamp writes is closed.  (Only the centre and corners
                      * were tested before: a voxel whose stamp still covered
                      * open pixels was dropped, up to 9/255 of colour that
                      * the slabs behind a closing one do add, measured on
                      * walnut; every pixel keeps the image within the 0.02
                      * left at closing.) */
                     const uint8_t *cl = s->closed + origin;
-                    if (cl[cl_mid] && stamp_closed(cl, (size_t)sw, kw, kh, cl_tail)) {
+                    if (cl[cl_mid] &&
+                        stamp_closed(cl, (size_t)sw,
+                                     stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))].span,
+                                     kh)) {
                         culled++;
                         continue;
                     }
