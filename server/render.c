@@ -1242,7 +1242,8 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         return 0;
     }
 
-    /* Blocks: P x R of them (here P = 1), splatted one after the other,
+    /* Blocks: P x R slabs of whole sheets (here P = 1; splat.h, why
+     * slabs), splatted one after the other,
      * front to back: each is composited under the
      * frame as soon as it is done, and the frame's opacity so far closes
      * pixels for the blocks behind (early termination across blocks).  The
@@ -1260,7 +1261,7 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         rs->order = no;
         rs->nblocks_alloc = want;
     }
-    int nb = splat_layout_blocks(e->n, want, rs->blocks);
+    int nb = splat_layout_blocks(e->n, axis, want, rs->blocks);
     int ux0 = bw, uy0 = bh, ux1 = 0, uy1 = 0;
     for (int k = 0; k < nb; k++) {
         render_block *b = &rs->blocks[k];
@@ -1445,8 +1446,10 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
     if (area > SPLAT_MAX_PIXELS)
         area = SPLAT_MAX_PIXELS;
     /* RGBA floats: the accumulation, the blocks' sub-images and the sheet
-     * buffers (each at most about the splat image), the resampler's rows */
-    return (size_t)(bytes + area * 4 * sizeof(float) * 3 + px * sizeof(float));
+     * buffers (each at most about the splat image), the resampler's rows;
+     * P > 1 also the shared sheets' sums and two partial sheets (splat.h) */
+    const int images = p->workers > 1 ? 6 : 3;
+    return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float));
 }
 
 int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,

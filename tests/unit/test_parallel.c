@@ -26,9 +26,11 @@
 
 #include "render_test_util.h"
 #include "server/assign.h"
+#include "server/dataset.h"
 #include "server/resample.h"
 #include "server/tiles.h"
 #include "server/transport.h"
+#include "server/vcache.h"
 #include "shared/timing.h"
 
 #define IMG 192
@@ -406,41 +408,59 @@ static void test_counts_exact(void **state)
         }
 }
 
-/* The earlier of two disjoint boxes must lie on the near side of some plane
- * that separates them (then the later one cannot hide it). */
-static int earlier_not_hidden(const int alo[3], const int ahi[3], const int blo[3],
-                              const int bhi[3], const double depth_step[3])
+/* Whether voxel p lies in block b of a slab plan: inside the box, and in
+ * the first / last slice only in rows [row0, ...) / [..., row1). */
+static int in_block(const block_plan *plan, int b, const int p[3])
 {
-    for (int a = 0; a < 3; a++) {
-        if (ahi[a] <= blo[a] && depth_step[a] < 0) /* A below B along a; depth falls with a */
-            return 1;
-        if (bhi[a] <= alo[a] && depth_step[a] > 0)
-            return 1;
-        if ((ahi[a] <= blo[a] || bhi[a] <= alo[a]) && depth_step[a] == 0)
-            return 1; /* side by side along the view: neither hides the other */
-    }
-    return 0;
+    const int a = plan->axis, r = plan->ax_row;
+    for (int k = 0; k < 3; k++)
+        if (p[k] < plan->lo[b][k] || p[k] >= plan->hi[b][k])
+            return 0;
+    if (p[a] == plan->lo[b][a] && p[r] < plan->row0[b])
+        return 0;
+    if (p[a] == plan->hi[b][a] - 1 && p[r] >= plan->row1[b])
+        return 0;
+    return 1;
 }
 
 static void check_plan(const block_plan *plan, const list_fixture *lf, const voxel_counts *vc,
                        int nworkers)
 {
-    const int *n = lf->n;
+    const int *n = lf->n, axis = lf->list.axis;
+    assert_int_equal(plan->axis, axis);
+    assert_int_equal(plan->ax_row, lf->list.ax_row);
     size_t nv = (size_t)n[0] * n[1] * n[2];
     uint8_t *hit = calloc(nv, 1);
     uint64_t sum = 0, load[64] = {0};
     for (int b = 0; b < plan->nblocks; b++) {
-        for (int a = 0; a < 3; a++)
+        for (int a = 0; a < 3; a++) {
             assert_true(plan->lo[b][a] >= 0 && plan->hi[b][a] <= n[a] &&
                         plan->lo[b][a] < plan->hi[b][a]);
-        for (int z = plan->lo[b][2]; z < plan->hi[b][2]; z++)
-            for (int y = plan->lo[b][1]; y < plan->hi[b][1]; y++)
-                for (int x = plan->lo[b][0]; x < plan->hi[b][0]; x++)
-                    hit[(size_t)x + (size_t)n[0] * ((size_t)y + (size_t)n[1] * z)]++;
-        assert_true(plan->count[b] == brute_count(lf, plan->lo[b], plan->hi[b]));
+            if (a != axis) /* a slab: whole rows of the sheets, no border across a row */
+                assert_true(plan->lo[b][a] == 0 && plan->hi[b][a] == n[a]);
+        }
+        uint64_t count = 0;
+        int p[3];
+        size_t i = 0;
+        for (p[2] = 0; p[2] < n[2]; p[2]++)
+            for (p[1] = 0; p[1] < n[1]; p[1]++)
+                for (p[0] = 0; p[0] < n[0]; p[0]++, i++)
+                    if (in_block(plan, b, p)) {
+                        hit[i]++;
+                        count += lf->on[i];
+                    }
+        assert_true(plan->count[b] == count);
         assert_true(plan->worker[b] >= 0 && plan->worker[b] < nworkers);
         load[plan->worker[b]] += plan->count[b];
         sum += plan->count[b];
+        /* consecutive slabs in plan order along the axis */
+        if (b > 0) {
+            int pl = plan->hi[b - 1][axis] - 1, pr = plan->row1[b - 1];
+            if (pr == n[lf->list.ax_row])
+                assert_true(plan->lo[b][axis] == pl + 1 && plan->row0[b] == 0);
+            else
+                assert_true(plan->lo[b][axis] == pl && plan->row0[b] == pr);
+        }
     }
     for (size_t i = 0; i < nv; i++)
         assert_int_equal(hit[i], 1); /* a partition */
@@ -448,54 +468,58 @@ static void check_plan(const block_plan *plan, const list_fixture *lf, const vox
     assert_true(sum == vc->total);
     for (int w = 0; w < nworkers; w++)
         assert_true(load[w] == plan->load[w]);
+    /* Visibility: front to back along the axis, whichever way it faces. */
     int *order = malloc((size_t)plan->nblocks * sizeof *order);
     for (int view = 0; view < 12; view++) {
         double ds[3];
         for (int a = 0; a < 3; a++)
             ds[a] = (double)((int)(rng() % 2001) - 1000) / 1000.0;
-        if (view == 0)
-            ds[0] = ds[1] = 0; /* along an axis */
         assign_visibility_order(plan, ds, order);
-        uint8_t *seen = calloc((size_t)plan->nblocks, 1);
-        for (int i = 0; i < plan->nblocks; i++) {
-            assert_true(order[i] >= 0 && order[i] < plan->nblocks && !seen[order[i]]);
-            seen[order[i]] = 1;
-        }
-        free(seen);
         for (int i = 0; i < plan->nblocks; i++)
-            for (int j = i + 1; j < plan->nblocks; j++) {
-                int A = order[i], B = order[j];
-                assert_true(earlier_not_hidden(plan->lo[A], plan->hi[A], plan->lo[B],
-                                               plan->hi[B], ds));
-            }
+            assert_int_equal(order[i], ds[axis] > 0 ? plan->nblocks - 1 - i : i);
     }
     free(order);
+}
+
+/* max/mean - 1 of a plan's loads, %, computed here */
+static double plan_imbalance(const block_plan *plan)
+{
+    uint64_t max = 0, sum = 0;
+    for (int w = 0; w < plan->nworkers; w++) {
+        sum += plan->load[w];
+        max = plan->load[w] > max ? plan->load[w] : max;
+    }
+    return sum ? 100.0 * ((double)max * plan->nworkers / (double)sum - 1.0) : 0.0;
 }
 
 static void test_plans(void **state)
 {
     static const int dims[][3] = {{64, 64, 64}, {45, 38, 53}, {98, 34, 34}};
-    for (int d = 0; d < 3; d++) {
-        list_fixture lf;
-        list_fixture_make(&lf, dims[d][0], dims[d][1], dims[d][2], d % 3, 12);
-        voxel_counts vc = {0};
-        sp_err err;
-        assert_int_equal(voxel_counts_build(&vc, &lf.list, lf.n, 0, NULL, 0, &err), 0);
-        static const int pr[][2] = {{1, 1}, {2, 1}, {3, 2}, {4, 4}, {7, 3}, {16, 4}};
-        for (size_t k = 0; k < sizeof pr / sizeof pr[0]; k++)
-            for (int mode = 0; mode < 2; mode++) {
-                block_plan plan = {0};
-                int P = pr[k][0], want = pr[k][0] * pr[k][1];
-                assert_int_equal(assign_plan(&plan, &vc, mode, P, want, &err), 0);
-                assert_true(plan.nblocks >= 1 && plan.nblocks <= want);
-                if (mode == ASSIGN_BALANCED)
-                    assert_int_equal(plan.nblocks, want); /* these are all cuttable */
-                check_plan(&plan, &lf, &vc, P);
-                assign_plan_free(&plan);
-            }
-        voxel_counts_free(&vc);
-        list_fixture_free(&lf);
-    }
+    for (int d = 0; d < 3; d++)
+        for (int axis = 0; axis < 3; axis++) {
+            list_fixture lf;
+            list_fixture_make(&lf, dims[d][0], dims[d][1], dims[d][2], axis, 12);
+            voxel_counts vc = {0};
+            sp_err err;
+            assert_int_equal(voxel_counts_build(&vc, &lf.list, lf.n, 0, NULL, 0, &err), 0);
+            static const int pr[][2] = {{1, 1}, {2, 1}, {3, 2}, {4, 4}, {7, 3}, {16, 4}};
+            for (size_t k = 0; k < sizeof pr / sizeof pr[0]; k++)
+                for (int mode = 0; mode < 2; mode++) {
+                    block_plan plan = {0};
+                    int P = pr[k][0], want = pr[k][0] * pr[k][1];
+                    assert_int_equal(assign_plan(&plan, &vc, mode, P, want, &err), 0);
+                    /* INTERLEAVED: whole slices, as many as there are;
+                     * BALANCED: runs of rows, all asked for */
+                    int can = mode == ASSIGN_INTERLEAVED && lf.n[axis] < want ? lf.n[axis] : want;
+                    assert_int_equal(plan.nblocks, can);
+                    check_plan(&plan, &lf, &vc, P);
+                    if (mode == ASSIGN_BALANCED) /* rows of ~1-40 voxels of >= 1000 a worker */
+                        assert_true(plan_imbalance(&plan) < 5.0);
+                    assign_plan_free(&plan);
+                }
+            voxel_counts_free(&vc);
+            list_fixture_free(&lf);
+        }
 }
 
 /* ---- images ------------------------------------------------------------------ */
@@ -568,6 +592,140 @@ static void test_agree_synthetic(void **state)
     volume *v = make_synthetic();
     check_agreement(v, "synthetic 45x38x53");
     volume_free(v);
+}
+
+/* ---- no seams ---------------------------------------------------------------- */
+
+/* An nx x ny x nz brick of uint8 (bytes 1) or little-endian uint16. */
+static volume *load_brick(const char *file, int nx, int ny, int nz, int bytes)
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        print_error("cannot open %s (set SPLATD_SHARED_DATA)\n", path);
+        return NULL;
+    }
+    size_t nv = (size_t)nx * ny * nz;
+    uint8_t *buf = malloc(nv * bytes);
+    size_t got = fread(buf, (size_t)bytes, nv, f);
+    fclose(f);
+    if (got != nv) {
+        free(buf);
+        return NULL;
+    }
+    volume *v = volume_alloc(nx, ny, nz);
+    for (size_t i = 0; i < nv; i++) {
+        v->value[i] = bytes == 1 ? buf[i] : (float)(buf[2 * i] | buf[2 * i + 1] << 8);
+        v->valid[i] = 1;
+    }
+    free(buf);
+    volume_finish_stats(v);
+    return v;
+}
+
+/* Variable var of a netCDF file at time 0, and its spacing. */
+static volume *load_netcdf(const char *file, const char *var, double spacing[3])
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
+    dataset *ds;
+    volume *v = NULL;
+    sp_err err;
+    if (dataset_open_netcdf(path, file, &ds, &err) != 0) {
+        print_error("%s: %s\n", path, err.text);
+        return NULL;
+    }
+    int k = dataset_find_var(ds, var);
+    if (k >= 0 && dataset_load(ds, k, 0, NULL, &v, &err) == 0)
+        dataset_spacing(ds, k, spacing);
+    dataset_close(ds);
+    return v;
+}
+
+/* The largest difference of one channel of one pixel, in 1/255. */
+static int worst_pixel(const uint8_t *a, const uint8_t *b, size_t n)
+{
+    int worst = 0;
+    for (size_t i = 0; i < n; i++) {
+        int d = abs((int)a[i] - (int)b[i]);
+        worst = d > worst ? d : worst;
+    }
+    return worst;
+}
+
+/* Any WORKERS P R, either assignment, gives the image of WORKERS 1 1 within
+ * 8/255 in every channel of every pixel: real data, three views (from the
+ * front, from above, oblique), the default transfer function and an opaque
+ * iso-surface.  Before blocks were slabs of whole sheet rows, footprints
+ * straddling a block border were composited block after block instead of
+ * added within their sheet: 53-68/255 (measured: neghip, geocat T). */
+static void check_no_seams(const volume *v, const double spacing[3], const char *name)
+{
+    static const double view[3][2] = {{0, 0}, {0, 90}, {35, 25}};
+    static const int pr[][2] = {{2, 1}, {2, 4}, {4, 4}, {5, 1}, {8, 2}};
+    render_context *ctx = render_context_new(8);
+    uint8_t *ref = test_image(IMG, IMG), *img = test_image(IMG, IMG);
+    int worst = 0;
+    for (int iso = 0; iso < 2; iso++)
+        for (int vw = 0; vw < 3; vw++) {
+            render_params p;
+            render_params_default(&p, v);
+            p.width = p.height = IMG;
+            memcpy(p.spacing, spacing, sizeof p.spacing);
+            p.azimuth = view[vw][0];
+            p.elevation = view[vw][1];
+            if (iso) {
+                p.iso_on = true;
+                p.iso_value = v->min + 0.4 * (v->max - v->min);
+                p.iso_width = 1.0;
+                p.iso_opacity = 1.0;
+            }
+            sp_err err;
+            p.workers = p.blocks_per_worker = 1;
+            assert_int_equal(render_frame(ctx, v, &p, ref, NULL, &err), 0);
+            for (size_t k = 0; k < sizeof pr / sizeof pr[0]; k++)
+                for (int mode = 0; mode < 2; mode++) {
+                    p.workers = pr[k][0];
+                    p.blocks_per_worker = pr[k][1];
+                    p.assign = mode;
+                    assert_int_equal(render_frame(ctx, v, &p, img, NULL, &err), 0);
+                    int d = worst_pixel(ref, img, (size_t)IMG * IMG * 4);
+                    if (d > 8)
+                        print_error("%s %s view %d WORKERS %d %d %s: worst pixel %d/255\n", name,
+                                    iso ? "iso" : "tf", vw, pr[k][0], pr[k][1],
+                                    mode ? "INTERLEAVED" : "BALANCED", d);
+                    assert_true(d <= 8);
+                    worst = d > worst ? d : worst;
+                }
+        }
+    print_message("%s: worst pixel against WORKERS 1 1: %d/255\n", name, worst);
+    free(ref);
+    free(img);
+    render_context_free(ctx);
+}
+
+static void test_no_seams(void **state)
+{
+    const double unit[3] = {1, 1, 1};
+    volume *v = load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
+    assert_non_null(v);
+    check_no_seams(v, unit, "neghip");
+    volume_free(v);
+    v = load_brick("fuel_64x64x64_uint8.raw", 64, 64, 64, 1);
+    assert_non_null(v);
+    check_no_seams(v, unit, "fuel");
+    volume_free(v);
+    v = load_brick("walnut_128x96x114_uint16le.raw", 128, 96, 114, 2);
+    assert_non_null(v);
+    check_no_seams(v, unit, "walnut");
+    volume_free(v);
+    double sp[3] = {1, 1, 1};
+    v = load_netcdf("geocat_NCEP_06_climo.nc", "T", sp);
+    assert_non_null(v);
+    assert_true(sp[0] > 2 && sp[1] > 2); /* 2.8 degrees of lon, lat per voxel */
+    check_no_seams(v, sp, "geocat_NCEP_06_climo.nc T");
+    vcache_release(NULL, v);
 }
 
 /* The same (P, R) gives the same bytes: twice on 16 threads, and on 1. */
@@ -906,6 +1064,7 @@ int main(void)
         cmocka_unit_test(test_balance_fuel),      cmocka_unit_test(test_balance_neghip),
         cmocka_unit_test(test_cancel),            cmocka_unit_test(test_table1_stats),
         cmocka_unit_test(test_resample_threads),  cmocka_unit_test(test_gray_sheet_same_bytes),
+        cmocka_unit_test(test_no_seams),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
