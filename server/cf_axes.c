@@ -123,6 +123,39 @@ void cf_axis_read(int ncid, int dimid, size_t len, cf_axis *out)
     out->first = a;
     out->last = b;
     out->dir = b > a ? 1 : b < a ? -1 : 0;
+    /* Coordinate variables are short (one value per grid line). */
+    out->values = malloc(len * sizeof *out->values);
+    if (out->values && nc_get_var_double(ncid, varid, out->values) == NC_NOERR)
+        out->n = len;
+    else {
+        free(out->values);
+        out->values = NULL;
+    }
+}
+
+void cf_axis_free(cf_axis *a)
+{
+    free(a->values);
+    a->values = NULL;
+    a->n = 0;
+}
+
+bool cf_axis_value(const cf_axis *a, double g, double *out)
+{
+    if (!a->values || a->n == 0 || !isfinite(g))
+        return false;
+    if (g <= 0 || a->n == 1) {
+        *out = a->values[0];
+        return true;
+    }
+    if (g >= (double)(a->n - 1)) {
+        *out = a->values[a->n - 1];
+        return true;
+    }
+    size_t i = (size_t)g;
+    double f = g - (double)i;
+    *out = a->values[i] * (1 - f) + a->values[i + 1] * f;
+    return true;
 }
 
 bool cf_axis_flip(const cf_axis *a, int role)

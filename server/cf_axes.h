@@ -20,11 +20,19 @@ typedef struct cf_axis {
     int dir;                /* +1 values grow with the index, -1 they fall, 0 unknown */
     int up;                 /* vertical: +1 values grow upward, -1 downward (pressure, depth) */
     double first, last;     /* coordinate values at index 0 and n-1 */
+    double *values;         /* all n of them (PROBE's COORD lines), or NULL */
+    size_t n;
     char units[64];         /* "" when none */
 } cf_axis;
 
-/* Reads dimension dimid's coordinate variable from an open netCDF file. */
+/* Reads dimension dimid's coordinate variable from an open netCDF file;
+ * cf_axis_free releases its values. */
 void cf_axis_read(int ncid, int dimid, size_t len, cf_axis *out);
+void cf_axis_free(cf_axis *a);
+
+/* The coordinate at fractional index g (linear between neighbours, clamped);
+ * false without values. */
+bool cf_axis_value(const cf_axis *a, double g, double *out);
 
 /* Classifies from the attributes alone (units, axis, positive,
  * standard_name: any may be NULL), for the tests and for cf_axis_read. */

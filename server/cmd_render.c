@@ -12,6 +12,8 @@
 
 #include "proto/frame.h"
 #include "server/args.h"
+#include "server/cf_axes.h"
+#include "server/time_axis.h"
 #include "server/commands.h"
 #include "server/jobs.h"
 #include "server/paths.h"
@@ -128,6 +130,47 @@ out:
     free(pixels);
 }
 
+/* PROBE's COORD lines: the coordinate values at the grid point it found
+ * (longitude, latitude, level with units), undoing the preview's stride
+ * and the shown orientation, and the time step's date or value. */
+static void probe_coords(conn *c, const probe_result *pr)
+{
+    const session *s = &c->sess;
+    const dataset *ds = s->ds;
+    if (!ds || s->var < 0 || !ds->dim_axis)
+        return;
+    const ds_var *v = &ds->vars[s->var];
+    bool flip[3];
+    dataset_axis_flips(ds, s->var, flip);
+    const double g[3] = {pr->x, pr->y, pr->z};
+    const unsigned k = s->vol && s->vol->stride > 1 ? s->vol->stride : 1;
+    for (int a = 0; a < 3; a++) {
+        if (v->axis_pos[a] < 0)
+            continue;
+        int d = v->dimids[v->axis_pos[a]];
+        const cf_axis *ax = &ds->dim_axis[d];
+        double n = (double)ds->dims[d].len, idx = g[a] * k, value;
+        if (flip[a] != s->flip[a])
+            idx = (n - 1) - idx;
+        char units[sizeof ax->units];
+        snprintf(units, sizeof units, "%s", ax->units[0] ? ax->units : "-");
+        for (char *p = units; *p; p++)
+            if (*p == ' ' || *p == '\t')
+                *p = '_'; /* one word, as VARS writes units */
+        if (cf_axis_value(ax, idx, &value))
+            conn_line(c, "COORD %s %.9g %s", ds->dims[d].name, value, units);
+    }
+    if (ds->time_dim >= 0 && v->time_pos >= 0 && s->t < ds->nt) {
+        double tv = ds->time_values ? ds->time_values[s->t] : (double)s->t;
+        char date[48];
+        if (time_ref_date(&ds->time_ref, tv, date, sizeof date))
+            conn_line(c, "COORD %s %s", ds->dims[ds->time_dim].name, date);
+        else
+            conn_line(c, "COORD %s %.17g %s", ds->dims[ds->time_dim].name, tv,
+                      ds->time_units[0] ? ds->time_units : "-");
+    }
+}
+
 static void render_done(job *j)
 {
     render_job *rj = (render_job *)j;
@@ -138,6 +181,7 @@ static void render_done(job *j)
     } else if (rj->rc) {
         conn_err(c, rj->rc, "%s", rj->err.text);
     } else if (rj->kind == JOB_PROBE) {
+        probe_coords(c, &rj->probe);
         conn_ok(c, "%.3f %.3f %.3f %.9g", rj->probe.x, rj->probe.y, rj->probe.z,
                 (double)rj->probe.value);
     } else {

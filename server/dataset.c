@@ -101,6 +101,8 @@ static void free_dataset(dataset *ds)
     free(ds->time_labels);
     free(ds->time_values);
     free(ds->dim_step);
+    for (int i = 0; ds->dim_axis && i < ds->ndims; i++)
+        cf_axis_free(&ds->dim_axis[i]);
     free(ds->dim_axis);
     free(ds);
 }

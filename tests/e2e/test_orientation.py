@@ -136,6 +136,12 @@ def test_feature_in_the_north_east_top_corner_shows_top_right_from_above_and_fro
                 data, status = c.cmd("PROBE %d %d" % (int(x * 96), int(y * 96)))
                 assert status.startswith("OK"), (name, status)
                 assert float(status.split()[-1]) > 50, (name, status)
+                # ... and names where it is: east and north of the upper thirds
+                coord = {l.split()[1]: float(l.split()[2]) for l in data if l.startswith("COORD ")}
+                lats, levs, atts = CASES[name]
+                assert coord["lon"] >= 330 * 2 / 3 - 15, (name, coord)
+                assert coord["lat"] >= max(lats) - (max(lats) - min(lats)) / 3 - 10, (name, coord)
+                assert set(coord) == {"lon", "lat", "lev"}, coord
                 data, status = c.cmd("INFO")
                 axes = [l for l in data if l.startswith("AXIS ")]
                 assert [a.split()[1] for a in axes] == ["x", "y", "z"], axes
@@ -215,3 +221,24 @@ def test_geographic_grids_get_a_vertical_scale_and_spacing_answers_it():
         assert [l for l in c.cmd("INFO")[0] if l.startswith("SPACING ")][0].endswith(" user")
         assert c.cmd("SPACING 1 2")[1].startswith("ERR 400")
         assert c.ok("SPACING")[1] == "1 1 30"
+
+
+def test_probe_answers_coordinates_and_the_date():
+    """PROBE's COORD lines: longitude, latitude and level at the point it
+    found (the demo's grid: lon -110 + 0.5 i, lat 20 + 0.5 j, lev 0.25 +
+    0.5 k km), and the time step's date."""
+    from harness import BUILD
+    with Server(data_root=os.path.join(BUILD, "demo")) as s:
+        c = s.client()
+        c.ok("OPEN atmos_demo.nc")
+        c.ok("TIME 3")
+        c.ok("VIEW 0 90")
+        data, status = c.cmd("PROBE 256 256")
+        assert status.startswith("OK"), status
+        gx, gy, gz = (float(v) for v in status.split()[1:4])
+        coord = {l.split()[1]: l.split()[2:] for l in data if l.startswith("COORD ")}
+        assert abs(float(coord["lon"][0]) - (-110 + 0.5 * gx)) < 1e-3, (coord, gx)
+        assert abs(float(coord["lat"][0]) - (20 + 0.5 * gy)) < 1e-3, (coord, gy)
+        assert abs(float(coord["lev"][0]) - (0.25 + 0.5 * gz)) < 1e-3, (coord, gz)
+        assert coord["lon"][1] == "degrees_east" and coord["lev"][1] == "km"
+        assert coord["time"] == ["2026-01-01T09:00:00Z"], coord
