@@ -271,6 +271,8 @@ int cmd_light(conn *c, int argc, char **argv, sp_err *err)
     for (int k = 0; k < 3; k++)
         L->dir[k] = d[k] / len;
     L->intensity = inten;
+    memcpy(c->sess.light_in[i], d, sizeof d); /* for STATE (session.h) */
+    c->sess.light_user[i] = true;
     conn_ok(c, "%ld %g %g %g %g", i, L->dir[0], L->dir[1], L->dir[2], inten);
     return 0;
 }
@@ -302,6 +304,8 @@ int cmd_clip(conn *c, int argc, char **argv, sp_err *err)
         p->clip_n[k] = n[k] / len;
     p->clip_d = d / len;
     p->clip_on = true;
+    memcpy(c->sess.clip_in, n, sizeof n); /* for STATE (session.h) */
+    c->sess.clip_in[3] = d;
     conn_ok(c, "%g %g %g %g", p->clip_n[0], p->clip_n[1], p->clip_n[2], p->clip_d);
     return 0;
 }

@@ -30,6 +30,7 @@ static const command command_table[] = {
     {"HISTOGRAM", cmd_histogram, 0, 1, D, "HISTOGRAM [bins 1..4096, default 64]"},
     {"PROBE", cmd_probe, 2, 2, D, "PROBE <px> <py>"},
     {"STATS", cmd_stats, 0, 0, 0, "STATS"},
+    {"STATE", cmd_state, 0, 0, 0, "STATE  (the session's settings as SET <command> lines)"},
     {"QUIT", cmd_quit, 0, 0, P, "QUIT"},
     /* View, classification, rendering */
     {"SIZE", cmd_size, 2, 2, 0, "SIZE <w 16..4096> <h 16..4096>"},

@@ -38,6 +38,7 @@ int cmd_version(conn *, int, char **, sp_err *);
 int cmd_auth(conn *, int, char **, sp_err *);
 int cmd_quit(conn *, int, char **, sp_err *);
 int cmd_stats(conn *, int, char **, sp_err *);
+int cmd_state(conn *, int, char **, sp_err *);
 int cmd_list(conn *, int, char **, sp_err *);
 int cmd_open(conn *, int, char **, sp_err *);
 int cmd_info(conn *, int, char **, sp_err *);

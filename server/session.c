@@ -47,6 +47,7 @@ void session_reset_view(session *s)
     s->rp.blocks_per_worker = blocks;
     s->rp.assign = assign;
     s->spacing_user = false;
+    s->light_user[0] = s->light_user[1] = false;
     strcpy(s->colormap, "gray");
 }
 

@@ -21,6 +21,12 @@ typedef struct session {
     render_params rp;         /* view + classification */
     char colormap[32];        /* preset name, or "custom" for control points */
     bool spacing_user;        /* SPACING given: keep it across VAR/TIME */
+    /* LIGHT and CLIP store normalised vectors; the words as given are kept
+     * so that STATE can print a command that stores exactly the same
+     * (normalising a normalised vector may change its last bit). */
+    bool light_user[2];       /* LIGHT i given since the last RESET */
+    double light_in[2][3];    /* its direction as given */
+    double clip_in[4];        /* CLIP nx ny nz d as given (when rp.clip_on) */
     int pixfmt, encoding, level;   /* FORMAT */
     unsigned long frame_id;
     /* last frame, for STATS */
