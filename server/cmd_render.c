@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -29,6 +30,7 @@ typedef struct render_job {
     const volume *vol;
     int pixfmt, encoding, level;
     char name[160];           /* SAVE: output file name */
+    bool replace;             /* SAVE ... REPLACE */
     int px, py;               /* PROBE */
     /* results */
     int rc;
@@ -42,13 +44,31 @@ typedef struct render_job {
     probe_result probe;
 } render_job;
 
+static int save_exists_error(const char *name, sp_err *err)
+{
+    return sp_fail(err, SP_CONFLICT,
+                   "SAVE: %s exists in the output folder; SAVE %s REPLACE replaces it", name, name);
+}
+
 /* Writes pixels to out_dir/name through a temporary file in the same folder
  * and rename(2), so a reader never sees a partial image.  The image goes
  * through mkstemp's descriptor and its size comes from fstat on it: the
  * temporary name is never opened again, so swapping another file in under
- * that name cannot redirect the write or the byte count. */
-static int save_atomically(const char *out_dir, mode_t mode, const char *name, const uint8_t *px, int w, int h,
-                           int channels, char *path_out, long long *bytes, sp_err *err)
+ * that name cannot redirect the write or the byte count.
+ *
+ * Without replace the finished file is put in place with link(2), which
+ * fails with EEXIST when the name exists (any entry: a file, a symlink, a
+ * folder) and otherwise creates it, in one step: checking first and then
+ * renaming would let another client's SAVE (or any process) create the name
+ * in between and be replaced silently.  Of two SAVEs of one name at once,
+ * exactly one links; the other is 409 (docs/protocol.md, SAVE).  The
+ * temporary name is then unlinked; the image keeps its inode, mode and
+ * size.  link is POSIX and works on every local Linux file system
+ * (renameat2's RENAME_NOREPLACE would do the same in one call but is not
+ * supported by every file system). */
+static int save_atomically(const char *out_dir, mode_t mode, const char *name, bool replace,
+                           const uint8_t *px, int w, int h, int channels, char *path_out,
+                           long long *bytes, sp_err *err)
 {
     char tmp[PATH_MAX], final[PATH_MAX];
     snprintf(final, sizeof final, "%s/%s", out_dir, name);
@@ -68,7 +88,7 @@ static int save_atomically(const char *out_dir, mode_t mode, const char *name, c
         return sp_fail(err, SP_INTERNAL, "cannot write in the output folder: %s", strerror(e));
     }
     size_t n = strlen(name);
-    bool png = n > 4 && strcmp(name + n - 4, ".png") == 0;
+    bool png = n > 4 && strcasecmp(name + n - 4, ".png") == 0;
     int rc = png ? image_write_png_file(f, px, w, h, channels, err)
                  : image_write_ppm_file(f, px, w, h, channels, err);
     struct stat st;
@@ -80,10 +100,23 @@ static int save_atomically(const char *out_dir, mode_t mode, const char *name, c
         unlink(tmp);
         return rc;
     }
-    if (rename(tmp, final) != 0) {
-        int e = errno;
+    if (replace) {
+        if (rename(tmp, final) != 0) {
+            int e = errno;
+            unlink(tmp);
+            return sp_fail(err, SP_INTERNAL, "cannot rename into the output folder: %s",
+                           strerror(e));
+        }
+    } else {
+        if (link(tmp, final) != 0) {
+            int e = errno;
+            unlink(tmp);
+            if (e == EEXIST)
+                return save_exists_error(name, err);
+            return sp_fail(err, SP_INTERNAL, "cannot link into the output folder: %s",
+                           strerror(e));
+        }
         unlink(tmp);
-        return sp_fail(err, SP_INTERNAL, "cannot rename into the output folder: %s", strerror(e));
     }
     *bytes = (long long)st.st_size;
     snprintf(path_out, PATH_MAX, "%s", name);
@@ -116,8 +149,9 @@ static void render_run(job *j)
     frame_convert(rgba, w, h, rj->pixfmt, pixels);
     rj->raw_len = npx * (size_t)channels;
     if (rj->kind == JOB_SAVE) {
-        rj->rc = save_atomically(srv->cfg.out_dir, srv->cfg.file_mode, rj->name, pixels, w, h, channels, rj->saved_path,
-                                 &rj->saved_bytes, &rj->err);
+        rj->rc = save_atomically(srv->cfg.out_dir, srv->cfg.file_mode, rj->name, rj->replace,
+                                 pixels, w, h, channels, rj->saved_path, &rj->saved_bytes,
+                                 &rj->err);
     } else if (frame_encode(pixels, rj->raw_len, rj->encoding, rj->level, &rj->payload,
                             &rj->payload_len) != 0) {
         rj->rc = sp_fail(&rj->err, SP_INTERNAL, "frame encoding failed");
@@ -212,8 +246,26 @@ int cmd_save(conn *c, int argc, char **argv, sp_err *err)
     int rc = path_check_output_name(argv[1], err);
     if (rc)
         return rc;
+    bool replace = false;
+    if (argc == 3) {
+        if (strcasecmp(argv[2], "REPLACE") != 0)
+            return sp_fail(err, SP_BAD_REQUEST, "SAVE: the word after the name must be REPLACE, got '%.40s'",
+                           argv[2]);
+        replace = true;
+    }
+    /* An existing name is refused before rendering, so the common case
+     * costs no frame; the authoritative check is the link in
+     * save_atomically (the name may appear while the frame renders). */
+    if (!replace) {
+        char final[PATH_MAX];
+        struct stat st;
+        int k = snprintf(final, sizeof final, "%s/%s", c->srv->cfg.out_dir, argv[1]);
+        if (k > 0 && (size_t)k < sizeof final && lstat(final, &st) == 0)
+            return save_exists_error(argv[1], err);
+    }
     render_job tmpl = {0};
     snprintf(tmpl.name, sizeof tmpl.name, "%s", argv[1]);
+    tmpl.replace = replace;
     return start_render_job(c, JOB_SAVE, &tmpl, err);
 }
 

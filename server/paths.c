@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 static bool has_dotdot_component(const char *p)
 {
@@ -125,7 +126,9 @@ int path_check_output_name(const char *name, sp_err *err)
             return sp_fail(err, SP_BAD_REQUEST, "output name may use only A-Z a-z 0-9 . _ -: %s",
                            name);
     }
-    if (n < 5 || (strcmp(name + n - 4, ".png") != 0 && strcmp(name + n - 4, ".ppm") != 0))
-        return sp_fail(err, SP_BAD_REQUEST, "output name must end in .png or .ppm: %s", name);
+    /* The extension in any case: "x.PNG" is a PNG. */
+    if (n < 5 || (strcasecmp(name + n - 4, ".png") != 0 && strcasecmp(name + n - 4, ".ppm") != 0))
+        return sp_fail(err, SP_BAD_REQUEST, "output name must end in .png or .ppm (any case): %s",
+                       name);
     return 0;
 }

@@ -26,8 +26,8 @@ bool path_byte_is_control(unsigned char ch);
 
 /* Checks an output file name for SAVE: a plain name (no '/'), starting
  * with a letter or digit, of [A-Za-z0-9._-], at most 128 bytes, ending in
- * one of the allowed extensions (".png", ".ppm").  403 for a path, 400
- * otherwise. */
+ * one of the allowed extensions (".png", ".ppm", in any case).  403 for a
+ * path, 400 otherwise. */
 int path_check_output_name(const char *name, sp_err *err);
 
 #endif
