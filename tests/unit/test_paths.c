@@ -159,6 +159,11 @@ static void test_output_names(void **state)
     assert_int_equal(path_check_output_name("9x.ppm", &e), 0);
     assert_int_equal(path_check_output_name("frame-01.png", &e), 0);
     assert_int_equal(path_check_output_name("a_b.ppm", &e), 0);
+    /* the extension in any case */
+    assert_int_equal(path_check_output_name("x.PNG", &e), 0);
+    assert_int_equal(path_check_output_name("x.PpM", &e), 0);
+    assert_int_equal(path_check_output_name("x.PNGX", &e), SP_BAD_REQUEST);
+    assert_int_equal(path_check_output_name("x.JPG", &e), SP_BAD_REQUEST);
     assert_int_equal(path_check_output_name("../x.png", &e), SP_FORBIDDEN);
     assert_int_equal(path_check_output_name("/tmp/x.png", &e), SP_FORBIDDEN);
     assert_int_equal(path_check_output_name(".x.png", &e), SP_BAD_REQUEST);
