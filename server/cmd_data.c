@@ -257,12 +257,27 @@ static void load_run(job *j)
     lj->ms = now_ms() - t0;
 }
 
+/* A volume's min and max as reply words: "-" for both when no voxel is
+ * valid (docs/protocol.md, RANGE), so an all-missing step never reads as
+ * the range 0..0. */
+static void range_words(const volume *v, char lo[32], char hi[32])
+{
+    if (v->nvalid == 0) {
+        strcpy(lo, "-");
+        strcpy(hi, "-");
+        return;
+    }
+    snprintf(lo, 32, "%.9g", (double)v->min);
+    snprintf(hi, 32, "%.9g", (double)v->max);
+}
+
 static void reply_var(conn *c, const char *prefix)
 {
     const session *s = &c->sess;
     const ds_var *v = &s->ds->vars[s->var];
-    conn_ok(c, "%s%s %zu %zu %zu %zu %.9g %.9g", prefix, v->name, v->nx, v->ny, v->nz, v->nt,
-            (double)s->vol->min, (double)s->vol->max);
+    char lo[32], hi[32];
+    range_words(s->vol, lo, hi);
+    conn_ok(c, "%s%s %zu %zu %zu %zu %s %s", prefix, v->name, v->nx, v->ny, v->nz, v->nt, lo, hi);
 }
 
 static void load_done(job *j)
@@ -557,7 +572,9 @@ int cmd_range(conn *c, int argc, char **argv, sp_err *err)
     if (rc)
         return rc;
     const volume *v = c->sess.vol;
-    conn_ok(c, "%.9g %.9g %zu %zu", (double)v->min, (double)v->max, v->nvalid, v->nmissing);
+    char lo[32], hi[32];
+    range_words(v, lo, hi);
+    conn_ok(c, "%s %s %zu %zu", lo, hi, v->nvalid, v->nmissing);
     return 0;
 }
 
@@ -620,6 +637,12 @@ int cmd_histogram(conn *c, int argc, char **argv, sp_err *err)
     long bins = 64;
     if (argc == 2 && (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, HISTOGRAM_MAX_BINS, &bins, err)))
         return rc;
+    /* Bins over [min, max] need a range: a step with no valid value has
+     * none (RANGE says "- -"), so it is a state error, not empty bins. */
+    if (c->sess.vol->nvalid == 0)
+        return sp_fail(err, SP_CONFLICT,
+                       "HISTOGRAM: no valid values at this time step (all %zu voxels are missing)",
+                       c->sess.vol->nmissing);
     hist_job *hj = calloc(1, sizeof *hj);
     size_t *count = calloc((size_t)bins, sizeof *count);
     if (!hj || !count) {
