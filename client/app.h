@@ -107,6 +107,7 @@ typedef struct app {
     bool have_var;
     long nx, ny, nz, nt;
     double vmin, vmax;
+    bool have_values;            /* the VAR reply gave a range (not "- -": all missing) */
     char time_label[160];
     tf_view tf;
     /* rendering */

@@ -390,7 +390,10 @@ static void draw_data_extras(app *a, rect r)
 {
     char text[700];
     const widget *t = &a->widgets[WID_TIME];
-    if (a->have_var && a->nt > 1)
+    if (a->have_var && !a->have_values)
+        snprintf(text, sizeof text, "%.200s %ldx%ldx%ld, no valid values%s", a->var_ok, a->nx, a->ny,
+                 a->nz, a->nt > 1 ? " at this step" : "");
+    else if (a->have_var && a->nt > 1)
         snprintf(text, sizeof text, "%.200s %ldx%ldx%ld, range %.4g .. %.4g; step %ld of %ld: %.160s",
                  a->var_ok, a->nx, a->ny, a->nz, a->vmin, a->vmax, (long)lround(a->m.time) + 1,
                  a->nt, a->time_label);

@@ -514,14 +514,24 @@ static void request_histogram(app *a)
 
 static void handle_var(app *a, const char *status)
 {
-    char name[256];
+    /* OK <name> <nx> <ny> <nz> <nt> <min> <max>; min and max are "-"
+     * when the step has no valid value (docs/protocol.md, RANGE). */
+    char copy[PROTO_MAX_LINE + 1], *w[9];
+    snprintf(copy, sizeof copy, "%s", status);
     long nx, ny, nz, nt;
-    double lo, hi;
-    if (sscanf(status, "OK %255s %ld %ld %ld %ld %lf %lf", name, &nx, &ny, &nz, &nt, &lo, &hi) != 7) {
+    double lo = 0, hi = 1;
+    bool none = false;
+    if (proto_tokenize(copy, w, 9) != 8 || strcmp(w[0], "OK") != 0 || strlen(w[1]) >= 256 ||
+        !proto_parse_long(w[2], &nx) || !proto_parse_long(w[3], &ny) ||
+        !proto_parse_long(w[4], &nz) || !proto_parse_long(w[5], &nt) ||
+        !((none = !strcmp(w[6], "-") && !strcmp(w[7], "-")) ||
+          (proto_parse_double(w[6], &lo) && proto_parse_double(w[7], &hi)))) {
         app_message(a, true, "unexpected VAR reply: %.100s", status);
         return;
     }
+    const char *name = w[1];
     a->have_var = true;
+    a->have_values = !none;
     a->nx = nx;
     a->ny = ny;
     a->nz = nz;
@@ -541,7 +551,9 @@ static void handle_var(app *a, const char *status)
     if (a->m.time > (double)(a->nt - 1))
         a->m.time = (double)(a->nt - 1);
     a->time_label[0] = '\0';
-    request_histogram(a);
+    a->tf.nbins = 0;
+    if (!none) /* HISTOGRAM of a step without values is ERR 409 */
+        request_histogram(a);
     a->want_render = true;
     app_dirty(a, RGBIT(RG_DATA) | RGBIT(RG_CLASS));
 }
@@ -559,6 +571,13 @@ static void handle_hist(app *a)
         }
     }
     a->tf.nbins = n;
+    if (n > 0 && !a->have_values) {
+        /* After a step without values: the bins span this step's range. */
+        a->vmin = a->tf.bin_lo[0];
+        a->vmax = a->tf.bin_hi[n - 1];
+        a->have_values = true;
+        app_dirty(a, RGBIT(RG_DATA));
+    }
     app_dirty(a, RGBIT(RG_CLASS));
 }
 
@@ -572,6 +591,21 @@ static void take_prefixed(strlist *dst, strlist *src, const char *prefix)
 
 static void handle_error(app *a, const request *r, const char *status)
 {
+    if (r->kind == RQ_HIST && !strncmp(status, "ERR 409 ", 8)) {
+        /* A time step with no valid value has no histogram: not a fault. */
+        a->tf.nbins = 0;
+        a->have_values = false;
+        app_message(a, false, "%s", status + 8);
+        app_dirty(a, RGBIT(RG_CLASS));
+        return;
+    }
+    if (r->kind == RQ_SAVE && !strncmp(status, "ERR 409 ", 8) && a->save_count < 999) {
+        /* SAVE never replaces a file (docs/protocol.md): an earlier run's
+         * splatview-NNN.png is kept and the next number is tried. */
+        trace("save: %s exists, trying the next number", r->line + 5);
+        a->want_save = true;
+        return;
+    }
     char word[16];
     first_word(r->line, word, sizeof word);
     app_message(a, true, "%s: %s", word, status);

@@ -376,3 +376,39 @@ def test_x11_lists_and_opens_a_name_with_spaces():
     finally:
         shutil.rmtree(root)
 test_x11_lists_and_opens_a_name_with_spaces.skip_sanitized = True
+
+
+def test_x11_all_missing_step_and_save_without_replacing():
+    """A VAR reply with `- -` (no valid value, docs/protocol.md RANGE) is
+    understood: no "unexpected VAR reply", no HISTOGRAM asked for it, and
+    the HISTOGRAM 409 of an all-missing step is not shown as an error.  The
+    `s` key's SAVE skips a name that exists (409) to the next number."""
+    import test_all_missing
+    root = test_all_missing.make_root()
+    try:
+        with xharness.Xvfb(24) as x, harness.Server(data_root=root) as s:
+            with open(os.path.join(s.out_dir, "splatview-001.png"), "wb") as f:
+                f.write(b"an earlier run's")
+            with viewer(x, s.port, ["-e", "OPEN allmissing.nc; VAR E"]) as v:
+                e = v.wait_idle()
+                msgs = [m for _, m in e]
+                statuses = [m for _, m in v.statuses(e)]
+                assert "OK E 4 3 2 2 - -" in statuses, statuses
+                assert not any("unexpected VAR reply" in m for m in msgs), msgs
+                assert not any(m.startswith("message error") for m in msgs), msgs
+                # (TIME's reply asks for a histogram: 409, told as information)
+                assert any(m.startswith("ERR 409 HISTOGRAM: no valid values") for m in statuses)
+                assert any(m.startswith("message info: HISTOGRAM: no valid values") for m in msgs)
+                n = len(e)
+                v.xdotool("key", "--window", v.layout()["window"], "s")
+                e = v.wait(lambda e: any(m.startswith("< OK splatview-002.png ") for _, m in e[n:])
+                           and e, what="SAVE of the next free name")
+                sent = [m for _, m in v.sent(e[n:])]
+                assert sent[:2] == ["SAVE splatview-001.png", "SAVE splatview-002.png"], sent
+                with open(os.path.join(s.out_dir, "splatview-001.png"), "rb") as f:
+                    assert f.read() == b"an earlier run's"
+                w, h, _, px = harness.read_png(os.path.join(s.out_dir, "splatview-002.png"))
+                assert w >= 16 and h >= 16 and set(px) == {0}   # all missing: black background
+    finally:
+        shutil.rmtree(root)
+test_x11_all_missing_step_and_save_without_replacing.skip_sanitized = True
