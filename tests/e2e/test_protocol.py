@@ -21,7 +21,7 @@ def test_ping_version_help():
         data, st = c.cmd("HELP")
         names = [d.split()[1] for d in data]
         for required in ("HELP PING VERSION AUTH LIST OPEN INFO DIMS VARS ATTRS VAR TIME RANGE "
-                         "HISTOGRAM PROBE STATS QUIT SIZE VIEW ZOOM PAN RESET SPACING COLORMAP "
+                         "HISTOGRAM PROBE STATS STATE QUIT SIZE VIEW ZOOM PAN RESET SPACING COLORMAP "
                          "OPACITY ISO SHADE LIGHT CLIP BACKGROUND QUALITY KERNEL RENDERER "
                          "WORKERS FORMAT RENDER SAVE").split():
             assert required in names, required
