@@ -50,8 +50,9 @@ static int save_exists_error(const char *name, sp_err *err)
                    "SAVE: %s exists in the output folder; SAVE %s REPLACE replaces it", name, name);
 }
 
-/* Writes pixels to out_dir/name through a temporary file in the same folder
- * and rename(2), so a reader never sees a partial image.  The image goes
+/* Writes pixels to out_dir/name through a temporary file in the same folder,
+ * put in place by link(2) or (REPLACE) rename(2), so a reader never sees a
+ * partial image.  The image goes
  * through mkstemp's descriptor and its size comes from fstat on it: the
  * temporary name is never opened again, so swapping another file in under
  * that name cannot redirect the write or the byte count.
