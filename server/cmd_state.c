@@ -23,12 +23,13 @@
 #include "server/commands.h"
 #include "server/raw_brick.h"
 
-/* A whole number below 1e15 as digits ("20", not "2e+01"). */
+/* A whole number below 1e15 as digits ("20", not "2e+01"; "-0" stays
+ * "-0", which strtod reads back as negative zero). */
 static bool whole(char out[32], double v)
 {
     if (!(fabs(v) < 1e15) || v != floor(v))
         return false;
-    snprintf(out, 32, "%.0f", v == 0 ? 0.0 : v); /* no "-0" */
+    snprintf(out, 32, "%.0f", v);
     return true;
 }
 

@@ -151,7 +151,9 @@ def test_state_before_open_has_only_setters():
         c.ok("SIZE 64 48")
         c.ok("VIEW 10 20")
         c.ok("BACKGROUND 1 0.5 0")
+        c.ok("PAN -0 1e-7")                 # negative zero and a tiny number stay exact
         lines = state(c)
+        assert "SET PAN -0 1e-07" in lines, lines
         assert not [l for l in lines if l.split()[1] in ("OPEN", "VAR", "TIME")], lines
         assert lines[0] == "SET SIZE 64 48"
         assert "SET VIEW 10 20 0" in lines and "SET BACKGROUND 1 0.5 0" in lines
