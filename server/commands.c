@@ -32,6 +32,7 @@ static const command command_table[] = {
     {"HISTOGRAM", cmd_histogram, 0, 1, D, "HISTOGRAM [bins 1..4096, default 64]"},
     {"PROBE", cmd_probe, 2, 2, D, "PROBE <px> <py>"},
     {"STATS", cmd_stats, 0, 0, 0, "STATS"},
+    {"STATE", cmd_state, 0, 0, 0, "STATE  (the session's settings as SET <command> lines)"},
     {"QUIT", cmd_quit, 0, 0, P, "QUIT"},
     /* View, classification, rendering */
     {"SIZE", cmd_size, 2, 2, 0, "SIZE <w 16..4096> <h 16..4096>"},
@@ -53,7 +54,7 @@ static const command command_table[] = {
     {"WORKERS", cmd_workers, 1, 3, 0, "WORKERS <threads 1..64> [blocks_per_thread 1..64] [BALANCED|INTERLEAVED]"},
     {"FORMAT", cmd_format, 1, 3, 0, "FORMAT <rgb8|rgba8|gray8> [zlib|raw] [level 0..9]"},
     {"RENDER", cmd_render, 0, 0, D, "RENDER"},
-    {"SAVE", cmd_save, 1, 1, D, "SAVE <name.png|name.ppm>"},
+    {"SAVE", cmd_save, 1, 2, D, "SAVE <name.png|name.ppm> [REPLACE]"},
 };
 
 #undef P

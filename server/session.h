@@ -24,6 +24,12 @@ typedef struct session {
     bool flip[3];             /* FLIP x/y/z toggles, on top of the file's orientation */
     uint64_t *dim_index;      /* INDEX: per dataset dimension, the extra index (0s), or NULL */
     bool full;                /* VAR ... FULL: the whole variable, never a preview */
+    /* LIGHT and CLIP store normalised vectors; the words as given are kept
+     * so that STATE can print a command that stores exactly the same
+     * (normalising a normalised vector may change its last bit). */
+    bool light_user[2];       /* LIGHT i given since the last RESET */
+    double light_in[2][3];    /* its direction as given */
+    double clip_in[4];        /* CLIP nx ny nz d as given (when rp.clip_on) */
     int pixfmt, encoding, level;   /* FORMAT */
     unsigned long frame_id;
     /* last frame, for STATS */

@@ -76,3 +76,31 @@ def test_index_selects_an_extra_dimension_for_every_command():
             assert c.ok("RANGE")[1] == "100 103 120 0"
     finally:
         shutil.rmtree(root, ignore_errors=True)
+
+
+def test_state_carries_index_and_flip():
+    root = tempfile.mkdtemp(prefix="splatd-extra-")
+    try:
+        path = os.path.join(root, "extra.cdl")
+        with open(path, "w") as f:
+            f.write(cdl())
+        subprocess.run(["ncgen", "-o", os.path.join(root, "extra.nc"), path], check=True)
+        with Server(data_root=root) as s:
+            c = s.client()
+            c.ok("OPEN extra.nc")
+            c.ok("INDEX member 2")
+            c.ok("FLIP y ON")
+            c.ok("TIME 1")
+            c.ok("FORMAT rgba8 raw")
+            data, status = c.cmd("STATE")
+            lines = [l[4:] for l in data if l.startswith("SET ")]
+            assert lines[:5] == ["OPEN extra.nc", "VAR V", "INDEX member 2", "FLIP y ON",
+                                 "TIME 1"], lines
+            _, want, _ = c.render()
+            d = s.client()
+            for line in lines:
+                d.ok(line)
+            assert d.ok("RANGE")[1] == "1300 1303 120 0"
+            assert d.render()[1] == want
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
