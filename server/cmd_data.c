@@ -397,6 +397,22 @@ static void fill_extra(load_job *lj, const session *s)
             lj->extra[p] = s->dim_index[v->dimids[p]];
 }
 
+static load_job *load_job_new(conn *c, enum load_kind kind, sp_err *err);
+
+/* A job that decodes variable var of the open dataset again at step t,
+ * with the session's selection (VAR, TIME, FLIP, INDEX adjust it). */
+static load_job *reload_job(conn *c, enum load_kind kind, int var, size_t t, sp_err *err)
+{
+    load_job *lj = load_job_new(c, kind, err);
+    if (!lj)
+        return NULL;
+    lj->ds = c->sess.ds;
+    lj->var = var;
+    lj->t = t;
+    fill_extra(lj, &c->sess);
+    return lj;
+}
+
 static load_job *load_job_new(conn *c, enum load_kind kind, sp_err *err)
 {
     load_job *lj = calloc(1, sizeof *lj);
@@ -481,13 +497,9 @@ int cmd_var(conn *c, int argc, char **argv, sp_err *err)
                        "VAR: '%.100s' is not renderable (it needs 3 dimensions of size >= 2 "
                        "besides time)",
                        argv[1]);
-    load_job *lj = load_job_new(c, LOAD_VAR, err);
+    load_job *lj = reload_job(c, LOAD_VAR, v, s->t < s->ds->vars[v].nt ? s->t : 0, err);
     if (!lj)
         return SP_INTERNAL;
-    lj->ds = s->ds;
-    lj->var = v;
-    lj->t = s->t < s->ds->vars[v].nt ? s->t : 0;
-    fill_extra(lj, s);
     lj->full = full;
     conn_begin_job(c, &lj->base);
     return CMD_ASYNC;
@@ -503,13 +515,9 @@ int cmd_time(conn *c, int argc, char **argv, sp_err *err)
     int rc = arg_long("TIME", "index", argv[1], 0, nt - 1, &t, err);
     if (rc)
         return rc;
-    load_job *lj = load_job_new(c, LOAD_TIME, err);
+    load_job *lj = reload_job(c, LOAD_TIME, s->var, (size_t)t, err);
     if (!lj)
         return SP_INTERNAL;
-    lj->ds = s->ds;
-    lj->var = s->var;
-    lj->t = (size_t)t;
-    fill_extra(lj, s);
     conn_begin_job(c, &lj->base);
     return CMD_ASYNC;
 }
@@ -527,13 +535,9 @@ int cmd_flip(conn *c, int argc, char **argv, sp_err *err)
     if ((rc = arg_choice("FLIP", "axis", argv[1], axes, &axis, err)) ||
         (rc = arg_choice("FLIP", "state", argv[2], onoff, &on, err)))
         return rc;
-    load_job *lj = load_job_new(c, LOAD_FLIP, err);
+    load_job *lj = reload_job(c, LOAD_FLIP, s->var, s->t, err);
     if (!lj)
         return SP_INTERNAL;
-    lj->ds = s->ds;
-    lj->var = s->var;
-    lj->t = s->t;
-    fill_extra(lj, s);
     lj->flip[axis] = on;
     lj->flip_axis = axis;
     conn_begin_job(c, &lj->base);
@@ -563,13 +567,9 @@ int cmd_index(conn *c, int argc, char **argv, sp_err *err)
     int rc = arg_long("INDEX", "index", argv[2], 0, len - 1, &i, err);
     if (rc)
         return rc;
-    load_job *lj = load_job_new(c, LOAD_INDEX, err);
+    load_job *lj = reload_job(c, LOAD_INDEX, s->var, s->t, err);
     if (!lj)
         return SP_INTERNAL;
-    lj->ds = s->ds;
-    lj->var = s->var;
-    lj->t = s->t;
-    fill_extra(lj, s);
     lj->extra[pos] = (uint64_t)i;
     lj->index_dim = d;
     lj->index_value = (uint64_t)i;
