@@ -292,6 +292,20 @@ static void domain_span(const sheet_domain *d, const double base[2], int y, doub
     *x1 = (int)xb + 1;
 }
 
+/* The fraction of sheet pixel (x, y) inside the domain: 1 inside, falling
+ * linearly over the last half pixel to each edge (composite_row and
+ * partial_row weigh the pixels outside [in0, in1) by it). */
+static inline float domain_cover(const sheet_domain *dom, const double base[2], int x, int y)
+{
+    double c = 1;
+    for (int k = 0; k < 2; k++) {
+        double t = dom->inv[k][0] * (x + 0.5 - base[0]) + dom->inv[k][1] * (y + 0.5 - base[1]);
+        double e = edge_distance(dom, k, t) + 0.5;
+        c *= e <= 0 ? 0 : e >= 1 ? 1 : e;
+    }
+    return (float)c;
+}
+
 /* Front-to-back "over" of sheet pixels [x0, x1) of row y (sheet
  * coordinates) into the block image; pixels outside [in0, in1) are edge
  * pixels of the domain and count with their coverage.  Returns 1 if some
@@ -308,16 +322,7 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
         float sa = s[spp - 1];
         if (!(sa > 0) || *cl)
             continue;
-        float cover = 1.0f;
-        if (x < in0 || x >= in1) {
-            double c = 1;
-            for (int k = 0; k < 2; k++) {
-                double t = dom->inv[k][0] * (x + 0.5 - base[0]) + dom->inv[k][1] * (y + 0.5 - base[1]);
-                double e = edge_distance(dom, k, t) + 0.5;
-                c *= e <= 0 ? 0 : e >= 1 ? 1 : e;
-            }
-            cover = (float)c;
-        }
+        float cover = x < in0 || x >= in1 ? domain_cover(dom, base, x, y) : 1.0f;
         float t = 1.0f - d[3];
         /* Partition of unity keeps sa <= 1 up to rounding. */
         if (sa > 1.0f)
@@ -349,16 +354,7 @@ static inline void partial_row(const float *sheet, int spp, int sw, int mx, int 
         float sa = s[spp - 1];
         if (!(sa > 0))
             continue;
-        float cover = 1.0f;
-        if (x < in0 || x >= in1) {
-            double c = 1;
-            for (int k = 0; k < 2; k++) {
-                double t = dom->inv[k][0] * (x + 0.5 - base[0]) + dom->inv[k][1] * (y + 0.5 - base[1]);
-                double e = edge_distance(dom, k, t) + 0.5;
-                c *= e <= 0 ? 0 : e >= 1 ? 1 : e;
-            }
-            cover = (float)c;
-        }
+        float cover = x < in0 || x >= in1 ? domain_cover(dom, base, x, y) : 1.0f;
         v4f sv = spp == 4 ? v4_load(s) : (v4f){s[0], s[0], s[0], s[1]};
         v4_store(d, v4_load(d) + v4_set1(cover) * sv);
     }
