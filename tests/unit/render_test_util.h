@@ -50,4 +50,34 @@ static inline const char *test_data_dir(void)
     return d && *d ? d : "../shared/data";
 }
 
+/* A raw brick from the data folder: 1 byte (uint8) or 2 bytes (uint16,
+ * little-endian) a voxel, x fastest, every voxel valid.  NULL (and a
+ * message) when the file is missing or short. */
+static inline volume *test_load_brick(const char *file, int nx, int ny, int nz, int bytes)
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "cannot open %s (set SPLATD_SHARED_DATA)\n", path);
+        return NULL;
+    }
+    size_t n = (size_t)nx * ny * nz;
+    uint8_t *buf = malloc(n * (size_t)bytes);
+    size_t got = buf ? fread(buf, (size_t)bytes, n, f) : 0;
+    fclose(f);
+    if (got != n) {
+        free(buf);
+        return NULL;
+    }
+    volume *v = volume_alloc(nx, ny, nz);
+    for (size_t i = 0; i < n; i++) {
+        v->value[i] = bytes == 1 ? buf[i] : (float)(buf[2 * i] | buf[2 * i + 1] << 8);
+        v->valid[i] = 1;
+    }
+    free(buf);
+    volume_finish_stats(v);
+    return v;
+}
+
 #endif

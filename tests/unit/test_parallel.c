@@ -42,33 +42,6 @@ static unsigned rng(void)
     return (rng_state >> 8) & 0xFFFFFF;
 }
 
-static volume *load_raw(const char *file, int n)
-{
-    char path[1024];
-    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        print_error("cannot open %s (set SPLATD_SHARED_DATA)\n", path);
-        return NULL;
-    }
-    size_t nv = (size_t)n * n * n;
-    uint8_t *buf = malloc(nv);
-    size_t got = fread(buf, 1, nv, f);
-    fclose(f);
-    if (got != nv) {
-        free(buf);
-        return NULL;
-    }
-    volume *v = volume_alloc(n, n, n);
-    for (size_t i = 0; i < nv; i++) {
-        v->value[i] = buf[i];
-        v->valid[i] = 1;
-    }
-    free(buf);
-    volume_finish_stats(v);
-    return v;
-}
-
 /* An anisotropic volume (sides not multiples of 16) of three soft blobs
  * over an empty background, a few missing voxels. */
 static volume *make_synthetic(void)
@@ -573,7 +546,7 @@ static void check_agreement(const volume *v, const char *name)
 
 static void test_agree_neghip(void **state)
 {
-    volume *v = load_raw("neghip_64x64x64_uint8.raw", 64);
+    volume *v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
     assert_non_null(v);
     check_agreement(v, "neghip");
     volume_free(v);
@@ -581,7 +554,7 @@ static void test_agree_neghip(void **state)
 
 static void test_agree_fuel(void **state)
 {
-    volume *v = load_raw("fuel_64x64x64_uint8.raw", 64);
+    volume *v = test_load_brick("fuel_64x64x64_uint8.raw", 64, 64, 64, 1);
     assert_non_null(v);
     check_agreement(v, "fuel");
     volume_free(v);
@@ -597,33 +570,6 @@ static void test_agree_synthetic(void **state)
 /* ---- no seams ---------------------------------------------------------------- */
 
 /* An nx x ny x nz brick of uint8 (bytes 1) or little-endian uint16. */
-static volume *load_brick(const char *file, int nx, int ny, int nz, int bytes)
-{
-    char path[1024];
-    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        print_error("cannot open %s (set SPLATD_SHARED_DATA)\n", path);
-        return NULL;
-    }
-    size_t nv = (size_t)nx * ny * nz;
-    uint8_t *buf = malloc(nv * bytes);
-    size_t got = fread(buf, (size_t)bytes, nv, f);
-    fclose(f);
-    if (got != nv) {
-        free(buf);
-        return NULL;
-    }
-    volume *v = volume_alloc(nx, ny, nz);
-    for (size_t i = 0; i < nv; i++) {
-        v->value[i] = bytes == 1 ? buf[i] : (float)(buf[2 * i] | buf[2 * i + 1] << 8);
-        v->valid[i] = 1;
-    }
-    free(buf);
-    volume_finish_stats(v);
-    return v;
-}
-
 /* Variable var of a netCDF file at time 0, and its spacing. */
 static volume *load_netcdf(const char *file, const char *var, double spacing[3])
 {
@@ -708,15 +654,15 @@ static void check_no_seams(const volume *v, const double spacing[3], const char 
 static void test_no_seams(void **state)
 {
     const double unit[3] = {1, 1, 1};
-    volume *v = load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
+    volume *v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
     assert_non_null(v);
     check_no_seams(v, unit, "neghip");
     volume_free(v);
-    v = load_brick("fuel_64x64x64_uint8.raw", 64, 64, 64, 1);
+    v = test_load_brick("fuel_64x64x64_uint8.raw", 64, 64, 64, 1);
     assert_non_null(v);
     check_no_seams(v, unit, "fuel");
     volume_free(v);
-    v = load_brick("walnut_128x96x114_uint16le.raw", 128, 96, 114, 2);
+    v = test_load_brick("walnut_128x96x114_uint16le.raw", 128, 96, 114, 2);
     assert_non_null(v);
     check_no_seams(v, unit, "walnut");
     volume_free(v);
@@ -731,7 +677,7 @@ static void test_no_seams(void **state)
 /* The same (P, R) gives the same bytes: twice on 16 threads, and on 1. */
 static void test_repeat_bit_for_bit(void **state)
 {
-    volume *v = load_raw("neghip_64x64x64_uint8.raw", 64);
+    volume *v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
     volume *s = make_synthetic();
     assert_non_null(v);
     render_context *many = render_context_new(16), *one = render_context_new(1);
@@ -841,7 +787,7 @@ static void test_resample_threads(void **state)
  * shading on and off. */
 static void test_gray_sheet_same_bytes(void **state)
 {
-    volume *v = load_raw("neghip_64x64x64_uint8.raw", 64);
+    volume *v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
     assert_non_null(v);
     render_context *ctx = render_context_new(4);
     uint8_t *a = test_image(IMG, IMG), *b = test_image(IMG, IMG);
@@ -898,7 +844,7 @@ static double count_imbalance(const render_stats *st, int P)
 
 static void check_balance(const char *file, const char *name, int expect_interleaved_worse)
 {
-    volume *v = load_raw(file, 64);
+    volume *v = test_load_brick(file, 64, 64, 64, 1);
     assert_non_null(v);
     render_context *ctx = render_context_new(16);
     uint8_t *img = test_image(IMG, IMG);
@@ -1020,7 +966,7 @@ static void test_cancel(void **state)
 
 static void test_table1_stats(void **state)
 {
-    volume *v = load_raw("neghip_64x64x64_uint8.raw", 64);
+    volume *v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
     assert_non_null(v);
     render_context *ctx = render_context_new(3);
     uint8_t *img = test_image(IMG, IMG);

@@ -17,33 +17,6 @@
 
 #define IMG 200
 
-static volume *load_raw(const char *file, int nx, int ny, int nz, int bytes)
-{
-    char path[1024];
-    snprintf(path, sizeof path, "%s/%s", test_data_dir(), file);
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        print_error("cannot open %s (set SPLATD_SHARED_DATA)\n", path);
-        return NULL;
-    }
-    size_t n = (size_t)nx * ny * nz;
-    uint8_t *buf = malloc(n * (size_t)bytes);
-    size_t got = fread(buf, (size_t)bytes, n, f);
-    fclose(f);
-    if (got != n) {
-        free(buf);
-        return NULL;
-    }
-    volume *v = volume_alloc(nx, ny, nz);
-    for (size_t i = 0; i < n; i++) {
-        v->value[i] = bytes == 1 ? buf[i] : (float)(buf[2 * i] | buf[2 * i + 1] << 8);
-        v->valid[i] = 1;
-    }
-    free(buf);
-    volume_finish_stats(v);
-    return v;
-}
-
 static const double views[][3] = {{0, 0, 0}, {35, 25, 0}, {-110, -40, 15}, {210, 65, 0}};
 
 /* Worst PSNR of SPLAT vs SLICE over the views. */
@@ -80,7 +53,7 @@ static double worst_psnr(const volume *v, const char *name, const double spacing
 
 static void check_raw(const char *file, int nx, int ny, int nz, int bytes)
 {
-    volume *v = load_raw(file, nx, ny, nz, bytes);
+    volume *v = test_load_brick(file, nx, ny, nz, bytes);
     assert_non_null(v);
     assert_true(worst_psnr(v, file, NULL) >= 30.0);
     volume_free(v);
@@ -118,7 +91,7 @@ static void test_wrf_t(void **state) { check_wrf("T"); }
  * voxel at most once), the classification cached between frames. */
 static void test_stats(void **state)
 {
-    volume *v = load_raw("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
+    volume *v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
     assert_non_null(v);
     size_t nonempty = 0;
     for (size_t i = 0; i < 64 * 64 * 64; i++)
