@@ -11,6 +11,8 @@
 #include <errno.h>
 #include <malloc.h>
 #include <netdb.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -495,6 +497,13 @@ static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct soc
         log_msg(LOG_ERROR, "out of memory accepting a connection");
         return;
     }
+    /* Replies are small lines after a large FRAME unit: with Nagle on, the
+     * kernel holds the OK until the client's delayed ACK, ~40 ms a frame
+     * (docs/design.md "The remote path").  memcached and Redis do the same. */
+    int nodelay = 1;
+    if (setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &nodelay, sizeof nodelay) != 0 &&
+        sa->sa_family != AF_UNIX)
+        log_limited(&srv->log_conns, LOG_WARN, "TCP_NODELAY: %s", strerror(errno));
     c->srv = srv;
     c->bev = bev;
     c->id = ++srv->total_connections;
