@@ -281,8 +281,26 @@ static int start_render_job(conn *c, enum render_kind kind, render_job *proto_jo
     return CMD_ASYNC;
 }
 
+/* RENDER [LATEST].  LATEST lets a dragging client keep requests in flight
+ * without queueing stale frames: a RENDER LATEST that has not started when
+ * another RENDER already waits behind it on the connection is answered
+ * `OK skipped` with no frame, so only the newest view is drawn.  Commands
+ * between the two (VIEW, ...) still apply, in order; every request still
+ * gets exactly one status line (docs/protocol.md, RENDER). */
 int cmd_render(conn *c, int argc, char **argv, sp_err *err)
 {
+    if (argc == 2) {
+        if (strcasecmp(argv[1], "LATEST") != 0)
+            return sp_fail(err, SP_BAD_REQUEST, "RENDER: expected LATEST or nothing, got '%.40s'",
+                           argv[1]);
+        if (!c->sess.vol)
+            return sp_fail(err, SP_CONFLICT, "no renderable variable selected");
+        if (conn_render_waiting(c)) {
+            c->sess.frames_skipped++;
+            conn_ok(c, "skipped");
+            return 0;
+        }
+    }
     return start_render_job(c, JOB_RENDER, NULL, err);
 }
 

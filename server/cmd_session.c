@@ -81,6 +81,7 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     const render_stats *r = &s->last;
     server *srv = c->srv;
     conn_line(c, "STAT frames %llu", (unsigned long long)s->frames);
+    conn_line(c, "STAT frames_skipped %llu", (unsigned long long)s->frames_skipped);
     conn_line(c, "STAT last_ms %.3f", s->last_render_ms);
     conn_line(c, "STAT queue_ms %.3f", s->last_queue_ms);
     conn_line(c, "STAT setup_ms %.3f", r->setup_ms);

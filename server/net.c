@@ -16,6 +16,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/socket.h>
 
 #include "proto/tokenize.h"
@@ -173,6 +174,35 @@ void conn_write_owned(conn *c, void *data, size_t len)
     if (!c->bev || c->closing ||
         evbuffer_add_reference(bufferevent_get_output(c->bev), data, len, free_owned, NULL) != 0)
         free(data);
+}
+
+bool conn_render_waiting(conn *c)
+{
+    if (!c->bev)
+        return false;
+    struct evbuffer *in = bufferevent_get_input(c->bev);
+    struct evbuffer_ptr pos;
+    evbuffer_ptr_set(in, &pos, 0, EVBUFFER_PTR_SET);
+    for (;;) {
+        struct evbuffer_ptr nl = evbuffer_search(in, "\n", 1, &pos);
+        if (nl.pos < 0)
+            return false; /* only complete lines count */
+        char head[40];
+        size_t want = (size_t)(nl.pos - pos.pos);
+        if (want > sizeof head - 1)
+            want = sizeof head - 1;
+        ev_ssize_t got = evbuffer_copyout_from(in, &pos, head, want);
+        if (got < 0)
+            return false;
+        head[got] = '\0';
+        const char *w = head + strspn(head, " \t");
+        if (strncasecmp(w, "RENDER", 6) == 0 &&
+            (w[6] == '\0' || w[6] == ' ' || w[6] == '\t' || w[6] == '\r'))
+            return true;
+        if (evbuffer_ptr_set(in, &nl, 1, EVBUFFER_PTR_ADD) != 0)
+            return false;
+        pos = nl;
+    }
 }
 
 void conn_close_after_flush(conn *c)

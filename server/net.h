@@ -56,6 +56,10 @@ void conn_write(conn *c, const void *data, size_t len);
 /* Queues malloc'ed data without a copy; it is freed once written (or at
  * once if the connection is gone). */
 void conn_write_owned(conn *c, void *data, size_t len);
+/* True when a complete line that starts with the word RENDER (any case;
+ * not RENDERER) already waits in the connection's input, unread: what
+ * `RENDER LATEST` checks to drop a frame a later one supersedes. */
+bool conn_render_waiting(conn *c);
 /* Close after the pending output has been written. */
 void conn_close_after_flush(conn *c);
 

@@ -34,6 +34,7 @@ typedef struct session {
     unsigned long frame_id;
     /* last frame, for STATS */
     uint64_t frames;
+    uint64_t frames_skipped;      /* RENDER LATEST superseded by a later RENDER */
     render_stats last;
     double last_render_ms, last_encode_ms;
     double last_queue_ms;     /* waiting for a thread and for turns (fair_gate.h) */

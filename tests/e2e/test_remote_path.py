@@ -30,3 +30,61 @@ def test_plain_client_waits_no_nagle_delay():
         med = statistics.median(extra)
         assert med <= 10.0, "median wait beyond render+encode %.1f ms: %s" % (
             med, sorted(round(e, 1) for e in extra))
+
+
+def _replies(c, n):
+    return [c.reply() for _ in range(n)]
+
+
+def test_render_latest_skips_superseded_frames():
+    """Three VIEW + RENDER LATEST pairs arrive at once: the first two are
+    answered `OK skipped` with no frame (a later RENDER waits behind them),
+    every VIEW still applies in order, and the one frame drawn is the last
+    view's, equal to a plain RENDER of it."""
+    with Server() as s:
+        c = s.client()
+        c.ok("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8")
+        c.ok("SIZE 128 96")
+        c.ok("VIEW 70 -20")
+        _, want, _ = c.render()
+        c.ok("VIEW 0 0")
+        _, other, _ = c.render()
+        assert other != want
+        c.send("VIEW 10 10\nRENDER LATEST\nVIEW 40 5\nRENDER LATEST\nVIEW 70 -20\nRENDER LATEST\n")
+        got = _replies(c, 6)
+        statuses = [st for _, st in got]
+        assert statuses[1] == "OK skipped" and statuses[3] == "OK skipped", statuses
+        assert not got[1][0] and not got[3][0]
+        frames = [d for d in got[5][0] if isinstance(d, tuple)]
+        assert len(frames) == 1 and statuses[5].startswith("OK ")
+        assert frames[0][2] == want
+        data, _ = c.ok("STATS")
+        assert "STAT frames_skipped 2" in data, data
+
+
+def test_render_latest_renders_when_nothing_waits():
+    """RENDER LATEST with no later RENDER queued draws its frame, also when a
+    RENDERER command (not a RENDER) follows it in the same packet."""
+    with Server() as s:
+        c = s.client()
+        c.ok("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8")
+        c.ok("SIZE 64 64")
+        c.send("RENDER LATEST\nRENDERER SPLAT\n")
+        (data, st), (_, st2) = _replies(c, 2)
+        assert st.startswith("OK ") and st != "OK skipped"
+        assert len([d for d in data if isinstance(d, tuple)]) == 1
+        assert st2.startswith("OK")
+        data, _ = c.ok("STATS")
+        assert "STAT frames_skipped 0" in data, data
+
+
+def test_render_latest_errors():
+    with Server() as s:
+        c = s.client()
+        c.err("RENDER LATEST", 409)
+        c.ok("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8")
+        st = c.err("RENDER SOON", 400)
+        assert "LATEST" in st
+        c.err("RENDER LATEST NOW", 400)
+        data, _ = c.ok("STATS")
+        assert "STAT frames 0" in data and "STAT frames_skipped 0" in data, data
