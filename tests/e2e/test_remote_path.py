@@ -3,7 +3,7 @@ waits for beyond the server's own render and encode time."""
 import statistics
 import time
 
-from harness import Server
+from harness import Client, Server
 
 
 def test_plain_client_waits_no_nagle_delay():
@@ -88,3 +88,37 @@ def test_render_latest_errors():
         c.err("RENDER LATEST NOW", 400)
         data, _ = c.ok("STATS")
         assert "STAT frames 0" in data and "STAT frames_skipped 0" in data, data
+
+
+def _proxy():
+    import os
+    import sys
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tools"))
+    import pace_proxy
+    return pace_proxy.PaceProxy
+
+
+def test_pace_proxy_paces_the_link():
+    """The link emulator the remote-path tests and make bench use: a PING
+    takes at least the round trip, and a 786 KB raw frame at least its
+    serialisation time at the rate (and not much more on an idle link)."""
+    PaceProxy = _proxy()
+    with Server() as s, PaceProxy(s.port, mbit=20, rtt_ms=20) as p:
+        c = Client(p.port)
+        c.ok("PING")
+        pings = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            c.ok("PING")
+            pings.append((time.perf_counter() - t0) * 1000)
+        assert 19.0 <= statistics.median(pings) <= 60.0, pings
+        c.ok("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8")
+        c.ok("SIZE 512 512")
+        c.ok("FORMAT rgb8 raw")
+        t0 = time.perf_counter()
+        hdr, px, _ = c.render()
+        ms = (time.perf_counter() - t0) * 1000
+        assert len(px) == 512 * 512 * 3
+        wire_ms = len(px) * 8 / 20e6 * 1000  # 315 ms
+        assert ms >= wire_ms + 10, (ms, wire_ms)
+        c.close()
