@@ -99,7 +99,7 @@ int cmd_spacing(conn *c, int argc, char **argv, sp_err *err)
         return sp_fail(err, SP_BAD_REQUEST, "SPACING: axes may differ by at most 1000x");
     memcpy(c->sess.rp.spacing, s, sizeof s);
     c->sess.spacing_user = true;
-    conn_ok(c, "%g %g %g", s[0], s[1], s[2]);
+    conn_ok(c, "%.9g %.9g %.9g", s[0], s[1], s[2]);
     return 0;
 }
 
