@@ -171,6 +171,8 @@ int cmd_colormap(conn *c, int argc, char **argv, sp_err *err)
 
 int cmd_opacity(conn *c, int argc, char **argv, sp_err *err)
 {
+    if (argc >= 2 && strcasecmp(argv[1], "AUTO") == 0)
+        return cmd_opacity_auto(c, argc, argv, err);
     int nargs = argc - 1;
     if (nargs % 2 != 0)
         return sp_fail(err, SP_BAD_REQUEST,

@@ -42,7 +42,7 @@ static const command command_table[] = {
     {"RESET", cmd_reset, 0, 0, 0, "RESET"},
     {"SPACING", cmd_spacing, 0, 3, 0, "SPACING [<sx> <sy> <sz>]  (none: the current spacing)"},
     {"COLORMAP", cmd_colormap, 1, -1, 0, "COLORMAP <gray|hot|cool|rainbow|bone> | COLORMAP <v> <r> <g> <b> [...]"},
-    {"OPACITY", cmd_opacity, 2, -1, 0, "OPACITY <v> <a> [<v> <a> ...]"},
+    {"OPACITY", cmd_opacity, 1, -1, 0, "OPACITY <v> <a> [<v> <a> ...] | OPACITY AUTO [sigma] [width]  (the band from the data's boundaries)"},
     {"ISO", cmd_iso, 1, 3, 0, "ISO <value> <width> <opacity> | ISO OFF"},
     {"SHADE", cmd_shade, 1, 5, 0, "SHADE ON|OFF [ka kd ks shininess]"},
     {"LIGHT", cmd_light, 5, 5, 0, "LIGHT <0|1> <dx> <dy> <dz> <intensity>"},
