@@ -768,6 +768,12 @@ static int need_volume(conn *c, const char *cmd, sp_err *err)
 
 int cmd_range(conn *c, int argc, char **argv, sp_err *err)
 {
+    if (argc == 2) {
+        if (strcasecmp(argv[1], "ALL") != 0)
+            return sp_fail(err, SP_BAD_REQUEST, "RANGE: expected ALL or nothing, got '%.40s'",
+                           argv[1]);
+        return cmd_series(c, "RANGE", 0, err);
+    }
     int rc = need_volume(c, "RANGE", err);
     if (rc)
         return rc;
@@ -835,6 +841,14 @@ int cmd_histogram(conn *c, int argc, char **argv, sp_err *err)
     if (rc)
         return rc;
     long bins = 64;
+    if (argc >= 2 && strcasecmp(argv[1], "ALL") == 0) {
+        if (argc == 3 &&
+            (rc = arg_long("HISTOGRAM ALL", "bins", argv[2], 1, HISTOGRAM_MAX_BINS, &bins, err)))
+            return rc;
+        return cmd_series(c, "HISTOGRAM", (int)bins, err);
+    }
+    if (argc == 3)
+        return sp_fail(err, SP_BAD_REQUEST, "HISTOGRAM: usage: HISTOGRAM [ALL] [bins]");
     if (argc == 2 && (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, HISTOGRAM_MAX_BINS, &bins, err)))
         return rc;
     /* Bins over [min, max] need a range: a step with no valid value has

@@ -51,6 +51,8 @@ int cmd_flip(conn *, int, char **, sp_err *);
 int cmd_index(conn *, int, char **, sp_err *);
 int cmd_range(conn *, int, char **, sp_err *);
 int cmd_histogram(conn *, int, char **, sp_err *);
+/* RANGE ALL (bins 0) and HISTOGRAM ALL <bins>: cmd_series.c */
+int cmd_series(conn *c, const char *cmd, int bins, sp_err *err);
 int cmd_size(conn *, int, char **, sp_err *);
 int cmd_view(conn *, int, char **, sp_err *);
 int cmd_zoom(conn *, int, char **, sp_err *);

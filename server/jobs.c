@@ -13,6 +13,7 @@ struct jobq {
     pthread_cond_t wake;
     job *head, *tail;         /* waiting to run */
     job *done_head, *done_tail; /* finished, waiting for done() on the loop */
+    job *progress_head, *progress_tail; /* progress to report, via progress_next */
     int pending;
     bool stop;
     int nthreads, max_threads;
@@ -64,12 +65,37 @@ static void *job_thread(void *arg)
     return NULL;
 }
 
+void jobq_progress(jobq *q, job *j)
+{
+    if (!j->progress || atomic_exchange(&j->progress_posted, true))
+        return; /* not wanted, or already waiting for the loop */
+    pthread_mutex_lock(&q->lock);
+    j->progress_next = NULL;
+    if (q->progress_tail)
+        q->progress_tail->progress_next = j;
+    else
+        q->progress_head = j;
+    q->progress_tail = j;
+    event_active(q->done_ev, EV_READ, 0);
+    pthread_mutex_unlock(&q->lock);
+}
+
 static void drain_done(jobq *q)
 {
     pthread_mutex_lock(&q->lock);
+    job *p = q->progress_head;
+    q->progress_head = q->progress_tail = NULL;
     job *j = q->done_head;
     q->done_head = q->done_tail = NULL;
     pthread_mutex_unlock(&q->lock);
+    /* Progress first: a job's progress is never reported after its done(),
+     * which may free it (it was posted before run() returned). */
+    while (p) {
+        job *next = p->progress_next;
+        atomic_store(&p->progress_posted, false);
+        p->progress(p);
+        p = next;
+    }
     while (j) {
         job *next = j->next;
         j->done(j);
@@ -126,6 +152,7 @@ jobq *jobq_new(struct event_base *base, int nthreads, int max_threads)
 void jobq_submit(jobq *q, job *j)
 {
     atomic_init(&j->cancelled, false);
+    atomic_init(&j->progress_posted, false);
     j->ran = false;
     j->submitted_ms = now_ms();
     pthread_mutex_lock(&q->lock);

@@ -25,13 +25,21 @@ struct job {
     atomic_bool cancelled;    /* set by the loop when the client went away */
     bool ran;                 /* run() was executed */
     double submitted_ms, started_ms; /* now_ms() at jobq_submit and when run() began */
-    job *next;
+    /* Progress (optional): run() calls jobq_progress(q, j) after updating
+     * its own progress fields; progress(j) then runs on the loop thread,
+     * always before done(j), at most once per jobq_progress (calls that come
+     * faster than the loop drains them are merged into one). */
+    void (*progress)(job *j);
+    atomic_bool progress_posted;
+    job *next, *progress_next;
 };
 
 /* evthread_use_pthreads() must have been called before base was created. */
 jobq *jobq_new(struct event_base *base, int nthreads, int max_threads);
 void jobq_submit(jobq *q, job *j);
 int jobq_pending(jobq *q);    /* queued, not yet started */
+/* From run(): asks for j->progress(j) on the loop thread. */
+void jobq_progress(jobq *q, job *j);
 /* Stops the threads after their current job, then calls done() on the loop
  * thread's behalf for every finished or never-started job. */
 void jobq_free(jobq *q);

@@ -11,6 +11,7 @@
 
 #include "server/jobs.h"
 #include "server/render.h"
+#include "server/series.h"
 #include "server/vcache.h"
 #include "shared/timing.h"
 
@@ -56,11 +57,12 @@ int server_start(server *srv)
     srv->base = event_base_new();
     srv->cache = vcache_new(cfg->cache_bytes);
     srv->render = render_context_new(cfg->threads);
+    srv->series = series_cache_new();
     /* One job thread per client at most (+1: a refused client's close). */
     srv->jobs = srv->base ? jobq_new(srv->base, JOB_THREADS, cfg->max_clients + 1) : NULL;
     srv->start_ms = now_ms();
     srv->log_conns.max_lines = 1000; /* connections opened and closed: 1000 lines per 10 s */
-    if (!srv->base || !srv->cache || !srv->render || !srv->jobs) {
+    if (!srv->base || !srv->cache || !srv->render || !srv->jobs || !srv->series) {
         server_stop(srv);
         return -1;
     }
@@ -74,6 +76,8 @@ void server_stop(server *srv)
     /* Finish jobs in flight (their connections are already closed), then free. */
     jobq_free(srv->jobs);
     render_context_free(srv->render);
+    series_cache_free(srv->series);
+    srv->series = NULL;
     vcache_free(srv->cache);
     if (srv->base)
         event_base_free(srv->base);

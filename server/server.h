@@ -49,6 +49,7 @@ typedef struct server {
     struct event *sigint_ev, *sigterm_ev;
     struct vcache *cache;
     struct render_context *render;
+    struct series_cache *series;   /* RANGE ALL / HISTOGRAM ALL results (series.h) */
     struct jobq *jobs;
     int nclients;
     struct conn *conns;       /* doubly linked list of open connections */

@@ -12,7 +12,9 @@ as a script would) and the replies read in order.  A document line matches
 a reply line exactly, except: a line ending in `...` matches any line with
 that prefix; `FRAME` headers and `<N bytes>` lines match with the payload
 size within 10% (zlib output depends on the library's version); the
-timings of RENDER's `OK <id> <render_ms> <encode_ms>` are not compared.
+timings of RENDER's `OK <id> <render_ms> <encode_ms>` are not compared;
+a run of `PROGRESS` lines matches a run of any length with the same total
+and what.
 A block without the comment fails the test: no example goes unchecked."""
 import os
 import re
@@ -121,6 +123,20 @@ def _read_replies(c, requests):
     return got
 
 
+def _collapse_progress(lines):
+    """PROGRESS lines depend on timing: a run of them becomes one line with
+    the count left out (total and what still compared)."""
+    out = []
+    for l in lines:
+        if l.startswith("PROGRESS "):
+            key = "PROGRESS * " + " ".join(l.split()[2:])
+            if out and out[-1] == key:
+                continue
+            l = key
+        out.append(l)
+    return out
+
+
 def _size_close(a, b):
     return abs(a - b) <= 0.1 * max(a, b)
 
@@ -148,26 +164,31 @@ def test_every_example_declares_where_it_runs():
 
 def test_examples_are_the_real_replies():
     failures = []
-    for lineno, attrs, requests, expected in examples():
-        if attrs is None:
-            continue
-        fixture = attrs.get("fixture", "shared")
-        root = None
-        if fixture != "shared":
-            root = tempfile.mkdtemp(prefix="splatd-doc-")
-            FIXTURES[fixture](root)
-        try:
+    roots = {}  # fixture -> data root, made once (examples only read them)
+    try:
+        for lineno, attrs, requests, expected in examples():
+            if attrs is None:
+                continue
+            fixture = attrs.get("fixture", "shared")
+            if fixture != "shared" and fixture not in roots:
+                roots[fixture] = tempfile.mkdtemp(prefix="splatd-doc-")
+                FIXTURES[fixture](roots[fixture])
             args = shlex.split(attrs.get("args", ""))
-            with Server(data_root=root, args=args) as s:
+            with Server(data_root=roots.get(fixture), args=args) as s:
                 c = s.client()
                 for cmd in [x.strip() for x in attrs.get("setup", "").split(";") if x.strip()]:
                     c.ok(cmd)
                 c.send("".join(r + "\n" for r in requests))
                 real = _read_replies(c, requests)
-        finally:
-            if root:
-                shutil.rmtree(root, ignore_errors=True)
-        if len(real) != len(expected) or not all(_match(d, r) for d, r in zip(expected, real)):
-            failures.append("docs/protocol.md line %d:\n  doc:  %s\n  real: %s"
-                            % (lineno, "\n        ".join(expected), "\n        ".join(real)))
+            _compare(lineno, expected, real, failures)
+    finally:
+        for root in roots.values():
+            shutil.rmtree(root, ignore_errors=True)
     assert not failures, "\n".join(failures)
+
+
+def _compare(lineno, expected, real, failures):
+    real, expected = _collapse_progress(real), _collapse_progress(expected)
+    if len(real) != len(expected) or not all(_match(d, r) for d, r in zip(expected, real)):
+        failures.append("docs/protocol.md line %d:\n  doc:  %s\n  real: %s"
+                        % (lineno, "\n        ".join(expected), "\n        ".join(real)))
