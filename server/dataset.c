@@ -668,6 +668,10 @@ int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp
     return dataset_load_sel(ds, var, t, NULL, cache, out, err);
 }
 
+static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_selection *sel,
+                                uint32_t k, const bool flip[3], const char *key, vcache *cache,
+                                volume **out, sp_err *err);
+
 int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
                      volume **out, sp_err *err)
 {
@@ -713,10 +717,26 @@ int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vc
     const uint32_t k = sel->stride > 1 ? sel->stride : 1;
     if (k > 1 && kn > 0 && (size_t)kn < sizeof key)
         snprintf(key + kn, sizeof key - (size_t)kn, "|s%u", k);
-    const size_t vnx = strided(dv->nx, k), vny = strided(dv->ny, k), vnz = strided(dv->nz, k);
-    if (cache && (*out = vcache_get(cache, key)))
+    if (!cache)
+        return load_uncached_or_put(ds, var, tv, sel, k, flip, key, NULL, out, err);
+    /* One decode per key at a time: a prefetch and the frame that wants the
+     * same step wait for each other instead of both reading it. */
+    bool claimed;
+    if ((*out = vcache_get_or_claim(cache, key, &claimed, NULL)))
         return 0;
+    int rc = load_uncached_or_put(ds, var, tv, sel, k, flip, key, cache, out, err);
+    vcache_unclaim(cache, key);
+    return rc;
+}
 
+/* dataset_load_sel's decode: reads and decodes step tv of var at stride k,
+ * orients it, and (cache != NULL) puts it in the cache under key. */
+static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_selection *sel,
+                                uint32_t k, const bool flip[3], const char *key, vcache *cache,
+                                volume **out, sp_err *err)
+{
+    const ds_var *dv = &ds->vars[var];
+    const size_t vnx = strided(dv->nx, k), vny = strided(dv->ny, k), vnz = strided(dv->nz, k);
     size_t n, bytes;
     if (vnx > INT_MAX || vny > INT_MAX || vnz > INT_MAX ||
         __builtin_mul_overflow(vnx, vny, &n) || __builtin_mul_overflow(n, vnz, &n) ||

@@ -22,6 +22,7 @@
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 typedef struct vc_entry {
     volume *v;
@@ -38,6 +39,13 @@ struct vcache {
     vc_entry *head, *tail;          /* head = most recently used */
     void (*reclaim)(void *arg);     /* drops charges nobody uses (vcache_set_reclaim) */
     void *reclaim_arg;
+    /* Keys being loaded now (vcache_get_or_claim), and the signal of one
+     * finishing.  A handful at most: one per job thread. */
+    struct vc_claim {
+        char *key;
+        struct vc_claim *next;
+    } *claims;
+    pthread_cond_t claim_done;
 };
 
 void vcache_set_reclaim(vcache *c, void (*reclaim)(void *arg), void *arg)
@@ -68,6 +76,11 @@ vcache *vcache_new(size_t budget_bytes)
     if (!c)
         return NULL;
     if (pthread_mutex_init(&c->lock, NULL) != 0) {
+        free(c);
+        return NULL;
+    }
+    if (pthread_cond_init(&c->claim_done, NULL) != 0) {
+        pthread_mutex_destroy(&c->lock);
         free(c);
         return NULL;
     }
@@ -152,6 +165,13 @@ void vcache_free(vcache *c)
      * is left to its holder rather than freed under it. */
     while (c->head)
         remove_entry(c, c->head);
+    while (c->claims) {
+        struct vc_claim *next = c->claims->next;
+        free(c->claims->key);
+        free(c->claims);
+        c->claims = next;
+    }
+    pthread_cond_destroy(&c->claim_done);
     pthread_mutex_destroy(&c->lock);
     free(c);
 }
@@ -169,6 +189,76 @@ volume *vcache_get(vcache *c, const char *key)
     }
     pthread_mutex_unlock(&c->lock);
     return v;
+}
+
+static struct vc_claim **find_claim(vcache *c, const char *key)
+{
+    struct vc_claim **p = &c->claims;
+    while (*p && strcmp((*p)->key, key) != 0)
+        p = &(*p)->next;
+    return p;
+}
+
+volume *vcache_get_or_claim(vcache *c, const char *key, bool *claimed, double *waited_ms)
+{
+    *claimed = false;
+    if (waited_ms)
+        *waited_ms = 0;
+    pthread_mutex_lock(&c->lock);
+    struct timespec t0 = {0, 0};
+    bool waited = false;
+    for (;;) {
+        vc_entry *e = find(c, key);
+        if (e) {
+            unlink_entry(c, e);
+            push_front(c, e);
+            e->v->refs++;
+            volume *v = e->v;
+            pthread_mutex_unlock(&c->lock);
+            if (waited && waited_ms) {
+                struct timespec t1;
+                clock_gettime(CLOCK_MONOTONIC, &t1);
+                *waited_ms = (double)(t1.tv_sec - t0.tv_sec) * 1e3 +
+                             (double)(t1.tv_nsec - t0.tv_nsec) / 1e6;
+            }
+            return v;
+        }
+        if (!*find_claim(c, key))
+            break;
+        if (!waited) {
+            clock_gettime(CLOCK_MONOTONIC, &t0);
+            waited = true;
+        }
+        pthread_cond_wait(&c->claim_done, &c->lock);
+    }
+    /* Not cached, nobody loading: claim it (without memory for the claim
+     * the caller simply loads unclaimed, as before claims existed). */
+    struct vc_claim *cl = malloc(sizeof *cl);
+    char *k = cl ? strdup(key) : NULL;
+    if (cl && k) {
+        cl->key = k;
+        cl->next = c->claims;
+        c->claims = cl;
+    } else {
+        free(cl);
+    }
+    pthread_mutex_unlock(&c->lock);
+    *claimed = true;
+    return NULL;
+}
+
+void vcache_unclaim(vcache *c, const char *key)
+{
+    pthread_mutex_lock(&c->lock);
+    struct vc_claim **p = find_claim(c, key);
+    if (*p) {
+        struct vc_claim *cl = *p;
+        *p = cl->next;
+        free(cl->key);
+        free(cl);
+    }
+    pthread_cond_broadcast(&c->claim_done);
+    pthread_mutex_unlock(&c->lock);
 }
 
 int vcache_admit(vcache *c, size_t bytes, sp_err *err)

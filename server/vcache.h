@@ -8,6 +8,7 @@
 #ifndef SPLATD_VCACHE_H
 #define SPLATD_VCACHE_H
 
+#include <stdbool.h>
 #include <stddef.h>
 
 #include "server/volume.h"
@@ -22,6 +23,17 @@ void vcache_free(vcache *c);
 
 /* Returns the cached volume for key with one more reference, or NULL. */
 volume *vcache_get(vcache *c, const char *key);
+
+/* vcache_get, or when the key is missing, a claim to load it: if another
+ * thread has claimed key and is loading it now, waits until it is done
+ * (its vcache_unclaim) and looks again, so that one volume is never decoded
+ * twice at once (a prefetch and the frame that needs the same step, two
+ * clients stepping the same file).  Returns the volume (one reference) or
+ * NULL with *claimed = true: the caller loads it, vcache_put()s it (or
+ * fails) and then must call vcache_unclaim(key).  *waited_ms: time spent
+ * waiting for the other loader (may be NULL). */
+volume *vcache_get_or_claim(vcache *c, const char *key, bool *claimed, double *waited_ms);
+void vcache_unclaim(vcache *c, const char *key);
 
 /* Inserts v under key (taking over the caller's reference, then returning
  * it with one reference held for the caller), evicting least recently used

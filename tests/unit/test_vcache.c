@@ -12,6 +12,7 @@
 #include <pthread.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 #include "server/vcache.h"
 
@@ -285,6 +286,56 @@ static void test_threads(void **state)
     vcache_free(c);
 }
 
+/* vcache_get_or_claim: while one thread has claimed a key and is loading
+ * it, a second asking for the same key waits and then gets the first one's
+ * volume (one decode, not two); a different key is claimed at once. */
+typedef struct claim_arg {
+    vcache *c;
+    volume *got;
+    bool claimed;
+    double waited;
+} claim_arg;
+
+static void *second_asker(void *p)
+{
+    claim_arg *a = p;
+    a->got = vcache_get_or_claim(a->c, "k", &a->claimed, &a->waited);
+    return NULL;
+}
+
+static void test_claims_make_one_decode(void **state)
+{
+    (void)state;
+    vcache *c = vcache_new(1 << 20);
+    bool claimed;
+    assert_null(vcache_get_or_claim(c, "k", &claimed, NULL));
+    assert_true(claimed);
+    bool other;
+    assert_null(vcache_get_or_claim(c, "other", &other, NULL));
+    assert_true(other);
+    vcache_unclaim(c, "other");
+    claim_arg a = {c, NULL, true, 0};
+    pthread_t th;
+    assert_int_equal(pthread_create(&th, NULL, second_asker, &a), 0);
+    struct timespec nap = {0, 50 * 1000 * 1000};
+    nanosleep(&nap, NULL); /* the second asker is waiting by now */
+    volume *v = put(c, "k", 3.0f);
+    vcache_unclaim(c, "k");
+    pthread_join(th, NULL);
+    assert_false(a.claimed);
+    assert_ptr_equal(a.got, v);
+    assert_true(a.waited >= 40.0);
+    vcache_release(c, a.got);
+    vcache_release(c, v);
+    /* A failed load (unclaim without put): the waiter claims it itself. */
+    assert_null(vcache_get_or_claim(c, "gone", &claimed, NULL));
+    vcache_unclaim(c, "gone");
+    assert_null(vcache_get_or_claim(c, "gone", &claimed, NULL));
+    assert_true(claimed);
+    vcache_unclaim(c, "gone");
+    vcache_free(c);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -296,6 +347,7 @@ int main(void)
         cmocka_unit_test(test_duplicate_put_returns_existing),
         cmocka_unit_test(test_uncached_release),
         cmocka_unit_test(test_threads),
+        cmocka_unit_test(test_claims_make_one_decode),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
