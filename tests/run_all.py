@@ -16,11 +16,12 @@ import subprocess
 import sys
 import time
 import traceback
+import unittest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, "tests", "e2e"))
 
-passed = failed = 0
+passed = failed = skipped = 0
 failures = []
 
 
@@ -33,6 +34,14 @@ def record(name, ok, detail=""):
         failed += 1
         failures.append(name)
         print("FAIL %s\n%s" % (name, detail), flush=True)
+
+
+def record_skip(name, reason):
+    """A test whose input is not on this machine (tests do not skip in CI:
+    there a missing input is their failure)."""
+    global skipped
+    skipped += 1
+    print("SKIP %s: %s" % (name, reason), flush=True)
 
 
 def run_unit(kfilter):
@@ -90,6 +99,8 @@ def run_e2e(label, binary, kfilter, sanitized):
             try:
                 fn()
                 record(full + " (%.1fs)" % (time.time() - t0), True)
+            except unittest.SkipTest as e:
+                record_skip(full, e)
             except Exception:
                 record(full, False, traceback.format_exc()[-4000:])
 
@@ -155,7 +166,7 @@ def main():
         run_fuzz_replay(a.k)
     if failures:
         print("\nfailed:\n  " + "\n  ".join(failures))
-    print("%d passed, %d failed" % (passed, failed))
+    print("%d passed, %d failed" % (passed, failed) + (", %d skipped" % skipped if skipped else ""))
     sys.exit(1 if failed else 0)
 
 

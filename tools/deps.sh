@@ -6,7 +6,9 @@ set -e
 want=${1:-build}
 pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev libudunits2-dev"
 case "$want" in
-  test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd" ;;
+  # libncarg-data ships the real GCM file with latitude stored north to south
+  # that tests/e2e/test_debian_geodata.py reads (tests/data/README.md)
+  test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd libncarg-data" ;;
 esac
 case "$want" in
   bench) pkgs="$pkgs libvolpack1-dev python3-vtk9 python3-numpy" ;;
