@@ -70,7 +70,8 @@ def read_file(path, var=VAR):
 
 
 def stored(f, i, j, k):
-    """The variable at stored indices lon i, lat j, lev k (time 0)."""
+    """The variable (time, lev, lat, lon) at stored indices lon i, lat j,
+    lev k of time 0."""
     nx, ny = f["dims"]["lon"], f["dims"]["lat"]
     return f[f["var"]][(k * ny + j) * nx + i]
 
@@ -95,9 +96,8 @@ def trilinear(f, x, j, z):
 
 
 def setup(c, f, name=FILE, view="0 90"):
-    """Every sample opaque, gray from 0.2 at the minimum to 1 at the maximum
-    (of time 0, the whole variable being one step here or read as such):
-    each pixel shows the face of the box that looks at the viewer."""
+    """Every sample opaque, gray from 0.2 at time 0's minimum to 1 at its
+    maximum: each pixel shows the face of the box that looks at the viewer."""
     var = f["var"]
     vals = f[var][:f["dims"]["lon"] * f["dims"]["lat"] * f["dims"]["lev"]]
     lo, hi = min(vals), max(vals)
