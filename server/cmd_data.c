@@ -20,6 +20,7 @@
 #include "server/dataset.h"
 #include "server/jobs.h"
 #include "server/paths.h"
+#include "server/prefetch.h"
 #include "server/vcache.h"
 #include "shared/log.h"
 #include "shared/timing.h"
@@ -343,9 +344,21 @@ static void load_done(job *j)
     if (lj->kind == LOAD_INDEX && s->dim_index)
         s->dim_index[lj->index_dim] = lj->index_value;
     memcpy(s->flip, lj->flip, sizeof s->flip);
+    if (lj->kind != LOAD_TIME)
+        session_stop_prefetch(s); /* a new file, variable or selection */
+    int dir = lj->t < s->t ? -1 : 1;
     s->var = lj->var;
     s->t = lj->t;
     s->vol = lj->vol;
+    if (lj->kind == LOAD_TIME) {
+        /* Stepping through time: read the next steps in the direction of
+         * travel while this one is looked at (prefetch.h). */
+        if (!s->prefetch)
+            s->prefetch = prefetch_new();
+        ds_selection sel;
+        session_selection(s, &sel);
+        prefetch_follow(s->prefetch, srv, s->ds, s->var, &sel, s->t, dir);
+    }
     if (new_var)
         session_reset_classification(s);
     if (lj->kind == LOAD_OPEN) {

@@ -185,11 +185,7 @@ int cmd_series(conn *c, const char *cmd, int bins, sp_err *err)
     if (!sj)
         return sp_fail(err, SP_INTERNAL, "out of memory");
     sj->nt = v->time_pos >= 0 ? s->ds->nt : 1;
-    memcpy(sj->sel.flip, s->flip, sizeof sj->sel.flip);
-    for (int p = 0; p < v->ndims; p++)
-        if (s->dim_index && dataset_is_extra(v, p))
-            sj->sel.extra[p] = s->dim_index[v->dimids[p]];
-    sj->sel.stride = s->vol->stride > 1 ? s->vol->stride : 1;
+    session_selection(s, &sj->sel);
     series_key(s, &sj->sel, sj->key, sizeof sj->key);
     sj->bins = bins;
     sj->have_range = series_get_range(c->srv->series, sj->key, &sj->range);

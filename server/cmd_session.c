@@ -3,6 +3,7 @@
 #include <string.h>
 
 #include "server/commands.h"
+#include "server/prefetch.h"
 #include "server/vcache.h"
 #include "shared/log.h"
 #include "shared/timing.h"
@@ -82,6 +83,12 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     server *srv = c->srv;
     conn_line(c, "STAT frames %llu", (unsigned long long)s->frames);
     conn_line(c, "STAT frames_skipped %llu", (unsigned long long)s->frames_skipped);
+    prefetch_stats pf = prefetch_get_stats(s->prefetch);
+    conn_line(c, "STAT prefetch_depth %d", pf.depth);
+    conn_line(c, "STAT prefetch_running %d", pf.running ? 1 : 0);
+    conn_line(c, "STAT prefetch_steps_read %zu", pf.steps_read);
+    conn_line(c, "STAT read_ms %.3f", pf.last_read_ms);
+    conn_line(c, "STAT read_ms_total %.3f", pf.read_ms);
     conn_line(c, "STAT last_ms %.3f", s->last_render_ms);
     conn_line(c, "STAT queue_ms %.3f", s->last_queue_ms);
     conn_line(c, "STAT setup_ms %.3f", r->setup_ms);

@@ -22,8 +22,10 @@
 #include "server/nc_classic_size.h"
 #include "server/nc_lock.h"
 #include "server/nc_reader.h"
+#include "server/prefetch.h"
 #include "server/time_axis.h"
 #include "shared/log.h"
+#include "shared/timing.h"
 
 /* A coordinate is uniform when every step is within this fraction of the
  * mean step: loose enough for Gaussian latitudes (steps vary by ~0.8%),
@@ -107,10 +109,17 @@ static void free_dataset(dataset *ds)
     free(ds);
 }
 
+void dataset_ref(dataset *ds)
+{
+    atomic_fetch_add(&ds->extra_holders, 1);
+}
+
 void dataset_close(dataset *ds)
 {
     if (!ds)
         return;
+    if (atomic_fetch_sub(&ds->extra_holders, 1) > 0)
+        return; /* another holder still reads it */
     nc_reader_stop(ds->reader);
     if (ds->ncid >= 0) {
         nc_lock();
@@ -675,6 +684,14 @@ static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_select
 int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
                      volume **out, sp_err *err)
 {
+    return dataset_load_timed(ds, var, t, sel, cache, out, NULL, err);
+}
+
+int dataset_load_timed(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
+                       volume **out, double *decode_ms, sp_err *err)
+{
+    if (decode_ms)
+        *decode_ms = 0;
     static const ds_selection none;
     if (!sel)
         sel = &none;
@@ -724,8 +741,11 @@ int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vc
     bool claimed;
     if ((*out = vcache_get_or_claim(cache, key, &claimed, NULL)))
         return 0;
+    double t0 = now_ms();
     int rc = load_uncached_or_put(ds, var, tv, sel, k, flip, key, cache, out, err);
     vcache_unclaim(cache, key);
+    if (decode_ms)
+        *decode_ms = now_ms() - t0;
     return rc;
 }
 
@@ -753,6 +773,7 @@ static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_select
         return sp_fail(err, SP_INTERNAL, "out of memory for %s (%zu bytes)", dv->name, bytes);
 
     int rc;
+    prefetch_test_read_delay(); /* tests: a slow file system */
     if (ds->reader) {
         rc = nc_reader_load(ds->reader, ds, var, tv, sel->extra, k, v, err);
     } else {

@@ -9,6 +9,7 @@
 #ifndef SPLATD_DATASET_H
 #define SPLATD_DATASET_H
 
+#include <stdatomic.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -73,6 +74,7 @@ typedef struct dataset {
                                     computed at open so dataset_spacing needs no I/O) */
     struct nc_reader *reader;    /* netCDF: the reader process (added, nc_reader.h) */
     struct cf_axis *dim_axis;    /* ndims: what each dimension's coordinate says (cf_axes.h) */
+    atomic_int extra_holders;    /* dataset_ref calls not yet closed (0: one holder) */
 } dataset;
 
 /* Opens a netCDF file (read-only) and reads all its metadata.  abspath has
@@ -95,6 +97,11 @@ int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out,
 int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny, long nz,
                      const char *type, dataset **out, sp_err *err);
 
+/* A dataset is held by its session and, for a while, by background work
+ * that reads it (a prefetch of the next time steps: prefetch.h).
+ * dataset_ref adds a holder; dataset_close drops one and closes the file
+ * (stopping its reader process) when the last holder drops it. */
+void dataset_ref(dataset *ds);
 void dataset_close(dataset *ds);
 
 int dataset_find_var(const dataset *ds, const char *name);   /* index or -1 */
@@ -146,6 +153,10 @@ uint32_t dataset_preview_stride(const dataset *ds, int var, size_t budget);
  * its dimension's range. */
 int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
                      volume **out, sp_err *err);
+/* dataset_load_sel that also says how long it decoded (*decode_ms: 0 when
+ * the volume was in the cache or another loader decoded it meanwhile). */
+int dataset_load_timed(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
+                       volume **out, double *decode_ms, sp_err *err);
 /* Whether dimension position p of var is an extra one (not time, not x/y/z). */
 bool dataset_is_extra(const ds_var *v, int p);
 

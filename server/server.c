@@ -58,8 +58,9 @@ int server_start(server *srv)
     srv->cache = vcache_new(cfg->cache_bytes);
     srv->render = render_context_new(cfg->threads);
     srv->series = series_cache_new();
-    /* One job thread per client at most (+1: a refused client's close). */
-    srv->jobs = srv->base ? jobq_new(srv->base, JOB_THREADS, cfg->max_clients + 1) : NULL;
+    /* Two job threads per client at most: its command's job and its
+     * prefetch (prefetch.h), +1 for a refused client's close. */
+    srv->jobs = srv->base ? jobq_new(srv->base, JOB_THREADS, 2 * cfg->max_clients + 1) : NULL;
     srv->start_ms = now_ms();
     srv->log_conns.max_lines = 1000; /* connections opened and closed: 1000 lines per 10 s */
     if (!srv->base || !srv->cache || !srv->render || !srv->jobs || !srv->series) {

@@ -5,6 +5,7 @@
 
 #include "proto/frame.h"
 #include "server/colormap.h"
+#include "server/prefetch.h"
 #include "server/server.h"
 #include "server/vcache.h"
 
@@ -29,8 +30,28 @@ void session_init(session *s, struct server *srv)
     s->level = 1; /* a fast level: frames are mostly flat, level 1 gets most of the gain */
 }
 
+void session_selection(const session *s, ds_selection *sel)
+{
+    memset(sel, 0, sizeof *sel);
+    memcpy(sel->flip, s->flip, sizeof sel->flip);
+    if (s->ds && s->var >= 0 && s->dim_index) {
+        const ds_var *v = &s->ds->vars[s->var];
+        for (int p = 0; p < v->ndims; p++)
+            if (dataset_is_extra(v, p))
+                sel->extra[p] = s->dim_index[v->dimids[p]];
+    }
+    sel->stride = s->vol && s->vol->stride > 1 ? s->vol->stride : 1;
+}
+
+void session_stop_prefetch(session *s)
+{
+    prefetch_free(s->prefetch);
+    s->prefetch = NULL;
+}
+
 void session_clear(session *s, struct server *srv)
 {
+    session_stop_prefetch(s);
     if (s->vol)
         vcache_release(srv->cache, s->vol);
     s->vol = NULL;

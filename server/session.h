@@ -24,6 +24,7 @@ typedef struct session {
     bool flip[3];             /* FLIP x/y/z toggles, on top of the file's orientation */
     uint64_t *dim_index;      /* INDEX: per dataset dimension, the extra index (0s), or NULL */
     bool full;                /* VAR ... FULL: the whole variable, never a preview */
+    struct prefetch *prefetch; /* reading ahead in time (prefetch.h), NULL until TIME moves */
     /* LIGHT and CLIP store normalised vectors; the words as given are kept
      * so that STATE can print a command that stores exactly the same
      * (normalising a normalised vector may change its last bit). */
@@ -45,6 +46,12 @@ typedef struct session {
 struct server;
 void session_init(session *s, struct server *srv);
 /* Releases dataset and volume. */
+/* The selection the session's volume was loaded with (FLIP toggles, INDEX
+ * indices by position of the variable, the preview's stride): what a load
+ * of another step of the same variable uses. */
+void session_selection(const session *s, ds_selection *sel);
+/* Stops reading ahead (a new file, variable or selection). */
+void session_stop_prefetch(session *s);
 void session_clear(session *s, struct server *srv);
 /* Resets the whole view/classification to defaults for the current volume. */
 void session_reset_view(session *s);
