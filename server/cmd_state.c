@@ -220,10 +220,15 @@ int cmd_state(conn *c, int argc, char **argv, sp_err *err)
         lb_send(c, &b, &n);
     }
     lb_word(&b, "CLIP");
-    if (p->clip_on)
+    if (p->clip_on) {
         for (int k = 0; k < 4; k++)
             lb_dbl(&b, s->clip_in[k]);
-    else
+        if (p->clip_ramp_on) {
+            lb_word(&b, "RAMP");
+            lb_dbl(&b, p->clip_ramp_v0);
+            lb_dbl(&b, p->clip_ramp_v1);
+        }
+    } else
         lb_word(&b, "OFF");
     lb_send(c, &b, &n);
     lb_word(&b, "BACKGROUND");

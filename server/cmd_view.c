@@ -293,18 +293,41 @@ int cmd_clip(conn *c, int argc, char **argv, sp_err *err)
         if (strcasecmp(argv[1], "OFF") != 0)
             return sp_fail(err, SP_BAD_REQUEST, "CLIP: usage: CLIP <nx> <ny> <nz> <d> | CLIP OFF");
         p->clip_on = false;
+        p->clip_ramp_on = false;
         conn_ok(c, "OFF");
         return 0;
     }
-    if (argc != 5)
-        return sp_fail(err, SP_BAD_REQUEST, "CLIP: usage: CLIP <nx> <ny> <nz> <d> | CLIP OFF");
-    double n[3], d;
+    static const char usage[] =
+        "CLIP: usage: CLIP <nx> <ny> <nz> <d> [RAMP <v0> <v1> | RAMP OFF] | CLIP OFF";
+    if (argc != 5 && argc != 7 && argc != 8)
+        return sp_fail(err, SP_BAD_REQUEST, usage);
+    double n[3], d, v0 = 0, v1 = 0;
     int rc;
     if ((rc = arg_double("CLIP", "nx", argv[1], -1e6, 1e6, &n[0], err)) ||
         (rc = arg_double("CLIP", "ny", argv[2], -1e6, 1e6, &n[1], err)) ||
         (rc = arg_double("CLIP", "nz", argv[3], -1e6, 1e6, &n[2], err)) ||
         (rc = arg_double("CLIP", "d", argv[4], -1e9, 1e9, &d, err)))
         return rc;
+    /* RAMP <v0> <v1>: the cut face as an opaque grey ramp (clip_face.h);
+     * RAMP OFF, or no RAMP: a plain cut. */
+    bool ramp = false;
+    if (argc > 5) {
+        if (strcasecmp(argv[5], "RAMP") != 0)
+            return sp_fail(err, SP_BAD_REQUEST, "CLIP: expected RAMP after d, got '%.40s'",
+                           argv[5]);
+        if (argc == 7) {
+            if (strcasecmp(argv[6], "OFF") != 0)
+                return sp_fail(err, SP_BAD_REQUEST, usage);
+        } else {
+            if ((rc = arg_double("CLIP", "ramp v0", argv[6], -3e38, 3e38, &v0, err)) ||
+                (rc = arg_double("CLIP", "ramp v1", argv[7], -3e38, 3e38, &v1, err)))
+                return rc;
+            if (v0 == v1)
+                return sp_fail(err, SP_BAD_REQUEST, "CLIP: the ramp needs v0 != v1, got %g twice",
+                               v0);
+            ramp = true;
+        }
+    }
     double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
     if (len < 1e-9)
         return sp_fail(err, SP_BAD_REQUEST, "CLIP: normal must not be zero");
@@ -313,9 +336,16 @@ int cmd_clip(conn *c, int argc, char **argv, sp_err *err)
         p->clip_n[k] = n[k] / len;
     p->clip_d = d / len;
     p->clip_on = true;
+    p->clip_ramp_on = ramp;
+    p->clip_ramp_v0 = v0;
+    p->clip_ramp_v1 = v1;
     memcpy(c->sess.clip_in, n, sizeof n); /* for STATE (session.h) */
     c->sess.clip_in[3] = d;
-    conn_ok(c, "%g %g %g %g", p->clip_n[0], p->clip_n[1], p->clip_n[2], p->clip_d);
+    if (ramp)
+        conn_ok(c, "%g %g %g %g RAMP %.9g %.9g", p->clip_n[0], p->clip_n[1], p->clip_n[2],
+                p->clip_d, v0, v1);
+    else
+        conn_ok(c, "%g %g %g %g", p->clip_n[0], p->clip_n[1], p->clip_n[2], p->clip_d);
     return 0;
 }
 

@@ -46,7 +46,7 @@ static const command command_table[] = {
     {"ISO", cmd_iso, 1, 3, 0, "ISO <value> <width> <opacity> | ISO OFF"},
     {"SHADE", cmd_shade, 1, 5, 0, "SHADE ON|OFF [ka kd ks shininess]"},
     {"LIGHT", cmd_light, 5, 5, 0, "LIGHT <0|1> <dx> <dy> <dz> <intensity>"},
-    {"CLIP", cmd_clip, 1, 4, 0, "CLIP <nx> <ny> <nz> <d> | CLIP OFF"},
+    {"CLIP", cmd_clip, 1, 7, 0, "CLIP <nx> <ny> <nz> <d> [RAMP <v0> <v1> | RAMP OFF] | CLIP OFF  (RAMP: the cut face in grey)"},
     {"BACKGROUND", cmd_background, 3, 3, 0, "BACKGROUND <r> <g> <b>  (0..1)"},
     {"QUALITY", cmd_quality, 1, 1, 0, "QUALITY <0.25..4>"},
     {"KERNEL", cmd_kernel, 1, 1, 0, "KERNEL GAUSS|BOX|TENT"},

@@ -14,6 +14,7 @@
 #include <string.h>
 
 #include "server/classify.h"
+#include "server/clip_face.h"
 #include "server/colormap.h"
 #include "server/fair_gate.h"
 #include "server/footprint.h"
@@ -872,6 +873,7 @@ void render_params_default(render_params *p, const volume *v)
     p->light[0].intensity = 0.8;
     p->light[1].intensity = 0.4;
     p->clip_on = false;
+    p->clip_ramp_on = false;
     p->clip_n[2] = 1;
     p->quality = 1;
     p->kernel = KERNEL_GAUSS;
@@ -1494,6 +1496,8 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
         rc = render_splat(rs, &ft, v, p, &vx, out, &local, t0, err);
         local.setup_ms -= local.classify_ms;
     }
+    if (!rc)
+        clip_face_apply(&vx, v, p, out); /* CLIP ... RAMP: the grey cut face */
     frame_release(&ft);
     slot_give_back(ctx, rs);
     frame_mem_release(ctx, mem);
@@ -1579,12 +1583,33 @@ int render_probe(render_context *ctx, const volume *v, const render_params *p, i
         cls_unpin(ctx, e);
     int found = 0;
     double g[3] = {0, 0, 0};
+    float face;
+    bool front = false;
+    if (!rc && clip_face_hit(&vx, v, p, px + 0.5, py + 0.5, g, &face, &front) && front) {
+        /* The opaque cut face is the first thing on the ray. */
+        cls_unpin(ctx, e);
+        slot_give_back(ctx, rs);
+        out->x = g[0];
+        out->y = g[1];
+        out->z = g[2];
+        out->value = face;
+        return 0;
+    }
     if (!rc) {
         /* One ray: no turn is needed (less work than a unit). */
         slice_input in;
         slice_setup(rs, e, p, &vx, 0, &in);
         found = slice_probe(&in, px + 0.5, py + 0.5, 0.5, g);
         cls_unpin(ctx, e);
+        /* Not opaque enough in front of a face behind the samples: the face. */
+        if (!found && clip_face_hit(&vx, v, p, px + 0.5, py + 0.5, g, &face, &front)) {
+            slot_give_back(ctx, rs);
+            out->x = g[0];
+            out->y = g[1];
+            out->z = g[2];
+            out->value = face;
+            return 0;
+        }
     }
     slot_give_back(ctx, rs);
     if (rc)

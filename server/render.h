@@ -61,6 +61,8 @@ typedef struct render_params {
     render_light light[2];
     bool clip_on;
     double clip_n[3], clip_d;         /* keep n.p >= d, p in grid coordinates */
+    bool clip_ramp_on;                /* the cut face as a grey ramp (clip_face.h) */
+    double clip_ramp_v0, clip_ramp_v1; /* data values shown black and white there */
     double background[3];             /* 0..1 */
     double quality;                   /* 0.25..4 */
     int kernel;                       /* enum render_kernel */
