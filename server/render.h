@@ -47,6 +47,8 @@ typedef struct render_light {
 typedef struct render_params {
     int width, height;                /* 16..4096 */
     double azimuth, elevation, roll;  /* degrees */
+    double eye_deg;                   /* a stereo eye: the camera turned about its up axis
+                                         (view.c; 0 = the centre eye, set per frame only) */
     double zoom;                      /* > 0 */
     double pan_x, pan_y;              /* image fractions */
     double spacing[3];                /* voxel spacing, > 0 */

@@ -38,6 +38,20 @@ void view_setup(view_xform *vx, const render_params *p, int nx, int ny, int nz)
         vx->rot[1][a] = sr * right[a] + cr * up[a];
         vx->rot[2][a] = eye[a];
     }
+    /* A stereo eye (STEREO): the camera turned about its own up axis by
+     * eye_deg, + to the right, about the volume centre (toe-in).  The eye
+     * moves toward +x: x' = cos x - sin z, z' = sin x + cos z (rows are the
+     * view axes in world coordinates).  A point at view depth z then moves
+     * by -scale z sin(eye) on screen, so the left and right images of it
+     * differ by 2 scale z sin(separation / 2) (docs/design.md "Stereo"). */
+    if (p->eye_deg != 0) {
+        double ce = cos(p->eye_deg * DEG), se = sin(p->eye_deg * DEG);
+        for (int a = 0; a < 3; a++) {
+            double x = vx->rot[0][a], z = vx->rot[2][a];
+            vx->rot[0][a] = ce * x - se * z;
+            vx->rot[2][a] = se * x + ce * z;
+        }
+    }
     int short_side = p->width < p->height ? p->width : p->height;
     double zoom = p->zoom > 0 ? p->zoom : 1.0;
     vx->scale = zoom * short_side / (2.0 * vx->radius);
