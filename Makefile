@@ -17,7 +17,8 @@ BIN     ?= bin
 VERSION := 0.1.0
 
 # udunits: Debian's pkg-config name for udunits2 (libudunits2-dev).
-SERVER_PKGS := libevent libevent_pthreads netcdf hdf5 zlib libpng udunits
+# libturbojpeg: JPEG frames (libturbojpeg0-dev, TurboJPEG API 2.1).
+SERVER_PKGS := libevent libevent_pthreads netcdf hdf5 zlib libpng udunits libturbojpeg
 CLIENT_PKGS := x11 xext zlib libpng
 
 # Recursive (=) so pkg-config runs only when a recipe needs it, after deps.

@@ -6,7 +6,7 @@
 #include <zlib.h>
 
 static const char *const pixfmt_names[] = {"rgb8", "rgba8", "gray8"};
-static const char *const encoding_names[] = {"zlib", "raw"};
+static const char *const encoding_names[] = {"zlib", "raw", "jpeg", "delta"};
 
 const char *frame_pixfmt_name(int pixfmt) { return pixfmt_names[pixfmt]; }
 const char *frame_encoding_name(int enc) { return encoding_names[enc]; }
@@ -20,7 +20,7 @@ static int parse_name(const char *name, const char *const *names, int n)
 }
 
 int frame_pixfmt_parse(const char *name) { return parse_name(name, pixfmt_names, 3); }
-int frame_encoding_parse(const char *name) { return parse_name(name, encoding_names, 2); }
+int frame_encoding_parse(const char *name) { return parse_name(name, encoding_names, 4); }
 
 int frame_pixfmt_channels(int pixfmt)
 {
@@ -95,7 +95,10 @@ int frame_parse_header(const char *line, frame_header_info *out)
     size_t raw = (size_t)w * (size_t)h * (size_t)frame_pixfmt_channels(pf);
     if (en == ENC_RAW && nbytes != raw)
         return -1;
-    if (nbytes > compressBound((uLong)raw) + 64)
+    /* A JPEG may exceed the raw size (tables, tiny images): TurboJPEG's
+     * worst case, tjBufSize, for 4:4:4 on 16-pixel-aligned MCUs. */
+    size_t jpeg_max = (((size_t)w + 15) & ~(size_t)15) * (((size_t)h + 15) & ~(size_t)15) * 6 + 2048;
+    if (nbytes > (en == ENC_JPEG ? jpeg_max : compressBound((uLong)raw) + 64))
         return -1;
     out->id = id;
     out->width = w;
@@ -115,8 +118,88 @@ int frame_decode(const frame_header_info *h, const uint8_t *payload, uint8_t *pi
         memcpy(pixels, payload, raw);
         return 0;
     }
+    if (h->encoding != ENC_ZLIB)
+        return -1;
     uLongf got = (uLongf)raw;
     if (uncompress(pixels, &got, payload, (uLong)h->nbytes) != Z_OK || got != raw)
         return -1;
     return 0;
+}
+
+static uint32_t get_le(const uint8_t *p, int n)
+{
+    uint32_t v = 0;
+    for (int i = n - 1; i >= 0; i--)
+        v = v << 8 | p[i];
+    return v;
+}
+
+int frame_apply_delta(const frame_header_info *h, const uint8_t *payload, uint8_t *pixels)
+{
+    if (h->encoding != ENC_DELTA)
+        return -1;
+    const size_t ch = (size_t)frame_pixfmt_channels(h->pixfmt);
+    const size_t raw = (size_t)h->width * (size_t)h->height * ch;
+    /* The header first, then (now that the tile size is known) at most
+     * every tile with its index. */
+    uint8_t hd[8];
+    z_stream zs;
+    memset(&zs, 0, sizeof zs);
+    if (inflateInit(&zs) != Z_OK)
+        return -1;
+    zs.next_in = (Bytef *)payload;
+    zs.avail_in = (uInt)h->nbytes;
+    zs.next_out = hd;
+    zs.avail_out = sizeof hd;
+    int zr = inflate(&zs, Z_SYNC_FLUSH);
+    const int tw = (int)get_le(hd, 2), th = (int)get_le(hd + 2, 2);
+    if ((zr != Z_OK && zr != Z_STREAM_END) || zs.avail_out != 0 || tw < 1 || th < 1) {
+        inflateEnd(&zs);
+        return -1;
+    }
+    const uint32_t ntiles = get_le(hd + 4, 4);
+    const int ntx = (h->width + tw - 1) / tw, nty = (h->height + th - 1) / th;
+    if ((uint64_t)ntiles > (uint64_t)ntx * (uint64_t)nty) {
+        inflateEnd(&zs);
+        return -1;
+    }
+    size_t cap = 4 * (size_t)ntiles + raw + 1, got_len = 8;
+    uint8_t *buf = malloc(cap + 8);
+    if (!buf) {
+        inflateEnd(&zs);
+        return -1;
+    }
+    memcpy(buf, hd, 8);
+    zs.next_out = buf + 8;
+    zs.avail_out = (uInt)cap;
+    zr = zr == Z_STREAM_END ? zr : inflate(&zs, Z_FINISH);
+    got_len += cap - zs.avail_out;
+    inflateEnd(&zs);
+    int rc = -1;
+    if (zr != Z_STREAM_END || zs.avail_in != 0)
+        goto out;
+    size_t pos = 8;
+    long last = -1;
+    for (uint32_t k = 0; k < ntiles; k++) {
+        if (got_len - pos < 4)
+            goto out;
+        uint32_t idx = get_le(buf + pos, 4);
+        pos += 4;
+        if ((long)idx <= last || idx >= (uint32_t)ntx * (uint32_t)nty)
+            goto out;
+        last = (long)idx;
+        int x0 = (int)(idx % (uint32_t)ntx) * tw, y0 = (int)(idx / (uint32_t)ntx) * th;
+        int cw = h->width - x0 < tw ? h->width - x0 : tw;
+        int chh = h->height - y0 < th ? h->height - y0 : th;
+        size_t row = (size_t)cw * ch;
+        if ((got_len - pos) / row < (size_t)chh)
+            goto out;
+        for (int y = 0; y < chh; y++, pos += row)
+            memcpy(pixels + ((size_t)(y0 + y) * (size_t)h->width + (size_t)x0) * ch, buf + pos,
+                   row);
+    }
+    rc = pos == got_len ? 0 : -1;
+out:
+    free(buf);
+    return rc;
 }

@@ -4,7 +4,9 @@
  *     <exactly nbytes bytes>
  *
  * pixfmt rgb8 | rgba8 | gray8, rows top first; encoding zlib (an RFC 1950
- * stream of the pixel bytes) or raw.  (../shared/PROTOCOL.md, Replies.) */
+ * stream of the pixel bytes), raw, jpeg (a baseline JFIF image) or delta
+ * (the tiles changed since the previous frame: docs/protocol.md, "Delta
+ * frames").  (../shared/PROTOCOL.md, Replies.) */
 #ifndef SPLATD_FRAME_H
 #define SPLATD_FRAME_H
 
@@ -12,7 +14,7 @@
 #include <stdint.h>
 
 enum frame_pixfmt { PIX_RGB8 = 0, PIX_RGBA8 = 1, PIX_GRAY8 = 2 };
-enum frame_encoding { ENC_ZLIB = 0, ENC_RAW = 1 };
+enum frame_encoding { ENC_ZLIB = 0, ENC_RAW = 1, ENC_JPEG = 2, ENC_DELTA = 3 };
 
 const char *frame_pixfmt_name(int pixfmt);
 int frame_pixfmt_parse(const char *name);        /* -1 if unknown */
@@ -24,8 +26,9 @@ int frame_encoding_parse(const char *name);      /* -1 if unknown */
  * w*h*channels bytes.  gray8 uses Rec. 601 luma. */
 void frame_convert(const uint8_t *rgba, int w, int h, int pixfmt, uint8_t *out);
 
-/* Encodes pixels (w*h*channels bytes) as a payload.  With ENC_ZLIB, level is
- * 0..9 (zlib's).  On success *payload is malloc'd and *len its size.
+/* Encodes pixels (w*h*channels bytes) as a payload, on one thread (the
+ * server encodes frames with server/encode.h).  ENC_ZLIB or ENC_RAW; with
+ * ENC_ZLIB, level is 0..9 (zlib's).  On success *payload is malloc'd and *len its size.
  * Returns 0, or -1 on failure (out of memory, zlib error). */
 int frame_encode(const uint8_t *pixels, size_t npixels_bytes, int enc, int level,
                  uint8_t **payload, size_t *len);
@@ -44,8 +47,15 @@ typedef struct frame_header_info {
  * a well-formed FRAME header within limits (w, h 1..4096). */
 int frame_parse_header(const char *line, frame_header_info *out);
 
-/* Decodes a payload into pixels (w*h*channels bytes, caller-allocated).
- * Returns 0, or -1 if the payload is corrupt or the wrong size. */
+/* Decodes a zlib or raw payload into pixels (w*h*channels bytes,
+ * caller-allocated).  Returns 0, or -1 if the payload is corrupt or the
+ * wrong size, or the encoding is jpeg or delta (see frame_apply_delta). */
 int frame_decode(const frame_header_info *h, const uint8_t *payload, uint8_t *pixels);
+
+/* Applies a delta payload to pixels, which holds the previous frame of the
+ * same size and pixfmt (docs/protocol.md, "Delta frames").  Returns 0, or
+ * -1 if the payload is corrupt (tiles out of range or not increasing, the
+ * wrong length); pixels may then be partly updated. */
+int frame_apply_delta(const frame_header_info *h, const uint8_t *payload, uint8_t *pixels);
 
 #endif

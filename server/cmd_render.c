@@ -16,6 +16,7 @@
 #include "server/cf_axes.h"
 #include "server/time_axis.h"
 #include "server/commands.h"
+#include "server/encode.h"
 #include "server/jobs.h"
 #include "server/paths.h"
 #include "shared/image.h"
@@ -30,7 +31,10 @@ typedef struct render_job {
     enum render_kind kind;
     render_params rp;
     const volume *vol;
-    int pixfmt, encoding, level;
+    int pixfmt, encoding, level, quality;
+    bool delta;
+    frame_ref *ref;           /* the session's delta reference (one job at a time) */
+    int enc_out;              /* the encoding sent (a delta may fall back to full) */
     char name[160];           /* SAVE: output file name */
     bool replace;             /* SAVE ... REPLACE */
     int px, py;               /* PROBE */
@@ -138,9 +142,35 @@ static void render_run(job *j)
     size_t npx = (size_t)w * (size_t)h;
     uint8_t *rgba = malloc(npx * 4);
     int channels = frame_pixfmt_channels(rj->pixfmt);
-    uint8_t *pixels = malloc(npx * (size_t)channels);
-    if (!rgba || !pixels) {
+    /* SAVE's converted image (RENDER's encoder has its own) */
+    uint8_t *pixels = rj->kind == JOB_SAVE ? malloc(npx * (size_t)channels) : NULL;
+    if (!rgba || (rj->kind == JOB_SAVE && !pixels)) {
         rj->rc = sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
+        goto out;
+    }
+    if (rj->kind == JOB_RENDER) {
+        /* RENDER: the frame is encoded on the frame's own threads, in its
+         * turn (server/encode.h; docs/design.md, "The remote path"). */
+        frame_encoder fe;
+        if (frame_encoder_init(&fe, rgba, w, h, rj->pixfmt, rj->encoding, rj->level,
+                               rj->quality, rj->delta, rj->ref) != 0) {
+            rj->rc = sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
+            goto out;
+        }
+        render_post post = {frame_encode_task, &fe, 0};
+        rj->rc = render_frame_post(srv->render, rj->vol, &rj->rp, rgba, &post, &rj->st, &rj->err);
+        rj->render_ms = rj->st.total_ms;
+        rj->encode_ms = post.ms;
+        if (rj->rc == 0 && fe.rc != 0)
+            rj->rc = sp_fail(&rj->err, SP_INTERNAL, "frame encoding failed");
+        if (rj->rc == 0) {
+            rj->payload = fe.payload;
+            rj->payload_len = fe.len;
+            rj->raw_len = fe.raw_len;
+            rj->enc_out = fe.enc_out;
+            fe.payload = NULL;
+        }
+        frame_encoder_destroy(&fe);
         goto out;
     }
     rj->rc = render_frame(srv->render, rj->vol, &rj->rp, rgba, &rj->st, &rj->err);
@@ -151,14 +181,8 @@ static void render_run(job *j)
     double t1 = now_ms();
     frame_convert(rgba, w, h, rj->pixfmt, pixels);
     rj->raw_len = npx * (size_t)channels;
-    if (rj->kind == JOB_SAVE) {
-        rj->rc = save_atomically(srv->cfg.out_dir, srv->cfg.file_mode, rj->name, rj->replace,
-                                 pixels, w, h, channels, rj->saved_path, &rj->saved_bytes,
-                                 &rj->err);
-    } else if (frame_encode(pixels, rj->raw_len, rj->encoding, rj->level, &rj->payload,
-                            &rj->payload_len) != 0) {
-        rj->rc = sp_fail(&rj->err, SP_INTERNAL, "frame encoding failed");
-    }
+    rj->rc = save_atomically(srv->cfg.out_dir, srv->cfg.file_mode, rj->name, rj->replace, pixels,
+                             w, h, channels, rj->saved_path, &rj->saved_bytes, &rj->err);
     rj->encode_ms = now_ms() - t1;
 out:
     free(rgba);
@@ -236,7 +260,7 @@ static void render_done(job *j)
             unsigned long id = ++s->frame_id;
             char hdr[160];
             int n = frame_header(hdr, sizeof hdr, id, rj->rp.width, rj->rp.height, rj->pixfmt,
-                                 rj->encoding, rj->payload_len);
+                                 rj->enc_out, rj->payload_len);
             conn_write(c, hdr, (size_t)n);
             /* The payload is handed over, not copied: a frame queued for a
              * slow reader exists once. */
@@ -277,6 +301,9 @@ static int start_render_job(conn *c, enum render_kind kind, render_job *proto_jo
     rj->pixfmt = s->pixfmt;
     rj->encoding = s->encoding;
     rj->level = s->level;
+    rj->quality = s->quality;
+    rj->delta = s->delta;
+    rj->ref = &s->ref;
     conn_begin_job(c, &rj->base);
     return CMD_ASYNC;
 }

@@ -238,8 +238,9 @@ int cmd_state(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "SET RENDERER %s", p->renderer == RENDERER_SLICE ? "SLICE" : "SPLAT");
     conn_line(c, "SET WORKERS %d %d %s", p->workers, p->blocks_per_worker,
               p->assign == ASSIGN_INTERLEAVED ? "INTERLEAVED" : "BALANCED");
-    conn_line(c, "SET FORMAT %s %s %d", frame_pixfmt_name(s->pixfmt),
-              frame_encoding_name(s->encoding), s->level);
+    conn_line(c, "SET FORMAT %s %s %d%s", frame_pixfmt_name(s->pixfmt),
+              frame_encoding_name(s->encoding), s->encoding == ENC_JPEG ? s->quality : s->level,
+              s->delta ? " delta" : "");
     n += 4;
     conn_ok(c, "%d", n);
     return 0;

@@ -403,19 +403,44 @@ int cmd_format(conn *c, int argc, char **argv, sp_err *err)
     if (pf < 0)
         return sp_fail(err, SP_BAD_REQUEST,
                        "FORMAT: pixel format must be rgb8, rgba8 or gray8, got '%.40s'", argv[1]);
+    /* FORMAT <pixfmt> [encoding] [level|quality] [delta] (docs/protocol.md) */
+    int n = argc - 2; /* words after the pixel format */
+    bool delta = n > 0 && strcasecmp(argv[argc - 1], "delta") == 0;
+    if (delta)
+        n--;
+    if (n > 2)
+        return sp_fail(err, SP_BAD_REQUEST, "FORMAT: the word after the %s must be delta, got '%.40s'",
+                       argc > 3 && frame_encoding_parse(argv[2]) == ENC_JPEG ? "quality" : "level",
+                       argv[4]);
     int enc = s->encoding;
-    long level = s->level;
     int rc;
-    if (argc >= 3) {
-        static const char *const encs[] = {"zlib", "raw", NULL};
+    if (n >= 1) {
+        static const char *const encs[] = {"zlib", "raw", "jpeg", NULL};
         if ((rc = arg_choice("FORMAT", "encoding", argv[2], encs, &enc, err)))
             return rc;
     }
-    if (argc == 4 && (rc = arg_long("FORMAT", "level", argv[3], 0, 9, &level, err)))
-        return rc;
+    long level = s->level, quality = s->quality;
+    if (n == 2) {
+        rc = enc == ENC_JPEG ? arg_long("FORMAT", "quality", argv[3], 1, 100, &quality, err)
+                             : arg_long("FORMAT", "level", argv[3], 0, 9, &level, err);
+        if (rc)
+            return rc;
+    }
+    if (enc == ENC_JPEG && pf == PIX_RGBA8)
+        return sp_fail(err, SP_BAD_REQUEST,
+                       "FORMAT: jpeg takes rgb8 or gray8 (rgba8 stays lossless: zlib or raw)");
+    if (enc == ENC_JPEG && delta)
+        return sp_fail(err, SP_BAD_REQUEST,
+                       "FORMAT: delta takes a lossless encoding (zlib or raw), not jpeg");
     s->pixfmt = pf;
     s->encoding = enc;
     s->level = (int)level;
-    conn_ok(c, "%s %s %ld", frame_pixfmt_name(pf), frame_encoding_name(enc), level);
+    s->quality = (int)quality;
+    s->delta = delta;
+    /* A new FORMAT starts over: the next frame is full (docs/protocol.md,
+     * "Delta frames"). */
+    frame_ref_drop(&s->ref);
+    conn_ok(c, "%s %s %ld%s", frame_pixfmt_name(pf), frame_encoding_name(enc),
+            enc == ENC_JPEG ? quality : level, delta ? " delta" : "");
     return 0;
 }

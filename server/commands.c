@@ -52,7 +52,7 @@ static const command command_table[] = {
     {"KERNEL", cmd_kernel, 1, 1, 0, "KERNEL GAUSS|BOX|TENT"},
     {"RENDERER", cmd_renderer, 1, 1, 0, "RENDERER SPLAT|SLICE"},
     {"WORKERS", cmd_workers, 1, 3, 0, "WORKERS <threads 1..64> [blocks_per_thread 1..64] [BALANCED|INTERLEAVED]"},
-    {"FORMAT", cmd_format, 1, 3, 0, "FORMAT <rgb8|rgba8|gray8> [zlib|raw] [level 0..9]"},
+    {"FORMAT", cmd_format, 1, 4, 0, "FORMAT <rgb8|rgba8|gray8> [zlib|raw|jpeg] [level 0..9|quality 1..100] [delta]"},
     {"RENDER", cmd_render, 0, 0, D, "RENDER"},
     {"SAVE", cmd_save, 1, 2, D, "SAVE <name.png|name.ppm> [REPLACE]"},
 };

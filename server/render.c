@@ -128,6 +128,8 @@ typedef struct render_slot {
         int shading;
         atomic_int next_chunk[2];   /* stage_tables: tables and profiles, stamps */
         atomic_int done_chunk[2];   /* ... and how many of them are complete */
+        render_post *post;          /* run after the final image (render_frame_post) */
+        bool post_ran;
     } job;
     pool_barrier stage_sync;        /* within a stage */
 } render_slot;
@@ -1014,6 +1016,17 @@ static void stage_final_image(void *arg, int t, int T)
 {
     render_slot *rs = arg;
     resample_run(&rs->resample, t, T, &rs->stage_sync);
+    render_post *post = rs->job.post;
+    if (!post)
+        return;
+    /* the image is complete once every thread is past this */
+    pool_barrier_wait(&rs->stage_sync, T);
+    double t0 = now_ms();
+    post->fn(post->arg, t, T);
+    if (t == 0) {
+        post->ms = now_ms() - t0;
+        rs->job.post_ran = true;
+    }
 }
 
 /* ---- a frame's turns and what it holds ------------------------------------------ */
@@ -1455,6 +1468,12 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
 int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,
                  render_stats *st, sp_err *err)
 {
+    return render_frame_post(ctx, v, p, out, NULL, st, err);
+}
+
+int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
+                      uint8_t *out, render_post *post, render_stats *st, sp_err *err)
+{
     int rc = check_params(v, p, err);
     if (rc)
         return rc;
@@ -1488,12 +1507,26 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     double t0 = now_ms();
     view_xform vx;
     view_setup(&vx, p, v->nx, v->ny, v->nz);
+    rs->job.post = post;
+    rs->job.post_ran = false;
+    if (post)
+        post->ms = 0;
     if (p->renderer == RENDERER_SLICE) {
         rc = render_slice(rs, &ft, v, p, &vx, out, &local, t0, err);
     } else {
         rc = render_splat(rs, &ft, v, p, &vx, out, &local, t0, err);
         local.setup_ms -= local.classify_ms;
     }
+    /* One thread (WORKERS 1, SLICE): the post work runs here, on the job
+     * thread, still holding the frame's turn. */
+    if (rc == 0 && post && !rs->job.post_ran) {
+        double tp = now_ms();
+        post->fn(post->arg, 0, 1);
+        post->ms = now_ms() - tp;
+    } else if (post && rs->job.post_ran) {
+        local.final_composite_ms -= post->ms;
+    }
+    rs->job.post = NULL;
     frame_release(&ft);
     slot_give_back(ctx, rs);
     frame_mem_release(ctx, mem);
@@ -1501,7 +1534,7 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
     /* The work only: turns waited for are queue time (the first turn is
      * taken at the end of the set-up, the others during the splatting). */
     local.queue_ms = ft.queue_ms + mem_wait_ms;
-    local.total_ms = now_ms() - t0 - ft.queue_ms;
+    local.total_ms = now_ms() - t0 - ft.queue_ms - (post ? post->ms : 0);
     local.setup_ms -= ft.first_wait_ms;
     local.splat_ms -= ft.queue_ms - ft.first_wait_ms;
     if (local.splat_ms < 0)

@@ -17,6 +17,7 @@
 #include <stdint.h>
 
 #include "server/volume.h"
+#include "server/workers.h"
 #include "shared/error.h"
 
 #define TF_MAX_POINTS 64
@@ -139,6 +140,22 @@ void render_params_default(render_params *p, const volume *v);
  * 413 too large (image, work limit, memory budget), 500, RENDER_CANCELLED. */
 int render_frame(render_context *ctx, const volume *v, const render_params *p,
                  uint8_t *out, render_stats *st, sp_err *err);
+
+/* Work on the finished image that runs on the frame's own threads while
+ * the frame still holds its turn (fair_gate.h): the frame encoding
+ * (server/encode.h; docs/design.md, "The remote path").  fn(arg, thread,
+ * nthreads) is called on each of the frame's threads (one for WORKERS 1 or
+ * SLICE) once `out` is complete, only when the frame succeeded; its time is
+ * ms (thread 0's), not part of the frame's render time. */
+typedef struct render_post {
+    worker_task fn;
+    void *arg;
+    double ms;                /* out */
+} render_post;
+
+/* render_frame, then post (may be NULL) on the frame's threads. */
+int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
+                      uint8_t *out, render_post *post, render_stats *st, sp_err *err);
 
 typedef struct probe_result { double x, y, z; float value; } probe_result;
 

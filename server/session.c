@@ -27,6 +27,8 @@ void session_init(session *s, struct server *srv)
     s->pixfmt = PIX_RGB8;
     s->encoding = ENC_ZLIB;
     s->level = 1; /* a fast level: frames are mostly flat, level 1 gets most of the gain */
+    s->quality = 75;
+    s->ref.budget = srv->cache;
 }
 
 void session_clear(session *s, struct server *srv)
@@ -39,6 +41,7 @@ void session_clear(session *s, struct server *srv)
     s->ds = NULL;
     free(s->dim_index);
     s->dim_index = NULL;
+    frame_ref_drop(&s->ref);
 }
 
 void session_reset_view(session *s)

@@ -9,6 +9,7 @@
 #include <stdint.h>
 
 #include "server/dataset.h"
+#include "server/encode.h"
 #include "server/render.h"
 #include "server/volume.h"
 
@@ -30,7 +31,14 @@ typedef struct session {
     bool light_user[2];       /* LIGHT i given since the last RESET */
     double light_in[2][3];    /* its direction as given */
     double clip_in[4];        /* CLIP nx ny nz d as given (when rp.clip_on) */
-    int pixfmt, encoding, level;   /* FORMAT */
+    int pixfmt, encoding, level;   /* FORMAT (level: zlib's, also of raw and delta) */
+    int quality;              /* FORMAT ... jpeg <quality> */
+    bool delta;               /* FORMAT ... delta */
+    /* The delta reference (server/encode.h): the last lossless frame sent
+     * with delta on, charged to the memory budget.  Written by the
+     * connection's render job (one at a time), dropped by FORMAT and
+     * session_clear. */
+    frame_ref ref;
     unsigned long frame_id;
     /* last frame, for STATS */
     uint64_t frames;
