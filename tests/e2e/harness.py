@@ -15,6 +15,7 @@ import os
 import shutil
 import signal
 import socket
+import struct
 import subprocess
 import tempfile
 import time
@@ -44,6 +45,9 @@ class Client:
     def __init__(self, port, host="127.0.0.1", timeout=30.0):
         self.sock = socket.create_connection((host, port), timeout=timeout)
         self.buf = b""
+        # The last lossless frame received (header, pixels): what a delta
+        # frame applies to (docs/protocol.md, "Delta frames").
+        self.prev_frame = None
 
     def close(self):
         try:
@@ -90,7 +94,10 @@ class Client:
 
     def reply(self):
         """Reads one reply: (data lines, status line).  FRAME units become
-        ("FRAME", header_dict, pixel_bytes) tuples in the data list."""
+        ("FRAME", header_dict, pixel_bytes) tuples in the data list, whatever
+        the encoding: zlib and raw as sent, jpeg decoded by djpeg (an
+        independent decoder), delta applied to the previous lossless frame
+        of this connection (header["tiles"]: the tiles it carried)."""
         data = []
         while True:
             line = self.readline()
@@ -101,10 +108,36 @@ class Client:
                 hdr = dict(id=int(parts[1]), width=int(parts[2]), height=int(parts[3]),
                            pixfmt=parts[4], encoding=parts[5], nbytes=int(parts[6]))
                 payload = self.readexact(hdr["nbytes"])
-                pixels = zlib.decompress(payload) if hdr["encoding"] == "zlib" else payload
-                data.append(("FRAME", hdr, pixels))
+                hdr["header_bytes"] = len(line) + 1
+                data.append(("FRAME", hdr, self.decode_frame(hdr, payload)))
             else:
                 data.append(line)
+
+    def decode_frame(self, hdr, payload):
+        enc = hdr["encoding"]
+        channels = {"rgb8": 3, "rgba8": 4, "gray8": 1}[hdr["pixfmt"]]
+        size = hdr["width"] * hdr["height"] * channels
+        if enc == "jpeg":
+            w, h, ch, pixels = decode_jpeg(payload)
+            assert (w, h, ch) == (hdr["width"], hdr["height"], channels), (w, h, ch, hdr)
+            self.prev_frame = None  # never a reference
+            return pixels
+        if enc == "zlib":
+            pixels = zlib.decompress(payload)
+        elif enc == "raw":
+            pixels = payload
+        elif enc == "delta":
+            prev = self.prev_frame
+            assert prev is not None, "delta frame without a previous lossless frame"
+            ph, pixels = prev
+            assert (ph["width"], ph["height"], ph["pixfmt"]) == \
+                (hdr["width"], hdr["height"], hdr["pixfmt"]), (ph, hdr)
+            pixels, hdr["tiles"] = apply_delta(hdr, zlib.decompress(payload), pixels, channels)
+        else:
+            raise ProtocolError("unknown encoding %r" % enc)
+        assert len(pixels) == size, (len(pixels), size, hdr)
+        self.prev_frame = (hdr, pixels)
+        return pixels
 
     def cmd(self, line):
         self.send(line + "\n")
@@ -233,6 +266,61 @@ class Server:
         return False
 
 
+def apply_delta(hdr, body, prev, channels):
+    """A delta's inflated body applied to prev -> (pixels, tile count)."""
+    w, h = hdr["width"], hdr["height"]
+    tw, th, n = struct.unpack_from("<HHI", body, 0)
+    ntx = (w + tw - 1) // tw
+    out = bytearray(prev)
+    pos, last = 8, -1
+    for _ in range(n):
+        (idx,) = struct.unpack_from("<I", body, pos)
+        pos += 4
+        assert idx > last, "tile indices must increase"
+        last = idx
+        x0, y0 = (idx % ntx) * tw, (idx // ntx) * th
+        assert y0 < h, idx
+        cw, ch = min(tw, w - x0), min(th, h - y0)
+        row = cw * channels
+        for y in range(ch):
+            o = ((y0 + y) * w + x0) * channels
+            out[o:o + row] = body[pos:pos + row]
+            pos += row
+    assert pos == len(body), (pos, len(body))
+    return bytes(out), n
+
+
+def parse_pnm(data):
+    """Binary PPM (P6) or PGM (P5) with maxval 255 -> (w, h, channels, bytes)."""
+    parts, pos = [], 0
+    while len(parts) < 4:
+        while data[pos:pos + 1].isspace():
+            pos += 1
+        if data[pos:pos + 1] == b"#":
+            pos = data.index(b"\n", pos) + 1
+            continue
+        end = pos
+        while not data[end:end + 1].isspace():
+            end += 1
+        parts.append(data[pos:end])
+        pos = end
+    pos += 1
+    magic, w, h, maxval = parts[0], int(parts[1]), int(parts[2]), int(parts[3])
+    assert maxval == 255 and magic in (b"P5", b"P6")
+    ch = 3 if magic == b"P6" else 1
+    body = data[pos:]
+    assert len(body) == w * h * ch, (len(body), w, h, ch)
+    return w, h, ch, body
+
+
+def decode_jpeg(payload):
+    """A JPEG decoded by djpeg (libjpeg-turbo-progs) -> (w, h, channels, bytes)."""
+    p = subprocess.run(["djpeg", "-pnm"], input=payload, capture_output=True, timeout=30)
+    if p.returncode != 0:
+        raise ProtocolError("djpeg: %s" % p.stderr.decode("utf-8", "replace").strip())
+    return parse_pnm(p.stdout)
+
+
 def shared(name):
     return os.path.join(SHARED_DATA, name)
 
@@ -293,23 +381,4 @@ def read_png(path):
 def read_ppm(path):
     """Binary PPM (P6) or PGM (P5) with maxval 255 -> (w, h, channels, bytes)."""
     with open(path, "rb") as f:
-        data = f.read()
-    parts, pos = [], 0
-    while len(parts) < 4:
-        while data[pos:pos + 1].isspace():
-            pos += 1
-        if data[pos:pos + 1] == b"#":
-            pos = data.index(b"\n", pos) + 1
-            continue
-        end = pos
-        while not data[end:end + 1].isspace():
-            end += 1
-        parts.append(data[pos:end])
-        pos = end
-    pos += 1
-    magic, w, h, maxval = parts[0], int(parts[1]), int(parts[2]), int(parts[3])
-    assert maxval == 255 and magic in (b"P5", b"P6")
-    ch = 3 if magic == b"P6" else 1
-    body = data[pos:]
-    assert len(body) == w * h * ch, (len(body), w, h, ch)
-    return w, h, ch, body
+        return parse_pnm(f.read())
