@@ -409,9 +409,10 @@ int cmd_format(conn *c, int argc, char **argv, sp_err *err)
     if (delta)
         n--;
     if (n > 2)
-        return sp_fail(err, SP_BAD_REQUEST, "FORMAT: the word after the %s must be delta, got '%.40s'",
-                       argc > 3 && frame_encoding_parse(argv[2]) == ENC_JPEG ? "quality" : "level",
-                       argv[4]);
+        return sp_fail(err, SP_BAD_REQUEST,
+                       "FORMAT: the last word must be delta (after the encoding and its "
+                       "level or quality), got '%.40s'",
+                       argv[argc - 1]);
     int enc = s->encoding;
     int rc;
     if (n >= 1) {
