@@ -16,6 +16,11 @@
 /* Bands of at least this many bytes: below it the per-band set-up (a
  * deflate state, the dictionary) costs more than the band. */
 #define PZ_MIN_BAND (32 * 1024)
+/* Bands a thread: measured on 512x512 neghip with 2 threads (bench_encode),
+ * 2 a thread gave 1.33-1.66 ms, 4 1.42-1.45, 8 1.08-1.15: a thread that
+ * finishes a light band (flat background) takes another, so the threads
+ * end together. */
+#define PZ_BANDS_PER_THREAD 8
 /* A band is primed with this much of what precedes it (deflate's window
  * is 32 KiB): for pixels two rows, so that the band's first row matches the
  * rows above as in one stream, at least 4 KiB.  Priming costs hashing every
@@ -41,9 +46,7 @@ static int pz_bands_for(size_t len, int threads)
     if (threads <= 1 || len < 2 * PZ_MIN_BAND)
         return 1;
     size_t n = len / PZ_MIN_BAND;
-    /* two bands a thread: a thread that finishes a light band (flat
-     * background) takes another */
-    size_t want = (size_t)threads * 2;
+    size_t want = (size_t)threads * PZ_BANDS_PER_THREAD;
     return (int)(n < want ? n : want);
 }
 
@@ -301,6 +304,10 @@ void frame_encoder_destroy(frame_encoder *e)
     pool_barrier_destroy(&e->sync);
 }
 
+#ifndef JPEG_FLAGS
+#define JPEG_FLAGS 0
+#endif
+
 static int encode_jpeg(frame_encoder *e)
 {
     tjhandle tj = tjInitCompress();
@@ -311,7 +318,7 @@ static int encode_jpeg(frame_encoder *e)
     bool gray = e->pixfmt == PIX_GRAY8;
     const uint8_t *src = gray ? e->pixels : e->rgba;
     int rc = tjCompress2(tj, src, e->w, e->w * (gray ? 1 : 4), e->h, gray ? TJPF_GRAY : TJPF_RGBX,
-                         &jb, &jl, gray ? TJSAMP_GRAY : TJSAMP_420, e->quality, 0);
+                         &jb, &jl, gray ? TJSAMP_GRAY : TJSAMP_420, e->quality, JPEG_FLAGS);
     tjDestroy(tj);
     if (rc != 0) {
         tjFree(jb);
@@ -512,15 +519,26 @@ static void finish(frame_encoder *e)
 void frame_encode_task(void *arg, int t, int T)
 {
     frame_encoder *e = arg;
-    /* 1: the pixel format, by rows (rgb8 JPEG reads RGBA itself) */
-    if (e->pixels) {
-        int y0 = (int)((long)e->h * t / T), y1 = (int)((long)e->h * (t + 1) / T);
-        size_t ch = (size_t)frame_pixfmt_channels(e->pixfmt);
-        frame_convert(e->rgba + (size_t)y0 * (size_t)e->w * 4, e->w, y1 - y0, e->pixfmt,
-                      e->pixels + (size_t)y0 * (size_t)e->w * ch);
+    /* JPEG: one TurboJPEG call on thread 0 (bench_encode: 0.46-0.59 ms
+     * at 512x512, about what the target allows); rgb8 reads the RGBA
+     * image itself, gray8 is converted on every thread first. */
+    if (e->encoding == ENC_JPEG && !e->pixels) {
+        if (t == 0)
+            plan_first(e, T), update_ref(e);
+        return;
     }
+    /* 1: the pixel format, by rows */
+    int y0 = (int)((long)e->h * t / T), y1 = (int)((long)e->h * (t + 1) / T);
+    size_t ch = (size_t)frame_pixfmt_channels(e->pixfmt);
+    frame_convert(e->rgba + (size_t)y0 * (size_t)e->w * 4, e->w, y1 - y0, e->pixfmt,
+                  e->pixels + (size_t)y0 * (size_t)e->w * ch);
     pool_barrier_wait(&e->sync, T);
-    /* 2: JPEG, or the delta's tiles; then the first stream's bands */
+    if (e->encoding == ENC_JPEG) {
+        if (t == 0)
+            plan_first(e, T), update_ref(e);
+        return;
+    }
+    /* 2: the delta's tiles, then the first stream's bands */
     if (t == 0)
         plan_first(e, T);
     pool_barrier_wait(&e->sync, T);
@@ -531,9 +549,10 @@ void frame_encode_task(void *arg, int t, int T)
     if (t == 0)
         plan_second(e, T);
     pool_barrier_wait(&e->sync, T);
-    if (e->job[1])
+    if (e->job[1]) {
         pz_work(e->job[1]);
-    pool_barrier_wait(&e->sync, T);
+        pool_barrier_wait(&e->sync, T);
+    }
     if (t == 0)
         finish(e);
 }
