@@ -262,6 +262,9 @@ static void ref_set(frame_ref *r, uint8_t *px, int w, int h, int pixfmt, size_t 
 
 /* ---- the encoder ------------------------------------------------------------ */
 
+typedef struct jpeg_job jpeg_job;
+static void jpeg_job_free(jpeg_job *j);
+
 int frame_encoder_init(frame_encoder *e, const uint8_t *rgba, int w, int h, int pixfmt,
                        int encoding, int level, int quality, bool delta, frame_ref *ref)
 {
@@ -299,42 +302,201 @@ void frame_encoder_destroy(frame_encoder *e)
     free(e->payload);
     pz_free(e->job[0]);
     pz_free(e->job[1]);
+    jpeg_job_free(e->jpeg);
+    e->jpeg = NULL;
     e->pixels = e->draw = e->payload = NULL;
     e->job[0] = e->job[1] = NULL;
     pool_barrier_destroy(&e->sync);
 }
 
-#ifndef JPEG_FLAGS
-#define JPEG_FLAGS 0
-#endif
+/* ---- JPEG ------------------------------------------------------------------ */
 
-static int encode_jpeg(frame_encoder *e)
+/* A TurboJPEG compressor per thread, kept like the deflate states. */
+static pthread_key_t tj_key;
+static pthread_once_t tj_once = PTHREAD_ONCE_INIT;
+static int tj_key_ok;
+
+static void tj_free(void *h)
 {
-    tjhandle tj = tjInitCompress();
+    tjDestroy(h);
+}
+
+static void tj_key_init(void)
+{
+    tj_key_ok = pthread_key_create(&tj_key, tj_free) == 0;
+}
+
+static tjhandle tj_get(void)
+{
+    pthread_once(&tj_once, tj_key_init);
+    tjhandle h = tj_key_ok ? pthread_getspecific(tj_key) : NULL;
+    if (h)
+        return h;
+    h = tjInitCompress();
+    if (h && (!tj_key_ok || pthread_setspecific(tj_key, h) != 0)) {
+        tjDestroy(h);
+        h = NULL;
+    }
+    return h;
+}
+
+/* JPEG in bands: each band of JPEG_BAND_ROWS rows (a multiple of the
+ * 16-row MCU of 4:2:0) is compressed as an image of its own by TurboJPEG,
+ * with the same quality, so the same tables; the bands' entropy-coded
+ * data are then joined into ONE baseline JPEG: band 0's headers with the
+ * frame's height in SOF0 and a DRI (restart interval = one band's MCUs),
+ * band 0's scan data, RST0, band 1's, RST1, ... (RSTn mod 8), EOI.  A
+ * restart resets the DC predictors and the bit buffer, as a new image
+ * starts, so the joined scan decodes to the bands' pixels. */
+#define JPEG_BAND_ROWS 64
+#define JPEG_MAX_BANDS 256
+
+typedef struct jpeg_job {
+    int nbands;
+    unsigned char *out[JPEG_MAX_BANDS];
+    unsigned long len[JPEG_MAX_BANDS];
+    atomic_int next, failed;
+} jpeg_job;
+
+static int jpeg_band(frame_encoder *e, int i, unsigned char **out, unsigned long *len)
+{
+    tjhandle tj = tj_get();
     if (!tj)
         return -1;
-    unsigned char *jb = NULL;
-    unsigned long jl = 0;
     bool gray = e->pixfmt == PIX_GRAY8;
-    const uint8_t *src = gray ? e->pixels : e->rgba;
-    int rc = tjCompress2(tj, src, e->w, e->w * (gray ? 1 : 4), e->h, gray ? TJPF_GRAY : TJPF_RGBX,
-                         &jb, &jl, gray ? TJSAMP_GRAY : TJSAMP_420, e->quality, JPEG_FLAGS);
-    tjDestroy(tj);
-    if (rc != 0) {
-        tjFree(jb);
+    int y0 = i * JPEG_BAND_ROWS, rows = e->h - y0 < JPEG_BAND_ROWS ? e->h - y0 : JPEG_BAND_ROWS;
+    if (e->jpeg && e->jpeg->nbands == 1)
+        rows = e->h;
+    size_t pitch = (size_t)e->w * (gray ? 1 : 4);
+    const uint8_t *src = (gray ? e->pixels : e->rgba) + (size_t)y0 * pitch;
+    *out = NULL;
+    *len = 0;
+    if (tjCompress2(tj, src, e->w, (int)pitch, rows, gray ? TJPF_GRAY : TJPF_RGBX, out, len,
+                    gray ? TJSAMP_GRAY : TJSAMP_420, e->quality, 0) != 0) {
+        tjFree(*out);
+        *out = NULL;
         return -1;
     }
-    /* The payload is freed with free() (conn_write_owned), tjAlloc's
-     * buffer with tjFree: a copy of a few KB. */
-    e->payload = malloc(jl ? jl : 1);
-    if (!e->payload) {
-        tjFree(jb);
-        return -1;
+    return 0;
+}
+
+static void jpeg_work(frame_encoder *e)
+{
+    jpeg_job *j = e->jpeg;
+    for (;;) {
+        int i = atomic_fetch_add_explicit(&j->next, 1, memory_order_relaxed);
+        if (i >= j->nbands)
+            return;
+        if (jpeg_band(e, i, &j->out[i], &j->len[i]) != 0)
+            atomic_store(&j->failed, 1);
     }
-    memcpy(e->payload, jb, jl);
-    e->len = jl;
-    tjFree(jb);
-    e->enc_out = ENC_JPEG;
+}
+
+/* The scan of one band's image: [*s0, *s1) between its SOS header and its
+ * EOI; hdr_end is where the SOS marker starts.  -1 if it is not laid out
+ * as TurboJPEG writes (SOI, segments, SOS, data, EOI). */
+static int jpeg_scan(const unsigned char *b, unsigned long n, size_t *sos, size_t *s0, size_t *s1,
+                     size_t *sof)
+{
+    if (n < 4 || b[0] != 0xff || b[1] != 0xd8 || b[n - 2] != 0xff || b[n - 1] != 0xd9)
+        return -1;
+    size_t p = 2;
+    *sof = 0;
+    while (p + 4 <= n) {
+        if (b[p] != 0xff)
+            return -1;
+        unsigned m = b[p + 1];
+        size_t seg = (size_t)b[p + 2] << 8 | b[p + 3];
+        if (m == 0xc0)
+            *sof = p;
+        if (m == 0xda) {
+            *sos = p;
+            *s0 = p + 2 + seg;
+            *s1 = n - 2;
+            return *sof && *s0 <= *s1 ? 0 : -1;
+        }
+        p += 2 + seg;
+    }
+    return -1;
+}
+
+static int jpeg_join(frame_encoder *e)
+{
+    jpeg_job *j = e->jpeg;
+    if (atomic_load(&j->failed))
+        return -1;
+    if (j->nbands == 1) {
+        e->len = j->len[0];
+        e->payload = malloc(e->len ? e->len : 1);
+        if (!e->payload)
+            return -1;
+        memcpy(e->payload, j->out[0], e->len);
+        return 0;
+    }
+    size_t sos, s0, s1, sof, total = 0;
+    for (int i = 0; i < j->nbands; i++) {
+        if (jpeg_scan(j->out[i], j->len[i], &sos, &s0, &s1, &sof) != 0)
+            return -1;
+        total += i == 0 ? s1 : s1 - s0;
+        total += 2; /* RSTn or EOI */
+    }
+    total += 6; /* DRI */
+    uint8_t *o = malloc(total);
+    if (!o)
+        return -1;
+    const unsigned char *b0 = j->out[0];
+    jpeg_scan(b0, j->len[0], &sos, &s0, &s1, &sof);
+    /* headers up to SOS, with the frame's height in SOF0 (after its
+     * length and precision: bytes 5, 6 of the segment) */
+    memcpy(o, b0, sos);
+    o[sof + 5] = (uint8_t)(e->h >> 8);
+    o[sof + 6] = (uint8_t)e->h;
+    /* MCUs: 16 x 16 pixels in 4:2:0, 8 x 8 in gray */
+    const int mcu = e->pixfmt == PIX_GRAY8 ? 8 : 16;
+    const unsigned mcus = (unsigned)((e->w + mcu - 1) / mcu) * (unsigned)(JPEG_BAND_ROWS / mcu);
+    size_t p = sos;
+    const uint8_t dri[6] = {0xff, 0xdd, 0x00, 0x04, (uint8_t)(mcus >> 8), (uint8_t)mcus};
+    memcpy(o + p, dri, 6);
+    p += 6;
+    memcpy(o + p, b0 + sos, s1 - sos);
+    p += s1 - sos;
+    for (int i = 1; i < j->nbands; i++) {
+        o[p++] = 0xff;
+        o[p++] = (uint8_t)(0xd0 + (i - 1) % 8);
+        jpeg_scan(j->out[i], j->len[i], &sos, &s0, &s1, &sof);
+        memcpy(o + p, j->out[i] + s0, s1 - s0);
+        p += s1 - s0;
+    }
+    o[p++] = 0xff;
+    o[p++] = 0xd9;
+    e->payload = o;
+    e->len = p;
+    return 0;
+}
+
+static void jpeg_job_free(jpeg_job *j)
+{
+    if (!j)
+        return;
+    for (int i = 0; i < j->nbands; i++)
+        tjFree(j->out[i]);
+    free(j);
+}
+
+/* Thread 0: the bands (one with one thread; gray8 MCUs are 8 rows, so 64
+ * rows suit both). */
+static int jpeg_plan(frame_encoder *e, int T)
+{
+    jpeg_job *j = calloc(1, sizeof *j);
+    if (!j)
+        return -1;
+    int n = (e->h + JPEG_BAND_ROWS - 1) / JPEG_BAND_ROWS;
+    /* a restart interval is at most 65535 MCUs */
+    bool fits = (size_t)((e->w + 7) / 8) * (JPEG_BAND_ROWS / 8) <= 65535;
+    j->nbands = T <= 1 || n <= 1 || n > JPEG_MAX_BANDS || !fits ? 1 : n;
+    atomic_init(&j->next, 0);
+    atomic_init(&j->failed, 0);
+    e->jpeg = j;
     return 0;
 }
 
@@ -423,11 +585,6 @@ static size_t stride_of(const frame_encoder *e)
 /* Thread 0 between the phases; sets e->job[k] for the next phase. */
 static void plan_first(frame_encoder *e, int T)
 {
-    if (e->encoding == ENC_JPEG) {
-        if (encode_jpeg(e) != 0)
-            e->rc = -1;
-        return;
-    }
     int d = build_delta(e);
     if (d < 0) {
         e->rc = -1;
@@ -519,25 +676,30 @@ static void finish(frame_encoder *e)
 void frame_encode_task(void *arg, int t, int T)
 {
     frame_encoder *e = arg;
-    /* JPEG: one TurboJPEG call on thread 0 (bench_encode: 0.46-0.59 ms
-     * at 512x512, about what the target allows); rgb8 reads the RGBA
-     * image itself, gray8 is converted on every thread first. */
-    if (e->encoding == ENC_JPEG && !e->pixels) {
-        if (t == 0)
-            plan_first(e, T), update_ref(e);
-        return;
+    /* 1: the pixel format, by rows (rgb8 JPEG reads the RGBA image) */
+    if (e->pixels) {
+        int y0 = (int)((long)e->h * t / T), y1 = (int)((long)e->h * (t + 1) / T);
+        size_t ch = (size_t)frame_pixfmt_channels(e->pixfmt);
+        frame_convert(e->rgba + (size_t)y0 * (size_t)e->w * 4, e->w, y1 - y0, e->pixfmt,
+                      e->pixels + (size_t)y0 * (size_t)e->w * ch);
     }
-    /* 1: the pixel format, by rows */
-    int y0 = (int)((long)e->h * t / T), y1 = (int)((long)e->h * (t + 1) / T);
-    size_t ch = (size_t)frame_pixfmt_channels(e->pixfmt);
-    frame_convert(e->rgba + (size_t)y0 * (size_t)e->w * 4, e->w, y1 - y0, e->pixfmt,
-                  e->pixels + (size_t)y0 * (size_t)e->w * ch);
-    pool_barrier_wait(&e->sync, T);
     if (e->encoding == ENC_JPEG) {
-        if (t == 0)
-            plan_first(e, T), update_ref(e);
+        /* JPEG bands on every thread, joined by thread 0 */
+        if (t == 0 && jpeg_plan(e, T) != 0)
+            e->rc = -1;
+        pool_barrier_wait(&e->sync, T);
+        if (e->jpeg)
+            jpeg_work(e);
+        pool_barrier_wait(&e->sync, T);
+        if (t == 0) {
+            if (e->rc == 0 && jpeg_join(e) != 0)
+                e->rc = -1;
+            e->enc_out = ENC_JPEG;
+            update_ref(e);
+        }
         return;
     }
+    pool_barrier_wait(&e->sync, T);
     /* 2: the delta's tiles, then the first stream's bands */
     if (t == 0)
         plan_first(e, T);

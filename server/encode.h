@@ -8,7 +8,8 @@
  *   Z_FINISH), and the streams are joined into ONE RFC 1950 stream: one
  *   zlib header, the bands' deflate data in order, the adler32 of the
  *   whole (adler32_combine of the bands').  This is pigz's construction.
- * - jpeg: one baseline JFIF image by TurboJPEG (tjCompress2) on one thread.
+ * - jpeg: one baseline JFIF image: bands of 64 rows compressed by TurboJPEG
+ *   (tjCompress2) on the threads, their scans joined with restart markers.
  * - delta: the tiles that differ from the connection's reference (the last
  *   lossless frame it sent), in one zlib stream compressed the same way.
  *
@@ -62,6 +63,7 @@ typedef struct frame_encoder {
     uint8_t *draw;            /* the delta's uncompressed content */
     size_t draw_len;
     struct pz_job *job[2];    /* [0]: delta or full, [1]: full after a delta */
+    struct jpeg_job *jpeg;    /* JPEG bands */
     bool need_full;
     pool_barrier sync;
     atomic_int failed;

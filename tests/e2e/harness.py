@@ -316,8 +316,9 @@ def parse_pnm(data):
 def decode_jpeg(payload):
     """A JPEG decoded by djpeg (libjpeg-turbo-progs) -> (w, h, channels, bytes)."""
     p = subprocess.run(["djpeg", "-pnm"], input=payload, capture_output=True, timeout=30)
-    if p.returncode != 0:
-        raise ProtocolError("djpeg: %s" % p.stderr.decode("utf-8", "replace").strip())
+    if p.returncode != 0 or p.stderr:  # a warning (e.g. a bad restart marker) is corrupt data
+        raise ProtocolError("djpeg (%d): %s" % (p.returncode,
+                                               p.stderr.decode("utf-8", "replace").strip()))
     return parse_pnm(p.stdout)
 
 

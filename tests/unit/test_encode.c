@@ -2,6 +2,7 @@
  * one stream (inflated by zlib's own inflate), JPEG, delta frames against a
  * reference (applied with frame_apply_delta, checked against the frame),
  * the reference's memory budget, and corrupt delta payloads. */
+#define _GNU_SOURCE /* memmem */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -140,39 +141,61 @@ static void test_encoder_zlib_on_threads(void **state)
     worker_pool_free(pool);
 }
 
+/* Decodes a JPEG with TurboJPEG; any warning (a bad restart marker, a
+ * short scan) fails. */
+static uint8_t *jpeg_decode(const encoded *e, int w, int h, int pf)
+{
+    tjhandle tj = tjInitDecompress();
+    int jw, jh, sub, cs;
+    assert_int_equal(e->payload[0], 0xff);
+    assert_int_equal(e->payload[1], 0xd8);
+    assert_int_equal(tjDecompressHeader3(tj, e->payload, e->len, &jw, &jh, &sub, &cs), 0);
+    assert_int_equal(jw, w);
+    assert_int_equal(jh, h);
+    assert_int_equal(sub, pf == PIX_GRAY8 ? TJSAMP_GRAY : TJSAMP_420);
+    uint8_t *out = malloc((size_t)w * h * frame_pixfmt_channels(pf));
+    assert_int_equal(tjDecompress2(tj, e->payload, e->len, out, w, 0, h,
+                                   pf == PIX_GRAY8 ? TJPF_GRAY : TJPF_RGB, 0),
+                     0);
+    tjDestroy(tj);
+    return out;
+}
+
 static void test_encoder_jpeg(void **state)
 {
     worker_pool *pool = worker_pool_new(2);
-    int w = 200, h = 120;
-    uint8_t *rgba = make_rgba(w, h, 0);
-    for (int pf = 0; pf < 3; pf += 2) { /* rgb8, gray8 */
-        encoded e = encode(pool, 2, rgba, w, h, pf, ENC_JPEG, 0, false, NULL);
-        assert_int_equal(e.enc, ENC_JPEG);
-        assert_int_equal(e.payload[0], 0xff);
-        assert_int_equal(e.payload[1], 0xd8);
-        tjhandle tj = tjInitDecompress();
-        int jw, jh, sub, cs;
-        assert_int_equal(tjDecompressHeader3(tj, e.payload, e.len, &jw, &jh, &sub, &cs), 0);
-        assert_int_equal(jw, w);
-        assert_int_equal(jh, h);
-        assert_int_equal(sub, pf == PIX_GRAY8 ? TJSAMP_GRAY : TJSAMP_420);
-        size_t ch = (size_t)frame_pixfmt_channels(pf);
-        uint8_t *out = malloc((size_t)w * h * ch), *px = malloc((size_t)w * h * ch);
-        assert_int_equal(tjDecompress2(tj, e.payload, e.len, out, w, 0, h,
-                                       pf == PIX_GRAY8 ? TJPF_GRAY : TJPF_RGB, 0),
-                         0);
-        frame_convert(rgba, w, h, pf, px);
-        double se = 0;
-        for (size_t i = 0; i < (size_t)w * h * ch; i++)
-            se += ((double)out[i] - px[i]) * ((double)out[i] - px[i]);
-        se /= (double)w * h * ch;
-        assert_true(se < 65.0); /* > 30 dB */
-        tjDestroy(tj);
-        free(out);
-        free(px);
-        free(e.payload);
+    const int dims[][2] = {{200, 120}, {513, 511}, {4096, 17}, {17, 4096}, {16, 16}};
+    for (int k = 0; k < 5; k++) {
+        int w = dims[k][0], h = dims[k][1];
+        uint8_t *rgba = make_rgba(w, h, 0);
+        for (int pf = 0; pf < 3; pf += 2) { /* rgb8, gray8 */
+            encoded e1 = encode(pool, 1, rgba, w, h, pf, ENC_JPEG, 0, false, NULL);
+            encoded e2 = encode(pool, 2, rgba, w, h, pf, ENC_JPEG, 0, false, NULL);
+            assert_int_equal(e1.enc, ENC_JPEG);
+            assert_int_equal(e2.enc, ENC_JPEG);
+            uint8_t *d1 = jpeg_decode(&e1, w, h, pf), *d2 = jpeg_decode(&e2, w, h, pf);
+            size_t n = (size_t)w * h * frame_pixfmt_channels(pf);
+            /* bands of 64 rows joined with restart markers: the same
+             * pixels as one image */
+            assert_memory_equal(d1, d2, n);
+            if (h > 64)
+                assert_non_null(memmem(e2.payload, e2.len, "\xff\xdd", 2)); /* DRI */
+            uint8_t *px = malloc(n);
+            frame_convert(rgba, w, h, pf, px);
+            double se = 0;
+            for (size_t i = 0; i < n; i++)
+                se += ((double)d2[i] - px[i]) * ((double)d2[i] - px[i]);
+            /* > 30 dB (16 x 16: the saturated disc is all edges, where
+             * 4:2:0 alone costs more; measured 24.7 dB) */
+            assert_true(se / (double)n < (w == 16 ? 300.0 : 65.0));
+            free(px);
+            free(d1);
+            free(d2);
+            free(e1.payload);
+            free(e2.payload);
+        }
+        free(rgba);
     }
-    free(rgba);
     worker_pool_free(pool);
 }
 
