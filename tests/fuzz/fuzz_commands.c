@@ -11,13 +11,16 @@
  * other end of the pair collects the replies, which are then checked: every
  * request line that is not blank gets exactly one status line (OK ... or
  * ERR <code> with a protocol code), FRAME units parse and carry their
- * payload.  A first line "#token <word>" runs the input with AUTH required.
+ * payload, which decodes (jpeg by TurboJPEG, delta against the previous
+ * frame).  A first line "#token <word>" runs the input with AUTH required.
  */
 #include <event2/buffer.h>
 #include <event2/bufferevent.h>
 #include <event2/event.h>
 #include <event2/thread.h>
 #include <signal.h>
+#include <string.h>
+#include <turbojpeg.h>
 
 #include "proto/frame.h"
 #include "proto/tokenize.h"
@@ -150,6 +153,8 @@ static bool protocol_code(int code)
 static long check_replies(void)
 {
     long statuses = 0;
+    uint8_t *prev = NULL; /* the last lossless frame: what a delta applies to */
+    frame_header_info prev_h = {0};
     for (;;) {
         size_t len;
         char *line = evbuffer_readln(replies, &len, EVBUFFER_EOL_LF);
@@ -171,12 +176,42 @@ static long check_replies(void)
             if (!payload || !pixels)
                 fuzz_die("out of memory");
             evbuffer_remove(replies, payload, h.nbytes);
-            if (frame_decode(&h, payload, pixels) != 0) {
+            int bad;
+            if (h.encoding == ENC_JPEG) {
+                /* one JPEG of the frame's size, decoded without a warning */
+                tjhandle tj = tjInitDecompress();
+                int jw = 0, jh = 0, sub, cs;
+                bad = !tj || tjDecompressHeader3(tj, payload, h.nbytes, &jw, &jh, &sub, &cs) ||
+                      jw != h.width || jh != h.height ||
+                      tjDecompress2(tj, payload, h.nbytes, pixels, h.width, 0, h.height,
+                                    h.pixfmt == PIX_GRAY8 ? TJPF_GRAY : TJPF_RGB, 0);
+                if (tj)
+                    tjDestroy(tj);
+            } else if (h.encoding == ENC_DELTA) {
+                /* applied to the previous lossless frame of the same shape */
+                bad = !prev || prev_h.width != h.width || prev_h.height != h.height ||
+                      prev_h.pixfmt != h.pixfmt;
+                if (!bad) {
+                    memcpy(pixels, prev, raw);
+                    bad = frame_apply_delta(&h, payload, pixels) != 0;
+                }
+            } else {
+                bad = frame_decode(&h, payload, pixels) != 0;
+            }
+            if (bad) {
                 fprintf(stderr, "fuzz_commands: FRAME payload does not decode\n");
                 abort();
             }
             free(payload);
-            free(pixels);
+            if (h.encoding == ENC_JPEG) {
+                free(pixels); /* never a reference */
+                free(prev);
+                prev = NULL;
+            } else {
+                free(prev);
+                prev = pixels;
+                prev_h = h;
+            }
         } else if (strcmp(line, "OK") == 0 || strncmp(line, "OK ", 3) == 0) {
             statuses++;
         } else if (strncmp(line, "ERR ", 4) == 0) {
@@ -189,6 +224,7 @@ static long check_replies(void)
         }
         free(line);
     }
+    free(prev);
     evbuffer_drain(replies, evbuffer_get_length(replies));
     return statuses;
 }
