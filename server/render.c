@@ -1524,7 +1524,10 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
         post->fn(post->arg, 0, 1);
         post->ms = now_ms() - tp;
     } else if (post && rs->job.post_ran) {
+        /* par_run counted the `after` stage, the post work included */
         local.final_composite_ms -= post->ms;
+        if (local.final_composite_ms < 0)
+            local.final_composite_ms = 0;
     }
     rs->job.post = NULL;
     frame_release(&ft);
