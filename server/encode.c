@@ -673,9 +673,20 @@ static void finish(frame_encoder *e)
         e->pixels = NULL; /* handed over with the payload */
 }
 
+/* Frames smaller than this are encoded by thread 0 alone (the others
+ * return at once): at 256 x 256 rgb8 zlib 1 takes ~0.7 ms on one thread,
+ * and the phases' barriers cost more than they save when the frame's other
+ * thread is not running (a loaded machine: render threads run at nice +5). */
+#define ENC_PARALLEL_MIN_BYTES (256 * 1024)
+
 void frame_encode_task(void *arg, int t, int T)
 {
     frame_encoder *e = arg;
+    if (T > 1 && e->raw_len < ENC_PARALLEL_MIN_BYTES) {
+        if (t != 0)
+            return;
+        T = 1;
+    }
     /* 1: the pixel format, by rows (rgb8 JPEG reads the RGBA image) */
     if (e->pixels) {
         int y0 = (int)((long)e->h * t / T), y1 = (int)((long)e->h * (t + 1) / T);

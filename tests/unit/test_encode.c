@@ -164,8 +164,8 @@ static uint8_t *jpeg_decode(const encoded *e, int w, int h, int pf)
 static void test_encoder_jpeg(void **state)
 {
     worker_pool *pool = worker_pool_new(2);
-    const int dims[][2] = {{200, 120}, {513, 511}, {4096, 17}, {17, 4096}, {16, 16}};
-    for (int k = 0; k < 5; k++) {
+    const int dims[][2] = {{200, 120}, {513, 511}, {1030, 600}, {4096, 17}, {17, 4096}, {16, 16}};
+    for (int k = 0; k < 6; k++) {
         int w = dims[k][0], h = dims[k][1];
         uint8_t *rgba = make_rgba(w, h, 0);
         for (int pf = 0; pf < 3; pf += 2) { /* rgb8, gray8 */
@@ -178,8 +178,13 @@ static void test_encoder_jpeg(void **state)
             /* bands of 64 rows joined with restart markers: the same
              * pixels as one image */
             assert_memory_equal(d1, d2, n);
-            if (h > 64)
-                assert_non_null(memmem(e2.payload, e2.len, "\xff\xdd", 2)); /* DRI */
+            /* banded (a DRI segment) when two threads take it: frames of
+             * 256 KiB and more, taller than a band */
+            const void *dri = memmem(e2.payload, e2.len, "\xff\xdd", 2);
+            if (n >= 256 * 1024 && h > 64)
+                assert_non_null(dri);
+            else
+                assert_null(dri);
             uint8_t *px = malloc(n);
             frame_convert(rgba, w, h, pf, px);
             double se = 0;
