@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <limits.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -35,6 +36,13 @@ typedef struct render_job {
     bool delta;
     frame_ref *ref;           /* the session's delta reference (one job at a time) */
     int enc_out;              /* the encoding sent (a delta may fall back to full) */
+    int stereo;               /* STEREO mode (session.h), RENDER only */
+    double stereo_deg;
+    /* a second frame (STEREO PAIR: the right eye) */
+    uint8_t *payload2;
+    size_t payload2_len;
+    int enc_out2;
+    int out_w;                /* the frame's width (STEREO SIDE: both eyes) */
     char name[160];           /* SAVE: output file name */
     bool replace;             /* SAVE ... REPLACE */
     int px, py;               /* PROBE */
@@ -130,6 +138,131 @@ static int save_atomically(const char *out_dir, mode_t mode, const char *name, b
     return 0;
 }
 
+/* One eye of a stereo pair, rendered on its own thread. */
+typedef struct eye_render {
+    render_context *ctx;
+    const volume *vol;
+    render_params rp;
+    uint8_t *rgba;
+    render_stats st;
+    int rc;
+    sp_err err;
+} eye_render;
+
+static void *eye_thread(void *arg)
+{
+    eye_render *e = arg;
+    e->rc = render_frame(e->ctx, e->vol, &e->rp, e->rgba, &e->st, &e->err);
+    return NULL;
+}
+
+/* Encodes w x h RGBA with the job's format (on this thread). */
+static int encode_one(render_job *rj, const uint8_t *rgba, int w, int h, uint8_t **payload,
+                      size_t *len, int *enc_out, double *ms)
+{
+    frame_encoder fe;
+    if (frame_encoder_init(&fe, rgba, w, h, rj->pixfmt, rj->encoding, rj->level, rj->quality,
+                           rj->delta, rj->ref) != 0)
+        return sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
+    double t0 = now_ms();
+    frame_encode_task(&fe, 0, 1);
+    *ms += now_ms() - t0;
+    int rc = 0;
+    if (fe.rc != 0) {
+        rc = sp_fail(&rj->err, SP_INTERNAL, "frame encoding failed");
+    } else {
+        *payload = fe.payload;
+        *len = fe.len;
+        *enc_out = fe.enc_out;
+        rj->raw_len += fe.raw_len;
+        fe.payload = NULL;
+    }
+    frame_encoder_destroy(&fe);
+    return rc;
+}
+
+/* STEREO (docs/protocol.md): the two eyes, the camera turned by -/+ half
+ * the separation about its up axis (view.c), rendered at once (the left on
+ * a second thread; each frame takes its turns at the fair gate like any
+ * other), then sent as two frames (PAIR), one frame twice as wide (SIDE),
+ * or one red-cyan anaglyph (red from the left eye, green and blue from the
+ * right, opacity the larger). */
+static void render_stereo(render_job *rj, uint8_t *rgba_right)
+{
+    server *srv = rj->c->srv;
+    int w = rj->rp.width, h = rj->rp.height;
+    size_t npx = (size_t)w * (size_t)h;
+    eye_render eye[2];
+    memset(eye, 0, sizeof eye);
+    for (int k = 0; k < 2; k++) {
+        eye[k].ctx = srv->render;
+        eye[k].vol = rj->vol;
+        eye[k].rp = rj->rp;
+        eye[k].rp.eye_deg = (k ? 0.5 : -0.5) * rj->stereo_deg;
+    }
+    eye[0].rgba = malloc(npx * 4);
+    eye[1].rgba = rgba_right;
+    uint8_t *joined = NULL;
+    if (!eye[0].rgba) {
+        rj->rc = sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
+        goto out;
+    }
+    pthread_t th;
+    bool threaded = pthread_create(&th, NULL, eye_thread, &eye[0]) == 0;
+    eye_thread(&eye[1]);
+    if (threaded)
+        pthread_join(th, NULL);
+    else
+        eye_thread(&eye[0]);
+    for (int k = 0; k < 2 && !rj->rc; k++)
+        if (eye[k].rc) {
+            rj->rc = eye[k].rc;
+            rj->err = eye[k].err;
+        }
+    if (rj->rc)
+        goto out;
+    rj->st = eye[1].st;
+    rj->render_ms = eye[0].st.total_ms + eye[1].st.total_ms;
+    rj->raw_len = 0;
+    if (rj->stereo == STEREO_PAIR) {
+        rj->out_w = w;
+        if ((rj->rc = encode_one(rj, eye[0].rgba, w, h, &rj->payload, &rj->payload_len,
+                                 &rj->enc_out, &rj->encode_ms)) == 0)
+            rj->rc = encode_one(rj, eye[1].rgba, w, h, &rj->payload2, &rj->payload2_len,
+                                &rj->enc_out2, &rj->encode_ms);
+        goto out;
+    }
+    if (rj->stereo == STEREO_SIDE) {
+        joined = malloc(npx * 8);
+        if (!joined) {
+            rj->rc = sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", 2 * w, h);
+            goto out;
+        }
+        for (int y = 0; y < h; y++)
+            for (int k = 0; k < 2; k++)
+                memcpy(joined + ((size_t)y * 2 + (size_t)k) * (size_t)w * 4,
+                       eye[k].rgba + (size_t)y * (size_t)w * 4, (size_t)w * 4);
+        rj->out_w = 2 * w;
+        rj->rc = encode_one(rj, joined, 2 * w, h, &rj->payload, &rj->payload_len, &rj->enc_out,
+                            &rj->encode_ms);
+        goto out;
+    }
+    /* ANAGLYPH, into the left eye's buffer */
+    for (size_t i = 0; i < npx; i++) {
+        uint8_t *l = eye[0].rgba + 4 * i;
+        const uint8_t *r = eye[1].rgba + 4 * i;
+        l[1] = r[1];
+        l[2] = r[2];
+        l[3] = l[3] > r[3] ? l[3] : r[3];
+    }
+    rj->out_w = w;
+    rj->rc = encode_one(rj, eye[0].rgba, w, h, &rj->payload, &rj->payload_len, &rj->enc_out,
+                        &rj->encode_ms);
+out:
+    free(eye[0].rgba);
+    free(joined);
+}
+
 static void render_run(job *j)
 {
     render_job *rj = (render_job *)j;
@@ -146,6 +279,11 @@ static void render_run(job *j)
     uint8_t *pixels = rj->kind == JOB_SAVE ? malloc(npx * (size_t)channels) : NULL;
     if (!rgba || (rj->kind == JOB_SAVE && !pixels)) {
         rj->rc = sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
+        goto out;
+    }
+    rj->out_w = w;
+    if (rj->kind == JOB_RENDER && rj->stereo != STEREO_OFF) {
+        render_stereo(rj, rgba);
         goto out;
     }
     if (rj->kind == JOB_RENDER) {
@@ -257,22 +395,30 @@ static void render_done(job *j)
                     rj->saved_bytes);
             conn_ok(c, "%s %lld", rj->saved_path, rj->saved_bytes);
         } else {
-            unsigned long id = ++s->frame_id;
-            char hdr[160];
-            int n = frame_header(hdr, sizeof hdr, id, rj->rp.width, rj->rp.height, rj->pixfmt,
-                                 rj->enc_out, rj->payload_len);
-            conn_write(c, hdr, (size_t)n);
-            /* The payload is handed over, not copied: a frame queued for a
-             * slow reader exists once. */
-            conn_write_owned(c, rj->payload, rj->payload_len);
-            rj->payload = NULL;
-            s->last_frame_bytes = rj->payload_len;
-            s->bytes_sent += (uint64_t)n + rj->payload_len;
-            c->srv->total_bytes_sent += (uint64_t)n + rj->payload_len;
+            unsigned long id = 0;
+            s->last_frame_bytes = 0;
+            /* One frame, or two (STEREO PAIR: left, then right). */
+            for (int k = 0; k < (rj->payload2 ? 2 : 1); k++) {
+                uint8_t **payload = k ? &rj->payload2 : &rj->payload;
+                size_t len = k ? rj->payload2_len : rj->payload_len;
+                id = ++s->frame_id;
+                char hdr[160];
+                int n = frame_header(hdr, sizeof hdr, id, rj->out_w, rj->rp.height, rj->pixfmt,
+                                     k ? rj->enc_out2 : rj->enc_out, len);
+                conn_write(c, hdr, (size_t)n);
+                /* The payload is handed over, not copied: a frame queued
+                 * for a slow reader exists once. */
+                conn_write_owned(c, *payload, len);
+                *payload = NULL;
+                s->last_frame_bytes += len;
+                s->bytes_sent += (uint64_t)n + len;
+                c->srv->total_bytes_sent += (uint64_t)n + len;
+            }
             conn_ok(c, "%lu %.3f %.3f", id, rj->render_ms, rj->encode_ms);
         }
     }
     free(rj->payload);
+    free(rj->payload2);
     free(rj);
     conn_end_job(c);
 }
@@ -304,6 +450,16 @@ static int start_render_job(conn *c, enum render_kind kind, render_job *proto_jo
     rj->quality = s->quality;
     rj->delta = s->delta;
     rj->ref = &s->ref;
+    if (kind == JOB_RENDER) {
+        if (s->stereo == STEREO_SIDE && 2 * s->rp.width > 4096) {
+            free(rj);
+            return sp_fail(err, SP_TOO_LARGE,
+                           "STEREO SIDE: two %d-pixel-wide eyes side by side exceed 4096 pixels",
+                           s->rp.width);
+        }
+        rj->stereo = s->stereo;
+        rj->stereo_deg = s->stereo_deg;
+    }
     conn_begin_job(c, &rj->base);
     return CMD_ASYNC;
 }

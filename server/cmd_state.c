@@ -247,6 +247,13 @@ int cmd_state(conn *c, int argc, char **argv, sp_err *err)
               frame_encoding_name(s->encoding), s->encoding == ENC_JPEG ? s->quality : s->level,
               s->delta ? " delta" : "");
     n += 4;
+    if (s->stereo != STEREO_OFF) { /* a fresh connection has it off */
+        lb_word(&b, "STEREO");
+        lb_dbl(&b, s->stereo_deg);
+        lb_word(&b, s->stereo == STEREO_PAIR ? "PAIR" : s->stereo == STEREO_SIDE ? "SIDE"
+                                                                               : "ANAGLYPH");
+        lb_send(c, &b, &n);
+    }
     conn_ok(c, "%d", n);
     return 0;
 }

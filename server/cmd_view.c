@@ -477,3 +477,44 @@ int cmd_format(conn *c, int argc, char **argv, sp_err *err)
             enc == ENC_JPEG ? quality : level, delta ? " delta" : "");
     return 0;
 }
+
+/* STEREO <separation degrees> PAIR|SIDE|ANAGLYPH | STEREO OFF: RENDER then
+ * draws two eyes, the camera turned by -/+ half the separation about its
+ * up axis (view.c), and answers two FRAMEs (left, right), one frame of
+ * both side by side (left | right, twice as wide), or a red-cyan anaglyph
+ * (red from the left eye, green and blue from the right); docs/protocol.md. */
+int cmd_stereo(conn *c, int argc, char **argv, sp_err *err)
+{
+    session *s = &c->sess;
+    if (argc == 2) {
+        if (strcasecmp(argv[1], "OFF") != 0)
+            return sp_fail(err, SP_BAD_REQUEST,
+                           "STEREO: usage: STEREO <degrees> PAIR|SIDE|ANAGLYPH | STEREO OFF");
+        s->stereo = STEREO_OFF;
+        conn_ok(c, "OFF");
+        return 0;
+    }
+    if (argc != 3)
+        return sp_fail(err, SP_BAD_REQUEST,
+                       "STEREO: usage: STEREO <degrees> PAIR|SIDE|ANAGLYPH | STEREO OFF");
+    double deg;
+    int rc = arg_double("STEREO", "separation", argv[1], 0.1, 30, &deg, err);
+    if (rc)
+        return rc;
+    static const char *const modes[] = {"OFF", "PAIR", "SIDE", "ANAGLYPH"};
+    int mode = 0;
+    for (int m = STEREO_PAIR; m <= STEREO_ANAGLYPH; m++)
+        if (strcasecmp(argv[2], modes[m]) == 0)
+            mode = m;
+    if (!mode)
+        return sp_fail(err, SP_BAD_REQUEST, "STEREO: expected PAIR, SIDE or ANAGLYPH, got '%.40s'",
+                       argv[2]);
+    if (mode == STEREO_SIDE && s->rp.width * 2 > 4096)
+        return sp_fail(err, SP_TOO_LARGE,
+                       "STEREO SIDE: two %d-pixel-wide eyes side by side exceed 4096 pixels",
+                       s->rp.width);
+    s->stereo = mode;
+    s->stereo_deg = deg;
+    conn_ok(c, "%.9g %s", deg, modes[mode]);
+    return 0;
+}

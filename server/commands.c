@@ -47,6 +47,7 @@ static const command command_table[] = {
     {"SHADE", cmd_shade, 1, 5, 0, "SHADE ON|OFF [ka kd ks shininess]"},
     {"LIGHT", cmd_light, 5, 5, 0, "LIGHT <0|1> <dx> <dy> <dz> <intensity>"},
     {"CLIP", cmd_clip, 1, 7, 0, "CLIP <nx> <ny> <nz> <d> [RAMP <v0> <v1> | RAMP OFF] | CLIP OFF  (RAMP: the cut face in grey)"},
+    {"STEREO", cmd_stereo, 1, 2, 0, "STEREO <degrees 0.1..30> PAIR|SIDE|ANAGLYPH | STEREO OFF"},
     {"BACKGROUND", cmd_background, 3, 3, 0, "BACKGROUND <r> <g> <b>  (0..1)"},
     {"QUALITY", cmd_quality, 1, 1, 0, "QUALITY <0.25..4>"},
     {"KERNEL", cmd_kernel, 1, 1, 0, "KERNEL GAUSS|BOX|TENT"},

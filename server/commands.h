@@ -61,6 +61,7 @@ int cmd_reset(conn *, int, char **, sp_err *);
 int cmd_spacing(conn *, int, char **, sp_err *);
 int cmd_colormap(conn *, int, char **, sp_err *);
 int cmd_opacity(conn *, int, char **, sp_err *);
+int cmd_stereo(conn *, int, char **, sp_err *);
 int cmd_opacity_auto(conn *, int, char **, sp_err *); /* cmd_boundary.c */
 int cmd_iso(conn *, int, char **, sp_err *);
 int cmd_shade(conn *, int, char **, sp_err *);

@@ -13,6 +13,8 @@
 #include "server/render.h"
 #include "server/volume.h"
 
+enum stereo_mode { STEREO_OFF = 0, STEREO_PAIR, STEREO_SIDE, STEREO_ANAGLYPH };
+
 typedef struct session {
     bool authed;
     dataset *ds;              /* NULL until OPEN */
@@ -40,6 +42,8 @@ typedef struct session {
      * connection's render job (one at a time), dropped by FORMAT and
      * session_clear. */
     frame_ref ref;
+    int stereo;               /* STEREO_OFF, STEREO_PAIR, STEREO_SIDE, STEREO_ANAGLYPH */
+    double stereo_deg;        /* eye separation, degrees (the eyes turn by -/+ half of it) */
     unsigned long frame_id;
     /* last frame, for STATS */
     uint64_t frames;
