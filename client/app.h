@@ -22,7 +22,7 @@
 #include "proto/tokenize.h"
 
 enum region { RG_IMAGE, RG_DATA, RG_VIEW, RG_CLASS, RG_LIGHT, RG_RENDER, RG_OUTPUT, RG_STATUS,
-              NREGIONS };
+              RG_CBAR, NREGIONS };
 #define RGBIT(r) (1u << (r))
 #define RG_ALL ((1u << NREGIONS) - 1)
 
@@ -31,7 +31,7 @@ typedef struct rect {
 } rect;
 
 enum req_kind { RQ_OTHER, RQ_AUTH, RQ_LIST, RQ_OPEN, RQ_INFO, RQ_VARS, RQ_VAR, RQ_TIME, RQ_HIST,
-                RQ_RENDER, RQ_SAVE, RQ_STATS, RQ_PROBE, RQ_CHANNEL };
+                RQ_RENDER, RQ_SAVE, RQ_STATS, RQ_PROBE, RQ_CHANNEL, RQ_SPACING, RQ_INDEX };
 
 /* A request whose reply has not arrived (replies come in request order). */
 typedef struct request {
@@ -45,12 +45,12 @@ typedef struct request {
 
 /* Every widget, by name (panels.c builds and places them). */
 enum widget_id {
-    WID_FILES, WID_VARS, WID_TIME, WID_INFO,                        /* Data */
-    WID_AZ, WID_EL, WID_ZOOM, WID_RESET,                            /* View */
+    WID_FILES, WID_VARS, WID_TIME, WID_EXTRA_DIM, WID_EXTRA_IDX, WID_INFO,   /* Data */
+    WID_AZ, WID_EL, WID_ZOOM, WID_RESET, WID_EXAG, WID_FLIPX, WID_FLIPY, WID_FLIPZ,  /* View */
     WID_CMAP, WID_TF, WID_ISO, WID_ISO_VALUE,                       /* Classification */
     WID_SHADE, WID_L0AZ, WID_L0EL, WID_L0I, WID_L1AZ, WID_L1EL, WID_L1I,  /* Lighting */
     WID_RENDERER, WID_KERNEL, WID_QUALITY, WID_WORKERS, WID_LEVEL,  /* Render */
-    WID_SAVE, WID_STATS_BTN, WID_STATS,                             /* Output */
+    WID_SAVE, WID_SAVE_CBAR, WID_STATS_BTN, WID_STATS,              /* Output */
     WID_RECONNECT,                                                  /* status line */
     NWIDGETS
 };
@@ -85,6 +85,7 @@ typedef struct app {
     double drag_az0, drag_el0;
     unsigned dirty;              /* RGBIT mask of regions to redraw */
     char tf_logged[512];         /* last "tf points" line traced */
+    char triad_logged[256], cbar_logged[400];
     /* connection */
     net_conn net;
     bool connected;
@@ -109,11 +110,20 @@ typedef struct app {
     double vmin, vmax;
     bool have_values;            /* the VAR reply gave a range (not "- -": all missing) */
     char time_label[160];
+    char time_date[48];          /* the step's date for the time slider ("" if none) */
+    strlist var_units;           /* units of var_names[i] (VARS, '_' for spaces) */
+    char units[128];             /* the selected variable's units, "" for none */
+    char axis_name[3][24];       /* triad labels: lon/lat/level from INFO AXIS, else x/y/z */
+    long sent_index[MAX_EXTRA];  /* the index the server holds for each extra dimension */
+    char extra_label[80];        /* the extra-dimension button's text */
     tf_view tf;
     /* rendering */
     bool want_render, want_save, render_inflight, dragging;
     bool shown_low;              /* the last frame was a drag-quality one */
     int save_count;
+    bool save_cbar;              /* Save writes the frame and colour bar here (a local PNG) */
+    bool local_save_pending;     /* ... once a full-quality frame is on screen */
+    int local_save_count;
     int coalesced;               /* changes folded into the next RENDER */
     /* the last frame */
     uint8_t *frame;
@@ -148,6 +158,12 @@ void panels_build(app *a);
 void panels_layout(app *a);
 void panels_draw(app *a, unsigned regions);
 widget *panels_widget_at(app *a, int x, int y);
+
+/* cbar.c: the colour bar beside the image, the orientation triad over it,
+ * and the local PNG of frame and colour bar */
+void cbar_draw(app *a);
+void triad_draw(app *a);
+int cbar_save_png(app *a, char *path, size_t pathlen, char *err, size_t errlen);
 
 /* display.c */
 int display_resize(app *a);                   /* (re)creates the XImage for the image area */

@@ -10,7 +10,8 @@ void args_usage(const char *prog)
 {
     fprintf(stderr,
             "usage: %s [-display D] [-geometry WxH[+X+Y]] [-host H] [-port P]\n"
-            "          [-token-file F] [-visual auto|24|8] [-private] [-noshm] [-e \"CMD; CMD; ...\"] [-v]\n",
+            "          [-token-file F] [-visual auto|24|8] [-private] [-noshm] [-e \"CMD; CMD; ...\"] [-v]\n"
+            "          [-jpeg Q] [-cbar] [-save-dir DIR]\n",
             prog);
 }
 
@@ -29,6 +30,8 @@ int args_parse(int argc, char **argv, sv_args *a, char *err, size_t errlen)
     a->host = SV_DEFAULT_HOST;
     a->port = SV_DEFAULT_PORT;
     a->visual_mode = VISUAL_AUTO;
+    a->save_dir = ".";
+    a->jpeg_quality = SV_DEFAULT_JPEG_QUALITY;
     for (int i = 1; i < argc; i++) {
         const char *o = optname(argv[i]);
         const char *val = i + 1 < argc ? argv[i + 1] : NULL;
@@ -40,6 +43,10 @@ int args_parse(int argc, char **argv, sv_args *a, char *err, size_t errlen)
         }
         if (!strcmp(o, "-noshm")) {
             a->no_shm = true;
+            continue;
+        }
+        if (!strcmp(o, "-cbar")) {
+            a->save_cbar = true;
             continue;
         }
         if (!strcmp(o, "-private")) {
@@ -61,7 +68,17 @@ int args_parse(int argc, char **argv, sv_args *a, char *err, size_t errlen)
             a->token_file = val;
         else if (!strcmp(o, "-e"))
             a->exec = val;
-        else if (!strcmp(o, "-port")) {
+        else if (!strcmp(o, "-save-dir"))
+            a->save_dir = val;
+        else if (!strcmp(o, "-jpeg")) {
+            char *end;
+            long q = strtol(val, &end, 10);
+            if (*end || q < 0 || q > 100) {
+                snprintf(err, errlen, "-jpeg takes a quality 1..100 (0: never JPEG), not '%s'", val);
+                return -1;
+            }
+            a->jpeg_quality = (int)q;
+        } else if (!strcmp(o, "-port")) {
             char *end;
             long p = strtol(val, &end, 10);
             if (*end || p < 1 || p > 65535) {

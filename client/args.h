@@ -18,6 +18,9 @@ typedef struct sv_args {
     bool verbose;
     bool no_shm;             /* -noshm: XPutImage even where MIT-SHM exists */
     bool private_cmap;       /* -private: 8-bit visuals get a private colormap */
+    const char *save_dir;    /* -save-dir: where Save with colour bar writes (default ".") */
+    bool save_cbar;          /* -cbar: Save writes frame + colour bar locally from the start */
+    int jpeg_quality;        /* -jpeg Q: JPEG frames while dragging at Q 1..100; 0 never */
 } sv_args;
 
 /* Fills a from argv.  Returns 0, 1 when -h asked for usage, or -1 with a

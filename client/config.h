@@ -12,8 +12,14 @@
 
 /* Layout (pixels).  With the default geometry the image area is 512x512. */
 #define SV_PAD 6
-#define SV_RIGHT_W 470        /* right column: Data, View, Lighting, Render, Output */
+/* Right column (Data, View, Lighting, Render, Output): two fifths of the
+ * window plus a little, within these bounds, so that 1000 pixels across
+ * leave 512 for the image and 800 still fit every control. */
+#define SV_RIGHT_W_MIN 340
+#define SV_RIGHT_W_MAX 470
+#define SV_CBAR_W 64          /* colour bar and orientation triad, right of the image */
 #define SV_CLASS_H 190        /* Classification panel under the image */
+#define SV_CLASS_H_SMALL 160  /* ... in windows under 700 pixels high */
 #define SV_STATUS_H 20
 #define SV_ROW 20             /* one widget row */
 #define SV_TITLE_H 16
@@ -22,6 +28,9 @@
  * the chosen QUALITY (never below the protocol's 0.25), then once at full
  * quality on release. */
 #define SV_DRAG_QUALITY_FACTOR 0.5
+/* JPEG quality of the frames while dragging (-jpeg; issue 11): remote
+ * visualisation's usual 75 is ~10x smaller than zlib 1 at ~50 dB. */
+#define SV_DEFAULT_JPEG_QUALITY 75
 /* Degrees of rotation per pixel of drag in the image. */
 #define SV_DEG_PER_PIXEL 0.5
 #define SV_KEY_STEP_DEG 5.0

@@ -61,6 +61,14 @@ void drw_line(drw *d, int x0, int y0, int x1, int y1, int col)
     XDrawLine(d->dpy, d->d, d->gc, x0, y0, x1, y1);
 }
 
+void drw_line_rgb(drw *d, int x0, int y0, int x1, int y1, unsigned rgb, int width)
+{
+    XSetForeground(d->dpy, d->gc, visual_pixel(d->vis, rgb));
+    XSetLineAttributes(d->dpy, d->gc, (unsigned)width, LineSolid, CapButt, JoinMiter);
+    XDrawLine(d->dpy, d->d, d->gc, x0, y0, x1, y1);
+    XSetLineAttributes(d->dpy, d->gc, 0, LineSolid, CapButt, JoinMiter);
+}
+
 int drw_text_width(const drw *d, const char *text)
 {
     return XTextWidth(d->font, text, (int)strlen(text));

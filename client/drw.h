@@ -28,6 +28,8 @@ void drw_set_target(drw *d, Drawable target);
 void drw_rect(drw *d, int x, int y, int w, int h, int col, int filled);
 void drw_rect_rgb(drw *d, int x, int y, int w, int h, unsigned rgb);
 void drw_line(drw *d, int x0, int y0, int x1, int y1, int col);
+/* A line of width pixels in 0xRRGGBB (the nearest pixel on 8-bit visuals). */
+void drw_line_rgb(drw *d, int x0, int y0, int x1, int y1, unsigned rgb, int width);
 /* Draws text in the box (x,y,w,h), vertically centred, clipped to w. */
 void drw_text(drw *d, int x, int y, int w, int h, int col, int align, const char *text);
 int drw_text_width(const drw *d, const char *text);

@@ -14,7 +14,14 @@
 
 int app_signal_pipe[2] = {-1, -1};
 
-void app_dirty(app *a, unsigned regions) { a->dirty |= regions; }
+/* The colour bar follows the classification and the data's range, its
+ * triad the view. */
+void app_dirty(app *a, unsigned regions)
+{
+    if (regions & (RGBIT(RG_CLASS) | RGBIT(RG_VIEW) | RGBIT(RG_DATA)))
+        regions |= RGBIT(RG_CBAR);
+    a->dirty |= regions;
+}
 
 static bool in_rect(rect r, int x, int y)
 {

@@ -117,7 +117,7 @@ static void cleanup(app *a)
         visual_close(&a->vis);
         XCloseDisplay(a->dpy);
     }
-    strlist *lists[] = {&a->collect, &a->files, &a->file_paths, &a->vars,
+    strlist *lists[] = {&a->collect, &a->files, &a->file_paths, &a->vars, &a->var_units,
                         &a->var_names, &a->info, &a->stats};
     for (unsigned i = 0; i < sizeof lists / sizeof lists[0]; i++)
         strlist_free(lists[i]);

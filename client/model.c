@@ -49,6 +49,7 @@ void model_defaults(model *m)
     m->width = m->height = 512;
     m->pixfmt = PIX_RGB8;
     m->zlevel = 1; /* loopback and LANs: speed over the last 10% of bytes */
+    m->exag = 1;
 }
 
 void alpha_default(alpha_band *b, double lo, double hi)
@@ -220,6 +221,16 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
         return append(buf, n, &pos, "VIEW %.2f %.2f", m->azimuth, m->elevation);
     case CH_ZOOM:
         return append(buf, n, &pos, "ZOOM %.4g", m->zoom);
+    case CH_FLIPX:
+    case CH_FLIPY:
+    case CH_FLIPZ:
+        return append(buf, n, &pos, "FLIP %c %s", "xyz"[ch - CH_FLIPX],
+                      m->flip[ch - CH_FLIPX] ? "ON" : "OFF");
+    case CH_SPACING:
+        /* Nothing until the server said what the spacing is (the file's
+         * coordinates or the geographic default, docs/protocol.md). */
+        return m->have_spacing && append(buf, n, &pos, "SPACING %.9g %.9g %.9g", m->spacing[0],
+                                         m->spacing[1], m->spacing[2] * m->exag);
     }
     return false;
 }
@@ -259,7 +270,14 @@ long long model_apply(model *m, const char *line)
         }
         m->var[0] = '\0';
         m->time = 0;
-        return CHBIT(CH_OPEN) | CHBIT(CH_VAR) | CHBIT(CH_TIME);
+        /* A new file starts unflipped, at index 0, at its own spacing. */
+        memset(m->flip, 0, sizeof m->flip);
+        m->nextra = 0;
+        m->extra_sel = 0;
+        m->have_spacing = false;
+        m->exag = 1;
+        return CHBIT(CH_OPEN) | CHBIT(CH_VAR) | CHBIT(CH_TIME) | CHBIT(CH_FLIPX) |
+               CHBIT(CH_FLIPY) | CHBIT(CH_FLIPZ);
     }
     if (!strcasecmp(c, "VAR")) {
         if (nw != 2 || strlen(w[1]) >= sizeof m->var)
@@ -404,6 +422,14 @@ long long model_apply(model *m, const char *line)
         if (nw == 4)
             m->zlevel = x[0];
         return CHBIT(CH_FORMAT);
+    }
+    if (!strcasecmp(c, "FLIP")) {
+        static const char *const axes[] = {"x", "y", "z"};
+        int axis = nw == 3 ? find_name(w[1], axes, 3) : -1;
+        if (axis < 0 || (strcasecmp(w[2], "ON") && strcasecmp(w[2], "OFF")))
+            return -1;
+        m->flip[axis] = !strcasecmp(w[2], "ON");
+        return CHBIT(CH_FLIPX + axis);
     }
     if (!strcasecmp(c, "RESET")) {
         model_reset_view(m);

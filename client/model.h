@@ -36,9 +36,9 @@ typedef struct sv_light {
 } sv_light;
 
 enum channel {
-    CH_FORMAT, CH_SIZE, CH_OPEN, CH_VAR, CH_TIME,
+    CH_FORMAT, CH_SIZE, CH_OPEN, CH_VAR, CH_TIME, CH_FLIPX, CH_FLIPY, CH_FLIPZ,
     CH_COLORMAP, CH_OPACITY, CH_ISO, CH_SHADE, CH_LIGHT0, CH_LIGHT1,
-    CH_RENDERER, CH_KERNEL, CH_WORKERS, CH_QUALITY, CH_VIEW, CH_ZOOM,
+    CH_RENDERER, CH_KERNEL, CH_WORKERS, CH_QUALITY, CH_VIEW, CH_ZOOM, CH_SPACING,
     NCHANNELS
 };
 #define CHBIT(c) (1u << (c))
@@ -47,6 +47,10 @@ enum channel {
 #define CH_VIEW_BITS (CHBIT(CH_VIEW) | CHBIT(CH_ZOOM))
 /* model_apply's result for RESET (the server restores its own defaults). */
 #define APPLY_RESET 0x80000000u
+
+/* Extra (non-time, non-spatial) dimensions the selector offers (INFO's
+ * EXTRA lines, docs/protocol.md INDEX). */
+#define MAX_EXTRA 8
 
 typedef struct model {
     char open[1200];              /* the OPEN request line, "" for none */
@@ -69,6 +73,17 @@ typedef struct model {
     int width, height;
     int pixfmt;                   /* proto/frame.h */
     double zlevel;                /* zlib level 0..9 */
+    /* orientation and scale (docs/protocol.md FLIP, SPACING) */
+    bool flip[3];                 /* FLIP x|y|z ON on top of the file's orientation */
+    bool have_spacing;            /* spacing[] holds the server's spacing (SPACING's answer) */
+    double spacing[3];            /* the spacing the exaggeration multiplies */
+    double exag;                  /* vertical exaggeration: z spacing factor (1 = as the server had it) */
+    /* extra dimensions and their selected indices (INDEX) */
+    int nextra;
+    char extra_name[MAX_EXTRA][64];
+    long extra_size[MAX_EXTRA];
+    double extra_index[MAX_EXTRA];
+    int extra_sel;                /* the one the selector shows */
 } model;
 
 void model_defaults(model *m);

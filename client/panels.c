@@ -54,6 +54,20 @@ static void cb_vars(void *ctx, widget *w, int phase)
         session_select_var(a, a->var_sel);
 }
 
+/* The extra-dimension button: the selector shows the next one. */
+static void cb_extra_dim(void *ctx, widget *w, int phase)
+{
+    app *a = ctx;
+    app_dirty(a, RGBIT(RG_DATA));
+    if (phase == WP_DONE && a->m.nextra > 1)
+        a->m.extra_sel = (a->m.extra_sel + 1) % a->m.nextra;
+}
+
+static void cb_cbar_toggle(void *ctx, widget *w, int phase)
+{
+    app_dirty(ctx, RGBIT(w->panel));
+}
+
 static void cb_reset(void *ctx, widget *w, int phase)
 {
     app *a = ctx;
@@ -125,7 +139,13 @@ void panels_build(app *a)
     w = mk(a, WID_VARS, W_LIST, "vars", "variables", RG_DATA, cb_vars);
     w->items = &a->vars;
     w->selected = &a->var_sel;
-    w = slider(a, WID_TIME, "time", "time step", RG_DATA, &m->time, 0, 0, 0, cb_model);
+    w = slider(a, WID_TIME, "time", "time", RG_DATA, &m->time, 0, 0, 0, cb_model);
+    w->integer = true;
+    w->value_text = a->time_date;
+    w->value_w = 120;
+    w = mk(a, WID_EXTRA_DIM, W_BUTTON, "extra_dim", a->extra_label, RG_DATA, cb_extra_dim);
+    w = slider(a, WID_EXTRA_IDX, "extra_index", "index", RG_DATA, &m->extra_index[0], 0, 0, 0,
+               cb_model);
     w->integer = true;
     w = mk(a, WID_INFO, W_TEXT, "info", "INFO", RG_DATA, cb_redraw);
     w->items = &a->info;
@@ -134,6 +154,14 @@ void panels_build(app *a)
     slider(a, WID_EL, "elevation", "elevation", RG_VIEW, &m->elevation, -90, 90, 1, cb_model);
     slider(a, WID_ZOOM, "zoom", "zoom", RG_VIEW, &m->zoom, 0.25, 8, 2, cb_model);
     mk(a, WID_RESET, W_BUTTON, "reset", "Reset", RG_VIEW, cb_reset);
+    /* Vertical exaggeration: a factor on the z spacing the server had. */
+    slider(a, WID_EXAG, "exaggeration", "vert. x", RG_VIEW, &m->exag, 0.25, 10, 2, cb_model);
+    static const char *const flip_names[3] = {"flip_x", "flip_y", "flip_z"};
+    static const char *const flip_labels[3] = {"x", "y", "z"};
+    for (int i = 0; i < 3; i++) {
+        w = mk(a, WID_FLIPX + i, W_TOGGLE, flip_names[i], flip_labels[i], RG_VIEW, cb_model);
+        w->on = &m->flip[i];
+    }
 
     w = mk(a, WID_CMAP, W_CHOICE, "colormap", "colours", RG_CLASS, cb_model);
     w->options = cmap_names;
@@ -165,7 +193,7 @@ void panels_build(app *a)
     w->sel = &m->renderer;
     w = mk(a, WID_KERNEL, W_CHOICE, "kernel", "kernel", RG_RENDER, cb_model);
     w->options = kernel_names;
-    w->noptions = 2;
+    w->noptions = 3;
     w->sel = &m->kernel;
     slider(a, WID_QUALITY, "quality", "quality", RG_RENDER, &m->quality, 0.25, 4, 2, cb_model);
     w = slider(a, WID_WORKERS, "workers", "workers", RG_RENDER, &m->workers, 0, 16, 0, cb_model);
@@ -175,6 +203,8 @@ void panels_build(app *a)
     w->integer = true;
 
     mk(a, WID_SAVE, W_BUTTON, "save", "Save PNG", RG_OUTPUT, cb_save);
+    w = mk(a, WID_SAVE_CBAR, W_TOGGLE, "save_cbar", "with colour bar", RG_OUTPUT, cb_cbar_toggle);
+    w->on = &a->save_cbar;
     mk(a, WID_STATS_BTN, W_BUTTON, "stats", "STATS", RG_OUTPUT, cb_stats);
     w = mk(a, WID_STATS, W_TEXT, "stats_text", "stats", RG_OUTPUT, cb_redraw);
     w->items = &a->stats;
@@ -197,8 +227,9 @@ static void trace_layout(app *a)
     if (!trace_enabled)
         return;
     trace("layout window 0x%lx %d %d", (unsigned long)a->win, a->win_w, a->win_h);
-    static const char *const rnames[NREGIONS] = {"image", "data", "view", "classification",
-                                                 "lighting", "render", "output", "status"};
+    static const char *const rnames[NREGIONS] = {"image",  "data",   "view",   "classification",
+                                                 "lighting", "render", "output", "status",
+                                                 "colorbar"};
     for (int r = 0; r < NREGIONS; r++)
         trace("layout %s %d %d %d %d", rnames[r], a->region[r].x, a->region[r].y,
               a->region[r].w, a->region[r].h);
@@ -209,20 +240,35 @@ static void trace_layout(app *a)
     a->tf_logged[0] = '\0';
 }
 
+static int clampi(int v, int lo, int hi) { return v < lo ? lo : v > hi ? hi : v; }
+
+/* The layout stays whole from 800x600 up (docs/splatview.1, "PANELS"):
+ * the right column narrows to SV_RIGHT_W_MIN and the Data panel's lists
+ * and INFO view shrink before anything leaves the window. */
 void panels_layout(app *a)
 {
     const int P = SV_PAD, W = a->win_w, H = a->win_h, R = SV_ROW - 2;
     rect *rg = a->region;
-    int left_w = W - SV_RIGHT_W - 3 * P;
-    if (left_w < 64)
-        left_w = 64;
+    int rw = clampi(W * 2 / 5 + 6, SV_RIGHT_W_MIN, SV_RIGHT_W_MAX);
+    int left_w = W - rw - 3 * P;
+    if (left_w < 64 + SV_CBAR_W)
+        left_w = 64 + SV_CBAR_W;
     rg[RG_STATUS] = (rect){0, H - SV_STATUS_H, W, SV_STATUS_H};
     int bottom = H - SV_STATUS_H - P;
-    rg[RG_CLASS] = (rect){P, bottom - SV_CLASS_H, left_w, SV_CLASS_H};
+    int class_h = H < 700 ? SV_CLASS_H_SMALL : SV_CLASS_H;
+    rg[RG_CLASS] = (rect){P, bottom - class_h, left_w, class_h};
     int img_h = rg[RG_CLASS].y - 2 * P;
-    rg[RG_IMAGE] = (rect){P, P, left_w, img_h < 16 ? 16 : img_h};
-    int rx = P + left_w + P, rw = SV_RIGHT_W;
-    static const int heights[] = {250, 86, 104, 82};
+    img_h = img_h < 16 ? 16 : img_h;
+    rg[RG_IMAGE] = (rect){P, P, left_w - SV_CBAR_W, img_h};
+    rg[RG_CBAR] = (rect){P + left_w - SV_CBAR_W, P, SV_CBAR_W, img_h};
+    int rx = P + left_w + P;
+    /* View, Lighting, Render have fixed rows; Output keeps at least a
+     * button row and two lines of STATS; Data takes what is left (up to
+     * 270). */
+    const int view_h = 104, light_h = 104, render_h = 82, out_min = 60;
+    int column = bottom - P;
+    int data_h = clampi(column - (view_h + light_h + render_h + out_min + 4 * P), 150, 270);
+    const int heights[] = {data_h, view_h, light_h, render_h};
     int y = P;
     static const int order[] = {RG_DATA, RG_VIEW, RG_LIGHT, RG_RENDER};
     for (int i = 0; i < 4; i++) {
@@ -230,18 +276,25 @@ void panels_layout(app *a)
         y += heights[i] + P;
     }
     int out_h = bottom - y;
-    rg[RG_OUTPUT] = (rect){rx, y, rw, out_h < 50 ? 50 : out_h};
+    rg[RG_OUTPUT] = (rect){rx, y, rw, out_h < 40 ? 40 : out_h};
 
     widget *w = a->widgets;
     const int in = 4;     /* inner margin */
     const int top = SV_TITLE_H + 4;
-    /* Data */
+    /* Data: lists, time slider (dates), a line of text, the extra
+     * dimension selector, INFO. */
     rect r = rg[RG_DATA];
+    int list_h = clampi((r.h - top - 4 - SV_ROW - 16 - SV_ROW - in) / 2, 30, 74);
     int lw = (r.w - 3 * in) * 3 / 5;
-    place(&w[WID_FILES], r.x + in, r.y + top, lw, 74, 0);
-    place(&w[WID_VARS], r.x + 2 * in + lw, r.y + top, r.w - 3 * in - lw, 74, 0);
-    place(&w[WID_TIME], r.x + in, r.y + top + 78, r.w - 2 * in, R, 72);
-    int info_y = r.y + top + 78 + R + 16;
+    place(&w[WID_FILES], r.x + in, r.y + top, lw, list_h, 0);
+    place(&w[WID_VARS], r.x + 2 * in + lw, r.y + top, r.w - 3 * in - lw, list_h, 0);
+    int ty = r.y + top + list_h + 4;
+    place(&w[WID_TIME], r.x + in, ty, r.w - 2 * in, R, 40);
+    int ey = ty + R + 16;
+    int bw = (r.w - 3 * in) * 2 / 5;
+    place(&w[WID_EXTRA_DIM], r.x + in, ey, bw, R, 0);
+    place(&w[WID_EXTRA_IDX], r.x + 2 * in + bw, ey, r.w - 3 * in - bw, R, 40);
+    int info_y = ey + SV_ROW;
     place(&w[WID_INFO], r.x + in, info_y, r.w - 2 * in, r.y + r.h - in - info_y, 0);
     /* View */
     r = rg[RG_VIEW];
@@ -249,6 +302,11 @@ void panels_layout(app *a)
     place(&w[WID_EL], r.x + in, r.y + top + SV_ROW, r.w - 2 * in, R, 72);
     place(&w[WID_ZOOM], r.x + in, r.y + top + 2 * SV_ROW, r.w - 3 * in - 70, R, 72);
     place(&w[WID_RESET], r.x + r.w - in - 70, r.y + top + 2 * SV_ROW, 70, R, 0);
+    int ex_w = (r.w - 2 * in) * 11 / 20;
+    place(&w[WID_EXAG], r.x + in, r.y + top + 3 * SV_ROW, ex_w, R, 72);
+    int fx = r.x + in + ex_w + 40, fw = (r.x + r.w - in - fx) / 3;   /* after "flip" */
+    for (int i = 0; i < 3; i++)
+        place(&w[WID_FLIPX + i], fx + i * fw, r.y + top + 3 * SV_ROW, fw - 2, R, 0);
     /* Classification */
     r = rg[RG_CLASS];
     place(&w[WID_CMAP], r.x + in, r.y + top, r.w - 2 * in, R, 60);
@@ -264,19 +322,20 @@ void panels_layout(app *a)
     for (int i = 0; i < 2; i++)
         for (int k = 0; k < 3; k++)
             place(&w[WID_L0AZ + 3 * i + k], r.x + in + i * (half + in),
-                  r.y + top + SV_ROW * (k + 1), half, R, 66);
+                  r.y + top + SV_ROW * (k + 1), half, R, rw < 400 ? 58 : 66);
     /* Render */
     r = rg[RG_RENDER];
     half = (r.w - 3 * in) / 2;
     place(&w[WID_RENDERER], r.x + in, r.y + top, half, R, 60);
-    place(&w[WID_KERNEL], r.x + 2 * in + half, r.y + top, half, R, 50);
+    place(&w[WID_KERNEL], r.x + 2 * in + half, r.y + top, half, R, 44);
     place(&w[WID_QUALITY], r.x + in, r.y + top + SV_ROW, half, R, 60);
     place(&w[WID_WORKERS], r.x + 2 * in + half, r.y + top + SV_ROW, half, R, 50);
     place(&w[WID_LEVEL], r.x + in, r.y + top + 2 * SV_ROW, half, R, 60);
     /* Output */
     r = rg[RG_OUTPUT];
     place(&w[WID_SAVE], r.x + in, r.y + top, 90, R, 0);
-    place(&w[WID_STATS_BTN], r.x + 2 * in + 90, r.y + top, 90, R, 0);
+    place(&w[WID_SAVE_CBAR], r.x + 2 * in + 90, r.y + top, 120, R, 0);
+    place(&w[WID_STATS_BTN], r.x + 3 * in + 210, r.y + top, 90, R, 0);
     int st_y = r.y + top + SV_ROW;
     place(&w[WID_STATS], r.x + in, st_y, r.w - 2 * in, r.y + r.h - in - st_y, 0);
     /* Status */
@@ -309,6 +368,23 @@ static void sync_widgets(app *a)
     widget *w = a->widgets;
     w[WID_TIME].max = a->nt > 1 ? (double)(a->nt - 1) : 0;
     w[WID_TIME].disabled = !a->have_var || a->nt <= 1;
+    /* The step's date once TIME answered for the step the slider is at. */
+    w[WID_TIME].value_text = lround(a->m.time) == a->time_ok ? a->time_date : NULL;
+    model *m = &a->m;
+    if (m->extra_sel < 0 || m->extra_sel >= m->nextra)
+        m->extra_sel = 0;
+    w[WID_EXTRA_DIM].disabled = m->nextra <= 1;
+    w[WID_EXTRA_IDX].disabled = m->nextra == 0;
+    w[WID_EXTRA_IDX].value = &m->extra_index[m->extra_sel];
+    w[WID_EXTRA_IDX].max = m->nextra ? (double)(m->extra_size[m->extra_sel] - 1) : 0;
+    if (m->nextra == 0)
+        snprintf(a->extra_label, sizeof a->extra_label, "no extra dims");
+    else
+        snprintf(a->extra_label, sizeof a->extra_label, "%.40s (%d/%d)", m->extra_name[m->extra_sel],
+                 m->extra_sel + 1, m->nextra);
+    w[WID_EXAG].disabled = !m->have_spacing;
+    for (int i = 0; i < 3; i++)
+        w[WID_FLIPX + i].disabled = !a->have_var;
     w[WID_ISO_VALUE].min = a->tf.lo;
     w[WID_ISO_VALUE].max = a->tf.hi;
     w[WID_ISO_VALUE].decimals = decimals_for(a->tf.hi - a->tf.lo);
@@ -423,6 +499,10 @@ static void draw_panel(app *a, int rg)
             widget_draw(d, &a->widgets[i]);
     if (rg == RG_DATA)
         draw_data_extras(a, r);
+    if (rg == RG_VIEW) {
+        const widget *f = &a->widgets[WID_FLIPX];
+        drw_text(d, f->x - 32, f->y, 30, f->h, a->have_var ? COL_FG : COL_DIM, ALIGN_LEFT, "flip");
+    }
     if (rg == RG_CLASS)
         trace_tf_points(a);
 }
@@ -435,6 +515,8 @@ void panels_draw(app *a, unsigned regions)
             continue;
         if (rg == RG_STATUS)
             draw_status(a);
+        else if (rg == RG_CBAR)
+            cbar_draw(a);
         else
             draw_panel(a, rg);
     }

@@ -73,7 +73,16 @@ static void invalidate(app *a, unsigned bits)
 static void after_send(app *a, const char *word)
 {
     if (!strcasecmp(word, "OPEN")) {
-        invalidate(a, CHBIT(CH_VAR) | CHBIT(CH_TIME) | CH_CLASSIFY_BITS | CH_VIEW_BITS);
+        invalidate(a, CHBIT(CH_VAR) | CHBIT(CH_TIME) | CH_CLASSIFY_BITS | CH_VIEW_BITS |
+                          CHBIT(CH_SPACING));
+        /* OPEN resets the flips (docs/protocol.md FLIP): the server has
+         * them OFF, so nothing is sent for an unflipped axis. */
+        model unflipped;
+        model_defaults(&unflipped);
+        for (int k = 0; k < 3; k++)
+            a->sent_valid[CH_FLIPX + k] = model_format(&unflipped, CH_FLIPX + k, false,
+                                                       a->sent[CH_FLIPX + k],
+                                                       sizeof a->sent[CH_FLIPX + k]);
         a->have_var = false;
         a->ds_inflight++;
     } else if (!strcasecmp(word, "VAR")) {
@@ -118,10 +127,25 @@ static void send_channel(app *a, int ch)
     after_send(a, word);
 }
 
-static const int render_channels[] = {CH_FORMAT,   CH_SIZE,    CH_TIME,     CH_COLORMAP,
-                                      CH_OPACITY,  CH_ISO,     CH_SHADE,    CH_LIGHT0,
-                                      CH_LIGHT1,   CH_RENDERER, CH_KERNEL,  CH_WORKERS,
-                                      CH_QUALITY,  CH_VIEW,    CH_ZOOM};
+static const int render_channels[] = {
+    CH_FORMAT,  CH_SIZE,   CH_TIME,     CH_FLIPX,  CH_FLIPY,   CH_FLIPZ,  CH_COLORMAP,
+    CH_OPACITY, CH_ISO,    CH_SHADE,    CH_LIGHT0, CH_LIGHT1,  CH_RENDERER, CH_KERNEL,
+    CH_WORKERS, CH_QUALITY, CH_VIEW,    CH_ZOOM,   CH_SPACING};
+
+/* INDEX for each extra dimension whose index the user moved
+ * (docs/protocol.md INDEX; one line each, the server keeps them). */
+static void send_indices(app *a)
+{
+    for (int k = 0; k < a->m.nextra; k++) {
+        long want = lround(a->m.extra_index[k]);
+        if (want == a->sent_index[k])
+            continue;
+        char line[128];
+        snprintf(line, sizeof line, "INDEX %s %ld", a->m.extra_name[k], want);
+        if (send_request(a, RQ_INDEX, -1, line))
+            a->sent_index[k] = want;
+    }
+}
 
 void session_flush(app *a)
 {
@@ -136,10 +160,16 @@ void session_flush(app *a)
         return;
     if (!a->want_render && !a->want_save)
         return;
+    send_indices(a);
     for (unsigned i = 0; i < sizeof render_channels / sizeof render_channels[0]; i++)
         send_channel(a, render_channels[i]);
     if (a->ds_inflight > 0)
         return;
+    if (a->want_save && a->save_cbar) {
+        /* The local PNG is made from a full-quality frame: the next one. */
+        a->want_save = false;
+        a->local_save_pending = true;
+    }
     if (a->want_save) {
         char line[64];
         snprintf(line, sizeof line, "SAVE splatview-%03d.png", ++a->save_count);
@@ -253,13 +283,30 @@ void session_select_var(app *a, int index)
     app_dirty(a, RGBIT(RG_DATA));
 }
 
+static void save_local(app *a)
+{
+    char path[1200], err[300];
+    a->local_save_pending = false;
+    if (cbar_save_png(a, path, sizeof path, err, sizeof err) == 0)
+        app_message(a, false, "saved with colour bar: %s", path);
+    else
+        app_message(a, true, "save: %s", err);
+}
+
 void session_save(app *a)
 {
     if (!a->have_var) {
         app_message(a, true, "SAVE: no dataset open");
         return;
     }
+    if (a->save_cbar && a->have_frame && !a->shown_low && !a->render_inflight &&
+        !a->want_render) {
+        save_local(a);
+        return;
+    }
     a->want_save = true;
+    if (a->save_cbar)
+        a->want_render = true;
     session_flush(a);
 }
 
@@ -287,6 +334,8 @@ void session_init(app *a)
     a->tf_auto = true;
     a->tf.band = &a->m.alpha;
     a->tf.m = &a->m;
+    for (int k = 0; k < 3; k++)
+        snprintf(a->axis_name[k], sizeof a->axis_name[k], "%c", "xyz"[k]);
 }
 
 void session_connect(app *a)
@@ -471,10 +520,27 @@ static void handle_list(app *a)
     app_dirty(a, RGBIT(RG_DATA));
 }
 
+/* The selected variable's units for the colour bar: VARS writes spaces
+ * as '_' (docs/protocol.md VARS), shown as spaces again. */
+static void set_units(app *a)
+{
+    a->units[0] = '\0';
+    for (int i = 0; i < a->var_names.n && i < a->var_units.n; i++)
+        if (!strcmp(a->var_names.s[i], a->var_ok[0] ? a->var_ok : a->m.var) &&
+            strcmp(a->var_units.s[i], "-")) {
+            snprintf(a->units, sizeof a->units, "%s", a->var_units.s[i]);
+            for (char *p = a->units; *p; p++)
+                if (*p == '_')
+                    *p = ' ';
+        }
+    app_dirty(a, RGBIT(RG_CBAR));
+}
+
 static void handle_vars(app *a)
 {
     strlist_clear(&a->vars);
     strlist_clear(&a->var_names);
+    strlist_clear(&a->var_units);
     for (int i = 0; i < a->collect.n; i++) {
         /* VAR <name> <type> <dims> <units or -> <RENDERABLE|-> <long_name> */
         char name[256], type[32], dims[512], units[128], flag[16];
@@ -491,7 +557,9 @@ static void handle_vars(app *a)
             snprintf(text + k, sizeof text - (size_t)k, " (%s)", units);
         strlist_add(&a->vars, text);
         strlist_add(&a->var_names, name);
+        strlist_add(&a->var_units, units);
     }
+    set_units(a);
     if (!a->m.var[0]) {
         if (a->var_names.n == 0)
             app_message(a, true, "this file has no renderable variable (3 dims of size >= 2)");
@@ -554,6 +622,11 @@ static void handle_var(app *a, const char *status)
     a->tf.nbins = 0;
     if (!none) /* HISTOGRAM of a step without values is ERR 409 */
         request_histogram(a);
+    set_units(a);
+    /* The variable's axes, extra dimensions and spacing (INFO's AXIS,
+     * EXTRA and SPACING lines; SPACING alone answers the one in force). */
+    send_request(a, RQ_INFO, -1, "INFO");
+    send_request(a, RQ_SPACING, -1, "SPACING");
     a->want_render = true;
     app_dirty(a, RGBIT(RG_DATA) | RGBIT(RG_CLASS));
 }
@@ -589,8 +662,29 @@ static void take_prefixed(strlist *dst, strlist *src, const char *prefix)
         strlist_add(dst, strncmp(src->s[i], prefix, n) ? src->s[i] : src->s[i] + n);
 }
 
+/* The time slider's text: the ISO date without what adds nothing
+ * ("2005-08-28T15:00:00Z" -> "2005-08-28 15:00"; seconds when not zero). */
+static void slider_date(const char *iso, char *out, size_t n)
+{
+    snprintf(out, n, "%.40s", iso);
+    char *t = strchr(out, 'T');
+    if (t)
+        *t = ' ';
+    size_t len = strlen(out);
+    if (len && out[len - 1] == 'Z')
+        out[--len] = '\0';
+    if (len >= 3 && !strcmp(out + len - 3, ":00"))
+        out[len - 3] = '\0';
+}
+
 static void handle_error(app *a, const request *r, const char *status)
 {
+    if (r->kind == RQ_INDEX) {
+        /* Back to what the server holds. */
+        app_message(a, true, "%s: %s", r->line, status);
+        send_request(a, RQ_INFO, -1, "INFO");
+        return;
+    }
     if (r->kind == RQ_HIST && !strncmp(status, "ERR 409 ", 8)) {
         /* A time step with no valid value has no histogram: not a fault. */
         a->tf.nbins = 0;
@@ -634,6 +728,58 @@ static void handle_error(app *a, const request *r, const char *status)
     app_dirty(a, RG_ALL);
 }
 
+/* INFO: kept for the text view; AXIS lines name the triad's axes, EXTRA
+ * lines fill the extra-dimension selector (docs/protocol.md INFO). */
+static void handle_info(app *a)
+{
+    strlist_clear(&a->info);
+    for (int k = 0; k < 3; k++)
+        snprintf(a->axis_name[k], sizeof a->axis_name[k], "%c", "xyz"[k]);
+    model *m = &a->m;
+    int n = 0;
+    char names[MAX_EXTRA][64];
+    long idx[MAX_EXTRA], size[MAX_EXTRA];
+    for (int i = 0; i < a->collect.n; i++) {
+        const char *l = a->collect.s[i];
+        strlist_add(&a->info, l);
+        char axis[4], dim[64], kind[32];
+        long x, sz;
+        if (sscanf(l, "AXIS %3s %63s %31s", axis, dim, kind) == 3 && axis[1] == '\0' &&
+            strchr("xyz", axis[0]) && axis[0]) {
+            int k = axis[0] - 'x';
+            const char *name = !strcmp(kind, "longitude") ? "lon"
+                               : !strcmp(kind, "latitude") ? "lat"
+                               : !strcmp(kind, "vertical") ? "level"
+                               : !strcmp(kind, "coordinate") ? dim
+                                                             : NULL;
+            if (name)
+                snprintf(a->axis_name[k], sizeof a->axis_name[k], "%.8s", name);
+        } else if (sscanf(l, "EXTRA %63s %ld %ld", dim, &x, &sz) == 3 && n < MAX_EXTRA && sz > 0) {
+            snprintf(names[n], sizeof names[n], "%s", dim);
+            idx[n] = x;
+            size[n] = sz;
+            n++;
+        }
+    }
+    /* The server's index is what it holds; an index the user chose for the
+     * same dimension (before a reconnect) is sent again. */
+    double keep[MAX_EXTRA];
+    for (int j = 0; j < n; j++) {
+        keep[j] = (double)idx[j];
+        for (int k = 0; k < m->nextra; k++)
+            if (!strcmp(m->extra_name[k], names[j]))
+                keep[j] = m->extra_index[k];
+    }
+    for (int j = 0; j < n; j++) {
+        snprintf(m->extra_name[j], sizeof m->extra_name[j], "%s", names[j]);
+        m->extra_size[j] = size[j];
+        m->extra_index[j] = keep[j] < size[j] ? keep[j] : (double)(size[j] - 1);
+        a->sent_index[j] = idx[j];
+    }
+    m->nextra = n;
+    app_dirty(a, RGBIT(RG_DATA) | RGBIT(RG_CBAR));
+}
+
 static void handle_ok(app *a, const request *r, const char *status)
 {
     switch (r->kind) {
@@ -657,12 +803,24 @@ static void handle_ok(app *a, const request *r, const char *status)
         }
         app_dirty(a, RG_ALL);
         break;
-    case RQ_INFO:
-        strlist_clear(&a->info);
-        for (int i = 0; i < a->collect.n; i++)
-            strlist_add(&a->info, a->collect.s[i]);
-        app_dirty(a, RGBIT(RG_DATA));
+    case RQ_INFO: handle_info(a); break;
+    case RQ_SPACING: {
+        double sp[3];
+        /* A SPACING line sent since OPEN is the one in force: keep its base. */
+        if (sscanf(status, "OK %lf %lf %lf", &sp[0], &sp[1], &sp[2]) == 3 &&
+            !(a->sent_valid[CH_SPACING] && a->m.have_spacing)) {
+            memcpy(a->m.spacing, sp, sizeof sp);
+            a->m.have_spacing = true;
+            double exag = a->m.exag;
+            a->m.exag = 1;
+            a->sent_valid[CH_SPACING] = model_format(&a->m, CH_SPACING, false, a->sent[CH_SPACING],
+                                                     sizeof a->sent[CH_SPACING]);
+            a->m.exag = exag;
+            trace("spacing %.9g %.9g %.9g", sp[0], sp[1], sp[2]);
+        }
+        app_dirty(a, RGBIT(RG_VIEW));
         break;
+    }
     case RQ_VARS: handle_vars(a); break;
     case RQ_VAR: handle_var(a, status); break;
     case RQ_TIME: {
@@ -680,11 +838,18 @@ static void handle_ok(app *a, const request *r, const char *status)
         for (int i = 0; i < a->collect.n; i++)
             if (!strncmp(a->collect.s[i], "LABEL ", 6))
                 snprintf(a->time_label, sizeof a->time_label, "%s", a->collect.s[i] + 6);
+        a->time_date[0] = '\0';
         for (int i = 0; i < a->collect.n; i++)
-            if (!strncmp(a->collect.s[i], "DATE ", 5))
+            if (!strncmp(a->collect.s[i], "LABEL ", 6))
+                snprintf(a->time_date, sizeof a->time_date, "%.40s", a->collect.s[i] + 6);
+        for (int i = 0; i < a->collect.n; i++)
+            if (!strncmp(a->collect.s[i], "DATE ", 5)) {
                 snprintf(a->time_label, sizeof a->time_label, "%.64s (t = %s)", a->collect.s[i] + 5,
                          coord);
+                slider_date(a->collect.s[i] + 5, a->time_date, sizeof a->time_date);
+            }
         trace("time %ld %s", idx, a->time_label);
+        trace("time slider %s", a->time_date[0] ? a->time_date : "-");
         request_histogram(a);
         app_dirty(a, RGBIT(RG_DATA));
         break;
@@ -768,5 +933,7 @@ static void on_frame(void *ctx, const frame_header_info *h, const uint8_t *pixel
     a->have_frame = true;
     a->frame_new = true;
     a->shown_low = a->pcount > 0 && a->pending[a->phead].low;
+    if (a->local_save_pending && !a->shown_low)
+        save_local(a);
     app_dirty(a, RGBIT(RG_IMAGE) | RGBIT(RG_STATUS));
 }

@@ -71,10 +71,12 @@ static bool press_choice(widget *w, int x)
 
 /* ---- slider ---- */
 
+static int value_w(const widget *w) { return w->value_w > 0 ? w->value_w : VALUE_W; }
+
 static void slider_track(const widget *w, int *tx, int *tw)
 {
     *tx = w->x + w->label_w + KNOB_W / 2;
-    *tw = w->w - w->label_w - VALUE_W - KNOB_W;
+    *tw = w->w - w->label_w - value_w(w) - KNOB_W;
     if (*tw < 2)
         *tw = 2;
 }
@@ -98,14 +100,16 @@ static void draw_slider(drw *d, widget *w)
     int kx = tx + (int)lround(slider_frac(w) * (tw - 1));
     if (!w->disabled)
         drw_bevel(d, kx - KNOB_W / 2, w->y + 2, KNOB_W, w->h - 4, COL_KNOB, 1);
-    char text[32];
+    char text[64];
     if (!w->value)
         text[0] = '\0';
+    else if (w->value_text && w->value_text[0])
+        snprintf(text, sizeof text, "%s", w->value_text);
     else if (w->zero_text && *w->value == 0)
         snprintf(text, sizeof text, "%s", w->zero_text);
     else
         snprintf(text, sizeof text, "%.*f", w->integer ? 0 : w->decimals, *w->value);
-    drw_text(d, w->x + w->w - VALUE_W, w->y, VALUE_W, w->h, fg, ALIGN_RIGHT, text);
+    drw_text(d, w->x + w->w - value_w(w), w->y, value_w(w), w->h, fg, ALIGN_RIGHT, text);
 }
 
 static void slider_set_from_x(widget *w, int x)

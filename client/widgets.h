@@ -46,6 +46,8 @@ struct widget {
     int decimals;
     bool integer;
     const char *zero_text;        /* shown instead of 0 ("auto") */
+    const char *value_text;       /* shown instead of the number (a date), if set and non-empty */
+    int value_w;                  /* value column width; 0 for the default */
     /* W_TOGGLE */
     bool *on;
     /* W_CHOICE */

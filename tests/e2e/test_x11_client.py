@@ -246,6 +246,9 @@ def test_x11_time_slider_sends_time():
             v.wait(lambda e: any(m.startswith("time 3 ") for _, m in e), what="time label")
             shown = [m for _, m in v.entries() if m.startswith("time 3 ")]
             assert shown[-1] == "time 3 2005-08-28T21:00:00Z (t = 1260)", shown
+            # ... and on the slider itself, in place of the step number.
+            slider = [m for _, m in v.entries() if m.startswith("time slider ")]
+            assert slider[-1] == "time slider 2005-08-28 21:00", slider
             shot, got, _ = check_matches_server(v, s.port, 2.0, e)
             diff = xharness.mae_per_channel(got, before)
             assert max(diff) > 0.2, "time step 3 looks like step 0: %s" % diff
@@ -349,10 +352,11 @@ def test_x11_resize_sends_size_and_rerenders():
             e = v.wait(lambda e: [m for _, m in e[n0:] if m.startswith("> SIZE")] and
                        v.idle_state(e) and e, what="SIZE after resize")
             x0, y0, w, h = v.layout()["image"]
-            # Window 900x700: image = 900 - 470 - 3*6 wide, 700 - 20 - 190 - 3*6 high.
-            assert (w, h) == (412, 472), (w, h)
+            # Window 900x700: the right column is 900 * 2/5 + 6 = 366 wide, the
+            # colour bar 64: image = 900 - 366 - 3*6 - 64 wide, 700 - 20 - 190 - 3*6 high.
+            assert (w, h) == (452, 472), (w, h)
             sizes = [m for _, m in e[n0:] if m.startswith("> SIZE")]
-            assert sizes[-1] == "> SIZE 412 472", sizes
+            assert sizes[-1] == "> SIZE 452 472", sizes
             check_matches_server(v, s.port, 2.0, v.wait_idle(since=n0))
 test_x11_resize_sends_size_and_rerenders.skip_sanitized = True
 
