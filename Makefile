@@ -18,7 +18,7 @@ VERSION := 0.1.0
 
 # udunits: Debian's pkg-config name for udunits2 (libudunits2-dev).
 SERVER_PKGS := libevent libevent_pthreads netcdf hdf5 zlib libpng udunits
-CLIENT_PKGS := x11 xext zlib libpng
+CLIENT_PKGS := x11 xext zlib libpng libturbojpeg
 
 # Recursive (=) so pkg-config runs only when a recipe needs it, after deps.
 WARN     = -Wall -Wextra -Werror -Wshadow -Wno-unused-parameter
@@ -82,10 +82,11 @@ $(BIN)/splatview: $(CLIENT_OBJ) $(COMMON_OBJ)
 	@mkdir -p $(dir $@)
 	$(CC) $^ -o $@ $(CLIENT_LIBS) $(EXTRA_CFLAGS)
 
-# Unit tests link against every server object except main.o.
-$(BUILD)/tests/%: tests/unit/%.c $(SERVER_OBJ) $(COMMON_OBJ)
+# Unit tests link against every server object except main.o, and the
+# client's frame decoders (client/framedec.c: zlib, libturbojpeg).
+$(BUILD)/tests/%: tests/unit/%.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/framedec.o
 	@mkdir -p $(dir $@)
-	$(CC) $(SERVER_CFLAGS) $(shell pkg-config --cflags cmocka) $^ -o $@ $(SERVER_LIBS) $(shell pkg-config --libs cmocka)
+	$(CC) $(SERVER_CFLAGS) $(shell pkg-config --cflags cmocka) $^ -o $@ $(SERVER_LIBS) $(shell pkg-config --libs cmocka libturbojpeg)
 
 # Test/benchmark tools (data generators, image comparison) link like tests.
 $(BUILD)/tools/%: tests/tools/%.c $(SERVER_OBJ) $(COMMON_OBJ)
@@ -102,11 +103,11 @@ $(BUILD)/bench/%: tests/bench/%.c tests/bench/bench_common.h $(SERVER_OBJ) $(COM
 	$(CC) $(SERVER_CFLAGS) $(filter-out %.h,$^) -o $@ $(SERVER_LIBS) -lvolpack
 
 # A harness links the server objects and the client's network code (the
-# FRAME decoder's caller).
-$(BUILD)/fuzz/%: tests/fuzz/%.c tests/fuzz/fuzz_util.h tests/fuzz/replay_main.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/net.o
+# FRAME decoders' caller) and decoders.
+$(BUILD)/fuzz/%: tests/fuzz/%.c tests/fuzz/fuzz_util.h tests/fuzz/replay_main.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/net.o $(BUILD)/client/framedec.o
 	@mkdir -p $(dir $@)
 	$(CC) $(SERVER_CFLAGS) -DFUZZ_REPO_DIR=\"$(CURDIR)\" $(filter-out %.h tests/fuzz/replay_main.c,$^) \
-	   $(if $(FUZZ_ENGINE),-fsanitize=fuzzer,tests/fuzz/replay_main.c) -o $@ $(SERVER_LIBS)
+	   $(if $(FUZZ_ENGINE),-fsanitize=fuzzer,tests/fuzz/replay_main.c) -o $@ $(SERVER_LIBS) $(shell pkg-config --libs libturbojpeg)
 
 tools-bin: $(TOOL_BIN)
 fuzz-bin: $(FUZZ_BIN)

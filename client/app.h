@@ -38,6 +38,7 @@ typedef struct request {
     int kind;
     int channel;                 /* enum channel, or -1 */
     bool low;                    /* a RENDER at drag quality */
+    bool latest;                 /* RENDER LATEST (older frames not started may be dropped) */
     bool counts;                 /* a RENDER or SAVE the render gate waits for */
     double t_sent;               /* ms, monotonic */
     char line[1200];
@@ -118,7 +119,12 @@ typedef struct app {
     char extra_label[80];        /* the extra-dimension button's text */
     tf_view tf;
     /* rendering */
-    bool want_render, want_save, render_inflight, dragging;
+    bool want_render, want_save, dragging;
+    int renders_inflight;        /* RENDERs and SAVEs not answered: 2 while dragging, else 1 */
+    bool camera_moving;          /* the drag turns or zooms the camera (JPEG frames) */
+    bool no_latest;              /* the server answered RENDER LATEST with ERR 400 */
+    bool latest_ok;              /* ... or answered one with a frame */
+    bool latest_probing;         /* a first RENDER LATEST is in flight */
     bool shown_low;              /* the last frame was a drag-quality one */
     int save_count;
     bool save_cbar;              /* Save writes the frame and colour bar here (a local PNG) */
@@ -133,7 +139,11 @@ typedef struct app {
     bool have_frame, frame_new;
     size_t frame_bytes, frame_raw;
     double frame_times[FRAME_TIMES];
+    uint64_t frame_bytes_in[FRAME_TIMES];   /* the socket's byte count at each shown frame */
     int nframe_times;
+    int frame_enc;                /* the last frame's encoding (proto/frame.h) */
+    int frame_tiles;              /* its tiles when a delta, else -1 */
+    char status_logged[300];
     double render_ms, encode_ms;
     /* status line */
     char message[400];

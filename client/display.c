@@ -63,6 +63,7 @@ void display_image(app *a)
     if (a->frame_new) {
         a->frame_new = false;
         a->frame_times[a->nframe_times % FRAME_TIMES] = now_ms();
+        a->frame_bytes_in[a->nframe_times % FRAME_TIMES] = a->net.bytes_in;
         a->nframe_times++;
         trace("shown frame %lu %dx%d via %s", a->frame_id, a->fw, a->fh,
               a->img.use_shm ? "shm" : "putimage");

@@ -40,6 +40,7 @@ static double clamp(double v, double lo, double hi) { return v < lo ? lo : v > h
 
 static void view_changed(app *a, int phase)
 {
+    a->camera_moving = true;
     app_dirty(a, RGBIT(RG_VIEW));
     session_changed(a, phase);
 }

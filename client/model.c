@@ -155,8 +155,13 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
     buf[0] = '\0';
     switch (ch) {
     case CH_FORMAT:
-        return append(buf, n, &pos, "FORMAT %s zlib %d", frame_pixfmt_name(m->pixfmt),
-                      (int)lround(m->zlevel));
+        /* JPEG while the camera moves, lossless (delta when the server
+         * has it) otherwise: docs/protocol.md FORMAT, "Delta frames". */
+        if (m->jpeg_now && m->jpeg_quality > 0 && m->pixfmt != PIX_RGBA8)
+            return append(buf, n, &pos, "FORMAT %s jpeg %d", frame_pixfmt_name(m->pixfmt),
+                          m->jpeg_quality);
+        return append(buf, n, &pos, "FORMAT %s zlib %d%s", frame_pixfmt_name(m->pixfmt),
+                      (int)lround(m->zlevel), m->delta ? " delta" : "");
     case CH_SIZE:
         return append(buf, n, &pos, "SIZE %d %d", m->width, m->height);
     case CH_OPEN:
@@ -415,9 +420,11 @@ long long model_apply(model *m, const char *line)
     }
     if (!strcasecmp(c, "FORMAT")) {
         int pf = nw >= 2 ? frame_pixfmt_parse(w[1]) : -1;
+        if (nw == 5 && !strcasecmp(w[4], "delta"))
+            nw = 4; /* delta is the client's own choice (m->delta) */
         if (pf < 0 || nw > 4 || (nw >= 3 && strcasecmp(w[2], "zlib")) ||
             (nw == 4 && !num(w[3], &x[0])))
-            return 0; /* raw or odd formats: sent as they are, the client decodes any */
+            return 0; /* raw, jpeg or odd formats: sent as they are, the client decodes any */
         m->pixfmt = pf;
         if (nw == 4)
             m->zlevel = x[0];

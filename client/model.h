@@ -73,6 +73,9 @@ typedef struct model {
     int width, height;
     int pixfmt;                   /* proto/frame.h */
     double zlevel;                /* zlib level 0..9 */
+    int jpeg_quality;             /* FORMAT ... jpeg <q> while the camera moves; 0 never */
+    bool jpeg_now;                /* the camera is moving (set by the session) */
+    bool delta;                   /* lossless frames as FORMAT ... delta */
     /* orientation and scale (docs/protocol.md FLIP, SPACING) */
     bool flip[3];                 /* FLIP x|y|z ON on top of the file's orientation */
     bool have_spacing;            /* spacing[] holds the server's spacing (SPACING's answer) */

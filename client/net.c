@@ -23,6 +23,7 @@ void net_init(net_conn *c, const net_callbacks *cb, void *ctx)
     c->state = NET_DOWN;
     c->cb = *cb;
     c->ctx = ctx;
+    framedec_init(&c->dec);
 }
 
 static int grow(void *pbuf, size_t *cap, size_t need)
@@ -89,6 +90,7 @@ int net_connect(net_conn *c, const char *host, int port, char *err, size_t errle
     c->in_len = 0;
     c->in_payload = false;
     c->out_len = 0;
+    framedec_reset(&c->dec);
     if (c->state == NET_UP && c->cb.connected)
         c->cb.connected(c->ctx);
     return 0;
@@ -115,6 +117,7 @@ void net_free(net_conn *c)
     free(c->out);
     free(c->payload);
     free(c->pixels);
+    framedec_free(&c->dec);
     c->in = c->out = NULL;
     c->payload = c->pixels = NULL;
 }
@@ -172,8 +175,9 @@ static void finish_frame(net_conn *c)
         net_close(c, "out of memory for a frame");
         return;
     }
-    if (frame_decode(&c->frame, c->payload, c->pixels) != 0) {
-        net_close(c, "corrupt FRAME payload");
+    const char *why = NULL;
+    if (framedec_decode(&c->dec, &c->frame, c->payload, c->pixels, &why) != 0) {
+        net_close(c, why);
         return;
     }
     if (c->cb.frame)

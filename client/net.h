@@ -2,7 +2,8 @@
  * an output queue written when the socket is writable, and an input state
  * machine (the memcached way) that either collects a text line or the
  * payload bytes of a FRAME unit, so that a frame arriving in many pieces is
- * gathered into one buffer and inflated (proto/frame.h) only when complete. */
+ * gathered into one buffer and decoded (client/framedec.h: zlib, raw,
+ * jpeg, delta) only when complete. */
 #ifndef SPLATVIEW_NET_H
 #define SPLATVIEW_NET_H
 
@@ -10,6 +11,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "client/framedec.h"
 #include "proto/frame.h"
 
 enum net_state { NET_DOWN, NET_CONNECTING, NET_UP };
@@ -39,6 +41,7 @@ typedef struct net_conn {
     size_t payload_got, payload_cap;
     uint8_t *pixels;             /* decoded frame, reused */
     size_t pixels_cap;
+    framedec dec;                /* JPEG and delta decoding, the reference frame */
     /* output */
     char *out;
     size_t out_len, out_cap;

@@ -27,6 +27,8 @@ static void cb_redraw(void *ctx, widget *w, int phase)
 static void cb_model(void *ctx, widget *w, int phase)
 {
     app *a = ctx;
+    /* The View panel's sliders move the camera (JPEG frames while they drag). */
+    a->camera_moving = w->panel == RG_VIEW;
     app_dirty(a, RGBIT(w->panel));
     session_changed(a, phase);
 }
@@ -420,9 +422,12 @@ static void format_bytes(char *buf, size_t n, double b)
         snprintf(buf, n, "%.1f KB", b / 1024);
 }
 
-/* Frames per second over the last burst of frames (gaps under a second). */
-static double recent_fps(const app *a)
+/* Frames per second over the last burst of frames (gaps under a second),
+ * and the bytes a second the socket received over that burst (the link
+ * throughput the frames get: payloads, headers and replies). */
+static double recent_fps(const app *a, double *bytes_per_s)
 {
+    *bytes_per_s = 0;
     int n = a->nframe_times < FRAME_TIMES ? a->nframe_times : FRAME_TIMES;
     if (n < 2)
         return 0;
@@ -435,7 +440,12 @@ static double recent_fps(const app *a)
             break;
         t_first = t;
     }
-    return k > 1 && t_last > t_first ? (k - 1) * 1000.0 / (t_last - t_first) : 0;
+    if (k < 2 || t_last <= t_first)
+        return 0;
+    int first = (last - (k - 1) + FRAME_TIMES) % FRAME_TIMES;
+    *bytes_per_s = (double)(a->frame_bytes_in[last] - a->frame_bytes_in[first]) * 1000.0 /
+                   (t_last - t_first);
+    return (k - 1) * 1000.0 / (t_last - t_first);
 }
 
 static void draw_status(app *a)
@@ -443,13 +453,24 @@ static void draw_status(app *a)
     rect r = a->region[RG_STATUS];
     drw *d = &a->d;
     drw_rect(d, r.x, r.y, r.w, r.h, COL_TITLE, 1);
-    char left[256], bytes[32];
+    char left[256], bytes[32], link[32], enc[32];
     if (a->have_frame) {
+        double bps;
+        double fps = recent_fps(a, &bps);
         format_bytes(bytes, sizeof bytes, (double)a->frame_bytes);
-        snprintf(left, sizeof left, "render %.1f ms | %.1f fps | %s/frame | zlib %.1f:1 | %dx%d%s",
-                 a->render_ms, recent_fps(a), bytes,
-                 a->frame_bytes ? (double)a->frame_raw / (double)a->frame_bytes : 0.0, a->fw,
-                 a->fh, a->shown_low ? " (drag quality)" : "");
+        format_bytes(link, sizeof link, bps);
+        if (a->frame_enc == ENC_DELTA)
+            snprintf(enc, sizeof enc, "delta %d tiles", a->frame_tiles);
+        else
+            snprintf(enc, sizeof enc, "%s %.1f:1", frame_encoding_name(a->frame_enc),
+                     a->frame_bytes ? (double)a->frame_raw / (double)a->frame_bytes : 0.0);
+        snprintf(left, sizeof left, "%.1f fps | %s/frame | link %s/s | %s | render %.1f ms | %dx%d%s",
+                 fps, bytes, link, enc, a->render_ms, a->fw, a->fh,
+                 a->shown_low ? " (drag)" : "");
+        if (trace_enabled && strcmp(left, a->status_logged) != 0) {
+            snprintf(a->status_logged, sizeof a->status_logged, "%s", left);
+            trace("status %s", left);
+        }
     } else {
         snprintf(left, sizeof left, "no frame yet");
     }

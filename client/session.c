@@ -156,11 +156,14 @@ void session_flush(app *a)
      * changes made meanwhile are coalesced). */
     send_channel(a, CH_OPEN);
     send_channel(a, CH_VAR);
-    if (a->ds_inflight > 0 || !a->have_var || a->render_inflight)
+    /* Two frames in flight while dragging (the second renders while the
+     * first crosses the link), one otherwise. */
+    if (a->ds_inflight > 0 || !a->have_var || a->renders_inflight >= (a->dragging ? 2 : 1))
         return;
     if (!a->want_render && !a->want_save)
         return;
     send_indices(a);
+    a->m.jpeg_now = a->dragging && a->camera_moving;
     for (unsigned i = 0; i < sizeof render_channels / sizeof render_channels[0]; i++)
         send_channel(a, render_channels[i]);
     if (a->ds_inflight > 0)
@@ -175,16 +178,21 @@ void session_flush(app *a)
         snprintf(line, sizeof line, "SAVE splatview-%03d.png", ++a->save_count);
         if (send_request(a, RQ_SAVE, -1, line)) {
             last_request(a)->counts = true;
-            a->render_inflight = true;
+            a->renders_inflight++;
         }
         a->want_save = false;
         return;
     }
-    if (send_request(a, RQ_RENDER, -1, "RENDER")) {
+    /* While dragging, RENDER LATEST lets the server drop a frame of ours it
+     * has not started (issue 11); a server without it says ERR 400 once. */
+    bool latest = a->dragging && !a->no_latest && (a->latest_ok || !a->latest_probing);
+    if (send_request(a, RQ_RENDER, -1, latest ? "RENDER LATEST" : "RENDER")) {
         request *r = last_request(a);
         r->counts = true;
         r->low = a->dragging;
-        a->render_inflight = true;
+        r->latest = latest;
+        a->latest_probing |= latest && !a->latest_ok;
+        a->renders_inflight++;
         trace("render %s quality, %d change(s) coalesced", a->dragging ? "drag" : "full",
               a->coalesced);
         a->coalesced = 0;
@@ -299,7 +307,7 @@ void session_save(app *a)
         app_message(a, true, "SAVE: no dataset open");
         return;
     }
-    if (a->save_cbar && a->have_frame && !a->shown_low && !a->render_inflight &&
+    if (a->save_cbar && a->have_frame && !a->shown_low && !a->renders_inflight &&
         !a->want_render) {
         save_local(a);
         return;
@@ -336,6 +344,11 @@ void session_init(app *a)
     a->tf.m = &a->m;
     for (int k = 0; k < 3; k++)
         snprintf(a->axis_name[k], sizeof a->axis_name[k], "%c", "xyz"[k]);
+    /* Lossless frames as deltas, JPEG while the camera moves (-jpeg); both
+     * fall back when the server answers ERR 400. */
+    a->m.delta = true;
+    a->m.jpeg_quality = a->args.jpeg_quality;
+    a->frame_tiles = -1;
 }
 
 void session_connect(app *a)
@@ -353,7 +366,7 @@ static void on_down(void *ctx, const char *why)
     bool was = a->connected;
     a->connected = false;
     a->pcount = 0;
-    a->render_inflight = false;
+    a->renders_inflight = 0;
     a->ds_inflight = 0;
     strlist_clear(&a->collect);
     trace("disconnected: %s", why);
@@ -446,7 +459,7 @@ static void on_connected(void *ctx)
     a->ever_connected = true;
     a->pcount = 0;
     a->ds_inflight = 0;
-    a->render_inflight = false;
+    a->renders_inflight = 0;
     invalidate(a, ~0u);
     trace("connected to %s:%d", a->args.host, a->args.port);
     app_message(a, false, "connected to %s:%d", a->args.host, a->args.port);
@@ -679,6 +692,29 @@ static void slider_date(const char *iso, char *out, size_t n)
 
 static void handle_error(app *a, const request *r, const char *status)
 {
+    if (r->kind == RQ_RENDER && r->latest && !strncmp(status, "ERR 400 ", 8)) {
+        /* No RENDER LATEST on this server: plain RENDER from now on. */
+        trace("render latest: not supported; plain RENDER");
+        a->no_latest = true;
+        a->latest_probing = false;
+        a->want_render = true;
+        return;
+    }
+    if (r->kind == RQ_CHANNEL && r->channel == CH_FORMAT && !strncmp(status, "ERR 400 ", 8) &&
+        (strstr(r->line, " jpeg") || strstr(r->line, " delta"))) {
+        /* A server without JPEG or delta frames: fall back to what it has;
+         * the server keeps its previous FORMAT, so ours goes out again. */
+        bool jpeg = strstr(r->line, " jpeg") != NULL;
+        if (jpeg)
+            a->m.jpeg_quality = 0;
+        else
+            a->m.delta = false;
+        a->sent_valid[CH_FORMAT] = false;
+        a->want_render = true;
+        app_message(a, false, "server has no %s frames: %s", jpeg ? "JPEG" : "delta",
+                    jpeg ? "lossless while dragging" : "full frames");
+        return;
+    }
     if (r->kind == RQ_INDEX) {
         /* Back to what the server holds. */
         app_message(a, true, "%s: %s", r->line, status);
@@ -856,6 +892,10 @@ static void handle_ok(app *a, const request *r, const char *status)
     }
     case RQ_HIST: handle_hist(a); break;
     case RQ_RENDER: {
+        if (r->latest) {
+            a->latest_ok = true;
+            a->latest_probing = false;
+        }
         unsigned long id;
         double rms, ems;
         if (sscanf(status, "OK %lu %lf %lf", &id, &rms, &ems) == 3) {
@@ -897,7 +937,7 @@ static void on_line(void *ctx, char *line)
         handle_error(a, &r, line);
     strlist_clear(&a->collect);
     if (r.counts) {
-        a->render_inflight = false;
+        a->renders_inflight--;
         /* Progressive refinement: a drag-quality frame is followed by a
          * full-quality one once the drag is over. */
         if (r.low && !a->dragging)
@@ -914,6 +954,8 @@ static void on_frame(void *ctx, const frame_header_info *h, const uint8_t *pixel
     size_t n = (size_t)h->width * (size_t)h->height * (size_t)frame_pixfmt_channels(h->pixfmt);
     trace("< FRAME %lu %d %d %s %s %zu", h->id, h->width, h->height,
           frame_pixfmt_name(h->pixfmt), frame_encoding_name(h->encoding), h->nbytes);
+    if (h->encoding == ENC_DELTA)
+        trace("delta %d tile(s)", a->net.dec.last_tiles);
     if (n > a->frame_cap) {
         uint8_t *p = realloc(a->frame, n);
         if (!p) {
@@ -933,6 +975,8 @@ static void on_frame(void *ctx, const frame_header_info *h, const uint8_t *pixel
     a->have_frame = true;
     a->frame_new = true;
     a->shown_low = a->pcount > 0 && a->pending[a->phead].low;
+    a->frame_enc = h->encoding;
+    a->frame_tiles = a->net.dec.last_tiles;
     if (a->local_save_pending && !a->shown_low)
         save_local(a);
     app_dirty(a, RGBIT(RG_IMAGE) | RGBIT(RG_STATUS));

@@ -6,7 +6,7 @@
 #include <zlib.h>
 
 static const char *const pixfmt_names[] = {"rgb8", "rgba8", "gray8"};
-static const char *const encoding_names[] = {"zlib", "raw"};
+static const char *const encoding_names[] = {"zlib", "raw", "jpeg", "delta"};
 
 const char *frame_pixfmt_name(int pixfmt) { return pixfmt_names[pixfmt]; }
 const char *frame_encoding_name(int enc) { return encoding_names[enc]; }
@@ -20,7 +20,7 @@ static int parse_name(const char *name, const char *const *names, int n)
 }
 
 int frame_pixfmt_parse(const char *name) { return parse_name(name, pixfmt_names, 3); }
-int frame_encoding_parse(const char *name) { return parse_name(name, encoding_names, 2); }
+int frame_encoding_parse(const char *name) { return parse_name(name, encoding_names, 4); }
 
 int frame_pixfmt_channels(int pixfmt)
 {
@@ -80,6 +80,18 @@ int frame_header(char *buf, size_t bufsize, unsigned long id, int w, int h, int 
                     frame_pixfmt_name(pixfmt), frame_encoding_name(enc), nbytes);
 }
 
+size_t frame_payload_bound(int w, int h, int pixfmt, int enc)
+{
+    size_t px = (size_t)w * (size_t)h, raw = px * (size_t)frame_pixfmt_channels(pixfmt);
+    switch (enc) {
+    case ENC_RAW: return raw;
+    case ENC_JPEG: return (size_t)(w + 15) * (size_t)(h + 15) * 6 + 2048;
+    /* 8 bytes of header, then at worst every 1x1 tile with its index. */
+    case ENC_DELTA: return compressBound((uLong)(8 + 4 * px + raw)) + 64;
+    default: return compressBound((uLong)raw) + 64;
+    }
+}
+
 int frame_parse_header(const char *line, frame_header_info *out)
 {
     char fmt[16], enc[16];
@@ -95,7 +107,7 @@ int frame_parse_header(const char *line, frame_header_info *out)
     size_t raw = (size_t)w * (size_t)h * (size_t)frame_pixfmt_channels(pf);
     if (en == ENC_RAW && nbytes != raw)
         return -1;
-    if (nbytes > compressBound((uLong)raw) + 64)
+    if (nbytes > frame_payload_bound(w, h, pf, en))
         return -1;
     out->id = id;
     out->width = w;
@@ -109,6 +121,8 @@ int frame_parse_header(const char *line, frame_header_info *out)
 int frame_decode(const frame_header_info *h, const uint8_t *payload, uint8_t *pixels)
 {
     size_t raw = (size_t)h->width * (size_t)h->height * (size_t)frame_pixfmt_channels(h->pixfmt);
+    if (h->encoding != ENC_RAW && h->encoding != ENC_ZLIB)
+        return -1;
     if (h->encoding == ENC_RAW) {
         if (h->nbytes != raw)
             return -1;

@@ -4,7 +4,10 @@
  *     <exactly nbytes bytes>
  *
  * pixfmt rgb8 | rgba8 | gray8, rows top first; encoding zlib (an RFC 1950
- * stream of the pixel bytes) or raw.  (../shared/PROTOCOL.md, Replies.) */
+ * stream of the pixel bytes), raw, jpeg (a baseline JFIF image) or delta
+ * (the tiles changed since the previous lossless frame; docs/protocol.md,
+ * "Delta frames").  jpeg and delta are decoded by the client
+ * (client/framedec.h: they need libturbojpeg and the previous frame). */
 #ifndef SPLATD_FRAME_H
 #define SPLATD_FRAME_H
 
@@ -12,7 +15,7 @@
 #include <stdint.h>
 
 enum frame_pixfmt { PIX_RGB8 = 0, PIX_RGBA8 = 1, PIX_GRAY8 = 2 };
-enum frame_encoding { ENC_ZLIB = 0, ENC_RAW = 1 };
+enum frame_encoding { ENC_ZLIB = 0, ENC_RAW = 1, ENC_JPEG = 2, ENC_DELTA = 3 };
 
 const char *frame_pixfmt_name(int pixfmt);
 int frame_pixfmt_parse(const char *name);        /* -1 if unknown */
@@ -44,8 +47,14 @@ typedef struct frame_header_info {
  * a well-formed FRAME header within limits (w, h 1..4096). */
 int frame_parse_header(const char *line, frame_header_info *out);
 
-/* Decodes a payload into pixels (w*h*channels bytes, caller-allocated).
- * Returns 0, or -1 if the payload is corrupt or the wrong size. */
+/* The largest payload a well-formed header may announce for its encoding
+ * (zlib's bound over the raw, or the delta's worst-case tile list; a JPEG's
+ * worst case, libjpeg-turbo's tjBufSize for 4:4:4). */
+size_t frame_payload_bound(int w, int h, int pixfmt, int enc);
+
+/* Decodes a zlib or raw payload into pixels (w*h*channels bytes,
+ * caller-allocated).  Returns 0, or -1 if the payload is corrupt or the
+ * wrong size (and for jpeg and delta, which this does not decode). */
 int frame_decode(const frame_header_info *h, const uint8_t *payload, uint8_t *pixels);
 
 #endif

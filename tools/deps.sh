@@ -4,9 +4,9 @@
 # Usage: tools/deps.sh [build|test|bench|fuzz]   (test implies build; bench and fuzz imply test)
 set -e
 want=${1:-build}
-pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev libudunits2-dev"
+pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev libudunits2-dev libturbojpeg0-dev"
 case "$want" in
-  test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd" ;;
+  test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd libjpeg-turbo-progs" ;;
 esac
 case "$want" in
   bench) pkgs="$pkgs libvolpack1-dev python3-vtk9 python3-numpy" ;;

@@ -78,6 +78,27 @@ def count(entries, pred):
     return sum(1 for _, m in entries if pred(m))
 
 
+def max_renders_in_flight(msgs):
+    """The most RENDERs (RENDER, RENDER LATEST) waiting for their status
+    line at once: every request sent joins a FIFO, every status line
+    answers its head (replies come in request order)."""
+    fifo, most = [], 0
+    for m in msgs:
+        if m.startswith("> "):
+            fifo.append(m[2:])
+        elif m.startswith("< OK") or m.startswith("< ERR "):
+            fifo.pop(0)
+        most = max(most, sum(1 for r in fifo if r.split()[0] == "RENDER"))
+    return most
+
+
+# Today's splatd has no JPEG or delta frames and no RENDER LATEST: the
+# client tries them and falls back (docs/splatview.1); these are those ERRs.
+FALLBACK_ERRS = ("ERR 400 FORMAT: encoding must be one of zlib|raw",
+                 "ERR 400 FORMAT: too many arguments",
+                 "ERR 400 RENDER: too many arguments")
+
+
 def test_x11_24bit_truecolor_matches_server_frame():
     with xharness.Xvfb(24) as x, harness.Server() as s:
         with viewer(x, s.port, ["-e", NEGHIP]) as v:
@@ -168,19 +189,10 @@ def test_x11_drag_coalesces_low_quality_then_one_full_render():
             motions = [m for m in during if m.startswith("motion")]
             assert views and renders_low, msgs
             # Coalesced: fewer VIEW commands than pointer positions, never
-            # more than one RENDER in flight.
+            # more than two RENDERs in flight while dragging (issue 11).
             assert len(views) < steps, "%d VIEWs for %d motions: not coalesced" % (len(views), steps)
             assert len(views) <= len(motions)
-            # A RENDER's reply is the status line after its FRAME.
-            inflight, after_frame = 0, False
-            for m in msgs:
-                if m == "> RENDER":
-                    inflight += 1
-                    assert inflight <= 1, "two RENDERs in flight: %s" % msgs
-                elif m.startswith("< FRAME"):
-                    after_frame = True
-                elif after_frame and (m.startswith("< OK") or m.startswith("< ERR")):
-                    inflight, after_frame = inflight - 1, False
+            assert max_renders_in_flight(msgs) <= 2, msgs
             # Low QUALITY while dragging (0.5 = half of 1), set before the
             # first drag render.
             first_low = msgs.index(renders_low[0])
@@ -379,7 +391,8 @@ def test_x11_lists_and_opens_a_name_with_spaces():
                 statuses = [m for _, m in v.statuses(e)]
                 assert any(m.startswith('OK "my brick_32x32x32_uint8.raw" value 32 32 32 1 ')
                            for m in statuses), statuses
-                assert not any(m.startswith("ERR") for m in statuses), statuses
+                assert not any(m.startswith("ERR") and not m.startswith(FALLBACK_ERRS)
+                               for m in statuses), statuses
                 check_matches_server(v, s.port, 2.0, e)
     finally:
         shutil.rmtree(root)

@@ -2,7 +2,8 @@
  * "Fuzzing").  The input is what a server sends; it goes, in pieces of
  * varying size, through one end of a socket pair into splatview's own
  * input state machine (client/net.c: lines, FRAME headers parsed with
- * frame_parse_header, payloads gathered and inflated with frame_decode),
+ * frame_parse_header, payloads gathered and decoded by client/framedec.c:
+ * zlib, raw, jpeg, delta onto the previous frame),
  * then the sending end is closed.  Every decoded frame's pixels are read;
  * every line handed over must be one line. */
 #include <errno.h>
@@ -34,7 +35,7 @@ static void on_frame(void *ctx, const frame_header_info *h, const uint8_t *pixel
 {
     (void)ctx;
     if (h->width < 1 || h->height < 1 || h->width > 4096 || h->height > 4096 || h->pixfmt < 0 ||
-        h->pixfmt > 2 || h->encoding < 0 || h->encoding > 1) {
+        h->pixfmt > 2 || h->encoding < 0 || h->encoding > 3) {
         fprintf(stderr, "fuzz_frame: frame header out of its limits\n");
         abort();
     }

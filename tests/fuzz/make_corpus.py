@@ -10,7 +10,9 @@
              truncated copies (a damaged file is an input too).
   frame/     the bytes a real splatd sends: a running daemon (bin/splatd)
              renders small frames of a real volume in every pixel format and
-             encoding; each seed is the raw reply stream of a few commands.
+             encoding; each seed is the raw reply stream of a few commands
+             (JPEG and delta frames through tests/x11/frameproxy.py until
+             splatd makes them).
   commands/  protocol scripts: every command of the table with good and bad
              arguments, against the data root the harness builds.
 
@@ -211,6 +213,50 @@ def make_netcdf():
         print("netcdf/%s: %d bytes" % (cut, int(len(data) * frac)))
 
 
+def frame_seed(port, cmds):
+    sock = socket.create_connection(("127.0.0.1", port), timeout=30)
+    sock.sendall(b"OPEN bucky_32x32x32_uint8.raw 32 32 32 uint8\n")
+    buf = b""
+    while b"\n" not in buf:
+        buf += sock.recv(65536)
+    # The seed is everything after OPEN's reply, up to PING's.
+    sock.sendall(("\n".join(cmds) + "\nPING\n").encode())
+    buf = b""
+    while not buf.endswith(b"OK PONG\n"):
+        chunk = sock.recv(65536)
+        if not chunk:
+            break
+        buf += chunk
+    sock.close()
+    return buf
+
+
+def make_frame_encoded():
+    """JPEG and delta frames (docs/protocol.md), made by
+    tests/x11/frameproxy.py from a real splatd's frames until splatd sends
+    them itself."""
+    from harness import Server
+    sys.path.insert(0, os.path.join(os.path.dirname(HERE), "x11"))
+    import frameproxy
+
+    out = os.path.join(CORPUS, "frame")
+    scripts = {
+        "rgb8_jpeg": ["SIZE 16 16", "FORMAT rgb8 jpeg 75", "RENDER"],
+        "gray8_jpeg": ["SIZE 24 16", "FORMAT gray8 jpeg 40", "RENDER"],
+        "rgb8_delta": ["SIZE 40 33", "FORMAT rgb8 zlib 1 delta", "RENDER", "OPACITY 0 0 255 0.6",
+                       "RENDER", "RENDER", "FORMAT rgb8 jpeg 50", "RENDER",
+                       "FORMAT rgb8 zlib 1 delta", "RENDER", "CLIP 1 0 0 20", "RENDER",
+                       "VIEW 10 0", "RENDER"],
+    }
+    with Server() as s, frameproxy.FrameProxy(s.port, tile=16) as p:
+        for name, cmds in scripts.items():
+            buf = frame_seed(p.port, cmds)
+            assert b"FRAME " in buf, (name, buf[:200])
+            with open(os.path.join(out, name), "wb") as f:
+                f.write(buf)
+            print("frame/%s: %d bytes" % (name, len(buf)))
+
+
 def make_frame():
     from harness import Server
 
@@ -229,24 +275,12 @@ def make_frame():
     }
     with Server() as s:
         for name, cmds in scripts.items():
-            sock = socket.create_connection(("127.0.0.1", s.port), timeout=30)
-            sock.sendall(b"OPEN bucky_32x32x32_uint8.raw 32 32 32 uint8\n")
-            buf = b""
-            while b"\n" not in buf:
-                buf += sock.recv(65536)
-            # The seed is everything after OPEN's reply, up to PING's.
-            sock.sendall(("\n".join(cmds) + "\nPING\n").encode())
-            buf = b""
-            while not buf.endswith(b"OK PONG\n"):
-                chunk = sock.recv(65536)
-                if not chunk:
-                    break
-                buf += chunk
-            sock.close()
+            buf = frame_seed(s.port, cmds)
             assert b"FRAME " in buf, (name, buf[:200])
             with open(os.path.join(out, name), "wb") as f:
                 f.write(buf)
             print("frame/%s: %d bytes" % (name, len(buf)))
+    make_frame_encoded()
 
 
 # Every command of the table (server/commands.c), good and bad arguments.

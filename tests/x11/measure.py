@@ -36,7 +36,7 @@ def client_share(entries):
     """Median ms per frame spent in the client: FRAME header to its status
     line (payload and inflate) plus status line to frame on screen (dither
     or convert and put), and idle gaps between a reply and the next RENDER."""
-    sends = [t for t, m in entries if m == "> RENDER"]
+    sends = [t for t, m in entries if m.split()[:2] == [">", "RENDER"]]
     frames, oks, after = [], [], False
     for t, m in entries:
         if m.startswith("< FRAME"):
@@ -55,7 +55,7 @@ def client_share(entries):
 
 def analyse(entries, t_start, t_end):
     motions = [t for t, m in entries if m.startswith("motion") and t_start <= t <= t_end]
-    renders = [t for t, m in entries if m == "> RENDER"]
+    renders = [t for t, m in entries if m.split()[:2] == [">", "RENDER"]]
     shown = [t for t, m in entries if m.startswith("shown frame")]
     # The k-th RENDER produces the k-th frame shown (one in flight, in order).
     lat = []
