@@ -5,8 +5,9 @@
  *
  * pixfmt rgb8 | rgba8 | gray8, rows top first; encoding zlib (an RFC 1950
  * stream of the pixel bytes), raw, jpeg (a baseline JFIF image) or delta
- * (the tiles changed since the previous frame: docs/protocol.md, "Delta
- * frames").  (../shared/PROTOCOL.md, Replies.) */
+ * (the tiles changed since the previous lossless frame; docs/protocol.md,
+ * "Delta frames").  jpeg is decoded by the client (client/framedec.h:
+ * libturbojpeg). */
 #ifndef SPLATD_FRAME_H
 #define SPLATD_FRAME_H
 
@@ -47,9 +48,14 @@ typedef struct frame_header_info {
  * a well-formed FRAME header within limits (w, h 1..4096). */
 int frame_parse_header(const char *line, frame_header_info *out);
 
+/* The largest payload a well-formed header may announce for its encoding
+ * (zlib's bound over the raw, or the delta's worst-case tile list; a JPEG's
+ * worst case, libjpeg-turbo's tjBufSize for 4:4:4). */
+size_t frame_payload_bound(int w, int h, int pixfmt, int enc);
+
 /* Decodes a zlib or raw payload into pixels (w*h*channels bytes,
  * caller-allocated).  Returns 0, or -1 if the payload is corrupt or the
- * wrong size, or the encoding is jpeg or delta (see frame_apply_delta). */
+ * wrong size (and for jpeg and delta, which this does not decode). */
 int frame_decode(const frame_header_info *h, const uint8_t *payload, uint8_t *pixels);
 
 /* Applies a delta payload to pixels, which holds the previous frame of the
