@@ -145,6 +145,7 @@ typedef struct app {
     int frame_tiles;              /* its tiles when a delta, else -1 */
     char status_logged[300];
     double render_ms, encode_ms;
+    long frames_dropped;          /* RENDER LATEST answered OK skipped (docs/protocol.md) */
     /* status line */
     char message[400];
     bool message_error;

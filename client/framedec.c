@@ -16,7 +16,6 @@ void framedec_free(framedec *f)
     if (f->tj)
         tjDestroy(f->tj);
     free(f->ref);
-    free(f->scratch);
     framedec_init(f);
 }
 
@@ -53,55 +52,27 @@ int framedec_jpeg(void **tj, const uint8_t *jpeg, size_t n, int w, int h, int pi
                          pixfmt == PIX_GRAY8 ? TJPF_GRAY : TJPF_RGB, 0) == 0 ? 0 : -1;
 }
 
-static uint32_t le32(const uint8_t *p)
+/* The tile count of a delta payload: its header's third field (docs/protocol.md
+ * "Delta frames"), read by inflating the first 8 bytes.  -1 if they do not
+ * inflate. */
+static int delta_ntiles(const uint8_t *payload, size_t n)
 {
-    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
-}
-
-/* Walks the tile list; with ref NULL only checks it.  Tiles are row-major
- * from the top left, ceil(w/tile_w) a row, clipped at the right and bottom
- * edges; indices increase. */
-static int walk_tiles(const uint8_t *list, size_t n, int w, int h, int ch, uint8_t *ref)
-{
-    if (n < 8)
+    uint8_t hd[8];
+    z_stream zs;
+    memset(&zs, 0, sizeof zs);
+    if (inflateInit(&zs) != Z_OK)
         return -1;
-    int tw = list[0] | list[1] << 8, th = list[2] | list[3] << 8;
-    uint32_t ntiles = le32(list + 4);
-    if (tw < 1 || th < 1)
+    zs.next_in = (Bytef *)payload;
+    zs.avail_in = (uInt)n;
+    zs.next_out = hd;
+    zs.avail_out = sizeof hd;
+    int zr = inflate(&zs, Z_SYNC_FLUSH);
+    inflateEnd(&zs);
+    if ((zr != Z_OK && zr != Z_STREAM_END) || zs.avail_out != 0)
         return -1;
-    uint32_t cols = (uint32_t)((w + tw - 1) / tw), rows = (uint32_t)((h + th - 1) / th);
-    uint64_t total = (uint64_t)cols * rows;
-    if (ntiles > total)
-        return -1;
-    size_t pos = 8;
-    int64_t prev = -1;
-    for (uint32_t k = 0; k < ntiles; k++) {
-        if (n - pos < 4)
-            return -1;
-        uint32_t i = le32(list + pos);
-        pos += 4;
-        if ((int64_t)i <= prev || i >= total)
-            return -1;
-        prev = i;
-        int x0 = (int)(i % cols) * tw, y0 = (int)(i / cols) * th;
-        int cw = w - x0 < tw ? w - x0 : tw, chh = h - y0 < th ? h - y0 : th;
-        size_t row = (size_t)cw * (size_t)ch, bytes = row * (size_t)chh;
-        if (n - pos < bytes)
-            return -1;
-        if (ref)
-            for (int y = 0; y < chh; y++)
-                memcpy(ref + ((size_t)(y0 + y) * (size_t)w + (size_t)x0) * (size_t)ch,
-                       list + pos + (size_t)y * row, row);
-        pos += bytes;
-    }
-    return pos == n ? (int)ntiles : -1;
-}
-
-int framedec_apply_tiles(const uint8_t *list, size_t n, int w, int h, int channels, uint8_t *ref)
-{
-    if (walk_tiles(list, n, w, h, channels, NULL) < 0)
-        return -1;
-    return walk_tiles(list, n, w, h, channels, ref);
+    uint32_t v = (uint32_t)hd[4] | (uint32_t)hd[5] << 8 | (uint32_t)hd[6] << 16 |
+                 (uint32_t)hd[7] << 24;
+    return v > (uint32_t)INT32_MAX ? -1 : (int)v;
 }
 
 int framedec_decode(framedec *f, const frame_header_info *h, const uint8_t *payload,
@@ -123,22 +94,16 @@ int framedec_decode(framedec *f, const frame_header_info *h, const uint8_t *payl
             *why = "delta frame without a matching previous frame";
             return -1;
         }
-        size_t bound = 8 + 4 * (size_t)h->width * (size_t)h->height + raw;
-        if (grow(&f->scratch, &f->scratch_cap, bound) != 0) {
-            *why = "out of memory for a delta frame";
-            return -1;
-        }
-        uLongf got = (uLongf)bound;
-        uLong used = (uLong)h->nbytes;
-        int tiles = -1;
-        if (uncompress2(f->scratch, &got, payload, &used) == Z_OK && used == h->nbytes)
-            tiles = framedec_apply_tiles(f->scratch, got, h->width, h->height, ch, f->ref);
-        if (tiles < 0) {
+        /* proto/frame.c's decoder, the one the server's tests use too; it
+         * may leave the reference partly updated when it fails, so a failed
+         * delta drops it (the connection is closed anyway). */
+        if (frame_apply_delta(h, payload, f->ref) != 0) {
+            f->have_ref = false;
             *why = "corrupt delta frame";
             return -1;
         }
         memcpy(pixels, f->ref, raw);
-        f->last_tiles = tiles;
+        f->last_tiles = delta_ntiles(payload, h->nbytes);
         return 0;
     }
     default:

@@ -1,7 +1,8 @@
 /* Decoding the FRAME payloads splatview receives (docs/protocol.md, FRAME
  * and "Delta frames"): zlib and raw through proto/frame.h, jpeg through
- * libjpeg-turbo's TurboJPEG API, delta by copying the listed tiles into the
- * reference - the last lossless frame of the connection, which this keeps.
+ * libjpeg-turbo's TurboJPEG API, delta by proto/frame.h's frame_apply_delta
+ * onto the reference - the last lossless frame of the connection, which
+ * this keeps.
  * A JPEG frame is never a reference (it is lossy; the server's next
  * lossless frame after one is full). */
 #ifndef SPLATVIEW_FRAMEDEC_H
@@ -19,8 +20,6 @@ typedef struct framedec {
     size_t ref_cap;
     int ref_w, ref_h, ref_pixfmt;
     bool have_ref;
-    uint8_t *scratch;            /* an inflated delta payload */
-    size_t scratch_cap;
     int last_tiles;              /* tiles of the last delta frame; -1 after a full one */
 } framedec;
 
@@ -38,9 +37,5 @@ int framedec_decode(framedec *f, const frame_header_info *h, const uint8_t *payl
 /* A JFIF image of exactly w x h into out as pixfmt rgb8 or gray8. */
 int framedec_jpeg(void **tj, const uint8_t *jpeg, size_t n, int w, int h, int pixfmt,
                   uint8_t *out);
-/* An inflated delta payload (tile_w, tile_h, ntiles, then the tiles) onto
- * ref (w x h, channels bytes a pixel); ref is untouched unless the whole
- * list is well formed.  Returns the number of tiles, or -1. */
-int framedec_apply_tiles(const uint8_t *list, size_t n, int w, int h, int channels, uint8_t *ref);
 
 #endif

@@ -464,9 +464,12 @@ static void draw_status(app *a)
         else
             snprintf(enc, sizeof enc, "%s %.1f:1", frame_encoding_name(a->frame_enc),
                      a->frame_bytes ? (double)a->frame_raw / (double)a->frame_bytes : 0.0);
-        snprintf(left, sizeof left, "%.1f fps | %s/frame | link %s/s | %s | render %.1f ms | %dx%d%s",
+        char dropped[32] = "";
+        if (a->frames_dropped)
+            snprintf(dropped, sizeof dropped, " | %ld dropped", a->frames_dropped);
+        snprintf(left, sizeof left, "%.1f fps | %s/frame | link %s/s | %s | render %.1f ms | %dx%d%s%s",
                  fps, bytes, link, enc, a->render_ms, a->fw, a->fh,
-                 a->shown_low ? " (drag)" : "");
+                 a->shown_low ? " (drag)" : "", dropped);
         if (trace_enabled && strcmp(left, a->status_logged) != 0) {
             snprintf(a->status_logged, sizeof a->status_logged, "%s", left);
             trace("status %s", left);

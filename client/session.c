@@ -896,6 +896,15 @@ static void handle_ok(app *a, const request *r, const char *status)
             a->latest_ok = true;
             a->latest_probing = false;
         }
+        if (!strcmp(status, "OK skipped")) {
+            /* The server dropped this frame: a newer RENDER waited behind
+             * it (docs/protocol.md RENDER LATEST); the next frame is that
+             * one's, with the newest view. */
+            a->frames_dropped++;
+            trace("render skipped by the server: %ld dropped", a->frames_dropped);
+            app_dirty(a, RGBIT(RG_STATUS));
+            break;
+        }
         unsigned long id;
         double rms, ems;
         if (sscanf(status, "OK %lu %lf %lf", &id, &rms, &ems) == 3) {

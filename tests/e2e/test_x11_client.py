@@ -92,13 +92,6 @@ def max_renders_in_flight(msgs):
     return most
 
 
-# Today's splatd has no JPEG or delta frames and no RENDER LATEST: the
-# client tries them and falls back (docs/splatview.1); these are those ERRs.
-FALLBACK_ERRS = ("ERR 400 FORMAT: encoding must be one of zlib|raw",
-                 "ERR 400 FORMAT: too many arguments",
-                 "ERR 400 RENDER: too many arguments")
-
-
 def test_x11_24bit_truecolor_matches_server_frame():
     with xharness.Xvfb(24) as x, harness.Server() as s:
         with viewer(x, s.port, ["-e", NEGHIP]) as v:
@@ -391,8 +384,7 @@ def test_x11_lists_and_opens_a_name_with_spaces():
                 statuses = [m for _, m in v.statuses(e)]
                 assert any(m.startswith('OK "my brick_32x32x32_uint8.raw" value 32 32 32 1 ')
                            for m in statuses), statuses
-                assert not any(m.startswith("ERR") and not m.startswith(FALLBACK_ERRS)
-                               for m in statuses), statuses
+                assert not any(m.startswith("ERR") for m in statuses), statuses
                 check_matches_server(v, s.port, 2.0, e)
     finally:
         shutil.rmtree(root)

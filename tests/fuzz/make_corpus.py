@@ -10,9 +10,8 @@
              truncated copies (a damaged file is an input too).
   frame/     the bytes a real splatd sends: a running daemon (bin/splatd)
              renders small frames of a real volume in every pixel format and
-             encoding; each seed is the raw reply stream of a few commands
-             (JPEG and delta frames through tests/x11/frameproxy.py until
-             splatd makes them).
+             encoding (JPEG and delta included); each seed is the raw reply
+             stream of a few commands.
   commands/  protocol scripts: every command of the table with good and bad
              arguments, against the data root the harness builds.
 
@@ -232,12 +231,8 @@ def frame_seed(port, cmds):
 
 
 def make_frame_encoded():
-    """JPEG and delta frames (docs/protocol.md), made by
-    tests/x11/frameproxy.py from a real splatd's frames until splatd sends
-    them itself."""
+    """JPEG and delta frames (docs/protocol.md), as splatd sends them."""
     from harness import Server
-    sys.path.insert(0, os.path.join(os.path.dirname(HERE), "x11"))
-    import frameproxy
 
     out = os.path.join(CORPUS, "frame")
     scripts = {
@@ -248,9 +243,9 @@ def make_frame_encoded():
                        "FORMAT rgb8 zlib 1 delta", "RENDER", "CLIP 1 0 0 20", "RENDER",
                        "VIEW 10 0", "RENDER"],
     }
-    with Server() as s, frameproxy.FrameProxy(s.port, tile=16) as p:
+    with Server() as s:
         for name, cmds in scripts.items():
-            buf = frame_seed(p.port, cmds)
+            buf = frame_seed(s.port, cmds)
             assert b"FRAME " in buf, (name, buf[:200])
             with open(os.path.join(out, name), "wb") as f:
                 f.write(buf)

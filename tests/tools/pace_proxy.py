@@ -41,6 +41,7 @@ class _Pipe:
         self.cv = threading.Condition()
         self.eof = False
         self.bytes = 0
+        self.hold_until = 0.0
         self.threads = [threading.Thread(target=self._read, daemon=True),
                         threading.Thread(target=self._write, daemon=True)]
         for t in self.threads:
@@ -57,7 +58,8 @@ class _Pipe:
                     start = max(now, self.link_free)
                     leave = start + (len(data) * 8.0 / self.rate if self.rate else 0.0)
                     self.link_free = leave
-                    heapq.heappush(self.queue, (leave + self.delay, self.seq, data))
+                    at = max(leave + self.delay, self.hold_until)
+                    heapq.heappush(self.queue, (at, self.seq, data))
                     self.seq += 1
                     self.cv.notify()
         except OSError:
@@ -80,6 +82,10 @@ class _Pipe:
                         self.cv.wait(wait)
                         continue
                     heapq.heappop(self.queue)
+                    # Everything due goes in one write (a held burst
+                    # arrives together, as TCP delivers it after a stall).
+                    while self.queue and self.queue[0][0] <= time.monotonic():
+                        data += heapq.heappop(self.queue)[2]
                 self.dst.sendall(data)
                 self.bytes += len(data)
         except OSError:
@@ -123,6 +129,16 @@ class PaceProxy:
             # Down: the paced direction.  Up: requests, delay only.
             self.pipes.append(_Pipe(server, client, self.rate, self.delay))
             self.pipes.append(_Pipe(client, server, 0, self.delay))
+
+    def hold_up(self, seconds):
+        """Stalls the client-to-server direction: what the clients send in
+        the next `seconds` is delivered at once when they are over (a
+        stalled uplink: a lost segment retransmitted, TCP then delivering
+        everything behind it in order)."""
+        until = time.monotonic() + seconds
+        for p in self.pipes[1::2]:
+            with p.cv:
+                p.hold_until = until
 
     def bytes_down(self):
         return sum(p.bytes for p in self.pipes[0::2])

@@ -1,5 +1,6 @@
 /* Unit tests: splatview's decoders of JPEG and delta frames
- * (client/framedec.c; docs/protocol.md, FRAME and "Delta frames").  The
+ * (client/framedec.c: TurboJPEG, and proto/frame.c's frame_apply_delta
+ * onto the reference it keeps; docs/protocol.md, FRAME and "Delta frames").  The
  * payloads are made here, independently of any server code: JPEG by
  * libjpeg-turbo's tjCompress2, delta tile lists by hand (the documented
  * layout, little-endian) and deflated with zlib's compress2.  Expected
@@ -250,6 +251,23 @@ static void test_delta_sequence_rebuilds_frames(void **state)
     }
 }
 
+/* A malformed list is refused through framedec_decode (proto/frame.c's
+ * frame_apply_delta does the work) and drops the reference, which may be
+ * partly updated: the next delta is refused until a full frame comes. */
+static int refused_then_restored(framedec *f, const list *l, const uint8_t *ref, int w, int h,
+                                 uint8_t *out)
+{
+    static list zero;
+    if (decode_delta(f, l, w, h, PIX_RGB8, out, NULL) != -1 || f->have_ref)
+        return -1;
+    make_list(&zero, ref, w, h, 3, 8, 8, NULL, 0);
+    if (decode_delta(f, &zero, w, h, PIX_RGB8, out, NULL) != -1)
+        return -1;
+    if (decode_zlib_full(f, ref, w, h, PIX_RGB8, out) != 0 || !f->have_ref)
+        return -1;
+    return 0;
+}
+
 static void test_delta_rejects_malformed_lists(void **state)
 {
     const int w = 40, h = 20, ch = 3;
@@ -266,6 +284,7 @@ static void test_delta_rejects_malformed_lists(void **state)
     /* Another size or pixfmt than the reference: refused. */
     make_list(&l, ref, w - 1, h, ch, 8, 8, NULL, 0);
     assert_int_equal(decode_delta(&f, &l, w - 1, h, PIX_RGB8, out, NULL), -1);
+    assert_true(f.have_ref);
     memcpy(want, ref, n);
     change_rect(want, w, ch, 0, 0, 40, 20, 50);
     /* 5 x 3 tiles of 8x8: indices must increase and stay below 15. */
@@ -275,33 +294,42 @@ static void test_delta_rejects_malformed_lists(void **state)
     } bad[] = {{{2, 1}, 2}, {{4, 4}, 2}, {{15}, 1}};
     for (unsigned i = 0; i < sizeof bad / sizeof bad[0]; i++) {
         make_list(&l, want, w, h, ch, 8, 8, bad[i].tiles, bad[i].n);
-        assert_int_equal(framedec_apply_tiles(l.b, l.n, w, h, ch, ref), -1);
+        assert_int_equal(refused_then_restored(&f, &l, ref, w, h, out), 0);
     }
-    make_list(&l, want, w, h, ch, 8, 8, (const uint32_t[]){1, 2}, 2);
     /* truncated, trailing bytes, more tiles announced than listed, tile size 0 */
-    assert_int_equal(framedec_apply_tiles(l.b, l.n - 1, w, h, ch, ref), -1);
-    l.b[l.n] = 0;
-    assert_int_equal(framedec_apply_tiles(l.b, l.n + 1, w, h, ch, ref), -1);
+    make_list(&l, want, w, h, ch, 8, 8, (const uint32_t[]){1, 2}, 2);
+    l.n--;
+    assert_int_equal(refused_then_restored(&f, &l, ref, w, h, out), 0);
+    l.n++;
+    l.b[l.n++] = 0;
+    assert_int_equal(refused_then_restored(&f, &l, ref, w, h, out), 0);
+    l.n--;
     l.b[4] = 3;
-    assert_int_equal(framedec_apply_tiles(l.b, l.n, w, h, ch, ref), -1);
+    assert_int_equal(refused_then_restored(&f, &l, ref, w, h, out), 0);
     l.b[4] = 2;
     l.b[0] = l.b[1] = 0;
-    assert_int_equal(framedec_apply_tiles(l.b, l.n, w, h, ch, ref), -1);
-    /* None of the refused lists touched the reference. */
-    uint8_t *orig = malloc(n);
-    picture(orig, w, h, ch, 3);
-    assert_memory_equal(ref, orig, n);
+    assert_int_equal(refused_then_restored(&f, &l, ref, w, h, out), 0);
+    /* The well-formed list still applies: tiles 1 and 2 of `want` over ref. */
+    l.b[0] = 8;
+    assert_int_equal(decode_delta(&f, &l, w, h, PIX_RGB8, out, NULL), 0);
+    assert_int_equal(f.last_tiles, 2);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            size_t i = ((size_t)y * w + x) * ch;
+            const uint8_t *src = (y < 8 && x >= 8 && x < 24) ? want : ref;
+            assert_memory_equal(out + i, src + i, ch);
+        }
     /* A payload that does not inflate: refused. */
     frame_header_info hi;
     header(&hi, w, h, PIX_RGB8, ENC_DELTA, 10);
     const char *why = NULL;
     assert_int_equal(framedec_decode(&f, &hi, (const uint8_t *)"not zlib!!", out, &why), -1);
     assert_non_null(why);
+    assert_false(f.have_ref);
     framedec_free(&f);
     free(ref);
     free(want);
     free(out);
-    free(orig);
 }
 
 static void test_header_bounds_per_encoding(void **state)

@@ -12,6 +12,13 @@ the XShmPutImage.  Delivery from xdotool through the X server is not
 included (well under a millisecond on one machine).
 
     python3 tests/x11/measure.py [seconds]
+    python3 tests/x11/measure.py --compare OLD_SPLATD [runs] [seconds]
+
+--compare: the 24-bit visual only, splatview against this tree's splatd
+(SPLATD_BIN or bin/splatd) with its default JPEG 75 while dragging and with
+-jpeg 0 (lossless), and against OLD_SPLATD (an older build, e.g. one
+before TCP_NODELAY; a server without JPEG gets lossless frames) with -jpeg
+0, alternating, `runs` times each (default 3): medians and ranges.
 """
 import os
 import statistics
@@ -53,24 +60,44 @@ def client_share(entries):
     return inflate + display, statistics.median(gaps)
 
 
+def render_frames(entries):
+    """(time sent, time shown) of every RENDER that got a frame, in order:
+    requests and status lines paired through a FIFO (replies come in
+    request order), the status line's id to the frame's `shown frame` line.
+    A RENDER LATEST answered `OK skipped` has no frame and is left out."""
+    fifo, out, shown = [], [], {}
+    for t, m in entries:
+        if m.startswith("shown frame "):
+            shown.setdefault(m.split()[2], t)
+    for t, m in entries:
+        if m.startswith("> "):
+            fifo.append((t, m[2:]))
+        elif (m.startswith("< OK") or m.startswith("< ERR ")) and fifo:
+            ts, req = fifo.pop(0)
+            w = m.split()
+            if req.split()[0] == "RENDER" and len(w) >= 3 and w[1] == "OK" and w[2] in shown:
+                out.append((ts, shown[w[2]]))
+    return out
+
+
 def analyse(entries, t_start, t_end):
     motions = [t for t, m in entries if m.startswith("motion") and t_start <= t <= t_end]
-    renders = [t for t, m in entries if m.split()[:2] == [">", "RENDER"]]
+    renders = render_frames(entries)
     shown = [t for t, m in entries if m.startswith("shown frame")]
-    # The k-th RENDER produces the k-th frame shown (one in flight, in order).
+    # A motion is on screen with the frame of the first RENDER sent after it.
     lat = []
     for tm in motions:
-        k = next((i for i, tr in enumerate(renders) if tr >= tm), None)
-        if k is not None and k < len(shown):
-            lat.append((shown[k] - tm) * 1000)
+        k = next((i for i, (ts, _) in enumerate(renders) if ts >= tm), None)
+        if k is not None:
+            lat.append((renders[k][1] - tm) * 1000)
     during = [t for t in shown if t_start <= t <= t_end]
     fps = (len(during) - 1) / (during[-1] - during[0]) if len(during) > 1 else 0
     return lat, fps, len(motions), len(during)
 
 
-def run(depth, name, scene, seconds):
-    with xharness.Xvfb(depth) as x, harness.Server() as s:
-        v = xharness.Viewer(x, s.port, ["-e", scene])
+def run(depth, name, scene, seconds, binary=None, vargs=()):
+    with xharness.Xvfb(depth) as x, harness.Server(binary=binary) as s:
+        v = xharness.Viewer(x, s.port, list(vargs) + ["-e", scene])
         try:
             v.wait_idle()
             ix, iy, iw, ih = v.layout()["image"]
@@ -102,7 +129,32 @@ def run(depth, name, scene, seconds):
             v.stop()
 
 
+def compare(old_bin, runs, seconds):
+    configs = [("this splatd, JPEG 75 while dragging", None, []),
+               ("this splatd, lossless (-jpeg 0)", None, ["-jpeg", "0"]),
+               ("old splatd, lossless (-jpeg 0)", old_bin, ["-jpeg", "0"])]
+    res = {}
+    for _ in range(runs):
+        for name, scene in SCENES.items():
+            for label, binary, vargs in configs:
+                res.setdefault((name, label), []).append(run(24, name, scene, seconds, binary, vargs))
+    print("| data | server, frames | fps median (range) | latency median (ms, range) "
+          "| latency p90 (ms, median) | KB/frame |")
+    print("|---|---|---|---|---|---|")
+    for (name, label), rs in res.items():
+        fps = [r["fps"] for r in rs]
+        lat = [r["lat_median"] for r in rs]
+        print("| %s | %s | %.1f (%.1f-%.1f) | %.1f (%.1f-%.1f) | %.1f | %.0f |" % (
+            name, label, statistics.median(fps), min(fps), max(fps), statistics.median(lat),
+            min(lat), max(lat), statistics.median(r["lat_p90"] for r in rs),
+            statistics.median(r["kb"] for r in rs)))
+
+
 def main():
+    if len(sys.argv) > 2 and sys.argv[1] == "--compare":
+        runs = int(sys.argv[3]) if len(sys.argv) > 3 else 3
+        compare(sys.argv[2], runs, float(sys.argv[4]) if len(sys.argv) > 4 else 4.0)
+        return
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 4.0
     rows = [run(d, n, sc, seconds) for d in (24, 8) for n, sc in SCENES.items()]
     print("| visual | data | motion events | frames | fps while dragging | latency median (ms) "
