@@ -95,6 +95,22 @@ def analyse(entries, t_start, t_end):
     return lat, fps, len(motions), len(during)
 
 
+def settled(v, quiet=0.5, timeout=60):
+    """The log after a drag once every request has its status line and
+    nothing was logged for `quiet` s (a frame that arrived right behind
+    another may never be shown on its own, so frames shown are not counted)."""
+    import time
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        e = v.entries()
+        if any(m.startswith("release") for _, m in e) and len(v.sent(e)) == len(v.statuses(e)):
+            time.sleep(quiet)
+            if len(v.entries()) == len(e):
+                return e
+        time.sleep(0.1)
+    raise AssertionError("splatview did not settle after the drag")
+
+
 def run(depth, name, scene, seconds, binary=None, vargs=()):
     with xharness.Xvfb(depth) as x, harness.Server(binary=binary) as s:
         v = xharness.Viewer(x, s.port, list(vargs) + ["-e", scene])
@@ -112,19 +128,22 @@ def run(depth, name, scene, seconds, binary=None, vargs=()):
             args += ["mouseup", 1]
             n0 = len(v.entries())
             v.xdotool(*args)
-            e = v.wait_idle()
+            e = settled(v)
             drag = e[n0:]
             t0 = next(t for t, m in drag if m.startswith("motion"))
             t1 = next(t for t, m in drag if m.startswith("release"))
             lat, fps, nm, nf = analyse(e, t0, t1)
-            render_ms = [float(m.split()[3]) for _, m in drag
-                         if m.startswith("< OK ") and len(m.split()) == 5]
+            oks = [m.split() for _, m in drag
+                   if m.startswith("< OK ") and len(m.split()) == 5 and m.split()[2].isdigit()]
+            render_ms = [float(w[3]) for w in oks]
+            encode_ms = [float(w[4]) for w in oks]
             frames = [int(m.split()[7]) for _, m in drag if m.startswith("< FRAME")]
             share, gap = client_share(drag)
             return dict(visual="%d-bit" % depth, data=name, motions=nm, frames=nf, fps=fps,
                         client_ms=share, gap_ms=gap,
                         lat_median=statistics.median(lat), lat_p90=sorted(lat)[int(0.9 * len(lat))],
-                        render_ms=statistics.median(render_ms), kb=statistics.median(frames) / 1024)
+                        render_ms=statistics.median(render_ms), encode_ms=statistics.median(encode_ms),
+                        kb=statistics.median(frames) / 1024)
         finally:
             v.stop()
 
@@ -139,14 +158,15 @@ def compare(old_bin, runs, seconds):
             for label, binary, vargs in configs:
                 res.setdefault((name, label), []).append(run(24, name, scene, seconds, binary, vargs))
     print("| data | server, frames | fps median (range) | latency median (ms, range) "
-          "| latency p90 (ms, median) | KB/frame |")
-    print("|---|---|---|---|---|---|")
+          "| latency p90 (ms, median) | render / encode ms (median) | KB/frame |")
+    print("|---|---|---|---|---|---|---|")
     for (name, label), rs in res.items():
         fps = [r["fps"] for r in rs]
         lat = [r["lat_median"] for r in rs]
-        print("| %s | %s | %.1f (%.1f-%.1f) | %.1f (%.1f-%.1f) | %.1f | %.0f |" % (
+        print("| %s | %s | %.1f (%.1f-%.1f) | %.1f (%.1f-%.1f) | %.1f | %.1f / %.1f | %.0f |" % (
             name, label, statistics.median(fps), min(fps), max(fps), statistics.median(lat),
             min(lat), max(lat), statistics.median(r["lat_p90"] for r in rs),
+            statistics.median(r["render_ms"] for r in rs), statistics.median(r["encode_ms"] for r in rs),
             statistics.median(r["kb"] for r in rs)))
 
 

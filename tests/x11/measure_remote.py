@@ -21,6 +21,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(HERE), "tools"))
 
 import harness  # noqa: E402
 import xharness  # noqa: E402
+from measure import settled  # noqa: E402
 from pace_proxy import PaceProxy  # noqa: E402
 
 SCENE = "OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8; COLORMAP hot; OPACITY 0 0 40 0 255 0.4; VIEW 30 20"
@@ -41,7 +42,7 @@ def run(jpeg, seconds, mbit, rtt_ms):
             args += ["mouseup", 1]
             n0 = len(v.entries())
             v.xdotool(*args)
-            e = v.wait_idle(timeout=60)[n0:]
+            e = settled(v)[n0:]
             t0 = next(t for t, m in e if m.startswith("motion"))
             t1 = next(t for t, m in e if m.startswith("release"))
             shown = [t for t, m in e if m.startswith("shown frame") and t0 <= t <= t1]
