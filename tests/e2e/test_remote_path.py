@@ -122,3 +122,56 @@ def test_pace_proxy_paces_the_link():
         wire_ms = len(px) * 8 / 20e6 * 1000  # 315 ms
         assert ms >= wire_ms + 10, (ms, wire_ms)
         c.close()
+
+
+def _rotating_fps(port, fmt, frames=16, in_flight=2):
+    """A rotating client with requests in flight: frames per second it
+    receives (payloads read, not decoded: the link is what is measured)."""
+    c = Client(port, timeout=120)
+    for cmd in ("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8", "SIZE 512 512", "ZOOM 1.4", fmt):
+        c.send(cmd + "\n")
+        assert c.readline().startswith("OK")
+
+    def read_frame():
+        while True:
+            line = c.readline()
+            if line.startswith("FRAME "):
+                c.readexact(int(line.split()[6]))
+            elif line.startswith("OK") or line.startswith("ERR"):
+                return line
+
+    sent = 0
+
+    def send():
+        nonlocal sent
+        c.send("VIEW %d 20\nRENDER\n" % (sent * 7))
+        sent += 1
+
+    for _ in range(in_flight):
+        send()
+    t0 = None
+    for i in range(frames + 2):
+        assert c.readline().startswith("OK")  # VIEW
+        st = read_frame()
+        assert st.startswith("OK "), st
+        if i == 1:
+            t0 = time.perf_counter()  # after two frames: the pipe is full
+        if sent < frames + 2:
+            send()
+    fps = frames / (time.perf_counter() - t0)
+    c.close()
+    return fps
+
+
+def test_jpeg_doubles_the_frame_rate_over_a_slow_link():
+    """Over 20 Mbit/s with a 20 ms round trip, two requests in flight, 512 x
+    512 filled by neghip at ZOOM 1.4: a zlib 1 frame (~98 KB) takes ~40 ms
+    on the wire, a quality-75 JPEG (~9 KB) ~4 ms, so the zlib client is
+    held by the link (~25 fps) and the JPEG one by the round trip and the
+    render ((20 + 3 + 4) / 2 ms a frame, ~70 fps): at least twice the
+    frames per second (measured ~3x)."""
+    PaceProxy = _proxy()
+    with Server() as s, PaceProxy(s.port, mbit=20, rtt_ms=20) as p:
+        zlib_fps = _rotating_fps(p.port, "FORMAT rgb8 zlib 1")
+        jpeg_fps = _rotating_fps(p.port, "FORMAT rgb8 jpeg 75")
+        assert jpeg_fps >= 2 * zlib_fps, (jpeg_fps, zlib_fps)
