@@ -88,6 +88,7 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "STAT prefetch_running %d", pf.running ? 1 : 0);
     conn_line(c, "STAT prefetch_steps_read %zu", pf.steps_read);
     conn_line(c, "STAT read_ms %.3f", pf.last_read_ms);
+    conn_line(c, "STAT wait_for_data_ms %.3f", s->last_wait_for_data_ms);
     conn_line(c, "STAT read_ms_total %.3f", pf.read_ms);
     conn_line(c, "STAT last_ms %.3f", s->last_render_ms);
     conn_line(c, "STAT queue_ms %.3f", s->last_queue_ms);
@@ -127,6 +128,10 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "STAT evicted_idle %llu", (unsigned long long)srv->evicted_idle);
     conn_line(c, "STAT accept_pauses %llu", (unsigned long long)srv->accept_pauses);
     conn_line(c, "STAT total_frames %llu", (unsigned long long)srv->total_frames);
+    size_t queued = 0;
+    for (conn *o = srv->conns; o; o = o->next)
+        queued += conn_output_pending(o);
+    conn_line(c, "STAT output_queued_bytes %zu", queued);
     conn_line(c, "STAT total_connections %llu", (unsigned long long)srv->total_connections);
     conn_ok_plain(c);
     return 0;

@@ -55,6 +55,8 @@ static const command command_table[] = {
     {"WORKERS", cmd_workers, 1, 3, 0, "WORKERS <threads 1..64> [blocks_per_thread 1..64] [BALANCED|INTERLEAVED]"},
     {"FORMAT", cmd_format, 1, 4, 0, "FORMAT <rgb8|rgba8|gray8> [zlib|raw|jpeg] [level 0..9|quality 1..100] [delta]"},
     {"RENDER", cmd_render, 0, 1, D, "RENDER [LATEST]  (LATEST: answered OK skipped when another RENDER already waits)"},
+    {"ANIMATE", cmd_animate, 2, 4, D, "ANIMATE <t0> <t1> [step] [fps]  (a STEP line and a FRAME per step; any line stops it)"},
+    {"STOP", cmd_stop, 0, 0, 0, "STOP  (ends an ANIMATE after its current frame)"},
     {"SAVE", cmd_save, 1, 2, D, "SAVE <name.png|name.ppm> [REPLACE]"},
 };
 

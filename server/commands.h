@@ -62,6 +62,11 @@ int cmd_spacing(conn *, int, char **, sp_err *);
 int cmd_colormap(conn *, int, char **, sp_err *);
 int cmd_opacity(conn *, int, char **, sp_err *);
 int cmd_stereo(conn *, int, char **, sp_err *);
+int cmd_animate(conn *, int, char **, sp_err *); /* cmd_animate.c */
+int cmd_stop(conn *, int, char **, sp_err *);
+/* The connection goes away between two ANIMATE frames (no job in flight):
+ * the animation is dropped at once, and the connection is no longer busy. */
+void animate_abort(conn *c);
 int cmd_opacity_auto(conn *, int, char **, sp_err *); /* cmd_boundary.c */
 int cmd_iso(conn *, int, char **, sp_err *);
 int cmd_shade(conn *, int, char **, sp_err *);

@@ -205,6 +205,18 @@ bool conn_render_waiting(conn *c)
     }
 }
 
+bool conn_line_waiting(conn *c)
+{
+    if (!c->bev)
+        return false;
+    return evbuffer_search(bufferevent_get_input(c->bev), "\n", 1, NULL).pos >= 0;
+}
+
+size_t conn_output_pending(conn *c)
+{
+    return c->bev ? evbuffer_get_length(bufferevent_get_output(c->bev)) : 0;
+}
+
 void conn_close_after_flush(conn *c)
 {
     if (!c->bev) {
@@ -252,6 +264,7 @@ static void conn_free(conn *c)
         c->delay_ev = NULL;
         c->busy = false;
     }
+    animate_abort(c); /* between two ANIMATE frames: nothing runs for it */
     if (c->busy) {
         /* A job still reads the session: free when its done() runs. */
         c->gone = true;
@@ -352,8 +365,12 @@ static void on_read(struct bufferevent *bev, void *arg)
  * however slowly, is not idle. */
 static void on_output_drained(struct evbuffer *buf, const struct evbuffer_cb_info *info, void *arg)
 {
-    if (info->n_deleted > 0)
-        ((conn *)arg)->active_ms = now_ms();
+    conn *c = arg;
+    if (info->n_deleted > 0) {
+        c->active_ms = now_ms();
+        if (c->drain_hook)
+            c->drain_hook(c);
+    }
 }
 
 static void on_write(struct bufferevent *bev, void *arg)

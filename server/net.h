@@ -36,6 +36,9 @@ typedef struct conn {
     int delay_code;
     char delay_text[256];
     bool delay_close;         /* close after the held-back reply */
+    /* Called (loop thread) when output was written to the peer, while set:
+     * an animation waiting for a slow reader (cmd_animate.c). */
+    void (*drain_hook)(struct conn *c);
     unsigned long commands;
     log_limit log_errors;     /* its ERR lines in the log: a flood of bad input is not a flood of lines */
 } conn;
@@ -60,6 +63,12 @@ void conn_write_owned(conn *c, void *data, size_t len);
  * not RENDERER) already waits in the connection's input, unread: what
  * `RENDER LATEST` checks to drop a frame a later one supersedes. */
 bool conn_render_waiting(conn *c);
+/* True when any complete line waits in the connection's input, unread
+ * (ANIMATE stops after its current frame when the client sends a line). */
+bool conn_line_waiting(conn *c);
+/* Bytes queued for the peer, not yet written. */
+size_t conn_output_pending(conn *c);
+
 /* Close after the pending output has been written. */
 void conn_close_after_flush(conn *c);
 

@@ -46,8 +46,12 @@ void prefetch_test_read_delay(void)
         atomic_store(&delay_ms, ms);
     }
     if (ms > 0) {
+        /* One slow disk: reads wait for each other as on one device. */
+        static pthread_mutex_t disk = PTHREAD_MUTEX_INITIALIZER;
         struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
+        pthread_mutex_lock(&disk);
         nanosleep(&ts, NULL);
+        pthread_mutex_unlock(&disk);
     }
 }
 

@@ -28,6 +28,8 @@ typedef struct session {
     uint64_t *dim_index;      /* INDEX: per dataset dimension, the extra index (0s), or NULL */
     bool full;                /* VAR ... FULL: the whole variable, never a preview */
     struct prefetch *prefetch; /* reading ahead in time (prefetch.h), NULL until TIME moves */
+    struct animation *anim;   /* ANIMATE in progress (cmd_animate.c), else NULL */
+    double last_wait_for_data_ms; /* the last ANIMATE frame's wait for its step's volume */
     /* LIGHT and CLIP store normalised vectors; the words as given are kept
      * so that STATE can print a command that stores exactly the same
      * (normalising a normalised vector may change its last bit). */

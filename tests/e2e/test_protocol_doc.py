@@ -12,7 +12,8 @@ as a script would) and the replies read in order.  A document line matches
 a reply line exactly, except: a line ending in `...` matches any line with
 that prefix; `FRAME` headers and `<N bytes>` lines match with the payload
 size within 10% (zlib output depends on the library's version); the
-timings of RENDER's `OK <id> <render_ms> <encode_ms>` are not compared;
+timings of RENDER's `OK <id> <render_ms> <encode_ms>` and ANIMATE's
+`OK <frames> <ms>` are not compared;
 a run of `PROGRESS` lines matches a run of any length with the same total
 and what.
 A block without the comment fails the test: no example goes unchecked."""
@@ -151,6 +152,9 @@ def _match(doc, real):
     if m1 and m2:
         return _size_close(int(m1.group(1)), int(m2.group(1)))
     timing = r"OK (\d+) [\d.]+ [\d.]+$"
+    anim = r"OK (\d+) [\d.]+$"  # ANIMATE's OK <frames> <ms>
+    if re.match(anim, doc) and re.match(anim, real):
+        return doc.split()[1] == real.split()[1]
     if re.match(timing, doc) and re.match(timing, real):
         return doc.split()[1] == real.split()[1]
     return doc == real
