@@ -176,7 +176,8 @@ int cmd_opacity(conn *c, int argc, char **argv, sp_err *err)
     int nargs = argc - 1;
     if (nargs % 2 != 0)
         return sp_fail(err, SP_BAD_REQUEST,
-                       "OPACITY: control points are pairs (v a), got %d numbers", nargs);
+                       "OPACITY: control points are pairs (v a), got %d numbers; usage: OPACITY "
+                       "<v> <a> [<v> <a> ...] | OPACITY AUTO [sigma] [width]", nargs);
     int n = nargs / 2;
     if (n > TF_MAX_POINTS)
         return sp_fail(err, SP_BAD_REQUEST, "OPACITY: at most %d control points", TF_MAX_POINTS);

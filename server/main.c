@@ -19,6 +19,7 @@
 #include "server/jobs.h"
 #include "server/nc_reader.h"
 #include "server/net.h"
+#include "server/prefetch.h"
 #include "server/render.h"
 #include "server/server.h"
 #include "server/vcache.h"
@@ -44,6 +45,7 @@ static void usage(FILE *f)
             "  --threads N        render worker threads (default: number of cores)\n"
             "  --max-frame-work N pixel samples one frame may cost (default %.0e)\n"
             "  --frame-mb N       workspace of all frames in flight, MiB (default %d)\n"
+            "  --prefetch-steps N time steps read ahead after TIME/ANIMATE (default %d; 0 = none)\n"
             "  --output-mb N      queued output per client before it is paused (default %d)\n"
             "  --idle-timeout S   close a connection silent for S seconds (default %d; 0 = never)\n"
             "  --line-timeout S   close a connection mid-line for S seconds (default %d)\n"
@@ -51,6 +53,7 @@ static void usage(FILE *f)
             "  --insecure         allow a non-loopback --bind without a token\n"
             "  --help, --version\n",
             SPLATD_DEFAULT_DATA_ROOT, RENDER_DEFAULT_MAX_WORK, RENDER_DEFAULT_FRAME_MB,
+            PREFETCH_MAX_DEPTH,
             DEFAULT_OUTPUT_MB,
             DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LINE_TIMEOUT_S);
 }
@@ -147,7 +150,7 @@ int main(int argc, char **argv)
     const char *data_root = SPLATD_DEFAULT_DATA_ROOT, *out_dir = "out", *token_file = NULL;
     enum { OPT_BIND = 256, OPT_PORT, OPT_DATA, OPT_OUT, OPT_TOKEN, OPT_MAXC, OPT_CACHE,
            OPT_THREADS, OPT_LOG, OPT_INSECURE, OPT_HELP, OPT_VERSION, OPT_WORK, OPT_OUTPUT,
-           OPT_IDLE, OPT_LINE, OPT_FRAME_MB };
+           OPT_IDLE, OPT_LINE, OPT_FRAME_MB, OPT_PREFETCH };
     static const struct option opts[] = {
         {"bind", required_argument, NULL, OPT_BIND},
         {"port", required_argument, NULL, OPT_PORT},
@@ -161,6 +164,7 @@ int main(int argc, char **argv)
         {"max-frame-work", required_argument, NULL, OPT_WORK},
         {"output-mb", required_argument, NULL, OPT_OUTPUT},
         {"frame-mb", required_argument, NULL, OPT_FRAME_MB},
+        {"prefetch-steps", required_argument, NULL, OPT_PREFETCH},
         {"idle-timeout", required_argument, NULL, OPT_IDLE},
         {"line-timeout", required_argument, NULL, OPT_LINE},
         {"insecure", no_argument, NULL, OPT_INSECURE},
@@ -214,6 +218,11 @@ int main(int argc, char **argv)
             if (parse_int("--frame-mb", optarg, 16, 1L << 22, &v))
                 return 2;
             cfg->frame_bytes = (size_t)v << 20;
+            break;
+        case OPT_PREFETCH:
+            if (parse_int("--prefetch-steps", optarg, 0, PREFETCH_MAX_DEPTH, &v))
+                return 2;
+            cfg->prefetch_steps = (int)v;
             break;
         case OPT_OUTPUT:
             if (parse_int("--output-mb", optarg, 1, 4096, &v))

@@ -155,6 +155,8 @@ void prefetch_follow(prefetch *pf, struct server *srv, dataset *ds, int var,
     if (running)
         return; /* it stops at its end; reading two at once would only queue at the reader */
     int depth = depth_for(srv->cache, ds, var, sel);
+    if (depth > srv->cfg.prefetch_steps)
+        depth = srv->cfg.prefetch_steps; /* --prefetch-steps (0: none) */
     if (depth < 1)
         return;
     size_t from = t + (size_t)(ptrdiff_t)dir;

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "server/jobs.h"
+#include "server/prefetch.h"
 #include "server/render.h"
 #include "server/series.h"
 #include "server/vcache.h"
@@ -25,6 +26,7 @@ void server_config_defaults(server_config *cfg)
     cfg->max_clients = 64;
     cfg->cache_bytes = (size_t)DEFAULT_CACHE_MB << 20;
     cfg->frame_bytes = (size_t)RENDER_DEFAULT_FRAME_MB << 20;
+    cfg->prefetch_steps = PREFETCH_MAX_DEPTH;
     long ncores = sysconf(_SC_NPROCESSORS_ONLN);
     cfg->threads = ncores > 0 ? (int)(ncores < RENDER_MAX_WORKERS ? ncores : RENDER_MAX_WORKERS) : 1;
     cfg->max_frame_work = RENDER_DEFAULT_MAX_WORK;

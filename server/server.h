@@ -33,6 +33,7 @@ typedef struct server_config {
     int max_clients;
     size_t cache_bytes;       /* --cache-mb */
     size_t frame_bytes;       /* --frame-mb */
+    int prefetch_steps;       /* --prefetch-steps: time steps read ahead (0: none) */
     int threads;              /* render workers (--threads), default = cores */
     bool insecure;
     double max_frame_work;    /* --max-frame-work: pixel samples per frame */

@@ -93,3 +93,26 @@ def test_prefetch_follows_direction_and_stops_with_the_file():
             c2.ok("PING")
     finally:
         shutil.rmtree(root, ignore_errors=True)
+
+
+def test_prefetch_steps_flag():
+    """--prefetch-steps 0 reads nothing ahead; a value out of 0..8 is refused
+    at start with the flag named."""
+    from harness import splatd_bin
+    root = _series_root()
+    try:
+        with Server(data_root=root, args=["--prefetch-steps", "0"]) as s:
+            c = s.client()
+            c.ok("OPEN series.nc")
+            c.ok("TIME 1")
+            c.ok("TIME 2")
+            time.sleep(0.3)
+            st = _stats(c)
+            assert st["prefetch_steps_read"] == "0" and st["prefetch_running"] == "0", st
+        for bad in ("9", "-1", "x"):
+            p = subprocess.run([splatd_bin(), "--prefetch-steps", bad, "--data-root", root],
+                               capture_output=True, text=True, timeout=10)
+            assert p.returncode == 2 and "--prefetch-steps" in p.stderr, (bad, p.returncode,
+                                                                         p.stderr)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)

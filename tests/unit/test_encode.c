@@ -378,7 +378,10 @@ static void test_header_names_and_limits(void **state)
     /* a JPEG of a tiny image may exceed the raw size (its tables) */
     assert_int_equal(frame_parse_header("FRAME 3 16 16 gray8 jpeg 700", &h), 0);
     assert_int_equal(frame_parse_header("FRAME 3 16 16 gray8 jpeg 99999", &h), -1);
-    assert_int_equal(frame_parse_header("FRAME 3 16 16 gray8 delta 700", &h), -1);
+    /* a delta's tiles may be as small as 1x1 (the client takes the size
+     * from the payload): up to zlib's bound over 8 + 4 + 1 bytes a pixel */
+    assert_int_equal(frame_parse_header("FRAME 3 16 16 gray8 delta 700", &h), 0);
+    assert_int_equal(frame_parse_header("FRAME 3 16 16 gray8 delta 99999", &h), -1);
     assert_string_equal(frame_encoding_name(ENC_JPEG), "jpeg");
     assert_string_equal(frame_encoding_name(ENC_DELTA), "delta");
 }
