@@ -89,3 +89,24 @@ def test_opacity_auto_errors_change_nothing():
             assert _state_line(c, "OPACITY") == band
     finally:
         shutil.rmtree(root, ignore_errors=True)
+
+
+def test_opacity_auto_on_real_files_gives_a_band():
+    """On real data (a CT scan, a simulation, a climatology) the band is not
+    empty and peaks at the boundaries it reports."""
+    with Server() as s:
+        c = s.client()
+        for setup in (["OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8"],
+                      ["OPEN walnut_128x96x114_uint16le.raw 128 96 114 uint16"],
+                      ["OPEN geocat_NCEP_06_climo.nc", "VAR T"]):
+            for cmd in setup:
+                c.ok(cmd)
+            data, st = c.ok("OPACITY AUTO")
+            bounds = [float(l.split()[1]) for l in data if l.startswith("BOUNDARY ")]
+            assert bounds, (setup, data, st)
+            op = _state_line(c, "OPACITY")[0].split()[2:]
+            pts = [(float(op[i]), float(op[i + 1])) for i in range(0, len(op), 2)]
+            assert max(a for _, a in pts) > 0.2, (setup, pts)
+            for b in bounds:
+                near = min(pts, key=lambda p: abs(p[0] - b))
+                assert near[1] > 0.1, (setup, b, near)
