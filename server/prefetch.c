@@ -46,8 +46,12 @@ void prefetch_test_read_delay(void)
         atomic_store(&delay_ms, ms);
     }
     if (ms > 0) {
+        /* One slow disk: reads wait for each other as on one device. */
+        static pthread_mutex_t disk = PTHREAD_MUTEX_INITIALIZER;
         struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
+        pthread_mutex_lock(&disk);
         nanosleep(&ts, NULL);
+        pthread_mutex_unlock(&disk);
     }
 }
 
@@ -151,6 +155,8 @@ void prefetch_follow(prefetch *pf, struct server *srv, dataset *ds, int var,
     if (running)
         return; /* it stops at its end; reading two at once would only queue at the reader */
     int depth = depth_for(srv->cache, ds, var, sel);
+    if (depth > srv->cfg.prefetch_steps)
+        depth = srv->cfg.prefetch_steps; /* --prefetch-steps (0: none) */
     if (depth < 1)
         return;
     size_t from = t + (size_t)(ptrdiff_t)dir;
