@@ -509,7 +509,8 @@ static void put_le(uint8_t *p, uint32_t v, int n)
 /* The delta's content (docs/protocol.md, "Delta frames") against the
  * reference: tile_w, tile_h, ntiles, then each changed tile's index and
  * rows.  Returns 1 when a delta is worth trying (a reference of this size
- * and pixfmt, not every tile changed), 0 when not, -1 out of memory. */
+ * and pixfmt, at most three quarters of the tiles changed), 0 when not, -1
+ * out of memory. */
 static int build_delta(frame_encoder *e)
 {
     const frame_ref *r = e->ref;
@@ -542,8 +543,13 @@ static int build_delta(frame_encoder *e)
             n++;
         }
     }
-    if (n == (uint32_t)ntx * (uint32_t)nty)
-        return 0; /* every tile changed: the full frame is smaller */
+    /* Most tiles changed (the camera moved): the delta would save only the
+     * unchanged tiles, which zlib packs to almost nothing in a full frame
+     * anyway (a flat background), so it is not worth compressing twice:
+     * the full frame alone (a rotating lossless client took twice the
+     * encode time trying both). */
+    if ((uint64_t)n * 4 > (uint64_t)ntx * (uint64_t)nty * 3)
+        return 0;
     put_le(e->draw, DELTA_TILE_W, 2);
     put_le(e->draw + 2, DELTA_TILE_H, 2);
     put_le(e->draw + 4, n, 4);
