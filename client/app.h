@@ -31,7 +31,8 @@ typedef struct rect {
 } rect;
 
 enum req_kind { RQ_OTHER, RQ_AUTH, RQ_LIST, RQ_OPEN, RQ_INFO, RQ_VARS, RQ_VAR, RQ_TIME, RQ_HIST,
-                RQ_RENDER, RQ_SAVE, RQ_STATS, RQ_PROBE, RQ_CHANNEL, RQ_SPACING, RQ_INDEX };
+                RQ_RENDER, RQ_SAVE, RQ_STATS, RQ_PROBE, RQ_CHANNEL, RQ_SPACING, RQ_INDEX,
+                RQ_ANIMATE, RQ_STOP, RQ_RANGE_ALL, RQ_OPACITY_AUTO, RQ_STATE };
 
 /* A request whose reply has not arrived (replies come in request order). */
 typedef struct request {
@@ -47,10 +48,14 @@ typedef struct request {
 /* Every widget, by name (panels.c builds and places them). */
 enum widget_id {
     WID_FILES, WID_VARS, WID_TIME, WID_EXTRA_DIM, WID_EXTRA_IDX, WID_INFO,   /* Data */
+    WID_PLAY, WID_STEP, WID_LOOP, WID_FPS,                          /* Data: playback */
     WID_AZ, WID_EL, WID_ZOOM, WID_RESET, WID_EXAG, WID_FLIPX, WID_FLIPY, WID_FLIPZ,  /* View */
+    WID_CLIP, WID_CLIP_AXIS, WID_CLIP_FLIP, WID_CLIP_POS, WID_CLIP_RAMP, WID_RAMP_V0, WID_RAMP_V1,
     WID_CMAP, WID_TF, WID_ISO, WID_ISO_VALUE,                       /* Classification */
+    WID_RANGE_ALL, WID_AUTO,
     WID_SHADE, WID_L0AZ, WID_L0EL, WID_L0I, WID_L1AZ, WID_L1EL, WID_L1I,  /* Lighting */
     WID_RENDERER, WID_KERNEL, WID_QUALITY, WID_WORKERS, WID_LEVEL,  /* Render */
+    WID_STEREO, WID_STEREO_DEG,
     WID_SAVE, WID_SAVE_CBAR, WID_STATS_BTN, WID_STATS,              /* Output */
     WID_RECONNECT,                                                  /* status line */
     NWIDGETS
@@ -85,7 +90,7 @@ typedef struct app {
     int drag_x0, drag_y0;
     double drag_az0, drag_el0;
     unsigned dirty;              /* RGBIT mask of regions to redraw */
-    char tf_logged[512];         /* last "tf points" line traced */
+    char tf_logged[2048];         /* last "tf points" line traced */
     char triad_logged[256], cbar_logged[400];
     /* connection */
     net_conn net;
@@ -144,6 +149,23 @@ typedef struct app {
     int frame_enc;                /* the last frame's encoding (proto/frame.h) */
     int frame_tiles;              /* its tiles when a delta, else -1 */
     char status_logged[300];
+    /* time playback (ANIMATE; docs/splatview.1 "PLAYBACK") */
+    bool playing;                /* the user asked for playback */
+    bool loop;                   /* start again at the first step at the end */
+    double play_fps;             /* ANIMATE's fps; 0: as fast as the server goes */
+    long play_from;              /* the first step of the next ANIMATE */
+    bool anim_inflight;          /* an ANIMATE has not been answered */
+    bool anim_stop_sent;         /* ... and a STOP went after it */
+    long anim_t1, anim_last;     /* its last step; the last STEP line (-1 none) */
+    int anim_frames;             /* frames shown of it */
+    bool time_moved;             /* the user moved the time slider during playback */
+    char play_label[16];         /* "Play" / "Pause" */
+    /* RANGE ALL, OPACITY AUTO, progress */
+    bool want_auto;              /* OPACITY AUTO to send with the next flush */
+    double step_lo, step_hi;     /* the step's range (the VAR reply) */
+    bool progress_on;
+    long progress_done, progress_total;
+    char progress_what[32];
     double render_ms, encode_ms;
     /* status line */
     char message[400];
@@ -161,6 +183,10 @@ void session_select_var(app *a, int index);
 void session_save(app *a);
 void session_stats(app *a);
 void session_probe(app *a, int px, int py);
+void session_play(app *a, bool on);           /* play / pause (ANIMATE, STOP) */
+void session_step(app *a, int dir);           /* one step forward (+1) or back (-1), paused */
+void session_range_all(app *a);               /* m.range_all changed: RANGE ALL or the step's */
+void session_auto_opacity(app *a);            /* OPACITY AUTO, then STATE's band */
 void app_message(app *a, bool error, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
 /* panels.c */

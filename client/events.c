@@ -158,6 +158,32 @@ static void keypress(app *a, XEvent *e)
     case XK_q:
         a->running = false;
         break;
+    /* Playback (docs/splatview.1 "PLAYBACK"). */
+    case XK_space:
+        session_play(a, !a->playing);
+        break;
+    case XK_period:
+        session_step(a, +1);
+        break;
+    case XK_comma:
+        session_step(a, -1);
+        break;
+    case XK_l:
+        a->loop = !a->loop;
+        trace("loop %s", a->loop ? "on" : "off");
+        app_dirty(a, RGBIT(RG_DATA));
+        break;
+    case XK_bracketright:
+    case XK_bracketleft:
+        /* Speed: 1 fps steps up to 50; below 1 is "max" (0, unpaced). */
+        a->play_fps = clamp(a->play_fps + (ks == XK_bracketright ? 1 : -1), 0, 50);
+        trace("fps %.0f", a->play_fps);
+        app_dirty(a, RGBIT(RG_DATA));
+        if (a->playing) {
+            a->want_render = true;
+            session_flush(a);
+        }
+        break;
     default:
         break;
     }

@@ -50,6 +50,7 @@ void model_defaults(model *m)
     m->pixfmt = PIX_RGB8;
     m->zlevel = 1; /* loopback and LANs: speed over the last 10% of bytes */
     m->exag = 1;
+    m->stereo_deg = 4;
 }
 
 void alpha_default(alpha_band *b, double lo, double hi)
@@ -162,6 +163,21 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
                           m->jpeg_quality);
         return append(buf, n, &pos, "FORMAT %s zlib %d%s", frame_pixfmt_name(m->pixfmt),
                       (int)lround(m->zlevel), m->delta ? " delta" : "");
+    case CH_CLIP: {
+        if (!m->clip_on)
+            return append(buf, n, &pos, "CLIP OFF");
+        int nv[3] = {0, 0, 0};
+        int k = m->clip_axis >= 0 && m->clip_axis < 3 ? m->clip_axis : 0;
+        nv[k] = m->clip_flip ? -1 : 1;
+        if (!append(buf, n, &pos, "CLIP %d %d %d %.6g", nv[0], nv[1], nv[2],
+                    m->clip_flip ? -m->clip_pos : m->clip_pos))
+            return false;
+        return !m->clip_ramp || append(buf, n, &pos, " RAMP %.6g %.6g", m->ramp_v0, m->ramp_v1);
+    }
+    case CH_STEREO:
+        if (!m->stereo_on)
+            return append(buf, n, &pos, "STEREO OFF");
+        return append(buf, n, &pos, "STEREO %.3g ANAGLYPH", m->stereo_deg);
     case CH_SIZE:
         return append(buf, n, &pos, "SIZE %d %d", m->width, m->height);
     case CH_OPEN:
@@ -171,6 +187,18 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
     case CH_TIME:
         return append(buf, n, &pos, "TIME %ld", lround(m->time));
     case CH_COLORMAP:
+        if (m->colormap != CMAP_CUSTOM && m->range_all && m->range_hi > m->range_lo) {
+            /* The preset over the series' range (RANGE ALL), as points. */
+            int c = m->colormap >= 0 && m->colormap < NPRESETS ? m->colormap : 0;
+            if (!append(buf, n, &pos, "COLORMAP"))
+                return false;
+            for (int i = 0; i < presets[c].n; i++)
+                if (!append(buf, n, &pos, " %.9g %.4g %.4g %.4g",
+                            m->range_lo + presets[c].p[i][0] * (m->range_hi - m->range_lo),
+                            presets[c].p[i][1], presets[c].p[i][2], presets[c].p[i][3]))
+                    return false;
+            return true;
+        }
         if (m->colormap != CMAP_CUSTOM)
             return append(buf, n, &pos, "COLORMAP %s", cmap_names[m->colormap]);
         if (!append(buf, n, &pos, "COLORMAP"))

@@ -12,7 +12,8 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#define ALPHA_MAX_POINTS 32
+/* OPACITY AUTO answers a 64-point band (docs/protocol.md); room to edit it. */
+#define ALPHA_MAX_POINTS 128
 #define COLOR_MAX_POINTS 64
 
 typedef struct alpha_band {
@@ -39,6 +40,7 @@ enum channel {
     CH_FORMAT, CH_SIZE, CH_OPEN, CH_VAR, CH_TIME, CH_FLIPX, CH_FLIPY, CH_FLIPZ,
     CH_COLORMAP, CH_OPACITY, CH_ISO, CH_SHADE, CH_LIGHT0, CH_LIGHT1,
     CH_RENDERER, CH_KERNEL, CH_WORKERS, CH_QUALITY, CH_VIEW, CH_ZOOM, CH_SPACING,
+    CH_CLIP, CH_STEREO,
     NCHANNELS
 };
 #define CHBIT(c) (1u << (c))
@@ -87,6 +89,19 @@ typedef struct model {
     long extra_size[MAX_EXTRA];
     double extra_index[MAX_EXTRA];
     int extra_sel;                /* the one the selector shows */
+    /* the whole series' range (RANGE ALL): a preset colour band is sent as
+     * its points over [range_lo, range_hi] instead of the step's range */
+    bool range_all;
+    double range_lo, range_hi;
+    /* clip plane (docs/protocol.md CLIP): keep the side of the plane normal
+     * to axis clip_axis at grid position clip_pos where the coordinate is
+     * larger (smaller when clip_flip); the cut face a grey ramp v0..v1 */
+    bool clip_on, clip_flip, clip_ramp;
+    int clip_axis;                /* 0 x, 1 y, 2 z */
+    double clip_pos, ramp_v0, ramp_v1;
+    /* stereo (docs/protocol.md STEREO): a red-cyan anaglyph in the window */
+    bool stereo_on;
+    double stereo_deg;
 } model;
 
 void model_defaults(model *m);

@@ -94,6 +94,64 @@ static void cb_stats(void *ctx, widget *w, int phase)
         session_stats(ctx);
 }
 
+static void cb_time(void *ctx, widget *w, int phase)
+{
+    app *a = ctx;
+    /* The user takes the time slider: playback pauses at their step. */
+    if (a->playing)
+        session_play(a, false);
+    a->time_moved = true;
+    cb_model(ctx, w, phase);
+}
+
+static void cb_play(void *ctx, widget *w, int phase)
+{
+    app *a = ctx;
+    app_dirty(a, RGBIT(w->panel));
+    if (phase == WP_DONE)
+        session_play(a, !a->playing);
+}
+
+static void cb_step(void *ctx, widget *w, int phase)
+{
+    app_dirty(ctx, RGBIT(w->panel));
+    if (phase == WP_DONE)
+        session_step(ctx, +1);
+}
+
+/* A new speed while playing: STOP, then ANIMATE again at it. */
+static void cb_fps(void *ctx, widget *w, int phase)
+{
+    app *a = ctx;
+    app_dirty(a, RGBIT(w->panel));
+    if (phase == WP_DONE && a->playing) {
+        a->want_render = true;
+        session_flush(a);
+    }
+}
+
+static void cb_range_all(void *ctx, widget *w, int phase)
+{
+    app_dirty(ctx, RGBIT(w->panel));
+    session_range_all(ctx);
+}
+
+static void cb_auto(void *ctx, widget *w, int phase)
+{
+    app_dirty(ctx, RGBIT(w->panel));
+    if (phase == WP_DONE)
+        session_auto_opacity(ctx);
+}
+
+/* Another axis for the clip plane: it starts in the middle of that axis. */
+static void cb_clip_axis(void *ctx, widget *w, int phase)
+{
+    app *a = ctx;
+    long n[3] = {a->nx, a->ny, a->nz};
+    a->m.clip_pos = n[a->m.clip_axis] > 1 ? 0.5 * (double)(n[a->m.clip_axis] - 1) : 0;
+    cb_model(ctx, w, phase);
+}
+
 static void cb_reconnect(void *ctx, widget *w, int phase)
 {
     app *a = ctx;
@@ -141,7 +199,7 @@ void panels_build(app *a)
     w = mk(a, WID_VARS, W_LIST, "vars", "variables", RG_DATA, cb_vars);
     w->items = &a->vars;
     w->selected = &a->var_sel;
-    w = slider(a, WID_TIME, "time", "time", RG_DATA, &m->time, 0, 0, 0, cb_model);
+    w = slider(a, WID_TIME, "time", "time", RG_DATA, &m->time, 0, 0, 0, cb_time);
     w->integer = true;
     w->value_text = a->time_date;
     w->value_w = 120;
@@ -151,6 +209,15 @@ void panels_build(app *a)
     w->integer = true;
     w = mk(a, WID_INFO, W_TEXT, "info", "INFO", RG_DATA, cb_redraw);
     w->items = &a->info;
+    /* Playback (ANIMATE): play/pause, one step, loop, speed. */
+    mk(a, WID_PLAY, W_BUTTON, "play", a->play_label, RG_DATA, cb_play);
+    mk(a, WID_STEP, W_BUTTON, "step", "Step", RG_DATA, cb_step);
+    w = mk(a, WID_LOOP, W_TOGGLE, "loop", "loop", RG_DATA, cb_redraw);
+    w->on = &a->loop;
+    w = slider(a, WID_FPS, "fps", "fps", RG_DATA, &a->play_fps, 0, 50, 0, cb_fps);
+    w->integer = true;
+    w->zero_text = "max";
+    w->value_w = 30;
 
     slider(a, WID_AZ, "azimuth", "azimuth", RG_VIEW, &m->azimuth, -180, 180, 1, cb_model);
     slider(a, WID_EL, "elevation", "elevation", RG_VIEW, &m->elevation, -90, 90, 1, cb_model);
@@ -165,6 +232,25 @@ void panels_build(app *a)
         w->on = &m->flip[i];
     }
 
+    /* Clip plane: axis, side, position; the cut face as a grey ramp. */
+    w = mk(a, WID_CLIP, W_TOGGLE, "clip", "clip", RG_VIEW, cb_model);
+    w->on = &m->clip_on;
+    static const char *const axis_names[3] = {"x", "y", "z"};
+    w = mk(a, WID_CLIP_AXIS, W_CHOICE, "clip_axis", "", RG_VIEW, cb_clip_axis);
+    w->options = axis_names;
+    w->noptions = 3;
+    w->sel = &m->clip_axis;
+    w = mk(a, WID_CLIP_FLIP, W_TOGGLE, "clip_flip", "-n", RG_VIEW, cb_model);
+    w->on = &m->clip_flip;
+    w = slider(a, WID_CLIP_POS, "clip_offset", "at", RG_VIEW, &m->clip_pos, 0, 1, 1, cb_model);
+    w->value_w = 40;
+    w = mk(a, WID_CLIP_RAMP, W_TOGGLE, "clip_ramp", "ramp", RG_VIEW, cb_model);
+    w->on = &m->clip_ramp;
+    w = slider(a, WID_RAMP_V0, "ramp_v0", "v0", RG_VIEW, &m->ramp_v0, 0, 1, 3, cb_model);
+    w->value_w = 48;
+    w = slider(a, WID_RAMP_V1, "ramp_v1", "v1", RG_VIEW, &m->ramp_v1, 0, 1, 3, cb_model);
+    w->value_w = 48;
+
     w = mk(a, WID_CMAP, W_CHOICE, "colormap", "colours", RG_CLASS, cb_model);
     w->options = cmap_names;
     w->noptions = NPRESETS;
@@ -174,6 +260,9 @@ void panels_build(app *a)
     w = mk(a, WID_ISO, W_TOGGLE, "iso", "ISO surface", RG_CLASS, cb_model);
     w->on = &m->iso_on;
     slider(a, WID_ISO_VALUE, "iso_value", "value", RG_CLASS, &m->iso_value, 0, 1, 3, cb_model);
+    w = mk(a, WID_RANGE_ALL, W_TOGGLE, "range_all", "all steps", RG_CLASS, cb_range_all);
+    w->on = &m->range_all;
+    mk(a, WID_AUTO, W_BUTTON, "auto", "auto", RG_CLASS, cb_auto);
 
     w = mk(a, WID_SHADE, W_TOGGLE, "shade", "shading (two lights, view space)", RG_LIGHT, cb_model);
     w->on = &m->shade_on;
@@ -203,6 +292,11 @@ void panels_build(app *a)
     w->zero_text = "auto";
     w = slider(a, WID_LEVEL, "zlib_level", "zlib", RG_RENDER, &m->zlevel, 0, 9, 0, cb_model);
     w->integer = true;
+    w->value_w = 24;
+    w = mk(a, WID_STEREO, W_TOGGLE, "stereo", "stereo", RG_RENDER, cb_model);
+    w->on = &m->stereo_on;
+    w = slider(a, WID_STEREO_DEG, "stereo_sep", "sep", RG_RENDER, &m->stereo_deg, 0.5, 30, 1, cb_model);
+    w->value_w = 36;
 
     mk(a, WID_SAVE, W_BUTTON, "save", "Save PNG", RG_OUTPUT, cb_save);
     w = mk(a, WID_SAVE_CBAR, W_TOGGLE, "save_cbar", "with colour bar", RG_OUTPUT, cb_cbar_toggle);
@@ -267,7 +361,7 @@ void panels_layout(app *a)
     /* View, Lighting, Render have fixed rows; Output keeps at least a
      * button row and two lines of STATS; Data takes what is left (up to
      * 270). */
-    const int view_h = 104, light_h = 104, render_h = 82, out_min = 60;
+    const int view_h = 144, light_h = 104, render_h = 82, out_min = 60;
     int column = bottom - P;
     int data_h = clampi(column - (view_h + light_h + render_h + out_min + 4 * P), 150, 270);
     const int heights[] = {data_h, view_h, light_h, render_h};
@@ -286,13 +380,19 @@ void panels_layout(app *a)
     /* Data: lists, time slider (dates), a line of text, the extra
      * dimension selector, INFO. */
     rect r = rg[RG_DATA];
-    int list_h = clampi((r.h - top - 4 - SV_ROW - 16 - SV_ROW - in) / 2, 30, 74);
+    int list_h = clampi((r.h - top - 4 - SV_ROW - 16 - 2 * SV_ROW - in) / 2, 30, 74);
     int lw = (r.w - 3 * in) * 3 / 5;
     place(&w[WID_FILES], r.x + in, r.y + top, lw, list_h, 0);
     place(&w[WID_VARS], r.x + 2 * in + lw, r.y + top, r.w - 3 * in - lw, list_h, 0);
     int ty = r.y + top + list_h + 4;
     place(&w[WID_TIME], r.x + in, ty, r.w - 2 * in, R, 40);
-    int ey = ty + R + 16;
+    int py = ty + R + 16;   /* playback: Play, Step, loop, fps */
+    place(&w[WID_PLAY], r.x + in, py, 56, R, 0);
+    place(&w[WID_STEP], r.x + 2 * in + 56, py, 48, R, 0);
+    place(&w[WID_LOOP], r.x + 3 * in + 104, py, 52, R, 0);
+    int fps_x = r.x + 4 * in + 156;
+    place(&w[WID_FPS], fps_x, py, r.x + r.w - in - fps_x, R, 28);
+    int ey = py + SV_ROW;
     int bw = (r.w - 3 * in) * 2 / 5;
     place(&w[WID_EXTRA_DIM], r.x + in, ey, bw, R, 0);
     place(&w[WID_EXTRA_IDX], r.x + 2 * in + bw, ey, r.w - 3 * in - bw, R, 40);
@@ -309,9 +409,22 @@ void panels_layout(app *a)
     int fx = r.x + in + ex_w + 40, fw = (r.x + r.w - in - fx) / 3;   /* after "flip" */
     for (int i = 0; i < 3; i++)
         place(&w[WID_FLIPX + i], fx + i * fw, r.y + top + 3 * SV_ROW, fw - 2, R, 0);
+    /* clip: on, axis, side, position; ramp v0 v1 */
+    int cy = r.y + top + 4 * SV_ROW;
+    place(&w[WID_CLIP], r.x + in, cy, 46, R, 0);
+    place(&w[WID_CLIP_AXIS], r.x + in + 48, cy, 66, R, 0);
+    place(&w[WID_CLIP_FLIP], r.x + in + 118, cy, 40, R, 0);
+    place(&w[WID_CLIP_POS], r.x + in + 160, cy, r.w - 2 * in - 160, R, 20);
+    cy += SV_ROW;
+    place(&w[WID_CLIP_RAMP], r.x + in, cy, 56, R, 0);
+    int rmw = (r.w - 2 * in - 60 - in) / 2;
+    place(&w[WID_RAMP_V0], r.x + in + 60, cy, rmw, R, 20);
+    place(&w[WID_RAMP_V1], r.x + 2 * in + 60 + rmw, cy, rmw, R, 20);
     /* Classification */
     r = rg[RG_CLASS];
-    place(&w[WID_CMAP], r.x + in, r.y + top, r.w - 2 * in, R, 60);
+    place(&w[WID_CMAP], r.x + in, r.y + top, r.w - 4 * in - 136, R, 60);
+    place(&w[WID_RANGE_ALL], r.x + r.w - 2 * in - 132, r.y + top, 82, R, 0);
+    place(&w[WID_AUTO], r.x + r.w - in - 48, r.y + top, 48, R, 0);
     int tf_y = r.y + top + SV_ROW;
     int tf_h = r.y + r.h - in - SV_ROW - tf_y;
     place(&w[WID_TF], r.x + in, tf_y, r.w - 2 * in, tf_h, 0);
@@ -332,7 +445,11 @@ void panels_layout(app *a)
     place(&w[WID_KERNEL], r.x + 2 * in + half, r.y + top, half, R, 44);
     place(&w[WID_QUALITY], r.x + in, r.y + top + SV_ROW, half, R, 60);
     place(&w[WID_WORKERS], r.x + 2 * in + half, r.y + top + SV_ROW, half, R, 50);
-    place(&w[WID_LEVEL], r.x + in, r.y + top + 2 * SV_ROW, half, R, 60);
+    int lv_w = (r.w - 3 * in) / 3;
+    place(&w[WID_LEVEL], r.x + in, r.y + top + 2 * SV_ROW, lv_w, R, 36);
+    place(&w[WID_STEREO], r.x + 2 * in + lv_w, r.y + top + 2 * SV_ROW, 64, R, 0);
+    int sd_x = r.x + 3 * in + lv_w + 64;
+    place(&w[WID_STEREO_DEG], sd_x, r.y + top + 2 * SV_ROW, r.x + r.w - in - sd_x, R, 26);
     /* Output */
     r = rg[RG_OUTPUT];
     place(&w[WID_SAVE], r.x + in, r.y + top, 90, R, 0);
@@ -392,6 +509,24 @@ static void sync_widgets(app *a)
     w[WID_ISO_VALUE].decimals = decimals_for(a->tf.hi - a->tf.lo);
     w[WID_ISO_VALUE].disabled = !a->m.iso_on || !a->tf.have_range;
     w[WID_RECONNECT].disabled = a->net.state != NET_DOWN;
+    bool series = a->have_var && a->nt > 1;
+    w[WID_PLAY].disabled = w[WID_STEP].disabled = !series;
+    w[WID_RANGE_ALL].disabled = !a->have_var;
+    w[WID_AUTO].disabled = !a->have_var;
+    long axis_n[3] = {a->nx, a->ny, a->nz};
+    int ax = m->clip_axis >= 0 && m->clip_axis < 3 ? m->clip_axis : 0;
+    w[WID_CLIP].disabled = !a->have_var;
+    w[WID_CLIP_AXIS].disabled = w[WID_CLIP_FLIP].disabled = w[WID_CLIP_RAMP].disabled =
+        !a->have_var || !m->clip_on;
+    w[WID_CLIP_POS].max = axis_n[ax] > 1 ? (double)(axis_n[ax] - 1) : 1;
+    w[WID_CLIP_POS].disabled = !a->have_var || !m->clip_on;
+    for (int i = WID_RAMP_V0; i <= WID_RAMP_V1; i++) {
+        w[i].min = a->tf.lo;
+        w[i].max = a->tf.hi;
+        w[i].decimals = decimals_for(a->tf.hi - a->tf.lo);
+        w[i].disabled = !a->have_var || !m->clip_on || !m->clip_ramp || !a->tf.have_range;
+    }
+    w[WID_STEREO_DEG].disabled = !m->stereo_on;
     for (int i = WID_L0AZ; i <= WID_L1I; i++)
         w[i].disabled = !a->m.shade_on;
 }
@@ -400,7 +535,7 @@ static void trace_tf_points(app *a)
 {
     if (!trace_enabled || !a->tf.have_range)
         return;
-    char line[512];
+    char line[2048];
     size_t pos = 0;
     line[0] = '\0';
     for (int i = 0; i < a->m.alpha.n && pos + 24 < sizeof line; i++) {
@@ -475,6 +610,23 @@ static void draw_status(app *a)
         snprintf(left, sizeof left, "no frame yet");
     }
     int x = r.x + 4, avail = a->widgets[WID_RECONNECT].x - 8 - x;
+    if (a->progress_on) {
+        /* PROGRESS <done> <total> <what>: a bar with its numbers, first. */
+        const int bar_w = 180;
+        int fill = (int)((double)bar_w * (double)a->progress_done / (double)a->progress_total);
+        fill = fill < 0 ? 0 : fill > bar_w ? bar_w : fill;
+        drw_rect(d, x, r.y + 3, bar_w, r.h - 6, COL_WELL, 1);
+        drw_rect(d, x, r.y + 3, fill, r.h - 6, COL_OK, 1);
+        drw_rect(d, x, r.y + 3, bar_w, r.h - 6, COL_KNOB, 0);
+        char ptext[64];
+        snprintf(ptext, sizeof ptext, "%s %ld/%ld", a->progress_what, a->progress_done,
+                 a->progress_total);
+        drw_text(d, x + 4, r.y, bar_w - 8, r.h, COL_BLACK, ALIGN_LEFT, ptext);
+        trace("progress bar %ld %ld %d %d %d %d %d", a->progress_done, a->progress_total, x,
+              r.y + 3, bar_w, r.h - 6, fill);
+        x += bar_w + 8;
+        avail -= bar_w + 8;
+    }
     int lw = drw_text_width(d, left);
     drw_text(d, x, r.y, avail, r.h, COL_WHITE, ALIGN_LEFT, left);
     if (a->message[0] && lw + 20 < avail)
@@ -490,7 +642,13 @@ static void draw_data_extras(app *a, rect r)
     if (a->have_var && !a->have_values)
         snprintf(text, sizeof text, "%.200s %ldx%ldx%ld, no valid values%s", a->var_ok, a->nx, a->ny,
                  a->nz, a->nt > 1 ? " at this step" : "");
-    else if (a->have_var && a->nt > 1)
+    else if (a->have_var && a->nt > 1 && a->playing) {
+        /* Playing: the step, its date (the STEP line) and the frames per
+         * second measured here. */
+        double bps;
+        snprintf(text, sizeof text, "playing %.1f fps: step %ld of %ld: %.160s",
+                 recent_fps(a, &bps), (long)lround(a->m.time) + 1, a->nt, a->time_label);
+    } else if (a->have_var && a->nt > 1)
         /* The step and its date first: the line is clipped at the right. */
         snprintf(text, sizeof text, "step %ld of %ld: %.160s; %.200s %ldx%ldx%ld, range %.4g .. %.4g",
                  (long)lround(a->m.time) + 1, a->nt, a->time_label, a->var_ok, a->nx, a->ny, a->nz,

@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <zlib.h>
 
 #include "client/app.h"
 #include "client/config.h"
@@ -55,6 +56,8 @@ static bool send_request(app *a, int kind, int channel, const char *line)
     return true;
 }
 
+static void request_histogram(app *a);
+
 static request *last_request(app *a)
 {
     return a->pcount ? &a->pending[(a->phead + a->pcount - 1) % MAX_PENDING] : NULL;
@@ -90,6 +93,9 @@ static void after_send(app *a, const char *word)
         a->ds_inflight++;
     } else if (!strcasecmp(word, "RESET")) {
         invalidate(a, CH_CLASSIFY_BITS | CH_VIEW_BITS);
+        /* RESET turns the clip plane off (docs/protocol.md RESET). */
+        snprintf(a->sent[CH_CLIP], sizeof a->sent[CH_CLIP], "CLIP OFF");
+        a->sent_valid[CH_CLIP] = true;
     }
 }
 
@@ -130,7 +136,7 @@ static void send_channel(app *a, int ch)
 static const int render_channels[] = {
     CH_FORMAT,  CH_SIZE,   CH_TIME,     CH_FLIPX,  CH_FLIPY,   CH_FLIPZ,  CH_COLORMAP,
     CH_OPACITY, CH_ISO,    CH_SHADE,    CH_LIGHT0, CH_LIGHT1,  CH_RENDERER, CH_KERNEL,
-    CH_WORKERS, CH_QUALITY, CH_VIEW,    CH_ZOOM,   CH_SPACING};
+    CH_WORKERS, CH_QUALITY, CH_VIEW,    CH_ZOOM,   CH_SPACING, CH_CLIP,   CH_STEREO};
 
 /* INDEX for each extra dimension whose index the user moved
  * (docs/protocol.md INDEX; one line each, the server keeps them). */
@@ -147,10 +153,54 @@ static void send_indices(app *a)
     }
 }
 
+/* ANIMATE from play_from to the last step (docs/protocol.md ANIMATE), with
+ * every setting but TIME sent first: the frames come as they are made,
+ * each after its STEP line (on_line, on_frame). */
+static void start_animation(app *a)
+{
+    send_indices(a);
+    a->m.jpeg_now = false;
+    for (unsigned i = 0; i < sizeof render_channels / sizeof render_channels[0]; i++)
+        if (render_channels[i] != CH_TIME)
+            send_channel(a, render_channels[i]);
+    if (a->ds_inflight > 0)
+        return;
+    long t1 = a->nt - 1, t0 = a->play_from;
+    if (t0 < 0 || t0 > t1)
+        t0 = 0;
+    char line[96];
+    if (a->play_fps > 0)
+        snprintf(line, sizeof line, "ANIMATE %ld %ld 1 %.4g", t0, t1, a->play_fps);
+    else
+        snprintf(line, sizeof line, "ANIMATE %ld %ld", t0, t1);
+    if (!send_request(a, RQ_ANIMATE, -1, line))
+        return;
+    a->anim_inflight = true;
+    a->anim_stop_sent = false;
+    a->anim_t1 = t1;
+    a->anim_last = -1;
+    a->anim_frames = 0;
+    a->time_moved = false;
+    a->want_render = false;
+    trace("play from %ld to %ld at %s fps%s", t0, t1, a->play_fps > 0 ? "paced" : "max",
+          a->loop ? ", loop" : "");
+}
+
 void session_flush(app *a)
 {
     if (!a->connected)
         return;
+    /* While an ANIMATE plays the server reads no command; any line ends it
+     * after the current frame.  A pause or a change sends STOP (once), and
+     * nothing else goes until the animation's OK says where it stopped. */
+    if (a->anim_inflight) {
+        if (!a->anim_stop_sent && (!a->playing || a->want_render || a->want_save || a->want_auto ||
+                                   strcmp(a->m.open, a->open_ok) != 0)) {
+            if (send_request(a, RQ_STOP, -1, "STOP"))
+                a->anim_stop_sent = true;
+        }
+        return;
+    }
     /* Dataset choice goes out at once; everything else waits for the
      * variable's reply and for the frame in flight (one at a time, so
      * changes made meanwhile are coalesced). */
@@ -160,6 +210,29 @@ void session_flush(app *a)
      * first crosses the link), one otherwise. */
     if (a->ds_inflight > 0 || !a->have_var || a->renders_inflight >= (a->dragging ? 2 : 1))
         return;
+    if (a->want_auto && a->renders_inflight == 0) {
+        /* OPACITY AUTO for the step on screen, then STATE to read the band
+         * it set back into the alpha editor (docs/protocol.md); the frame
+         * follows STATE's reply. */
+        send_indices(a);
+        for (unsigned i = 0; i < sizeof render_channels / sizeof render_channels[0]; i++)
+            send_channel(a, render_channels[i]);
+        if (a->ds_inflight > 0)
+            return;
+        a->want_auto = false;
+        if (send_request(a, RQ_OPACITY_AUTO, -1, "OPACITY AUTO") &&
+            send_request(a, RQ_STATE, -1, "STATE")) {
+            last_request(a)->counts = true;
+            a->renders_inflight++;
+        }
+        return;
+    }
+    if (a->playing) {
+        if (a->renders_inflight == 0 && !a->want_save)
+            start_animation(a);
+        if (!a->want_save)
+            return;
+    }
     if (!a->want_render && !a->want_save)
         return;
     send_indices(a);
@@ -271,6 +344,7 @@ void session_open_file(app *a, int index)
         return;
     }
     model_apply(&a->m, line);
+    a->playing = false;
     a->tf_auto = true;
     a->file_sel = index;
     a->want_render = true;
@@ -284,11 +358,91 @@ void session_select_var(app *a, int index)
         return;
     snprintf(a->m.var, sizeof a->m.var, "%s", a->var_names.s[index]);
     a->m.time = 0;
+    a->playing = false;
     a->tf_auto = true;
     a->var_sel = index;
     a->want_render = true;
     session_flush(a);
     app_dirty(a, RGBIT(RG_DATA));
+}
+
+/* ---- playback, RANGE ALL, OPACITY AUTO ---- */
+
+void session_play(app *a, bool on)
+{
+    if (on && (!a->have_var || a->nt <= 1)) {
+        app_message(a, true, "play: %s", a->have_var ? "one time step only" : "no variable yet");
+        on = false;
+    }
+    if (on && !a->playing) {
+        long t = lround(a->m.time);
+        a->play_from = t + 1 < a->nt ? t + 1 : 0;
+    }
+    a->playing = on;
+    snprintf(a->play_label, sizeof a->play_label, "%s", on ? "Pause" : "Play");
+    trace("play %s", on ? "on" : "off");
+    app_dirty(a, RGBIT(RG_DATA));
+    session_flush(a);
+}
+
+void session_step(app *a, int dir)
+{
+    if (!a->have_var || a->nt <= 1)
+        return;
+    if (a->playing)
+        session_play(a, false);
+    long t = lround(a->m.time) + dir;
+    if (t < 0)
+        t = a->loop ? a->nt - 1 : 0;
+    if (t >= a->nt)
+        t = a->loop ? 0 : a->nt - 1;
+    a->m.time = (double)t;
+    a->time_moved = true;
+    app_dirty(a, RGBIT(RG_DATA));
+    session_changed(a, WP_DONE);
+}
+
+/* Moves the alpha band's points (and the ISO value) from [lo0, hi0] to the
+ * same places in [lo1, hi1]: the band keeps its shape over a new range. */
+static void refit_band(app *a, double lo0, double hi0, double lo1, double hi1)
+{
+    if (!(hi0 > lo0) || !(hi1 > lo1))
+        return;
+    double f = (hi1 - lo1) / (hi0 - lo0);
+    for (int i = 0; i < a->m.alpha.n; i++)
+        a->m.alpha.v[i] = lo1 + (a->m.alpha.v[i] - lo0) * f;
+    a->m.iso_value = lo1 + (a->m.iso_value - lo0) * f;
+    a->m.iso_width *= f;
+}
+
+void session_range_all(app *a)
+{
+    if (!a->have_var) {
+        a->m.range_all = false;
+        return;
+    }
+    if (a->m.range_all) {
+        send_request(a, RQ_RANGE_ALL, -1, "RANGE ALL");
+        return;
+    }
+    /* Back to the step's range. */
+    refit_band(a, a->tf.lo, a->tf.hi, a->step_lo, a->step_hi);
+    a->tf.lo = a->step_lo;
+    a->tf.hi = a->step_hi;
+    request_histogram(a);
+    trace("range step %.9g %.9g", a->tf.lo, a->tf.hi);
+    app_dirty(a, RGBIT(RG_CLASS));
+    session_changed(a, WP_DONE);
+}
+
+void session_auto_opacity(app *a)
+{
+    if (!a->have_var) {
+        app_message(a, true, "OPACITY AUTO: no variable yet");
+        return;
+    }
+    a->want_auto = true;
+    session_flush(a);
 }
 
 static void save_local(app *a)
@@ -307,8 +461,10 @@ void session_save(app *a)
         app_message(a, true, "SAVE: no dataset open");
         return;
     }
+    if (a->playing)
+        session_play(a, false);
     if (a->save_cbar && a->have_frame && !a->shown_low && !a->renders_inflight &&
-        !a->want_render) {
+        !a->want_render && !a->anim_inflight) {
         save_local(a);
         return;
     }
@@ -349,6 +505,8 @@ void session_init(app *a)
     a->m.delta = true;
     a->m.jpeg_quality = a->args.jpeg_quality;
     a->frame_tiles = -1;
+    snprintf(a->play_label, sizeof a->play_label, "Play");
+    a->anim_last = -1;
 }
 
 void session_connect(app *a)
@@ -368,6 +526,11 @@ static void on_down(void *ctx, const char *why)
     a->pcount = 0;
     a->renders_inflight = 0;
     a->ds_inflight = 0;
+    a->anim_inflight = false;
+    a->playing = false;
+    a->want_auto = false;
+    a->progress_on = false;
+    snprintf(a->play_label, sizeof a->play_label, "Play");
     strlist_clear(&a->collect);
     trace("disconnected: %s", why);
     if (was)
@@ -461,6 +624,11 @@ static void on_connected(void *ctx)
     a->ds_inflight = 0;
     a->renders_inflight = 0;
     invalidate(a, ~0u);
+    /* A fresh session has no clip plane and no stereo (docs/protocol.md
+     * STATE: SET CLIP OFF); nothing is sent for them until they change. */
+    snprintf(a->sent[CH_CLIP], sizeof a->sent[CH_CLIP], "CLIP OFF");
+    snprintf(a->sent[CH_STEREO], sizeof a->sent[CH_STEREO], "STEREO OFF");
+    a->sent_valid[CH_CLIP] = a->sent_valid[CH_STEREO] = true;
     trace("connected to %s:%d", a->args.host, a->args.port);
     app_message(a, false, "connected to %s:%d", a->args.host, a->args.port);
     if (a->have_token) {
@@ -623,17 +791,31 @@ static void handle_var(app *a, const char *status)
     a->tf.lo = lo;
     a->tf.hi = hi > lo ? hi : lo + 1;
     a->tf.have_range = true;
+    a->step_lo = a->tf.lo;
+    a->step_hi = a->tf.hi;
     if (a->tf_auto) {
         alpha_default(&a->m.alpha, a->tf.lo, a->tf.hi);
         a->m.iso_value = 0.5 * (a->tf.lo + a->tf.hi);
         a->m.iso_width = (a->tf.hi - a->tf.lo) / 50;
+        a->m.ramp_v0 = a->tf.lo;
+        a->m.ramp_v1 = a->tf.hi;
         a->tf_auto = false;
     }
+    /* The clip plane's position on its axis: the middle at first, kept
+     * inside the grid after. */
+    long axis_n[3] = {nx, ny, nz};
+    double top = (double)(axis_n[a->m.clip_axis] - 1);
+    if (a->m.clip_pos <= 0 && !a->m.clip_on)
+        a->m.clip_pos = 0.5 * top;
+    if (a->m.clip_pos > top)
+        a->m.clip_pos = top;
     if (a->m.time > (double)(a->nt - 1))
         a->m.time = (double)(a->nt - 1);
     a->time_label[0] = '\0';
     a->tf.nbins = 0;
-    if (!none) /* HISTOGRAM of a step without values is ERR 409 */
+    if (a->m.range_all)
+        send_request(a, RQ_RANGE_ALL, -1, "RANGE ALL"); /* the new variable's series */
+    else if (!none) /* HISTOGRAM of a step without values is ERR 409 */
         request_histogram(a);
     set_units(a);
     /* The variable's axes, extra dimensions and spacing (INFO's AXIS,
@@ -736,6 +918,14 @@ static void handle_error(app *a, const request *r, const char *status)
         a->want_save = true;
         return;
     }
+    if (r->kind == RQ_ANIMATE) {
+        a->anim_inflight = false;
+        a->anim_stop_sent = false;
+        a->playing = false;
+        snprintf(a->play_label, sizeof a->play_label, "Play");
+    } else if (r->kind == RQ_RANGE_ALL) {
+        a->m.range_all = false;
+    }
     char word[16];
     first_word(r->line, word, sizeof word);
     app_message(a, true, "%s: %s", word, status);
@@ -816,6 +1006,42 @@ static void handle_info(app *a)
     app_dirty(a, RGBIT(RG_DATA) | RGBIT(RG_CBAR));
 }
 
+/* ANIMATE's OK <frames> <ms>: the server's session is at the last step
+ * shown (docs/protocol.md ANIMATE), and so is TIME as far as the channel
+ * diffs go.  Playing on: the next loop, or the same step again with the
+ * settings that stopped it. */
+static void anim_done(app *a, const char *status)
+{
+    a->anim_inflight = false;
+    long frames = 0;
+    double ms = 0;
+    sscanf(status, "OK %ld %lf", &frames, &ms);
+    trace("play ok %ld frames %.1f ms (%.1f fps)", frames, ms, ms > 0 ? frames * 1000.0 / ms : 0.0);
+    if (a->anim_last >= 0) {
+        a->time_ok = a->anim_last;
+        snprintf(a->sent[CH_TIME], sizeof a->sent[CH_TIME], "TIME %ld", a->anim_last);
+        a->sent_valid[CH_TIME] = true;
+        if (!a->time_moved)
+            a->m.time = (double)a->anim_last;
+        if (!a->m.range_all)
+            request_histogram(a);
+    }
+    if (a->playing) {
+        bool at_end = a->anim_last == a->anim_t1 && !a->anim_stop_sent;
+        if (at_end && a->loop)
+            a->play_from = 0;
+        else if (at_end || a->anim_last < 0) {
+            a->playing = false; /* the end: the last step stays on screen */
+            snprintf(a->play_label, sizeof a->play_label, "Play");
+            trace("play off (end)");
+        }
+        else
+            a->play_from = a->anim_last;
+    }
+    a->anim_stop_sent = false;
+    app_dirty(a, RGBIT(RG_DATA) | RGBIT(RG_STATUS));
+}
+
 static void handle_ok(app *a, const request *r, const char *status)
 {
     switch (r->kind) {
@@ -886,7 +1112,8 @@ static void handle_ok(app *a, const request *r, const char *status)
             }
         trace("time %ld %s", idx, a->time_label);
         trace("time slider %s", a->time_date[0] ? a->time_date : "-");
-        request_histogram(a);
+        if (!a->m.range_all) /* else the series' histogram stays */
+            request_histogram(a);
         app_dirty(a, RGBIT(RG_DATA));
         break;
     }
@@ -905,6 +1132,70 @@ static void handle_ok(app *a, const request *r, const char *status)
         app_dirty(a, RGBIT(RG_STATUS));
         break;
     }
+    case RQ_ANIMATE: anim_done(a, status); break;
+    case RQ_RANGE_ALL: {
+        /* OK <min> <max> <valid> <missing> <steps> (docs/protocol.md RANGE ALL) */
+        double lo, hi;
+        long steps = 0;
+        if (sscanf(status, "OK %lf %lf %*s %*s %ld", &lo, &hi, &steps) < 2 || !(hi >= lo)) {
+            a->m.range_all = false;
+            app_message(a, true, "RANGE ALL: no valid value in any step (%.80s)", status);
+            app_dirty(a, RGBIT(RG_CLASS));
+            break;
+        }
+        if (!a->m.range_all) /* turned off while it ran */
+            break;
+        if (hi == lo)
+            hi = lo + 1;
+        refit_band(a, a->tf.lo, a->tf.hi, lo, hi);
+        a->m.range_lo = a->tf.lo = lo;
+        a->m.range_hi = a->tf.hi = hi;
+        a->tf.have_range = true;
+        trace("range all %.9g %.9g over %ld steps", lo, hi, steps);
+        app_message(a, false, "colours and opacity over all %ld steps: %.6g .. %.6g", steps, lo, hi);
+        char line[48];
+        snprintf(line, sizeof line, "HISTOGRAM ALL %d", SV_HIST_BINS);
+        send_request(a, RQ_HIST, -1, line);
+        a->want_render = true;
+        app_dirty(a, RGBIT(RG_CLASS));
+        break;
+    }
+    case RQ_OPACITY_AUTO: {
+        /* BOUNDARY <value> lines, OK <boundaries> <sigma> <width> */
+        char vals[200] = "";
+        size_t pos = 0;
+        for (int i = 0; i < a->collect.n && pos + 20 < sizeof vals; i++)
+            if (!strncmp(a->collect.s[i], "BOUNDARY ", 9))
+                pos += (size_t)snprintf(vals + pos, sizeof vals - pos, " %.12s", a->collect.s[i] + 9);
+        trace("auto boundaries%s", vals);
+        app_message(a, false, "auto opacity: %s boundaries%s%s", skip_word(status),
+                    vals[0] ? " at" : "", vals);
+        break;
+    }
+    case RQ_STATE: {
+        /* The band OPACITY AUTO set, into the alpha editor (SET OPACITY). */
+        for (int i = 0; i < a->collect.n; i++)
+            if (!strncmp(a->collect.s[i], "SET OPACITY ", 12)) {
+                model_apply(&a->m, a->collect.s[i] + 4);
+                a->sent_valid[CH_OPACITY] = model_format(&a->m, CH_OPACITY, false, a->sent[CH_OPACITY],
+                                                         sizeof a->sent[CH_OPACITY]);
+                /* the server holds the exact points: the line above is only
+                 * what the editor would send for them */
+                a->tf_auto = false;
+            }
+        if (trace_enabled) {
+            char line[PROTO_MAX_LINE + 1];
+            size_t pos = 0;
+            line[0] = '\0';
+            for (int i = 0; i < a->m.alpha.n && pos + 40 < sizeof line; i++)
+                pos += (size_t)snprintf(line + pos, sizeof line - pos, " %.9g,%.9g", a->m.alpha.v[i],
+                                        a->m.alpha.a[i]);
+            trace("alpha band %d%s", a->m.alpha.n, line);
+        }
+        a->want_render = true;
+        app_dirty(a, RGBIT(RG_CLASS));
+        break;
+    }
     case RQ_SAVE: app_message(a, false, "saved on the server: %s", skip_word(status)); break;
     case RQ_STATS: take_prefixed(&a->stats, &a->collect, "STAT "); app_dirty(a, RGBIT(RG_OUTPUT)); break;
     case RQ_PROBE: app_message(a, false, "probe: x y z value = %s", skip_word(status)); break;
@@ -920,9 +1211,42 @@ static void on_line(void *ctx, char *line)
         return;
     }
     bool status = !strncmp(line, "OK", 2) || !strncmp(line, "ERR ", 4);
-    if (!status) {
-        strlist_add(&a->collect, line);
+    const request *head = &a->pending[a->phead];
+    if (!status && !strncmp(line, "PROGRESS ", 9)) {
+        /* PROGRESS <done> <total> <what> before a long reply's OK
+         * (docs/protocol.md): the status line's progress bar. */
+        long done, total;
+        char what[32];
+        if (sscanf(line, "PROGRESS %ld %ld %31s", &done, &total, what) == 3 && total > 0) {
+            a->progress_on = true;
+            a->progress_done = done;
+            a->progress_total = total;
+            snprintf(a->progress_what, sizeof a->progress_what, "%s", what);
+            trace("progress %ld %ld %s", done, total, what);
+            app_dirty(a, RGBIT(RG_STATUS));
+        }
         return;
+    }
+    if (!status && head->kind == RQ_ANIMATE && !strncmp(line, "STEP ", 5)) {
+        /* STEP <t> <date or label>: the frame after it is step t. */
+        long t;
+        int used = 0;
+        if (sscanf(line, "STEP %ld %n", &t, &used) >= 1 && t >= 0) {
+            a->anim_last = t;
+            if (!a->time_moved)
+                a->m.time = (double)t;
+            a->time_ok = t;
+            const char *date = used ? line + used : "";
+            snprintf(a->time_label, sizeof a->time_label, "%.150s", date);
+            slider_date(date, a->time_date, sizeof a->time_date);
+            trace("< %s", line);
+            app_dirty(a, RGBIT(RG_DATA));
+        }
+        return;
+    }
+    if (status && a->progress_on) {
+        a->progress_on = false;
+        app_dirty(a, RGBIT(RG_STATUS));
     }
     trace("< %s", line);
     request r = a->pending[a->phead];
@@ -977,6 +1301,11 @@ static void on_frame(void *ctx, const frame_header_info *h, const uint8_t *pixel
     a->shown_low = a->pcount > 0 && a->pending[a->phead].low;
     a->frame_enc = h->encoding;
     a->frame_tiles = a->net.dec.last_tiles;
+    if (a->pcount > 0 && a->pending[a->phead].kind == RQ_ANIMATE) {
+        a->anim_frames++;
+        trace("play frame %lu step %ld crc %08lx %s", h->id, a->anim_last,
+              crc32(0L, pixels, (uInt)n), a->time_label);
+    }
     if (a->local_save_pending && !a->shown_low)
         save_local(a);
     app_dirty(a, RGBIT(RG_IMAGE) | RGBIT(RG_STATUS));
