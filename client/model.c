@@ -169,8 +169,8 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
         int nv[3] = {0, 0, 0};
         int k = m->clip_axis >= 0 && m->clip_axis < 3 ? m->clip_axis : 0;
         nv[k] = m->clip_flip ? -1 : 1;
-        if (!append(buf, n, &pos, "CLIP %d %d %d %.6g", nv[0], nv[1], nv[2],
-                    m->clip_flip ? -m->clip_pos : m->clip_pos))
+        double d = m->clip_flip ? -m->clip_pos : m->clip_pos;
+        if (!append(buf, n, &pos, "CLIP %d %d %d %.6g", nv[0], nv[1], nv[2], d == 0 ? 0.0 : d))
             return false;
         return !m->clip_ramp || append(buf, n, &pos, " RAMP %.6g %.6g", m->ramp_v0, m->ramp_v1);
     }

@@ -622,8 +622,8 @@ static void draw_status(app *a)
         snprintf(ptext, sizeof ptext, "%s %ld/%ld", a->progress_what, a->progress_done,
                  a->progress_total);
         drw_text(d, x + 4, r.y, bar_w - 8, r.h, COL_BLACK, ALIGN_LEFT, ptext);
-        trace("progress bar %ld %ld %d %d %d %d %d", a->progress_done, a->progress_total, x,
-              r.y + 3, bar_w, r.h - 6, fill);
+        trace("progress bar %ld %ld %d %d %d %d %d %s", a->progress_done, a->progress_total, x,
+              r.y + 3, bar_w, r.h - 6, fill, a->progress_what);
         x += bar_w + 8;
         avail -= bar_w + 8;
     }

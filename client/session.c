@@ -797,9 +797,13 @@ static void handle_var(app *a, const char *status)
         alpha_default(&a->m.alpha, a->tf.lo, a->tf.hi);
         a->m.iso_value = 0.5 * (a->tf.lo + a->tf.hi);
         a->m.iso_width = (a->tf.hi - a->tf.lo) / 50;
+        a->tf_auto = false;
+    }
+    /* The clip face's grey ramp: the data's range until the user sets it
+     * (and again when it falls outside a new variable's range). */
+    if (!(a->m.ramp_v1 > a->m.ramp_v0) || a->m.ramp_v0 < a->tf.lo || a->m.ramp_v1 > a->tf.hi) {
         a->m.ramp_v0 = a->tf.lo;
         a->m.ramp_v1 = a->tf.hi;
-        a->tf_auto = false;
     }
     /* The clip plane's position on its axis: the middle at first, kept
      * inside the grid after. */
@@ -1244,7 +1248,11 @@ static void on_line(void *ctx, char *line)
         }
         return;
     }
-    if (status && a->progress_on) {
+    if (!status) {
+        strlist_add(&a->collect, line);
+        return;
+    }
+    if (a->progress_on) {
         a->progress_on = false;
         app_dirty(a, RGBIT(RG_STATUS));
     }

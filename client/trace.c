@@ -8,7 +8,7 @@ bool trace_enabled;
 
 static void emit(const char *fmt, va_list ap)
 {
-    char line[1200];
+    char line[4096]; /* a 64-point alpha band fits */
     struct timespec ts;
     clock_gettime(CLOCK_REALTIME, &ts);
     int n = snprintf(line, sizeof line, "%lld.%06ld splatview: ", (long long)ts.tv_sec,
