@@ -1,5 +1,5 @@
 /* The protocol side of splatview: requests in flight and their replies
- * (in request order, ../shared/PROTOCOL.md), the channel diffs that
+ * (in request order, docs/protocol.md), the channel diffs that
  * coalesce state changes into one line per channel before each RENDER,
  * progressive refinement (TRex: drag-quality frames while dragging, one
  * full-quality frame on release), startup commands (-e) and their replay

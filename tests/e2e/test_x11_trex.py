@@ -377,3 +377,50 @@ def test_x11_stereo_toggle_shows_the_anaglyph():
             _, got, _ = check_matches_server(v, s.port, 2.0, e)
             assert max(xharness.mae_per_channel(got, mono)) < 1.0
 test_x11_stereo_toggle_shows_the_anaglyph.skip_sanitized = True
+
+
+def test_x11_a_change_while_playing_stops_sends_it_and_plays_on():
+    """TRex: the view changes while the series plays.  One STOP, the VIEW
+    line, then ANIMATE again from the step on screen; the frames after it
+    are the server's for the new view."""
+    root = make_root()
+    try:
+        with xharness.Xvfb(24) as x, harness.Server(data_root=root) as s:
+            with viewer(x, s.port, ["-e", "OPEN demo.nc; VAR T; VIEW 0 60; SIZE 256 256"]) as v:
+                v.wait_idle()
+                key(v, *["bracketright"] * 4, "l")
+                v.wait(lambda e: "fps 4" in msgs(e) and "loop on" in msgs(e), what="fps 4, loop")
+                n0 = len(v.entries())
+                key(v, "space")
+                v.wait(lambda e: len(play_frames(e, n0)) >= 2, what="two frames")
+                key(v, "Left")     # azimuth + 5 degrees
+                e = v.wait(lambda e: [m for m in msgs(e, n0) if m.startswith("> ANIMATE")][1:] and
+                           len(play_frames(e, [i for i, (_, m) in enumerate(e)
+                                               if m.startswith("> ANIMATE")][-1])) >= 3 and e,
+                           what="playing on after the change")
+                key(v, "space")
+                e = v.wait(lambda e: "play off" in msgs(e, n0) and e, what="pause")
+                e = v.wait_idle()
+                new = msgs(e, n0)
+                sent = [m for m in new if m.startswith("> ")]
+                anims = [m for m in sent if m.startswith("> ANIMATE")]
+                assert anims[0] == "> ANIMATE 1 7 1 4", sent
+                i = sent.index("> STOP")
+                j = sent.index([m for m in sent[i:] if m.startswith("> ANIMATE")][0])
+                # Between them: the new view (and the step's histogram for the editor).
+                views = [m.split()[2:] for m in sent[i:j] if m.startswith("> VIEW ")]
+                assert [[float(t) for t in w] for w in views] == [[5.0, 60.0]], sent
+                assert all(m.split()[1] in ("VIEW", "HISTOGRAM") for m in sent[i + 1:j]), sent
+                # Again from the step on screen when it stopped.
+                stopped_at = [f for f in play_frames(e, n0)
+                              if f[0] < [t for t, m in e[n0:] if m == "> STOP"][0]][-1][2]
+                resumed = [m for m in sent[i + 1:] if m.startswith("> ANIMATE")][0]
+                assert resumed == "> ANIMATE %d 7 1 4" % stopped_at, (sent, stopped_at)
+                # Its frames equal the server's for the new view.
+                k = [j for j, (_, m) in enumerate(e) if m == resumed][0]
+                shown = play_frames(e, k)[:3]
+                want, _ = reference_animation(s.port, state_lines(v, e, k), resumed[2:])
+                assert [(f[2], f[3]) for f in shown] == [(w[0], w[2]) for w in want[:len(shown)]]
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+test_x11_a_change_while_playing_stops_sends_it_and_plays_on.skip_sanitized = True
