@@ -128,7 +128,7 @@ def _rotating_fps(port, fmt, frames=16, in_flight=2):
     """A rotating client with requests in flight: frames per second it
     receives (payloads read, not decoded: the link is what is measured)."""
     c = Client(port, timeout=120)
-    for cmd in ("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8", "SIZE 512 512", "ZOOM 1.4", fmt):
+    for cmd in ("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8", "SIZE 512 512", "ZOOM 2", fmt):
         c.send(cmd + "\n")
         assert c.readline().startswith("OK")
 
@@ -165,11 +165,12 @@ def _rotating_fps(port, fmt, frames=16, in_flight=2):
 
 def test_jpeg_doubles_the_frame_rate_over_a_slow_link():
     """Over 20 Mbit/s with a 20 ms round trip, two requests in flight, 512 x
-    512 filled by neghip at ZOOM 1.4: a zlib 1 frame (~98 KB) takes ~40 ms
-    on the wire, a quality-75 JPEG (~9 KB) ~4 ms, so the zlib client is
-    held by the link (~25 fps) and the JPEG one by the round trip and the
-    render ((20 + 3 + 4) / 2 ms a frame, ~70 fps): at least twice the
-    frames per second (measured ~3x)."""
+    512 filled by neghip at ZOOM 2: a zlib 1 frame (~135 KB) takes ~55 ms
+    on the wire, a quality-75 JPEG (~11 KB) ~5 ms, so the zlib client is
+    held by the link (~18 fps) and the JPEG one by the round trip and the
+    render ((20 + r + 5) / 2 ms a frame: ~60 fps with r = 5 ms, still ~45
+    with the ASan build's slower render): at least twice the frames per
+    second (measured ~3x)."""
     PaceProxy = _proxy()
     with Server() as s, PaceProxy(s.port, mbit=20, rtt_ms=20) as p:
         zlib_fps = _rotating_fps(p.port, "FORMAT rgb8 zlib 1")
