@@ -120,15 +120,20 @@ static void prefetch_done(job *j)
     free(pj);
 }
 
-/* Steps that fit: half of the budget not in use now, at most the maximum. */
+/* Steps that fit: half of the budget that nothing holds now, at most the
+ * maximum. */
 static int depth_for(vcache *cache, const dataset *ds, int var, const ds_selection *sel)
 {
     const ds_var *v = &ds->vars[var];
     size_t k = sel->stride > 1 ? sel->stride : 1;
     double step = (double)((v->nx + k - 1) / k) * (double)((v->ny + k - 1) / k) *
                   (double)((v->nz + k - 1) / k) * (sizeof(float) + 1);
+    /* Held is what eviction cannot free: steps already shown and merely
+     * cached do not count against reading ahead (they are evicted for it). */
     size_t budget = vcache_budget(cache), live = vcache_live_bytes(cache);
-    double room = budget > live ? (double)(budget - live) / 2.0 : 0.0;
+    size_t evictable = vcache_evictable_bytes(cache);
+    size_t held = live > evictable ? live - evictable : 0;
+    double room = budget > held ? (double)(budget - held) / 2.0 : 0.0;
     int depth = step > 0 ? (int)(room / step) : 0;
     return depth > PREFETCH_MAX_DEPTH ? PREFETCH_MAX_DEPTH : depth;
 }

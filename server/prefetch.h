@@ -6,8 +6,8 @@
  * the slower of reading and rendering, not of their sum.
  *
  * k (the depth) is what the memory budget leaves room for: at most
- * PREFETCH_MAX_DEPTH steps, and no more than half the budget not in use
- * now, so that a prefetch never pushes out what sessions hold (it cannot:
+ * PREFETCH_MAX_DEPTH steps, and no more than half the budget that nothing
+ * holds now (merely cached volumes are evictable and do not count), so that a prefetch never pushes out what sessions hold (it cannot:
  * held volumes are never evicted) nor makes OPEN of another file fail.
  *
  * A prefetch job never waits for its session: it reads up to k steps ahead

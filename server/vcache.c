@@ -397,6 +397,17 @@ size_t vcache_bytes(vcache *c)
     return b;
 }
 
+size_t vcache_evictable_bytes(vcache *c)
+{
+    pthread_mutex_lock(&c->lock);
+    size_t b = 0;
+    for (vc_entry *e = c->head; e; e = e->next)
+        if (e->v->refs == 1)
+            b += e->v->bytes;
+    pthread_mutex_unlock(&c->lock);
+    return b;
+}
+
 size_t vcache_count(vcache *c)
 {
     pthread_mutex_lock(&c->lock);

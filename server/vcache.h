@@ -62,6 +62,8 @@ size_t vcache_bytes(vcache *c);   /* bytes held by cached entries */
 size_t vcache_live_bytes(vcache *c);    /* every accounted byte alive (<= budget) */
 size_t vcache_charged_bytes(vcache *c); /* of which vcache_charge */
 size_t vcache_count(vcache *c);
+/* Bytes of entries that only the cache holds (what eviction could free). */
+size_t vcache_evictable_bytes(vcache *c);
 size_t vcache_budget(const vcache *c);
 
 #endif

@@ -116,3 +116,24 @@ def test_prefetch_steps_flag():
                                                                          p.stderr)
     finally:
         shutil.rmtree(root, ignore_errors=True)
+
+
+def test_a_full_cache_does_not_shrink_the_depth():
+    """Steps already shown stay cached (evictable): once they fill the
+    budget, reading ahead still gets its full depth (they are evicted for
+    it), not one step."""
+    root = _series_root(steps=40, n=32)
+    try:
+        # 32^3 steps are 160 KiB decoded: a 4 MiB budget holds ~25 of them.
+        with Server(data_root=root, args=["--cache-mb", "4"]) as s:
+            c = s.client()
+            c.ok("OPEN series.nc")
+            data, st = c.ok("ANIMATE 0 39")
+            assert st.split()[0] == "40"
+            stats = _stats(c)
+            assert int(stats["memory_accounted_bytes"]) > 3 * 2 ** 20, stats
+            c.ok("TIME 5")
+            c.ok("TIME 6")
+            assert _stats(c)["prefetch_depth"] == "8", _stats(c)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
