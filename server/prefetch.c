@@ -103,7 +103,13 @@ static void prefetch_run(job *j)
             pthread_mutex_unlock(&pf->lock);
         }
         vcache_release(pj->cache, v); /* the cache keeps it */
-        if (t == pj->to)
+        /* The session may have moved on meanwhile (prefetch_follow raised
+         * ahead_to): read on to its new target without ending, so that
+         * the reader never idles between two frames of an animation. */
+        pthread_mutex_lock(&pf->lock);
+        size_t to = pf->ahead_to;
+        pthread_mutex_unlock(&pf->lock);
+        if (t == to || (pj->dir > 0 ? t > to : t < to))
             break;
     }
 }
@@ -155,8 +161,19 @@ void prefetch_follow(prefetch *pf, struct server *srv, dataset *ds, int var,
     bool same = running && pf->ds == ds && pf->var == var && pf->dir == dir &&
                 memcmp(&pf->sel, sel, sizeof *sel) == 0;
     pthread_mutex_unlock(&pf->lock);
-    if (same)
-        return; /* the running one serves; the next follow after it ends reads on */
+    if (same) {
+        /* The running one serves: it reads on to the new target. */
+        int depth = depth_for(srv->cache, ds, var, sel);
+        if (depth > srv->cfg.prefetch_steps)
+            depth = srv->cfg.prefetch_steps;
+        size_t to = dir > 0 ? (t + (size_t)depth < nt ? t + (size_t)depth : nt - 1)
+                            : (t >= (size_t)depth ? t - (size_t)depth : 0);
+        pthread_mutex_lock(&pf->lock);
+        if (pf->stats.running && (dir > 0 ? to > pf->ahead_to : to < pf->ahead_to))
+            pf->ahead_to = to;
+        pthread_mutex_unlock(&pf->lock);
+        return;
+    }
     if (running)
         return; /* it stops at its end; reading two at once would only queue at the reader */
     int depth = depth_for(srv->cache, ds, var, sel);
