@@ -90,27 +90,16 @@ static void anim_run(job *j)
         aj->rc = sp_fail(&aj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
         return;
     }
-    frame_encoder fe;
-    if (frame_encoder_init(&fe, rgba, w, h, aj->pixfmt, aj->encoding, aj->level, aj->quality,
-                           aj->delta, aj->ref) != 0) {
-        free(rgba);
-        aj->rc = sp_fail(&aj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
-        return;
-    }
-    render_post post = {frame_encode_task, &fe, 0};
-    aj->rc = render_frame_post(srv->render, aj->vol, &aj->rp, rgba, &post, &aj->st, &aj->err);
+    encoded_frame ef;
+    aj->rc = frame_render_encoded(srv->render, aj->vol, &aj->rp, rgba, aj->pixfmt, aj->encoding,
+                                  aj->level, aj->quality, aj->delta, aj->ref, &aj->st, &ef,
+                                  &aj->err);
     aj->render_ms = aj->st.total_ms;
-    aj->encode_ms = post.ms;
-    if (aj->rc == 0 && fe.rc != 0)
-        aj->rc = sp_fail(&aj->err, SP_INTERNAL, "frame encoding failed");
-    if (aj->rc == 0) {
-        aj->payload = fe.payload;
-        aj->payload_len = fe.len;
-        aj->raw_len = fe.raw_len;
-        aj->enc_out = fe.enc_out;
-        fe.payload = NULL;
-    }
-    frame_encoder_destroy(&fe);
+    aj->encode_ms = ef.encode_ms;
+    aj->payload = ef.payload;
+    aj->payload_len = ef.len;
+    aj->raw_len = ef.raw_len;
+    aj->enc_out = ef.enc_out;
     free(rgba);
 }
 

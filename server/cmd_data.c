@@ -809,13 +809,9 @@ typedef struct hist_job {
     size_t *count;
 } hist_job;
 
-static void hist_run(job *j)
+void histogram_add(const volume *v, double lo, double hi, long bins, size_t *count)
 {
-    hist_job *hj = (hist_job *)j;
-    const volume *v = hj->vol;
-    long bins = hj->bins;
-    size_t *count = hj->count;
-    double lo = v->min, hi = v->max, width = (hi - lo) / (double)bins;
+    double width = (hi - lo) / (double)bins;
     size_t n = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
     for (size_t i = 0; i < n; i++) {
         if (!v->valid[i])
@@ -830,18 +826,27 @@ static void hist_run(job *j)
     }
 }
 
+void reply_bins(conn *c, double lo, double hi, long bins, const size_t *count)
+{
+    double width = (hi - lo) / (double)bins;
+    for (long b = 0; b < bins; b++)
+        conn_line(c, "BIN %.9g %.9g %zu", lo + width * (double)b,
+                  b == bins - 1 ? hi : lo + width * (double)(b + 1), count[b]);
+    conn_ok(c, "%ld", bins);
+}
+
+static void hist_run(job *j)
+{
+    hist_job *hj = (hist_job *)j;
+    histogram_add(hj->vol, hj->vol->min, hj->vol->max, hj->bins, hj->count);
+}
+
 static void hist_done(job *j)
 {
     hist_job *hj = (hist_job *)j;
     conn *c = hj->c;
     if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
-        const volume *v = hj->vol;
-        long bins = hj->bins;
-        double lo = v->min, hi = v->max, width = (hi - lo) / (double)bins;
-        for (long b = 0; b < bins; b++)
-            conn_line(c, "BIN %.9g %.9g %zu", lo + width * (double)b,
-                      b == bins - 1 ? hi : lo + width * (double)(b + 1), hj->count[b]);
-        conn_ok(c, "%ld", bins);
+        reply_bins(c, hj->vol->min, hj->vol->max, hj->bins, hj->count);
     }
     free(hj->count);
     free(hj);

@@ -160,24 +160,16 @@ static void *eye_thread(void *arg)
 static int encode_one(render_job *rj, const uint8_t *rgba, int w, int h, uint8_t **payload,
                       size_t *len, int *enc_out, double *ms)
 {
-    frame_encoder fe;
-    if (frame_encoder_init(&fe, rgba, w, h, rj->pixfmt, rj->encoding, rj->level, rj->quality,
-                           rj->delta, rj->ref) != 0)
-        return sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
-    double t0 = now_ms();
-    frame_encode_task(&fe, 0, 1);
-    *ms += now_ms() - t0;
-    int rc = 0;
-    if (fe.rc != 0) {
-        rc = sp_fail(&rj->err, SP_INTERNAL, "frame encoding failed");
-    } else {
-        *payload = fe.payload;
-        *len = fe.len;
-        *enc_out = fe.enc_out;
-        rj->raw_len += fe.raw_len;
-        fe.payload = NULL;
+    encoded_frame ef;
+    int rc = frame_encode_now(rgba, w, h, rj->pixfmt, rj->encoding, rj->level, rj->quality,
+                              rj->delta, rj->ref, &ef, &rj->err);
+    *ms += ef.encode_ms;
+    if (rc == 0) {
+        *payload = ef.payload;
+        *len = ef.len;
+        *enc_out = ef.enc_out;
+        rj->raw_len += ef.raw_len;
     }
-    frame_encoder_destroy(&fe);
     return rc;
 }
 
@@ -289,26 +281,16 @@ static void render_run(job *j)
     if (rj->kind == JOB_RENDER) {
         /* RENDER: the frame is encoded on the frame's own threads, in its
          * turn (server/encode.h; docs/design.md, "The remote path"). */
-        frame_encoder fe;
-        if (frame_encoder_init(&fe, rgba, w, h, rj->pixfmt, rj->encoding, rj->level,
-                               rj->quality, rj->delta, rj->ref) != 0) {
-            rj->rc = sp_fail(&rj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
-            goto out;
-        }
-        render_post post = {frame_encode_task, &fe, 0};
-        rj->rc = render_frame_post(srv->render, rj->vol, &rj->rp, rgba, &post, &rj->st, &rj->err);
+        encoded_frame ef;
+        rj->rc = frame_render_encoded(srv->render, rj->vol, &rj->rp, rgba, rj->pixfmt,
+                                      rj->encoding, rj->level, rj->quality, rj->delta, rj->ref,
+                                      &rj->st, &ef, &rj->err);
         rj->render_ms = rj->st.total_ms;
-        rj->encode_ms = post.ms;
-        if (rj->rc == 0 && fe.rc != 0)
-            rj->rc = sp_fail(&rj->err, SP_INTERNAL, "frame encoding failed");
-        if (rj->rc == 0) {
-            rj->payload = fe.payload;
-            rj->payload_len = fe.len;
-            rj->raw_len = fe.raw_len;
-            rj->enc_out = fe.enc_out;
-            fe.payload = NULL;
-        }
-        frame_encoder_destroy(&fe);
+        rj->encode_ms = ef.encode_ms;
+        rj->payload = ef.payload;
+        rj->payload_len = ef.len;
+        rj->raw_len = ef.raw_len;
+        rj->enc_out = ef.enc_out;
         goto out;
     }
     rj->rc = render_frame(srv->render, rj->vol, &rj->rp, rgba, &rj->st, &rj->err);

@@ -60,7 +60,6 @@ static void report(series_job *sj, bool force)
 static int for_each_step(series_job *sj, bool histogram)
 {
     vcache *cache = sj->c->srv->cache;
-    double lo = sj->range.min, width = (sj->range.max - sj->range.min) / (double)sj->bins;
     for (size_t t = 0; t < sj->nt; t++) {
         if (atomic_load(&sj->base.cancelled))
             return -1;
@@ -80,18 +79,7 @@ static int for_each_step(series_job *sj, bool histogram)
             sj->range.nmissing += v->nmissing;
             sj->range.nt++;
         } else {
-            size_t n = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
-            for (size_t i = 0; i < n; i++) {
-                if (!v->valid[i])
-                    continue;
-                /* As HISTOGRAM: floor((v - lo) / width), the maximum in the last bin. */
-                long b = width > 0 ? (long)(((double)v->value[i] - lo) / width) : 0;
-                if (b >= sj->bins)
-                    b = sj->bins - 1;
-                if (b < 0)
-                    b = 0;
-                sj->count[b]++;
-            }
+            histogram_add(v, sj->range.min, sj->range.max, sj->bins, sj->count);
         }
         vcache_release(cache, v);
         atomic_fetch_add(&sj->steps_done, 1);
@@ -146,11 +134,7 @@ static int reply_histogram(conn *c, const series_range *r, int bins, const size_
     if (!r->any)
         return sp_fail(err, SP_CONFLICT,
                        "HISTOGRAM ALL: no valid values at any of the %zu time steps", r->nt);
-    double width = (r->max - r->min) / (double)bins;
-    for (int b = 0; b < bins; b++)
-        conn_line(c, "BIN %.9g %.9g %zu", r->min + width * (double)b,
-                  b == bins - 1 ? r->max : r->min + width * (double)(b + 1), count[b]);
-    conn_ok(c, "%d", bins);
+    reply_bins(c, r->min, r->max, bins, count);
     return 0;
 }
 

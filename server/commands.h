@@ -51,6 +51,11 @@ int cmd_flip(conn *, int, char **, sp_err *);
 int cmd_index(conn *, int, char **, sp_err *);
 int cmd_range(conn *, int, char **, sp_err *);
 int cmd_histogram(conn *, int, char **, sp_err *);
+/* HISTOGRAM's binning (cmd_data.c): the valid values of v counted into
+ * bins over [lo, hi], bin floor((v - lo) / width), the maximum in the
+ * last; and its reply, a BIN line per bin then OK <bins>. */
+void histogram_add(const volume *v, double lo, double hi, long bins, size_t *count);
+void reply_bins(conn *c, double lo, double hi, long bins, const size_t *count);
 /* RANGE ALL (bins 0) and HISTOGRAM ALL <bins>: cmd_series.c */
 int cmd_series(conn *c, const char *cmd, int bins, sp_err *err);
 int cmd_size(conn *, int, char **, sp_err *);

@@ -10,6 +10,7 @@
 
 #include "proto/frame.h"
 #include "server/vcache.h"
+#include "shared/timing.h"
 
 /* ---- parallel zlib ------------------------------------------------------- */
 
@@ -734,4 +735,55 @@ void frame_encode_task(void *arg, int t, int T)
     }
     if (t == 0)
         finish(e);
+}
+
+/* The encoder's result handed to out (the payload taken), or the error. */
+static int take_encoded(frame_encoder *fe, encoded_frame *out, sp_err *err)
+{
+    int rc = 0;
+    if (fe->rc != 0) {
+        rc = sp_fail(err, SP_INTERNAL, "frame encoding failed");
+    } else {
+        out->payload = fe->payload;
+        out->len = fe->len;
+        out->raw_len = fe->raw_len;
+        out->enc_out = fe->enc_out;
+        fe->payload = NULL;
+    }
+    frame_encoder_destroy(fe);
+    return rc;
+}
+
+int frame_render_encoded(render_context *ctx, const volume *v, const render_params *p,
+                         uint8_t *rgba, int pixfmt, int encoding, int level, int quality,
+                         bool delta, frame_ref *ref, render_stats *st, encoded_frame *out,
+                         sp_err *err)
+{
+    memset(out, 0, sizeof *out);
+    frame_encoder fe;
+    if (frame_encoder_init(&fe, rgba, p->width, p->height, pixfmt, encoding, level, quality,
+                           delta, ref) != 0)
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a %dx%d image", p->width,
+                       p->height);
+    render_post post = {frame_encode_task, &fe, 0};
+    int rc = render_frame_post(ctx, v, p, rgba, &post, st, err);
+    out->encode_ms = post.ms;
+    if (rc) {
+        frame_encoder_destroy(&fe);
+        return rc;
+    }
+    return take_encoded(&fe, out, err);
+}
+
+int frame_encode_now(const uint8_t *rgba, int w, int h, int pixfmt, int encoding, int level,
+                     int quality, bool delta, frame_ref *ref, encoded_frame *out, sp_err *err)
+{
+    memset(out, 0, sizeof *out);
+    frame_encoder fe;
+    if (frame_encoder_init(&fe, rgba, w, h, pixfmt, encoding, level, quality, delta, ref) != 0)
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
+    double t0 = now_ms();
+    frame_encode_task(&fe, 0, 1);
+    out->encode_ms = now_ms() - t0;
+    return take_encoded(&fe, out, err);
 }

@@ -24,7 +24,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "server/render.h"
 #include "server/workers.h"
+#include "shared/error.h"
 
 struct vcache;
 
@@ -76,6 +78,28 @@ void frame_encoder_destroy(frame_encoder *e); /* frees what the caller did not t
 
 /* The worker_task (workers.h).  T may be 1. */
 void frame_encode_task(void *arg, int t, int T);
+
+/* A frame's payload as sent (the caller owns payload). */
+typedef struct encoded_frame {
+    uint8_t *payload;
+    size_t len, raw_len;
+    int enc_out;              /* ENC_ZLIB, ENC_RAW, ENC_JPEG or ENC_DELTA */
+    double encode_ms;
+} encoded_frame;
+
+/* Renders v into rgba (p->width * p->height * 4 bytes, the caller's) and
+ * encodes it on the frame's own threads within its turn
+ * (render_frame_post), in the given format against ref (delta).  The
+ * one path of RENDER and ANIMATE frames.  Errors: render_frame's; 413 no
+ * memory for the encoder; 500 the encoding failed. */
+int frame_render_encoded(render_context *ctx, const volume *v, const render_params *p,
+                         uint8_t *rgba, int pixfmt, int encoding, int level, int quality,
+                         bool delta, frame_ref *ref, render_stats *st, encoded_frame *out,
+                         sp_err *err);
+/* Encodes a finished w x h RGBA frame on the calling thread (composed
+ * frames: STEREO's side by side and anaglyph).  Errors as above. */
+int frame_encode_now(const uint8_t *rgba, int w, int h, int pixfmt, int encoding, int level,
+                     int quality, bool delta, frame_ref *ref, encoded_frame *out, sp_err *err);
 
 /* Parallel zlib on one thread, for tests and benchmarks: data compressed as
  * nbands bands joined into one RFC 1950 stream, exactly as the threads do. */
