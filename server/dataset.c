@@ -6,9 +6,12 @@
 #include <fcntl.h>
 #include <limits.h>
 #include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <netcdf.h>
@@ -22,7 +25,6 @@
 #include "server/nc_classic_size.h"
 #include "server/nc_lock.h"
 #include "server/nc_reader.h"
-#include "server/prefetch.h"
 #include "server/time_axis.h"
 #include "shared/log.h"
 #include "shared/timing.h"
@@ -749,6 +751,29 @@ int dataset_load_timed(dataset *ds, int var, size_t t, const ds_selection *sel, 
     return rc;
 }
 
+/* For tests: SPLATD_TEST_READ_DELAY_MS (milliseconds) added to every step
+ * decoded from a file, to make reading slower than rendering (the time-series
+ * pipeline's tests and bench_animate.py). */
+static void test_read_delay(void)
+{
+    static atomic_int delay_ms = -1;
+    int ms = atomic_load(&delay_ms);
+    if (ms < 0) {
+        const char *env = getenv("SPLATD_TEST_READ_DELAY_MS");
+        ms = env && *env ? atoi(env) : 0;
+        ms = ms < 0 ? 0 : ms > 10000 ? 10000 : ms;
+        atomic_store(&delay_ms, ms);
+    }
+    if (ms > 0) {
+        /* One slow disk: reads wait for each other as on one device. */
+        static pthread_mutex_t disk = PTHREAD_MUTEX_INITIALIZER;
+        struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
+        pthread_mutex_lock(&disk);
+        nanosleep(&ts, NULL);
+        pthread_mutex_unlock(&disk);
+    }
+}
+
 /* dataset_load_sel's decode: reads and decodes step tv of var at stride k,
  * orients it, and (cache != NULL) puts it in the cache under key. */
 static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_selection *sel,
@@ -773,7 +798,7 @@ static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_select
         return sp_fail(err, SP_INTERNAL, "out of memory for %s (%zu bytes)", dv->name, bytes);
 
     int rc;
-    prefetch_test_read_delay(); /* tests: a slow file system */
+    test_read_delay(); /* tests: a slow file system */
     if (ds->reader) {
         rc = nc_reader_load(ds->reader, ds, var, tv, sel->extra, k, v, err);
     } else {

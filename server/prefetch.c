@@ -35,26 +35,6 @@ typedef struct prefetch_job {
     int dir;
 } prefetch_job;
 
-void prefetch_test_read_delay(void)
-{
-    static atomic_int delay_ms = -1;
-    int ms = atomic_load(&delay_ms);
-    if (ms < 0) {
-        const char *env = getenv("SPLATD_TEST_READ_DELAY_MS");
-        ms = env && *env ? atoi(env) : 0;
-        ms = ms < 0 ? 0 : ms > 10000 ? 10000 : ms;
-        atomic_store(&delay_ms, ms);
-    }
-    if (ms > 0) {
-        /* One slow disk: reads wait for each other as on one device. */
-        static pthread_mutex_t disk = PTHREAD_MUTEX_INITIALIZER;
-        struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
-        pthread_mutex_lock(&disk);
-        nanosleep(&ts, NULL);
-        pthread_mutex_unlock(&disk);
-    }
-}
-
 prefetch *prefetch_new(void)
 {
     prefetch *pf = calloc(1, sizeof *pf);

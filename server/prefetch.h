@@ -54,8 +54,4 @@ void prefetch_follow(prefetch *pf, struct server *srv, dataset *ds, int var,
 
 prefetch_stats prefetch_get_stats(prefetch *pf);
 
-/* For tests: SPLATD_TEST_READ_DELAY_MS (milliseconds) added to every step
- * decoded from a file, to make reading slower than rendering. */
-void prefetch_test_read_delay(void);
-
 #endif
