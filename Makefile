@@ -6,9 +6,10 @@
 #   make fuzz     libFuzzer harnesses, FUZZ_SECONDS (default 60) each
 #   make install PREFIX=/usr/local
 #
-# Sources are picked up by directory: server/*.c -> splatd, client/*.c ->
+# Sources are picked up by directory: server/<wing>/*.c -> splatd (the wings
+# daemon, data, render, parallel; docs/design.md "The map"), client/*.c ->
 # splatview, proto/*.c and shared/*.c -> both.  A file per concern; adding a
-# file needs no Makefile change.
+# file (or a wing) needs no Makefile change.
 
 CC      ?= cc
 PREFIX  ?= /usr/local
@@ -33,7 +34,7 @@ CLIENT_CFLAGS = $(BASEFLAGS) $(shell pkg-config --cflags $(CLIENT_PKGS)) $(EXTRA
 CLIENT_LIBS   = $(shell pkg-config --libs $(CLIENT_PKGS)) -lm -pthread
 
 COMMON_SRC := $(wildcard proto/*.c) $(wildcard shared/*.c)
-SERVER_SRC := $(filter-out server/main.c,$(wildcard server/*.c))
+SERVER_SRC := $(filter-out server/daemon/main.c,$(wildcard server/*/*.c))
 CLIENT_SRC := $(wildcard client/*.c)
 
 COMMON_OBJ := $(COMMON_SRC:%.c=$(BUILD)/%.o)
@@ -76,7 +77,7 @@ $(BUILD)/%.o: %.c
 	@mkdir -p $(dir $@)
 	$(CC) $(if $(filter client/%,$<),$(CLIENT_CFLAGS),$(SERVER_CFLAGS)) -MMD -MP -c $< -o $@
 
-$(BIN)/splatd: $(BUILD)/server/main.o $(SERVER_OBJ) $(COMMON_OBJ)
+$(BIN)/splatd: $(BUILD)/server/daemon/main.o $(SERVER_OBJ) $(COMMON_OBJ)
 	@mkdir -p $(dir $@)
 	$(CC) $^ -o $@ $(SERVER_LIBS) $(EXTRA_CFLAGS)
 

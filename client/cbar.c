@@ -57,7 +57,7 @@ static void strip_rows(const rect *r, int fh, int *y0, int *y1)
     *y1 = r->y + r->h - TRIAD_H - fh / 2 - 4;
 }
 
-/* The screen direction of data axis k (server/view.c's camera: the eye at
+/* The screen direction of data axis k (server/render/view.c's camera: the eye at
  * azimuth 0, elevation 0 is on -y, up is +z; roll turns right and up). */
 static void axis_screen(const model *m, int k, double *dx, double *dy, double *depth)
 {

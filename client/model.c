@@ -13,7 +13,7 @@
 
 const char *const cmap_names[NPRESETS] = {"gray", "hot", "cool", "rainbow", "bone"};
 
-/* server/colormap.c's presets on t in [0,1]: t r g b. */
+/* server/render/colormap.c's presets on t in [0,1]: t r g b. */
 static const struct {
     int n;
     double p[5][4];

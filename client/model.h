@@ -22,7 +22,7 @@ typedef struct alpha_band {
     double a[ALPHA_MAX_POINTS];   /* opacity per unit length, 0..1 */
 } alpha_band;
 
-/* Colour band presets, as the server defines them (server/colormap.c:
+/* Colour band presets, as the server defines them (server/render/colormap.c:
  * MATLAB's hot, cool, bone; a jet-like rainbow), stretched over the
  * variable's range; CMAP_CUSTOM holds explicit points from -e. */
 enum cmap_id { CMAP_GRAY, CMAP_HOT, CMAP_COOL, CMAP_RAINBOW, CMAP_BONE, NPRESETS, CMAP_CUSTOM = NPRESETS };

@@ -28,7 +28,7 @@ int frame_encoding_parse(const char *name);      /* -1 if unknown */
 void frame_convert(const uint8_t *rgba, int w, int h, int pixfmt, uint8_t *out);
 
 /* Encodes pixels (w*h*channels bytes) as a payload, on one thread (the
- * server encodes frames with server/encode.h).  ENC_ZLIB or ENC_RAW; with
+ * server encodes frames with server/daemon/encode.h).  ENC_ZLIB or ENC_RAW; with
  * ENC_ZLIB, level is 0..9 (zlib's).  On success *payload is malloc'd and *len its size.
  * Returns 0, or -1 on failure (out of memory, zlib error). */
 int frame_encode(const uint8_t *pixels, size_t npixels_bytes, int enc, int level,

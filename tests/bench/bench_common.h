@@ -19,7 +19,7 @@
 #include <string.h>
 #include <volpack.h>
 
-#include "server/render.h"
+#include "server/render/render.h"
 #include "shared/timing.h"
 
 #define IMG 512 /* image side, both renderers */

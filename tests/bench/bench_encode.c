@@ -1,7 +1,7 @@
 /* Frame encoding, before and after (docs/design.md, "The remote path"):
  * a 512x512 frame of each bench volume (rendered once), encoded
  *   - as splatd did before: frame_convert then one compress2 on one thread;
- *   - by the frame encoder (server/encode.h) on the frame's threads
+ *   - by the frame encoder (server/daemon/encode.h) on the frame's threads
  *     (render_frame_post, WORKERS 1 and 2, as RENDER runs it; its time is
  *     the encode_ms RENDER reports): zlib 1, zlib 6, JPEG 75 and an
  *     unchanged delta frame.  (The frame is rendered again each time, with
@@ -13,7 +13,7 @@
 #include <zlib.h>
 
 #include "proto/frame.h"
-#include "server/encode.h"
+#include "server/daemon/encode.h"
 
 enum { V_OLD_Z1, V_Z1_T1, V_Z1_T2, V_OLD_Z6, V_Z6_T2, V_JPEG_T1, V_JPEG_T2, V_DELTA_T2, NV };
 static const char *const vname[NV] = {"zlib1 before (compress2, 1 thread)", "zlib1 encoder 1 thread",

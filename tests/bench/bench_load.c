@@ -28,7 +28,7 @@
 
 #include <netcdf.h>
 
-#include "server/dataset.h"
+#include "server/data/dataset.h"
 #include "shared/timing.h"
 #include "tests/bench/bench_common.h"
 

@@ -32,7 +32,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "server/workers.h"
+#include "server/parallel/workers.h"
 #include "tests/bench/bench_common.h"
 
 #define MAX_FRAMES 200

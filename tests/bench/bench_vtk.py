@@ -50,7 +50,7 @@ IMG = 512
 TARGET = 10.0
 KA, KD, KS, SHININESS = 0.3, 0.6, 0.3, 20.0
 ALPHA_MAX = 0.4  # opacity per unit length at the maximum (splatd's default ramp)
-# splatd's default lights (server/render.c), in view space: x right, y up,
+# splatd's default lights (server/render/render.c), in view space: x right, y up,
 # z toward the viewer; they follow the camera.
 LIGHTS = (((-0.5, 0.5, 1.0), 0.8), ((0.5, -0.5, 1.0), 0.4))
 
@@ -208,7 +208,7 @@ class Xvfb:
 # ---- VTK ---------------------------------------------------------------------
 
 def camera_frame(az_deg, el_deg):
-    """splatd's camera (server/view.c): eye direction (centre -> eye) and
+    """splatd's camera (server/render/view.c): eye direction (centre -> eye) and
     screen up in world coordinates."""
     import math
     az, el = math.radians(az_deg), math.radians(el_deg)

@@ -1,4 +1,4 @@
-"""CLIP <plane> RAMP <v0> <v1> (docs/protocol.md, server/clip_face.h): the cut
+"""CLIP <plane> RAMP <v0> <v1> (docs/protocol.md, server/render/clip_face.h): the cut
 face shows the data as an opaque grey ramp, in both renderers; a pixel on
 the face equals the ramp of the value PROBE finds there (within 2/255),
 and that value is the analytic one of the test's volume."""

@@ -4,13 +4,13 @@ file outside it - external storage, an external link, a virtual dataset -
 are refused with ERR 403 naming the feature and the object, and the daemon
 keeps serving.  The files are written by tests/tools/gen_hdf5_external.c
 with the HDF5 API; the outside values are 1000..1063, the inside ones
-0..63.  Without the guard (server/hdf5_guard.c) ext_storage.nc, ext_link.nc
+0..63.  Without the guard (server/data/hdf5_guard.c) ext_storage.nc, ext_link.nc
 and virtual.nc open and RANGE answers "1000 1063": the outside bytes (the
 user-defined link made libnetcdf fail, 400, as the FIFO ones made it hang).
 
 Also: a daemon out of file descriptors answers 503 (the machine's state),
 not 400 (a damaged file), when it cannot start a reader or open the file
-(server/nc_reader.c, "A reader process that fails to start")."""
+(server/data/nc_reader.c, "A reader process that fails to start")."""
 import os
 import resource
 import shutil

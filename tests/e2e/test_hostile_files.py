@@ -8,7 +8,7 @@ exit 0 at the end.
 The copies are deterministic: a few bytes replaced at positions drawn with
 random.Random(seed), in the header region or anywhere.  Some seeds crash or
 hang libnetcdf 4.9 / HDF5 1.10 (they killed splatd before its reader
-processes, server/nc_reader.c): the test asserts that they were answered
+processes, server/data/nc_reader.c): the test asserts that they were answered
 "reader crashed" / "did not finish", so it cannot pass without isolation."""
 import os
 import random

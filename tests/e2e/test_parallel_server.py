@@ -247,7 +247,7 @@ def test_eight_clients_rendering_different_datasets_get_their_own_frames_fairly(
                 for px in results[k]:
                     assert px == alone[k], "client %d (%s): frame differs from its render alone" \
                         % (k, DATASETS[k][0])
-            # The frames share the cores in turns (server/fair_gate.h): nobody
+            # The frames share the cores in turns (server/parallel/fair_gate.h): nobody
             # starves.  Every client's first frame arrives within the time
             # the eight first frames take one after another (the sum of their
             # times alone), with a margin for the turns and a loaded machine

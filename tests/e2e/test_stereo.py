@@ -1,7 +1,7 @@
 """STEREO (docs/protocol.md): two eyes turned by -/+ half the separation
 about the camera's up axis.  A small ball at a known depth moves between
 the left and right images by 2 scale depth sin(separation / 2) pixels
-(the toe-in camera of server/view.c); SIDE and ANAGLYPH are made of the
+(the toe-in camera of server/render/view.c); SIDE and ANAGLYPH are made of the
 same two images."""
 import math
 import os

@@ -1,7 +1,7 @@
 /* Fuzz harness: the request-line parser and the whole command table on a
  * real session (docs/design.md, "Fuzzing").
  *
- * One server as server/main.c builds it (event base, volume cache, render
+ * One server as server/daemon/main.c builds it (event base, volume cache, render
  * context, job queue, spare netCDF reader) serves a data root of small real
  * files; each input is one connection whose bufferevent is one end of a
  * libevent bufferevent pair.  The input is split into lines as the
@@ -24,15 +24,15 @@
 
 #include "proto/frame.h"
 #include "proto/tokenize.h"
-#include "server/commands.h"
-#include "server/dataset.h"
-#include "server/jobs.h"
-#include "server/nc_reader.h"
-#include "server/net.h"
-#include "server/render.h"
-#include "server/server.h"
-#include "server/session.h"
-#include "server/vcache.h"
+#include "server/daemon/commands.h"
+#include "server/data/dataset.h"
+#include "server/daemon/jobs.h"
+#include "server/data/nc_reader.h"
+#include "server/daemon/net.h"
+#include "server/render/render.h"
+#include "server/daemon/server.h"
+#include "server/daemon/session.h"
+#include "server/data/vcache.h"
 #include "shared/log.h"
 #include "shared/timing.h"
 #include "tests/fuzz/fuzz_util.h"
@@ -116,7 +116,7 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     snprintf(src, sizeof src, "%s/not_netcdf.nc", root_dir);
     fuzz_write_file(src, (const uint8_t *)"CDF\001garbage", 11);
 
-    /* The daemon's own defaults and start-up (server/server.c): every limit
+    /* The daemon's own defaults and start-up (server/daemon/server.c): every limit
      * acts as it does in splatd. */
     server_config *cfg = &srv.cfg;
     server_config_defaults(cfg);
@@ -281,7 +281,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     while (p < end) {
         const uint8_t *nl = memchr(p, '\n', (size_t)(end - p));
         if (!nl)
-            break;  /* a partial last line is dropped at EOF (server/net.c) */
+            break;  /* a partial last line is dropped at EOF (server/daemon/net.c) */
         size_t len = (size_t)(nl - p);
         const uint8_t *next = nl + 1;
         if (len > 0 && p[len - 1] == '\r')

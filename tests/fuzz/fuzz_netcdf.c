@@ -1,7 +1,7 @@
 /* Fuzz harness: the netCDF/HDF5 open path OPEN takes (docs/design.md,
  * "Fuzzing").  Each input is written to a file in a temp data root and
  * opened with dataset_open_netcdf, which first has a reader process
- * (server/nc_reader.c) open it and read its metadata, then reads the
+ * (server/data/nc_reader.c) open it and read its metadata, then reads the
  * metadata itself; then the first and the last time step of up to two
  * renderable variables are loaded through that reader with dataset_load
  * (CF decoding, the cache's budget), the volumes' values are read, and the
@@ -14,10 +14,10 @@
  * fail this harness. */
 #include <signal.h>
 
-#include "server/dataset.h"
-#include "server/nc_reader.h"
-#include "server/vcache.h"
-#include "server/volume.h"
+#include "server/data/dataset.h"
+#include "server/data/nc_reader.h"
+#include "server/data/vcache.h"
+#include "server/data/volume.h"
 #include "shared/log.h"
 #include "tests/fuzz/fuzz_util.h"
 

@@ -278,7 +278,7 @@ def make_frame():
     make_frame_encoded()
 
 
-# Every command of the table (server/commands.c), good and bad arguments.
+# Every command of the table (server/daemon/commands.c), good and bad arguments.
 RAW = "OPEN bucky_32x32x32_uint8.raw 32 32 32 uint8"
 SMALL = "SIZE 16 16"
 COMMANDS = {

@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "server/render.h"
+#include "server/render/render.h"
 
 /* Parameters for tests: image size, white colour band and a two-point
  * alpha band over [lo, hi], shading off. */

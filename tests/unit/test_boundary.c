@@ -1,4 +1,4 @@
-/* Semi-automatic boundary opacity (server/boundary.c) against the model it
+/* Semi-automatic boundary opacity (server/render/boundary.c) against the model it
  * rests on (Kindlmann and Durkin 1998): nested spherical shells whose steps
  * are blurred by a Gaussian of known width sigma, so that the position
  * function p(v), the boundary values (the steps' midpoints) and sigma are
@@ -11,7 +11,7 @@
 
 #include <cmocka.h>
 
-#include "server/boundary.h"
+#include "server/render/boundary.h"
 
 /* Value of a step from 0 to 1 at radius r0, blurred by sigma: Phi((r0 - r)/sigma). */
 static double blurred_step(double r, double r0, double sigma)

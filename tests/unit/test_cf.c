@@ -11,7 +11,7 @@
 #include <cmocka.h>
 #include <netcdf.h>
 
-#include "server/cf_decode.h"
+#include "server/data/cf_decode.h"
 #include "tests/unit/ds_test_util.h"
 
 static char scratch[1024];

@@ -1,4 +1,4 @@
-/* Orientation from CF coordinates (server/cf_axes.c) and the volume flip
+/* Orientation from CF coordinates (server/data/cf_axes.c) and the volume flip
  * that applies it (volume_flip): which attributes make an axis longitude,
  * latitude or vertical, which way vertical coordinates grow (CF 4.3:
  * pressure and depth downward unless `positive` says otherwise), when an
@@ -10,8 +10,8 @@
 
 #include <cmocka.h>
 
-#include "server/cf_axes.h"
-#include "server/volume.h"
+#include "server/data/cf_axes.h"
+#include "server/data/volume.h"
 
 static cf_axis classify(const char *units, const char *axis, const char *positive,
                         const char *standard, int dir)

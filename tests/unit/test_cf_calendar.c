@@ -1,5 +1,5 @@
-/* CF calendars (server/cf_calendar.c) and CF time units (udunits2, in
- * server/time_axis.c): dates checked against values from independent
+/* CF calendars (server/data/cf_calendar.c) and CF time units (udunits2, in
+ * server/data/time_axis.c): dates checked against values from independent
  * sources - Python's datetime (proleptic Gregorian), Julian Day Numbers
  * from the astronomical almanac, the CF conventions' own units example,
  * udunits2's mixed calendar, hand counts written out beside each value -
@@ -15,8 +15,8 @@
 #include <cmocka.h>
 #include <udunits2.h>
 
-#include "server/cf_calendar.h"
-#include "server/time_axis.h"
+#include "server/data/cf_calendar.h"
+#include "server/data/time_axis.h"
 
 /* The date offset_s seconds after y-m-d 00:00 in cal, "" if none. */
 static const char *iso(cf_calendar cal, long y, int m, int d, double offset_s)
@@ -219,7 +219,7 @@ static void test_rounding_and_limits(void **state)
 
 /* ---- the day-by-day walk ------------------------------------------------ */
 
-/* Month lengths written out again, independently of server/cf_calendar.c. */
+/* Month lengths written out again, independently of server/data/cf_calendar.c. */
 static int walk_month_len(cf_calendar c, long y, int m)
 {
     static const int len[13] = {0, 31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31};

@@ -18,11 +18,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "server/classify.h"
-#include "server/footprint.h"
-#include "server/lod.h"
-#include "server/shade.h"
-#include "server/view.h"
+#include "server/render/classify.h"
+#include "server/render/footprint.h"
+#include "server/render/lod.h"
+#include "server/render/shade.h"
+#include "server/render/view.h"
 
 static void test_lut_index(void **state)
 {

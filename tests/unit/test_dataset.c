@@ -15,7 +15,7 @@
 #include <pthread.h>
 #include <sys/stat.h>
 
-#include "server/dataset.h"
+#include "server/data/dataset.h"
 #include "tests/unit/ds_test_util.h"
 
 static char scratch[1024];

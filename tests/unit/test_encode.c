@@ -1,4 +1,4 @@
-/* Unit tests: the frame encoder (server/encode.h): banded zlib joined into
+/* Unit tests: the frame encoder (server/daemon/encode.h): banded zlib joined into
  * one stream (inflated by zlib's own inflate), JPEG, delta frames against a
  * reference (applied with frame_apply_delta, checked against the frame),
  * the reference's memory budget, and corrupt delta payloads. */
@@ -15,9 +15,9 @@
 #include <zlib.h>
 
 #include "proto/frame.h"
-#include "server/encode.h"
-#include "server/vcache.h"
-#include "server/workers.h"
+#include "server/daemon/encode.h"
+#include "server/data/vcache.h"
+#include "server/parallel/workers.h"
 
 /* Image-like bytes: flat runs, gradients and some noise. */
 static uint8_t *make_data(size_t n, unsigned seed)

@@ -1,4 +1,4 @@
-/* The fair gate (server/fair_gate.h): turns are handed out in arrival
+/* The fair gate (server/parallel/fair_gate.h): turns are handed out in arrival
  * order, at most `cap` at once; a frame that yields at a unit boundary
  * lets a waiting frame go first and queues behind it (after its quantum,
  * when the caller gives its turn's start); a yield with nobody waiting
@@ -13,7 +13,7 @@
 
 #include <cmocka.h>
 
-#include "server/fair_gate.h"
+#include "server/parallel/fair_gate.h"
 #include "shared/timing.h"
 
 static fair_gate gate;

@@ -1,4 +1,4 @@
-/* The reader processes of netCDF datasets (server/nc_reader.c): files that
+/* The reader processes of netCDF datasets (server/data/nc_reader.c): files that
  * crash or hang libnetcdf/HDF5 are answered with an error while this
  * process lives on; a reader that crashes or hangs during a load, or dies
  * while idle, is replaced; a file changed since OPEN is refused; datasets
@@ -21,8 +21,8 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "server/dataset.h"
-#include "server/nc_reader.h"
+#include "server/data/dataset.h"
+#include "server/data/nc_reader.h"
 #include "shared/timing.h"
 #include "tests/unit/ds_test_util.h"
 

@@ -25,12 +25,12 @@
 #include <cmocka.h>
 
 #include "render_test_util.h"
-#include "server/assign.h"
-#include "server/dataset.h"
-#include "server/resample.h"
-#include "server/tiles.h"
-#include "server/transport.h"
-#include "server/vcache.h"
+#include "server/parallel/assign.h"
+#include "server/data/dataset.h"
+#include "server/render/resample.h"
+#include "server/parallel/tiles.h"
+#include "server/parallel/transport.h"
+#include "server/data/vcache.h"
 #include "shared/timing.h"
 
 #define IMG 192

@@ -11,7 +11,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "server/paths.h"
+#include "server/daemon/paths.h"
 
 static char root[PATH_MAX], outside[PATH_MAX];
 

@@ -15,7 +15,7 @@
 #include <cmocka.h>
 
 #include "render_test_util.h"
-#include "server/vcache.h"
+#include "server/data/vcache.h"
 #include "shared/timing.h"
 
 #define IMG 160

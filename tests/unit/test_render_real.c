@@ -12,8 +12,8 @@
 #include <cmocka.h>
 
 #include "render_test_util.h"
-#include "server/dataset.h"
-#include "server/vcache.h"
+#include "server/data/dataset.h"
+#include "server/data/vcache.h"
 
 #define IMG 200
 

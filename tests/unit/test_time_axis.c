@@ -10,7 +10,7 @@
 #include <cmocka.h>
 #include <netcdf.h>
 
-#include "server/time_axis.h"
+#include "server/data/time_axis.h"
 #include "tests/unit/ds_test_util.h"
 
 static char scratch[1024];

@@ -14,7 +14,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "server/vcache.h"
+#include "server/data/vcache.h"
 
 /* A 10x10x10 volume: 1000 voxels * (4 + 1) bytes. */
 #define VOL_BYTES 5000u

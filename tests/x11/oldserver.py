@@ -1,7 +1,7 @@
 """A proxy in front of splatd that makes it look like splatd before issue 11:
 it answers `FORMAT ... jpeg ...`, `FORMAT ... delta` and `RENDER LATEST`
 itself, with the `ERR 400` that server gave (its words, from
-server/cmd_view.c's cmd_format and server/commands.c's arity check at commit
+server/daemon/cmd_view.c's cmd_format and server/daemon/commands.c's arity check at commit
 2c13c6e), and passes every other line through.  For splatview's fall-back
 test (tests/e2e/test_x11_remote.py).
 

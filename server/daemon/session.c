@@ -1,0 +1,99 @@
+#include "server/daemon/session.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#include "proto/frame.h"
+#include "server/render/colormap.h"
+#include "server/daemon/prefetch.h"
+#include "server/daemon/server.h"
+#include "server/data/vcache.h"
+
+/* The classification and spacing defaults for a session without a volume:
+ * a unit range, unit spacing. */
+static void defaults_for(render_params *p, const volume *v)
+{
+    static const volume unit_volume = {.nx = 1, .ny = 1, .nz = 1, .min = 0.0f, .max = 1.0f,
+                                       .spacing = {1, 1, 1}};
+    render_params_default(p, v ? v : &unit_volume);
+}
+
+void session_init(session *s, struct server *srv)
+{
+    memset(s, 0, sizeof *s);
+    s->var = -1;
+    defaults_for(&s->rp, NULL);
+    s->rp.workers = srv->cfg.threads;
+    strcpy(s->colormap, "gray");
+    s->pixfmt = PIX_RGB8;
+    s->encoding = ENC_ZLIB;
+    s->level = 1; /* a fast level: frames are mostly flat, level 1 gets most of the gain */
+    s->quality = 75;
+    s->ref.budget = srv->cache;
+}
+
+void session_selection(const session *s, ds_selection *sel)
+{
+    memset(sel, 0, sizeof *sel);
+    memcpy(sel->flip, s->flip, sizeof sel->flip);
+    if (s->ds && s->var >= 0 && s->dim_index) {
+        const ds_var *v = &s->ds->vars[s->var];
+        for (int p = 0; p < v->ndims; p++)
+            if (dataset_is_extra(v, p))
+                sel->extra[p] = s->dim_index[v->dimids[p]];
+    }
+    sel->stride = s->vol && s->vol->stride > 1 ? s->vol->stride : 1;
+}
+
+void session_stop_prefetch(session *s)
+{
+    prefetch_free(s->prefetch);
+    s->prefetch = NULL;
+}
+
+void session_clear(session *s, struct server *srv)
+{
+    session_stop_prefetch(s);
+    if (s->vol)
+        vcache_release(srv->cache, s->vol);
+    s->vol = NULL;
+    if (s->ds)
+        dataset_close(s->ds);
+    s->ds = NULL;
+    free(s->dim_index);
+    s->dim_index = NULL;
+    frame_ref_drop(&s->ref);
+}
+
+void session_reset_view(session *s)
+{
+    /* RESET is about the picture: the decomposition (WORKERS) stays. */
+    int workers = s->rp.workers, blocks = s->rp.blocks_per_worker, assign = s->rp.assign;
+    defaults_for(&s->rp, s->vol);
+    s->rp.workers = workers;
+    s->rp.blocks_per_worker = blocks;
+    s->rp.assign = assign;
+    s->spacing_user = false;
+    s->light_user[0] = s->light_user[1] = false;
+    strcpy(s->colormap, "gray");
+}
+
+void session_reset_classification(session *s)
+{
+    render_params d;
+    defaults_for(&d, s->vol);
+    memcpy(s->rp.alpha, d.alpha, sizeof d.alpha);
+    s->rp.nalpha = d.nalpha;
+    s->rp.iso_on = false;
+    s->rp.iso_value = d.iso_value;
+    s->rp.iso_width = d.iso_width;
+    s->rp.iso_opacity = d.iso_opacity;
+    if (!s->spacing_user)
+        memcpy(s->rp.spacing, d.spacing, sizeof d.spacing);
+    /* A preset colour band follows the new variable's range; custom
+     * control points (in the old variable's units) are replaced by gray. */
+    if (strcmp(s->colormap, "custom") == 0)
+        strcpy(s->colormap, "gray");
+    float lo = s->vol ? s->vol->min : 0.0f, hi = s->vol ? s->vol->max : 1.0f;
+    s->rp.ncolor = colormap_preset(s->colormap, lo, hi, s->rp.color, TF_MAX_POINTS);
+}

@@ -1,0 +1,34 @@
+/* What dataset.c and raw_brick.c share; not for the rest of the daemon. */
+#ifndef SPLATD_DATASET_INTERNAL_H
+#define SPLATD_DATASET_INTERNAL_H
+
+#include <sys/stat.h>
+
+#include "server/data/dataset.h"
+
+/* Checks that abspath names a non-empty regular file, resolves it into
+ * resolved (PATH_MAX-sized, 4096) and fills *st.  Errors: 404 missing,
+ * 403 permission denied, 400 not a regular file / empty file / too long. */
+int ds_check_file(const char *abspath, const char *relpath, char resolved[4096], struct stat *st,
+                  sp_err *err);
+
+/* A new, empty dataset with relpath/abspath/cache_id set (no dims or vars). */
+int ds_new(const char *relpath, const char *resolved, const struct stat *st, dataset **out,
+           sp_err *err);
+
+/* dataset.c, for the reader process (nc_reader.c): opens the netCDF file of
+ * ds (from ds_new), checks it with the HDF5 guard (hdf5_guard.h: 403 for a
+ * file whose data would come from other files) and reads all its metadata,
+ * leaving it open (409 when the file is no longer the one st describes,
+ * before or after the read); and loads
+ * variable var at time index t (of the variable's own time dimension) into
+ * a new private volume. */
+int ds_open_in_reader(dataset *ds, const struct stat *st, sp_err *err);
+int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], uint32_t stride,
+                      volume **out, sp_err *err);
+
+/* raw_brick.c: reads the whole brick of ds into v (allocated nx*ny*nz). */
+/* stride > 1: every stride-th sample along each axis (a preview). */
+int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume *v, sp_err *err);
+
+#endif

@@ -1,0 +1,89 @@
+/* The reader process of a netCDF dataset: every libnetcdf call on the bytes
+ * of a file that may be hostile runs first in a separate process, so that a
+ * crash or an endless loop inside libnetcdf or HDF5 costs that process, not
+ * the daemon (DESIGN.md, "Bad input and faults": a hostile file gets a clear
+ * ERR and the daemon keeps serving everyone).
+ *
+ * A reader is this same executable (/proc/self/exe) started with
+ * posix_spawn and SPLATD_NC_READER=<fd>:<parent pid> in its environment: a
+ * constructor in nc_reader.c sees the variable and runs the reader loop
+ * instead of main.  It opens the file itself, reads all its metadata
+ * (proving the header safe before the daemon reads it), then serves loads
+ * of one variable at one time step over a socket pair until the dataset is
+ * closed.  A fresh process rather than a fork: no copy of the daemon's
+ * threads, locks or memory (a long-lived fork would pin every page the
+ * daemon had at fork time), and a heap of its own that stays warm across
+ * loads. */
+#ifndef SPLATD_NC_READER_H
+#define SPLATD_NC_READER_H
+
+#include <stddef.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+
+#include "server/data/dataset.h"
+#include "shared/error.h"
+
+typedef struct nc_reader nc_reader;
+
+/* Starts the reader of ds (relpath, abspath set; st: the file as stat saw
+ * it at OPEN) and has it open the file and read its metadata as
+ * dataset_open_netcdf does; or gives ds the running reader of the same file
+ * (it has done that already).  Returns what that open returned (with its
+ * text: 403 from the HDF5 guard, hdf5_guard.h, for a file whose data would
+ * come from other files), or:
+ *   400 "<file>: damaged netCDF file (the reader crashed: signal N)" (or
+ *       "exit status N": a library that calls exit(), a sanitizer report);
+ *   400 "<file>: the reader did not finish within S s ..." (killed);
+ *   409 when the file is no longer the one stat saw;
+ *   503 when no process can be started: "cannot start a reader process:
+ *       <strerror>" (socketpair or posix_spawn failed), or "cannot start a
+ *       reader process for <file>: it exited with status N before it was
+ *       ready; try again later" (or "was killed by signal N", "was not
+ *       ready within S s"): a reader that dies before its first word
+ *       (sent once it is up, before any request) has not started, which is
+ *       the machine's state, not the file's.  Two such in a row (the spare,
+ *       then a fresh one) are needed for the 503.
+ * $SPLATD_TEST_READER_FAIL_START=1 in the environment (tests only) makes
+ * every reader started exit with status 1 before it is up. */
+int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, sp_err *err);
+
+/* Has the reader read and decode variable var (an index valid in ds) at
+ * time index t (of the variable's own time dimension) into v, allocated
+ * with the variable's nx*ny*nz voxels.  A reader that died is started again
+ * first (the file must still be the one opened: else 409; a reader that
+ * does not come up: 503, as for nc_reader_start).  Errors: those of
+ * the load in the reader (500 read failure, with libnetcdf's reason); 400
+ * "... (the reader crashed reading <var> at time <t>: signal N)"; 500 when
+ * it runs past its bound (nc_reader_timeout_s() + 1 s per 16 MiB of
+ * volume).  Loads through one reader are serialised; different readers run
+ * in parallel. */
+int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, const uint64_t extra[16],
+                   uint32_t stride, volume *v, sp_err *err);
+
+/* Datasets of one file (same device, inode, size, modification and
+ * status-change time)
+ * share one reader; nc_reader_start of such a file is nc_reader_stop'ped
+ * once per call.  The last stop ends the process (SIGKILL: it holds nothing
+ * to flush) and frees r. */
+void nc_reader_stop(nc_reader *r);
+
+/* Starts the spare reader now (at daemon start-up, say), so that the first
+ * OPEN does not wait for a process to start: ~25 ms here, ~100 ms under
+ * ASan.  Every later start starts the next spare by itself. */
+void nc_reader_prestart(void);
+
+/* For tests and logs: the reader's process id, -1 when none runs. */
+pid_t nc_reader_pid(nc_reader *r);
+
+/* For tests: makes the reader misbehave on purpose, as a hostile file can:
+ * die at its next load (SIGSEGV), hang at its next load, or exit at once
+ * (while idle).  0, or -1 when no reader runs. */
+enum { NC_READER_FAULT_CRASH_ON_LOAD = 1, NC_READER_FAULT_HANG_ON_LOAD = 2, NC_READER_FAULT_EXIT_NOW = 3 };
+int nc_reader_test_fault(nc_reader *r, int fault);
+
+/* The bound on one request: $SPLATD_READER_TIMEOUT seconds when that is a
+ * positive number, else 30 s. */
+double nc_reader_timeout_s(void);
+
+#endif

@@ -1,0 +1,223 @@
+#include "server/data/raw_brick.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "server/data/cf_axes.h"
+#include "server/data/cf_decode.h"
+#include "server/data/dataset_internal.h"
+
+static const struct {
+    const char *name;
+    nc_type type;
+} raw_types[] = {
+    {"uint8", NC_UBYTE},
+    {"uint16", NC_USHORT},
+    {"int16", NC_SHORT},
+    {"float32", NC_FLOAT},
+};
+
+nc_type raw_type_parse(const char *name)
+{
+    for (size_t i = 0; i < sizeof raw_types / sizeof raw_types[0]; i++)
+        if (strcmp(name, raw_types[i].name) == 0)
+            return raw_types[i].type;
+    return NC_NAT;
+}
+
+const char *raw_type_name(nc_type t)
+{
+    for (size_t i = 0; i < sizeof raw_types / sizeof raw_types[0]; i++)
+        if (raw_types[i].type == t)
+            return raw_types[i].name;
+    return NULL;
+}
+
+static int add_gattr(dataset *ds, const char *name, const char *value)
+{
+    ds_attr *a = &ds->gattrs[ds->ngattrs];
+    a->name = strdup(name);
+    a->value = strdup(value);
+    ds->ngattrs++;
+    return a->name && a->value ? 0 : -1;
+}
+
+int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny, long nz,
+                     const char *type, dataset **out, sp_err *err)
+{
+    *out = NULL;
+    nc_type t = raw_type_parse(type);
+    if (t == NC_NAT)
+        return sp_fail(err, SP_BAD_REQUEST, "unknown raw type %s (uint8, uint16, int16 or float32)", type);
+    if (nx < 1 || ny < 1 || nz < 1 || nx > INT_MAX || ny > INT_MAX || nz > INT_MAX)
+        return sp_fail(err, SP_BAD_REQUEST, "raw dimensions must be 1..%d, got %ld %ld %ld", INT_MAX, nx,
+                       ny, nz);
+    size_t es = cf_type_size(t), n, expected;
+    if (__builtin_mul_overflow((size_t)nx, (size_t)ny, &n) || __builtin_mul_overflow(n, (size_t)nz, &n) ||
+        __builtin_mul_overflow(n, es, &expected) || n > (size_t)INT_MAX)
+        return sp_fail(err, SP_BAD_REQUEST, "raw dimensions %ld x %ld x %ld are too large", nx, ny, nz);
+
+    char resolved[4096];
+    struct stat st;
+    int rc = ds_check_file(abspath, relpath, resolved, &st, err);
+    if (rc && !(rc == SP_BAD_REQUEST && st.st_size == 0 && S_ISREG(st.st_mode)))
+        return rc;
+    if ((uint64_t)st.st_size != (uint64_t)expected)
+        return sp_fail(err, SP_BAD_REQUEST,
+                       "raw brick size mismatch: %ld x %ld x %ld %s needs %zu bytes, %s has %lld bytes",
+                       nx, ny, nz, type, expected, relpath, (long long)st.st_size);
+
+    dataset *ds;
+    if ((rc = ds_new(relpath, resolved, &st, &ds, err)))
+        return rc;
+    snprintf(ds->format, sizeof ds->format, "raw");
+    /* The same bytes read with another shape or type are another volume. */
+    size_t idlen = strlen(ds->cache_id);
+    snprintf(ds->cache_id + idlen, sizeof ds->cache_id - idlen, "|raw:%ldx%ldx%ld:%s", nx, ny, nz, type);
+    ds->raw_type = t;
+    ds->dims = calloc(3, sizeof *ds->dims);
+    ds->vars = calloc(1, sizeof *ds->vars);
+    ds->gattrs = calloc(3, sizeof *ds->gattrs);
+    ds->dim_step = calloc(3, sizeof *ds->dim_step);
+    ds->dim_axis = calloc(3, sizeof *ds->dim_axis); /* no coordinates: kind NONE, no flips */
+    ds->time_values = calloc(1, sizeof *ds->time_values);
+    if (!ds->dims || !ds->vars || !ds->gattrs || !ds->dim_step || !ds->time_values ||
+        add_gattr(ds, "raw_type", type) || add_gattr(ds, "byte_order", "little-endian") ||
+        add_gattr(ds, "layout", "x fastest")) {
+        dataset_close(ds);
+        return sp_fail(err, SP_INTERNAL, "out of memory");
+    }
+
+    /* Dimensions in netCDF order, slowest first: z, y, x. */
+    const char *names[3] = {"z", "y", "x"};
+    long lens[3] = {nz, ny, nx};
+    for (int i = 0; i < 3; i++) {
+        snprintf(ds->dims[i].name, sizeof ds->dims[i].name, "%s", names[i]);
+        ds->dims[i].len = (size_t)lens[i];
+    }
+    ds->ndims = 3;
+
+    ds_var *v = &ds->vars[0];
+    snprintf(v->name, sizeof v->name, "value");
+    v->varid = -1;
+    snprintf(v->type_name, sizeof v->type_name, "%s",
+             t == NC_UBYTE ? "ubyte" : t == NC_USHORT ? "ushort" : t == NC_SHORT ? "short" : "float");
+    v->ndims = 3;
+    for (int i = 0; i < 3; i++)
+        v->dimids[i] = i;
+    v->time_pos = -1;
+    v->axis_pos[0] = 2;
+    v->axis_pos[1] = 1;
+    v->axis_pos[2] = 0;
+    v->nextra = 0;
+    v->nx = (size_t)nx;
+    v->ny = (size_t)ny;
+    v->nz = (size_t)nz;
+    v->nt = 1;
+    v->renderable = nx >= 2 && ny >= 2 && nz >= 2;
+    ds->nvars = 1;
+
+    ds->time_dim = -1;
+    ds->nt = 1;
+    ds->time_values[0] = 0.0;
+    *out = ds;
+    return 0;
+}
+
+static int host_is_little_endian(void)
+{
+    const uint16_t one = 1;
+    unsigned char first;
+    memcpy(&first, &one, 1);
+    return first == 1;
+}
+
+static void swap_bytes(unsigned char *p, size_t n, size_t es)
+{
+    for (size_t i = 0; i < n; i++, p += es)
+        for (size_t a = 0, b = es - 1; a < b; a++, b--) {
+            unsigned char c = p[a];
+            p[a] = p[b];
+            p[b] = c;
+        }
+}
+
+/* A preview of a raw brick: every k-th sample of every k-th row of every
+ * k-th slice, read row by row (1/k^2 of the file). */
+static int raw_brick_load_strided(const dataset *ds, const ds_var *var, uint32_t k, FILE *f,
+                                  volume *v, sp_err *err)
+{
+    size_t es = cf_type_size(ds->raw_type);
+    unsigned char *row = malloc(var->nx * es);
+    if (!row)
+        return sp_fail(err, SP_INTERNAL, "out of memory reading %s", ds->relpath);
+    unsigned char *dst = (unsigned char *)v->value;
+    size_t o = 0;
+    for (size_t z = 0; z < var->nz; z += k)
+        for (size_t y = 0; y < var->ny; y += k) {
+            off_t at = (off_t)(((z * var->ny) + y) * var->nx * es);
+            if (fseeko(f, at, SEEK_SET) != 0 || fread(row, es, var->nx, f) != var->nx) {
+                free(row);
+                return sp_fail(err, SP_INTERNAL, "short read of %s", ds->relpath);
+            }
+            for (size_t x = 0; x < var->nx; x += k, o++)
+                memcpy(dst + o * es, row + x * es, es);
+        }
+    free(row);
+    return 0;
+}
+
+int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume *v, sp_err *err)
+{
+    size_t n = var->nx * var->ny * var->nz;
+    size_t es = cf_type_size(ds->raw_type);
+    size_t expected = n * es;
+    FILE *f = fopen(ds->abspath, "rb");
+    if (!f)
+        return sp_fail(err, errno == ENOENT ? SP_NOT_FOUND : SP_INTERNAL, "cannot open %s: %s",
+                       ds->relpath, strerror(errno));
+    struct stat st;
+    if (fstat(fileno(f), &st) != 0 || (uint64_t)st.st_size != (uint64_t)expected) {
+        fclose(f);
+        return sp_fail(err, SP_INTERNAL, "raw brick %s changed since OPEN: needs %zu bytes, has %lld",
+                       ds->relpath, expected, (long long)st.st_size);
+    }
+    if (stride > 1) {
+        int rc = raw_brick_load_strided(ds, var, stride, f, v, err);
+        fclose(f);
+        if (rc)
+            return rc;
+        size_t m = (size_t)v->nx * v->ny * v->nz;
+        if (es > 1 && !host_is_little_endian())
+            swap_bytes((unsigned char *)v->value, m, es);
+        cf_rules rules;
+        cf_rules_plain(&rules, ds->raw_type);
+        cf_decode(&rules, v->value, m, v->value, v->valid);
+        return 0;
+    }
+    /* The stored elements (at most 4 bytes each) go straight into the value
+     * array and are decoded in place. */
+    unsigned char *dst = (unsigned char *)v->value;
+    size_t got = 0;
+    while (got < expected) {
+        size_t r = fread(dst + got, 1, expected - got, f);
+        if (r == 0)
+            break;
+        got += r;
+    }
+    int read_error = ferror(f);
+    fclose(f);
+    if (got != expected)
+        return sp_fail(err, SP_INTERNAL, "short read of %s: %zu of %zu bytes%s", ds->relpath, got,
+                       expected, read_error ? " (I/O error)" : "");
+    if (es > 1 && !host_is_little_endian())
+        swap_bytes(dst, n, es);
+    cf_rules rules;
+    cf_rules_plain(&rules, ds->raw_type);
+    cf_decode(&rules, dst, n, v->value, v->valid);
+    return 0;
+}

@@ -1,0 +1,357 @@
+#include "server/parallel/assign.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "server/render/render.h"
+
+/* The summed-volume table stays under about a megabyte. */
+#define SAT_MAX_ENTRIES (300 * 1000)
+
+/* ---- counts ------------------------------------------------------------------ */
+
+static inline size_t sat_at(const voxel_counts *vc, int x, int y, int z)
+{
+    return ((size_t)z * (vc->nc[1] + 1) + (size_t)y) * (vc->nc[0] + 1) + (size_t)x;
+}
+
+int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], int clip_on,
+                       const double clip_n[3], double clip_d, sp_err *err)
+{
+    int shift = 0;
+    for (;; shift++) {
+        size_t e = 1;
+        for (int a = 0; a < 3; a++)
+            e *= (size_t)(((n[a] + (1 << shift) - 1) >> shift) + 1);
+        if (e <= SAT_MAX_ENTRIES || shift >= 12)
+            break;
+    }
+    vc->shift = shift;
+    size_t entries = 1;
+    for (int a = 0; a < 3; a++) {
+        vc->n[a] = n[a];
+        vc->nc[a] = (n[a] + (1 << shift) - 1) >> shift;
+        entries *= (size_t)vc->nc[a] + 1;
+    }
+    if (entries > vc->cap) {
+        uint32_t *s = malloc(entries * sizeof *s);
+        if (!s)
+            return sp_fail(err, SP_INTERNAL, "out of memory for voxel counts");
+        free(vc->sat);
+        vc->sat = s;
+        vc->cap = entries;
+    }
+    memset(vc->sat, 0, entries * sizeof *vc->sat);
+    vc->axis = l->axis;
+    vc->ax_row = l->ax_row;
+    vc->nslice = l->nslice;
+    vc->nrow = l->nrow;
+    size_t nrows = (size_t)l->nslice * (size_t)l->nrow + 1;
+    if (nrows > vc->row_cap) {
+        uint64_t *r = malloc(nrows * sizeof *r);
+        if (!r)
+            return sp_fail(err, SP_INTERNAL, "out of memory for voxel counts");
+        free(vc->row_prefix);
+        vc->row_prefix = r;
+        vc->row_cap = nrows;
+    }
+    /* Cell counts at sat[c + 1], from the list (slice, row, column order). */
+    int p[3];
+    uint64_t total = 0;
+    for (int s = 0; s < l->nslice; s++)
+        for (int r = 0; r < l->nrow; r++) {
+            size_t base = ((size_t)s * l->nrow + r) * l->nchunk;
+            size_t v0 = l->chunk_start[base], v1 = l->chunk_start[base + l->nchunk];
+            vc->row_prefix[(size_t)s * l->nrow + r] = total;
+            if (v0 == v1)
+                continue;
+            p[l->axis] = s;
+            p[l->ax_row] = r;
+            for (size_t i = v0; i < v1; i++) {
+                p[l->ax_col] = l->vox[i].col;
+                /* a little inclusive: counts bound the splats from above */
+                if (clip_on &&
+                    clip_n[0] * p[0] + clip_n[1] * p[1] + clip_n[2] * p[2] < clip_d - 1e-6)
+                    continue;
+                int cx = (p[0] >> shift) + 1, cy = (p[1] >> shift) + 1, cz = (p[2] >> shift) + 1;
+                vc->sat[sat_at(vc, cx, cy, cz)]++;
+                total++;
+            }
+        }
+    vc->total = total;
+    vc->row_prefix[nrows - 1] = total;
+    /* Prefix sums along x, then y, then z. */
+    const int X = vc->nc[0] + 1, Y = vc->nc[1] + 1, Z = vc->nc[2] + 1;
+    for (int z = 1; z < Z; z++)
+        for (int y = 1; y < Y; y++) {
+            uint32_t *row = vc->sat + sat_at(vc, 0, y, z);
+            for (int x = 1; x < X; x++)
+                row[x] += row[x - 1];
+        }
+    for (int z = 1; z < Z; z++)
+        for (int y = 1; y < Y; y++) {
+            uint32_t *row = vc->sat + sat_at(vc, 0, y, z);
+            const uint32_t *prev = vc->sat + sat_at(vc, 0, y - 1, z);
+            for (int x = 1; x < X; x++)
+                row[x] += prev[x];
+        }
+    for (int z = 1; z < Z; z++) {
+        uint32_t *plane = vc->sat + sat_at(vc, 0, 0, z), *prev = vc->sat + sat_at(vc, 0, 0, z - 1);
+        for (size_t i = 0; i < (size_t)X * Y; i++)
+            plane[i] += prev[i];
+    }
+    return 0;
+}
+
+void voxel_counts_free(voxel_counts *vc)
+{
+    free(vc->sat);
+    free(vc->row_prefix);
+    memset(vc, 0, sizeof *vc);
+}
+
+/* Count of the cell box [c0, c1). */
+static uint64_t cell_box(const voxel_counts *vc, const int c0[3], const int c1[3])
+{
+    if (c1[0] <= c0[0] || c1[1] <= c0[1] || c1[2] <= c0[2])
+        return 0;
+    /* inclusion-exclusion over the eight corners */
+    const uint32_t *t = vc->sat;
+    int64_t s = (int64_t)t[sat_at(vc, c1[0], c1[1], c1[2])] - t[sat_at(vc, c0[0], c1[1], c1[2])] -
+                t[sat_at(vc, c1[0], c0[1], c1[2])] - t[sat_at(vc, c1[0], c1[1], c0[2])] +
+                t[sat_at(vc, c0[0], c0[1], c1[2])] + t[sat_at(vc, c0[0], c1[1], c0[2])] +
+                t[sat_at(vc, c1[0], c0[1], c0[2])] - t[sat_at(vc, c0[0], c0[1], c0[2])];
+    return s > 0 ? (uint64_t)s : 0;
+}
+
+uint64_t voxel_counts_box(const voxel_counts *vc, const int lo[3], const int hi[3])
+{
+    int c0[3], c1[3];
+    for (int a = 0; a < 3; a++) {
+        int l = lo[a] < 0 ? 0 : lo[a], h = hi[a] > vc->n[a] ? vc->n[a] : hi[a];
+        if (h <= l)
+            return 0;
+        c0[a] = l >> vc->shift;                                  /* down */
+        c1[a] = (h + (1 << vc->shift) - 1) >> vc->shift;         /* up */
+    }
+    return cell_box(vc, c0, c1);
+}
+
+/* ---- plans ------------------------------------------------------------------- */
+
+void assign_plan_free(block_plan *plan)
+{
+    free(plan->lo);
+    free(plan->hi);
+    free(plan->count);
+    free(plan->worker);
+    free(plan->load);
+    free(plan->row0);
+    free(plan->row1);
+    free(plan->grid_tmp);
+    memset(plan, 0, sizeof *plan);
+}
+
+static int plan_alloc(block_plan *plan, int nblocks, int nworkers, sp_err *err)
+{
+    if (nblocks > plan->cap) {
+        free(plan->lo);
+        free(plan->hi);
+        free(plan->count);
+        free(plan->worker);
+        free(plan->row0);
+        free(plan->row1);
+        free(plan->grid_tmp);
+        plan->lo = malloc((size_t)nblocks * sizeof *plan->lo);
+        plan->hi = malloc((size_t)nblocks * sizeof *plan->hi);
+        plan->count = malloc((size_t)nblocks * sizeof *plan->count);
+        plan->worker = malloc((size_t)nblocks * sizeof *plan->worker);
+        plan->row0 = malloc((size_t)nblocks * sizeof *plan->row0);
+        plan->row1 = malloc((size_t)nblocks * sizeof *plan->row1);
+        plan->grid_tmp = calloc((size_t)nblocks, sizeof *plan->grid_tmp);
+        plan->cap = nblocks;
+        if (!plan->lo || !plan->hi || !plan->count || !plan->worker || !plan->row0 || !plan->row1 ||
+            !plan->grid_tmp) {
+            assign_plan_free(plan);
+            return sp_fail(err, SP_INTERNAL, "out of memory for the block plan");
+        }
+    }
+    free(plan->load);
+    plan->load = calloc((size_t)nworkers, sizeof *plan->load);
+    if (!plan->load) {
+        assign_plan_free(plan);
+        return sp_fail(err, SP_INTERNAL, "out of memory for the block plan");
+    }
+    return 0;
+}
+
+/* The first unit e in [u, U] with prefix[e] - prefix[u] > limit, minus
+ * one: the end of the longest run from u whose count is at most limit. */
+static size_t run_end(const uint64_t *prefix, size_t u, size_t U, uint64_t limit)
+{
+    size_t a = u, b = U; /* prefix[a] - prefix[u] <= limit */
+    while (a < b) {
+        size_t m = a + (b - a + 1) / 2;
+        if (prefix[m] - prefix[u] <= limit)
+            a = m;
+        else
+            b = m - 1;
+    }
+    return a;
+}
+
+/* Whether units [0, U) cut into consecutive runs of count <= limit fit in
+ * m runs (each run at least one unit). */
+static int runs_fit(const uint64_t *prefix, size_t U, int m, uint64_t limit)
+{
+    size_t u = 0;
+    for (int k = 0; k < m && u < U; k++) {
+        size_t e = run_end(prefix, u, U, limit);
+        if (e == u)
+            return 0; /* one unit over the limit */
+        u = e;
+    }
+    return u >= U;
+}
+
+/* BALANCED slabs: the rows of the volume in list order (the units) cut
+ * into m consecutive runs whose largest count is the smallest possible
+ * (binary search on that count, each step a greedy pass of binary
+ * searches on the prefix counts).  Whole slices as units were measured
+ * too coarse (fuel P = 5: 17% imbalance; a slice holds several percent of
+ * the voxels), and recursive halving adds up its errors.  Returns the
+ * number of slabs. */
+static int balanced_slabs(block_plan *plan, const voxel_counts *vc, int m)
+{
+    const int axis = vc->axis, nrow = vc->nrow;
+    const size_t U = (size_t)vc->nslice * (size_t)nrow;
+    const uint64_t *prefix = vc->row_prefix;
+    if ((size_t)m > U)
+        m = (int)U;
+    uint64_t lo = 0, hi = vc->total;
+    for (size_t u = 0; u < U; u++)
+        lo = prefix[u + 1] - prefix[u] > lo ? prefix[u + 1] - prefix[u] : lo;
+    while (lo < hi) {
+        uint64_t mid = lo + (hi - lo) / 2;
+        if (runs_fit(prefix, U, m, mid))
+            hi = mid;
+        else
+            lo = mid + 1;
+    }
+    /* Exactly m runs of at most lo: each as long as it may be, but leaving
+     * one unit for each run still to make. */
+    size_t u = 0;
+    for (int k = 0; k < m; k++) {
+        size_t e = k == m - 1 ? U : run_end(prefix, u, U, lo);
+        size_t cap = U - (size_t)(m - 1 - k);
+        if (e > cap)
+            e = cap;
+        if (e <= u)
+            e = u + 1;
+        for (int a = 0; a < 3; a++) {
+            plan->lo[k][a] = 0;
+            plan->hi[k][a] = vc->n[a];
+        }
+        plan->lo[k][axis] = (int)(u / nrow);
+        plan->hi[k][axis] = (int)((e - 1) / nrow) + 1;
+        plan->row0[k] = (int)(u % nrow);
+        plan->row1[k] = (int)((e - 1) % nrow) + 1;
+        plan->count[k] = prefix[e] - prefix[u];
+        u = e;
+    }
+    return m;
+}
+
+/* Greedy largest first (Graham 1969, LPT): each block in order of
+ * decreasing count goes to the worker with the smallest load so far.
+ * Ties go to the lower index, so plans repeat. */
+static void assign_lpt(block_plan *plan)
+{
+    int n = plan->nblocks;
+    int *idx = (int *)(void *)plan->grid_tmp; /* scratch: n ints fit in n render_blocks */
+    for (int i = 0; i < n; i++)
+        idx[i] = i;
+    /* insertion sort by count, descending (n is small) */
+    for (int i = 1; i < n; i++) {
+        int k = idx[i], j = i - 1;
+        while (j >= 0 && plan->count[idx[j]] < plan->count[k]) {
+            idx[j + 1] = idx[j];
+            j--;
+        }
+        idx[j + 1] = k;
+    }
+    for (int i = 0; i < n; i++) {
+        int b = idx[i], best = 0;
+        for (int w = 1; w < plan->nworkers; w++)
+            if (plan->load[w] < plan->load[best])
+                best = w;
+        plan->worker[b] = best;
+        plan->load[best] += plan->count[b];
+    }
+}
+
+int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers, int nblocks,
+                sp_err *err)
+{
+    if (nworkers < 1)
+        nworkers = 1;
+    if (nblocks < 1)
+        nblocks = 1;
+    if (nblocks > ASSIGN_MAX_BLOCKS)
+        nblocks = ASSIGN_MAX_BLOCKS;
+    int rc = plan_alloc(plan, nblocks, nworkers, err);
+    if (rc)
+        return rc;
+    const int axis = vc->axis;
+    plan->mode = mode;
+    plan->axis = axis;
+    plan->ax_row = vc->ax_row;
+    plan->nworkers = nworkers;
+    plan->nblocks = 0;
+    if (mode == ASSIGN_INTERLEAVED) {
+        int nb = splat_layout_blocks(vc->n, axis, nblocks, plan->grid_tmp);
+        for (int k = 0; k < nb; k++) {
+            memcpy(plan->lo[k], plan->grid_tmp[k].lo, sizeof plan->lo[0]);
+            memcpy(plan->hi[k], plan->grid_tmp[k].hi, sizeof plan->hi[0]);
+            plan->row0[k] = plan->grid_tmp[k].row0;
+            plan->row1[k] = plan->grid_tmp[k].row1;
+            plan->count[k] = voxel_counts_box(vc, plan->lo[k], plan->hi[k]);
+            plan->worker[k] = k % nworkers;
+            plan->load[k % nworkers] += plan->count[k];
+        }
+        plan->nblocks = nb;
+        return 0;
+    }
+    plan->nblocks = balanced_slabs(plan, vc, nblocks);
+    assign_lpt(plan);
+    return 0;
+}
+
+/* ---- visibility ---------------------------------------------------------------- */
+
+void assign_visibility_order(const block_plan *plan, const double depth_step[3], int *order)
+{
+    /* Slabs follow each other along the axis in plan order: the high side
+     * is in front when the depth grows along it.  (Blocks that share a
+     * sheet are next to each other either way: their partial sheets are
+     * added.) */
+    const int n = plan->nblocks, low_first = !(depth_step[plan->axis] > 0);
+    for (int b = 0; b < n; b++)
+        order[b] = low_first ? b : n - 1 - b;
+}
+
+double assign_imbalance_pct(const uint64_t *load, int n)
+{
+    if (n < 1)
+        return 0;
+    uint64_t max = 0;
+    double sum = 0;
+    for (int i = 0; i < n; i++) {
+        sum += (double)load[i];
+        if (load[i] > max)
+            max = load[i];
+    }
+    double mean = sum / n;
+    return mean > 0 ? 100.0 * ((double)max / mean - 1.0) : 0.0;
+}

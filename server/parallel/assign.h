@@ -1,0 +1,98 @@
+/* Blocks and their workers (DESIGN.md, data flow step 5).
+ *
+ * Blocks are slabs: runs of whole sheets along the frame's sheet axis,
+ * spanning the volume across it, so that no sheet's footprints are split
+ * between blocks and the image equals one block's (splat.h,
+ * splat_layout_blocks; docs/design.md, "No seams").  A plan is made per
+ * sheet axis.
+ *
+ * INTERLEAVED is the T3D splatter's static scheme: P x R slabs of equal
+ * thickness (splat_layout_blocks) dealt out round robin, slab k to worker
+ * k mod P.  On sparse data it is badly balanced.
+ *
+ * BALANCED (the default) uses the non-empty voxel counts of the
+ * classification, the splat-count estimate: the volume, taken as its rows
+ * in the voxel list's order (slice by slice, row by row), is cut into
+ * P x R runs of rows whose largest count is the smallest possible (the
+ * linear partition problem), and the slabs are then assigned greedily,
+ * largest first, each to the least loaded worker (Graham's LPT rule).  A
+ * cut may fall inside a slice: that sheet is *shared* by the two blocks,
+ * each splats its rows of it into a partial sheet that is added, not
+ * composited, to the other's before the sum is composited (splat.h,
+ * render_block).  Whole slices alone cannot be balanced: one of fuel's
+ * slices holds more voxels than 1/16 of the volume.  Uniform slabs
+ * cannot be balanced by assignment alone either.  Slabs are in visibility
+ * order along their axis, front first, for any view.
+ *
+ * Counts come from a summed-volume table over cells of 1, 2, 4... voxels,
+ * built from the voxel list once per classification (any box's count is
+ * then eight lookups), and the prefix counts of the list's rows (a run of
+ * rows in two). */
+#ifndef SPLATD_ASSIGN_H
+#define SPLATD_ASSIGN_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "server/render/splat.h"
+#include "shared/error.h"
+
+#define ASSIGN_MAX_BLOCKS 4096
+
+typedef struct voxel_counts {
+    int n[3];          /* volume, voxels */
+    int shift;         /* cell side = 1 << shift voxels */
+    int nc[3];         /* cells per axis: ceil(n / side) */
+    uint32_t *sat;     /* (nc[0]+1) x (nc[1]+1) x (nc[2]+1) summed-volume table */
+    size_t cap;        /* entries allocated */
+    uint64_t total;
+    /* Along the list's sheet axis: the voxels before each row of each
+     * slice, in the list's order (slice, row): nslice x nrow + 1 prefix
+     * counts, so that any run of rows (a slab) counts in two lookups. */
+    int axis, ax_row, nslice, nrow;
+    uint64_t *row_prefix;
+    size_t row_cap;
+} voxel_counts;
+
+/* Counts the voxels of list l (an n[0] x n[1] x n[2] volume), keeping only
+ * those with clip_n . p >= clip_d when clip_on.  Errors: 500 no memory. */
+int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], int clip_on,
+                       const double clip_n[3], double clip_d, sp_err *err);
+void voxel_counts_free(voxel_counts *vc);
+
+/* Non-empty voxels in the box [lo, hi): exact when the box's faces lie on
+ * cell boundaries or the volume's faces, otherwise an upper bound (never
+ * 0 for a box that has voxels). */
+uint64_t voxel_counts_box(const voxel_counts *vc, const int lo[3], const int hi[3]);
+
+typedef struct block_plan {
+    int mode;                 /* enum render_assign */
+    int axis, ax_row;         /* the slab axis (the list's sheet axis) and its row axis */
+    int nworkers;
+    int nblocks;
+    int (*lo)[3], (*hi)[3];   /* block boxes [lo, hi) in voxels */
+    int *row0, *row1;         /* rows of the box's first / last slice (render_block) */
+    uint64_t *count;          /* non-empty voxels per block (the estimate) */
+    int *worker;              /* owner per block */
+    uint64_t *load;           /* estimated splats per worker [nworkers] */
+    int cap;                  /* blocks allocated (nodes: 2 cap) */
+    render_block *grid_tmp;   /* scratch: splat_layout_blocks output, sort keys */
+} block_plan;
+
+/* Cuts the n-voxel volume (counts vc) into up to `nblocks` slabs across
+ * the sheet axis of vc's list and assigns them to `nworkers` workers by
+ * `mode`.  Fewer blocks result when the volume cannot be cut finer (a row
+ * for BALANCED; a slice for INTERLEAVED).  Errors: 500. */
+int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers, int nblocks,
+                sp_err *err);
+void assign_plan_free(block_plan *plan);
+
+/* The plan's blocks front to back (nearest first) for a view whose depth
+ * (growing toward the eye) changes by depth_step[a] per voxel along grid
+ * axis a: an order in which no block is hidden by a later one. */
+void assign_visibility_order(const block_plan *plan, const double depth_step[3], int *order);
+
+/* max/mean - 1 of the first n loads, in percent (0 when the mean is 0). */
+double assign_imbalance_pct(const uint64_t *load, int n);
+
+#endif

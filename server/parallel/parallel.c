@@ -1,0 +1,851 @@
+#include "server/parallel/parallel.h"
+
+#include <stdalign.h>
+#include <stdatomic.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "server/parallel/assign.h"
+#include "server/render/classify.h"
+#include "server/render/shade.h"
+#include "server/parallel/tiles.h"
+#include "server/parallel/transport.h"
+#include "server/parallel/workers.h"
+#include "shared/timing.h"
+
+/* Counts (and the plan made from them) for a few voxel lists: one per
+ * sheet axis of the volume on screen, so that turning it costs nothing. */
+#define PAR_COUNT_ENTRIES 3
+
+typedef struct count_entry {
+    int used;
+    uint64_t last_use;
+    /* key: the list's identity and the clip plane.  A list rebuilt at the
+     * same addresses with the same count almost surely holds the same
+     * voxels; if not, only the balance suffers, never the image. */
+    const splat_list *list;
+    const void *vox, *chunk;
+    size_t count;
+    int n[3];
+    int clip_on;
+    double clip_n[3], clip_d;
+    voxel_counts vc;
+    int plan_ok, plan_mode, plan_workers, plan_blocks, plan_axis;
+    block_plan plan;
+} count_entry;
+
+/* Per logical worker; written only by the thread that runs it. */
+typedef struct worker_stats {
+    alignas(64) double splat_ms, comp_early_ms, comp_late_ms;
+    uint64_t splats;
+} worker_stats;
+
+typedef struct thread_state {
+    alignas(64) splat_scratch scratch;
+    float *img;               /* the sub-image of the block it splats (lent to it) */
+    size_t img_cap;
+    float *part[2];           /* and its partial sheets (render_block) */
+    size_t part_cap[2];
+    int *span;                /* row spans of the block just splatted */
+    size_t span_cap;
+    double splat_ms;          /* its blocks' splatting time this frame */
+    int stopped;              /* 1 cancelled, 2 failed */
+    sp_err err;
+    double before_ms, after_ms; /* its share of the stages */
+    /* Its own copy of the frame's read-only tables (see replicate_tables) */
+    splat_frame f;
+    footprint fp;
+    float *tables;            /* rgb, alpha, alpha_end, lit */
+    size_t tables_cap;        /* floats */
+    float *fp_w;
+    size_t fp_w_cap;          /* floats */
+    uint8_t *fp_span;
+    size_t fp_span_cap;
+} thread_state;
+
+struct par_state {
+    int max_threads;
+    worker_pool *pool;
+    transport *tp;
+    count_entry counts[PAR_COUNT_ENTRIES];
+    uint64_t clock;
+
+    /* the frame being rendered */
+    splat_frame f;
+    const par_stages *stages;
+    pool_barrier stage_sync;  /* before the `after` stage */
+    int begun;                /* par_begin succeeded, par_run not yet called */
+    double t_begin;           /* when par_begin started (Table 1 set-up) */
+    par_window win;
+    const render_params *p;
+    const block_plan *plan;
+    int nworkers, nthreads;
+    render_block *blocks;
+    int blocks_cap;
+    int *order;               /* all the plan's blocks, front first */
+    int *vis;                 /* the ones with voxels on screen, front first (rank k) */
+    int nvis;
+    atomic_int next_rank;     /* the next block (rank k of vis) a thread takes */
+    float *frame;
+    size_t frame_cap;
+    float *acc;               /* shared slices' partial sheets summed, per tile (frame's window) */
+    size_t acc_cap;
+    tile_grid tg;
+    int *tile_n;              /* pieces each tile receives */
+    int *tile_seq0;           /* its first seq number at its owner */
+    int *tile_cursor;         /* pieces composited so far (owner's thread) */
+    int *owner_tiles;         /* tiles grouped by owner */
+    int (*owner_rects)[4];    /* their rectangles, same order */
+    int owner_start[RENDER_MAX_WORKERS + 1];
+    int *piece_start;         /* by rank k: pieces [piece_start[k], piece_start[k+1]) */
+    int *piece_tile, *piece_seq;
+    int *piece_img;           /* which image of its block: 0 body, 1 + i part[i] */
+    int *seq_sheet;           /* by seq_base[owner] + seq: the shared slice, -1 a body */
+    int seq_base[RENDER_MAX_WORKERS + 1];
+    /* capacities of the arrays above, in elements */
+    int cap_tile_n, cap_tile_seq0, cap_tile_cursor, cap_owner_tiles, cap_owner_rects;
+    int cap_piece_start, cap_piece_tile, cap_piece_seq, cap_piece_img, cap_seq_sheet;
+    size_t inbox_bytes[RENDER_MAX_WORKERS];
+    int npieces[RENDER_MAX_WORKERS];
+    atomic_int stop;          /* a thread stopped: the others stop too */
+    worker_stats ws[RENDER_MAX_WORKERS];
+    thread_state th[RENDER_MAX_WORKERS];
+};
+
+par_state *par_new(int max_threads)
+{
+    par_state *ps = aligned_alloc(64, (sizeof(par_state) + 63) / 64 * 64);
+    if (!ps)
+        return NULL;
+    memset(ps, 0, sizeof *ps);
+    ps->max_threads = max_threads < 1 ? 1 : max_threads > RENDER_MAX_WORKERS ? RENDER_MAX_WORKERS
+                                                                             : max_threads;
+    ps->pool = worker_pool_new(ps->max_threads);
+    ps->tp = transport_threads_new(RENDER_MAX_WORKERS, ps->max_threads);
+    atomic_init(&ps->stop, 0);
+    if (pool_barrier_init(&ps->stage_sync) != 0) {
+        worker_pool_free(ps->pool);
+        transport_free(ps->tp);
+        free(ps);
+        return NULL;
+    }
+    if (!ps->pool || !ps->tp) {
+        par_free(ps);
+        return NULL;
+    }
+    return ps;
+}
+
+void par_free(par_state *ps)
+{
+    if (!ps)
+        return;
+    worker_pool_free(ps->pool);
+    transport_free(ps->tp);
+    pool_barrier_destroy(&ps->stage_sync);
+    for (int k = 0; k < PAR_COUNT_ENTRIES; k++) {
+        voxel_counts_free(&ps->counts[k].vc);
+        assign_plan_free(&ps->counts[k].plan);
+    }
+    for (int b = 0; b < ps->blocks_cap; b++)
+        render_block_free(&ps->blocks[b]);
+    free(ps->blocks);
+    free(ps->order);
+    free(ps->vis);
+    free(ps->frame);
+    free(ps->acc);
+    free(ps->piece_img);
+    free(ps->seq_sheet);
+    free(ps->tile_n);
+    free(ps->tile_seq0);
+    free(ps->tile_cursor);
+    free(ps->owner_tiles);
+    free(ps->owner_rects);
+    free(ps->piece_start);
+    free(ps->piece_tile);
+    free(ps->piece_seq);
+    for (int t = 0; t < RENDER_MAX_WORKERS; t++) {
+        splat_scratch_free(&ps->th[t].scratch);
+        free(ps->th[t].img);
+        free(ps->th[t].part[0]);
+        free(ps->th[t].part[1]);
+        free(ps->th[t].span);
+        free(ps->th[t].tables);
+        free(ps->th[t].fp_w);
+        free(ps->th[t].fp_span);
+    }
+    free(ps);
+}
+
+/* Grows *p to hold n elements of `elem` bytes (contents not kept). */
+static int grow(void **p, int *cap, int n, size_t elem)
+{
+    if (n < 1)
+        n = 1; /* never a NULL array, even for an empty frame */
+    if (n <= *cap)
+        return 0;
+    int c = n + n / 4 + 16;
+    void *q = malloc((size_t)c * elem);
+    if (!q)
+        return -1;
+    free(*p);
+    *p = q;
+    *cap = c;
+    return 0;
+}
+
+/* ---- the counts and the plan --------------------------------------------- */
+
+static int same_key(const count_entry *c, const splat_frame *f, const int n[3])
+{
+    const splat_list *l = f->list;
+    if (!c->used || c->list != l || c->vox != (const void *)l->vox ||
+        c->chunk != (const void *)l->chunk_start || c->count != l->count || c->n[0] != n[0] ||
+        c->n[1] != n[1] || c->n[2] != n[2] || c->clip_on != (f->clip_on != 0))
+        return 0;
+    return !f->clip_on || (memcmp(c->clip_n, f->clip_n, sizeof c->clip_n) == 0 &&
+                           c->clip_d == f->clip_d);
+}
+
+static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mode, int nworkers,
+                    int nblocks, const block_plan **out, sp_err *err)
+{
+    count_entry *e = NULL, *lru = &ps->counts[0];
+    for (int k = 0; k < PAR_COUNT_ENTRIES; k++) {
+        count_entry *c = &ps->counts[k];
+        if (same_key(c, f, n)) {
+            e = c;
+            break;
+        }
+        if (!c->used || (lru->used && c->last_use < lru->last_use))
+            lru = c;
+    }
+    if (!e) {
+        e = lru;
+        e->used = 0;
+        e->plan_ok = 0;
+        int rc = voxel_counts_build(&e->vc, f->list, n, f->clip_on, f->clip_n, f->clip_d, err);
+        if (rc)
+            return rc;
+        e->list = f->list;
+        e->vox = f->list->vox;
+        e->chunk = f->list->chunk_start;
+        e->count = f->list->count;
+        memcpy(e->n, n, sizeof e->n);
+        e->clip_on = f->clip_on != 0;
+        memcpy(e->clip_n, f->clip_n, sizeof e->clip_n);
+        e->clip_d = f->clip_d;
+        e->used = 1;
+    }
+    e->last_use = ++ps->clock;
+    if (!e->plan_ok || e->plan_mode != mode || e->plan_workers != nworkers ||
+        e->plan_blocks != nblocks || e->plan_axis != f->axis) {
+        e->plan_ok = 0;
+        /* slabs across the sheet axis, the list's (assign.h) */
+        int rc = assign_plan(&e->plan, &e->vc, mode, nworkers, nblocks, err);
+        if (rc)
+            return rc;
+        e->plan_ok = 1;
+        e->plan_mode = mode;
+        e->plan_workers = nworkers;
+        e->plan_blocks = nblocks;
+        e->plan_axis = f->axis;
+    }
+    *out = &e->plan;
+    return 0;
+}
+
+/* ---- the tables each thread reads ------------------------------------------- */
+
+/* The tables a block reads per voxel (colour, opacity, shading, footprint
+ * stamps, ~230 KB) are written anew every frame, by several threads when
+ * `before` fills them.  Read in place, every cache line another core wrote
+ * is fetched from that core at the first random access: measured on the
+ * 2-core VM, neghip's P=2 splat took 1.32 ms shared and 1.17 ms with a
+ * private copy per thread (1.64x and 1.88x of one thread's 2.20 ms).  So
+ * each thread copies them once per frame, in sequential order that the
+ * prefetcher streams, into memory only it uses, as each T3D processor had
+ * its own copy in its local memory. */
+#define TABLE_FLOATS ((size_t)CLS_LUT_SIZE * 4 + 2 * CLS_LUT_SIZE + (size_t)SHADE_CODES * 2)
+
+static size_t fp_w_floats(const footprint *fp)
+{
+    return (size_t)FP_STAMPS * 3 * (size_t)fp->stride;
+}
+
+static size_t fp_span_bytes(const footprint *fp)
+{
+    return (size_t)FP_STAMPS * FP_SPAN_BYTES(fp->kh);
+}
+
+/* Room for the copies on threads 0..T-1 (in par_begin: no allocation while
+ * the frame runs). */
+static int reserve_tables(par_state *ps, int T, sp_err *err)
+{
+    const footprint *fp = ps->f.fp;
+    for (int t = 0; t < T; t++) {
+        thread_state *ts = &ps->th[t];
+        size_t nw = fp_w_floats(fp), ns = fp_span_bytes(fp);
+        if (ts->tables_cap < TABLE_FLOATS) {
+            float *q = malloc(TABLE_FLOATS * sizeof *q);
+            if (!q)
+                return sp_fail(err, SP_INTERNAL, "out of memory for the workers' tables");
+            free(ts->tables);
+            ts->tables = q;
+            ts->tables_cap = TABLE_FLOATS;
+        }
+        if (ts->fp_w_cap < nw) {
+            float *q = malloc(nw * sizeof *q);
+            if (!q)
+                return sp_fail(err, SP_INTERNAL, "out of memory for the workers' tables");
+            free(ts->fp_w);
+            ts->fp_w = q;
+            ts->fp_w_cap = nw;
+        }
+        if (ts->fp_span_cap < ns) {
+            uint8_t *q = malloc(ns);
+            if (!q)
+                return sp_fail(err, SP_INTERNAL, "out of memory for the workers' tables");
+            free(ts->fp_span);
+            ts->fp_span = q;
+            ts->fp_span_cap = ns;
+        }
+    }
+    return 0;
+}
+
+/* ts->f: the frame with its tables in ts's own copies. */
+static void replicate_tables(const par_state *ps, thread_state *ts)
+{
+    const splat_frame *f = &ps->f;
+    ts->f = *f;
+    float *rgb = ts->tables, *alpha = rgb + (size_t)CLS_LUT_SIZE * 4;
+    float *alpha_end = alpha + CLS_LUT_SIZE, *lit = alpha_end + CLS_LUT_SIZE;
+    memcpy(rgb, f->rgb, (size_t)CLS_LUT_SIZE * 4 * sizeof *rgb);
+    memcpy(alpha, f->alpha, CLS_LUT_SIZE * sizeof *alpha);
+    memcpy(alpha_end, f->alpha_end, CLS_LUT_SIZE * sizeof *alpha_end);
+    ts->f.rgb = (const float(*)[4])rgb;
+    ts->f.alpha = alpha;
+    ts->f.alpha_end = alpha_end;
+    if (f->lit) {
+        memcpy(lit, f->lit, (size_t)SHADE_CODES * 2 * sizeof *lit);
+        ts->f.lit = (const float(*)[2])lit;
+    }
+    ts->fp = *f->fp;
+    memcpy(ts->fp_w, f->fp->w, fp_w_floats(f->fp) * sizeof *ts->fp_w);
+    memcpy(ts->fp_span, f->fp->span, fp_span_bytes(f->fp));
+    ts->fp.w = ts->fp_w;
+    ts->fp.span = ts->fp_span;
+    ts->f.fp = &ts->fp;
+}
+
+/* ---- the workers' side ------------------------------------------------------ */
+
+static int cancelled(const par_state *ps)
+{
+    return ps->p->cancel && atomic_load_explicit(ps->p->cancel, memory_order_relaxed);
+}
+
+/* Cuts the sub-images of the block of rank k along tile lines and puts
+ * each piece, trimmed to its non-transparent pixels, into its owner's
+ * inbox. */
+static int send_pieces(par_state *ps, thread_state *ts, int k, int from)
+{
+    const render_block *b = &ps->blocks[ps->vis[k]];
+    const int iw = b->x1 - b->x0, ih = b->y1 - b->y0;
+    if ((size_t)2 * ih > ts->span_cap) {
+        int *s = malloc((size_t)2 * ih * sizeof *s);
+        if (!s)
+            return -1;
+        free(ts->span);
+        ts->span = s;
+        ts->span_cap = (size_t)2 * ih;
+    }
+    const int blk[4] = {b->x0, b->y0, b->x1, b->y1};
+    int cur = -1;
+    const float *img = NULL;
+    for (int i = ps->piece_start[k]; i < ps->piece_start[k + 1]; i++) {
+        if (ps->piece_img[i] != cur) { /* pieces come image by image */
+            cur = ps->piece_img[i];
+            img = cur == 0 ? b->img : b->part[cur - 1];
+            tile_row_spans(img, iw, ih, ts->span);
+        }
+        int t = ps->piece_tile[i], owner = tile_owner(&ps->tg, t);
+        int tr[4], box[4];
+        tile_rect(&ps->tg, t, tr);
+        transport_piece hdr = {k, 0, 0, 0, 0, {0, 0, 0}};
+        if (!tile_piece_box(ts->span, blk, tr, box)) {
+            transport_put(ps->tp, from, owner, ps->piece_seq[i], 0, &hdr, NULL, 0);
+            continue;
+        }
+        hdr.x0 = box[0];
+        hdr.y0 = box[1];
+        hdr.w = box[2] - box[0];
+        hdr.h = box[3] - box[1];
+        size_t off = transport_reserve(ps->tp, owner, transport_piece_bytes(hdr.w, hdr.h));
+        const float *src = img + ((size_t)(box[1] - b->y0) * iw + (size_t)(box[0] - b->x0)) * 4;
+        transport_put(ps->tp, from, owner, ps->piece_seq[i], off, &hdr, src, (size_t)iw * 4);
+    }
+    return 0;
+}
+
+/* Composites, for the workers on thread `me`, every tile's pieces that
+ * have arrived in an unbroken run from its next one (visibility order).
+ * The pieces of a shared slice's partial sheets come one after another:
+ * they are added up in acc, and the sum is composited after the last. */
+static void drain(par_state *ps, int me, float *frame, int late)
+{
+    const tile_grid *g = &ps->tg;
+    for (int w = me; w < ps->nworkers; w += ps->nthreads) {
+        double t0 = now_ms();
+        for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++) {
+            int t = ps->owner_tiles[j];
+            while (ps->tile_cursor[t] < ps->tile_n[t]) {
+                const transport_piece *pc =
+                    transport_poll(ps->tp, w, ps->tile_seq0[t] + ps->tile_cursor[t]);
+                if (!pc)
+                    break;
+                const int *sheet = ps->seq_sheet + ps->seq_base[w] + ps->tile_seq0[t];
+                const int c = ps->tile_cursor[t];
+                if (pc->w > 0 && pc->h > 0) {
+                    const float *px = (const float *)(const void *)(pc + 1);
+                    if (sheet[c] < 0)
+                        tile_composite(frame, g->x0, g->y0, g->w, pc->x0, pc->y0, pc->w, pc->h,
+                                       px);
+                    else
+                        tile_add(ps->acc, g->x0, g->y0, g->w, pc->x0, pc->y0, pc->w, pc->h, px);
+                }
+                if (sheet[c] >= 0 && (c + 1 == ps->tile_n[t] || sheet[c + 1] != sheet[c]))
+                    tile_flush_sheet(frame, ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
+                ps->tile_cursor[t]++;
+            }
+        }
+        double dt = now_ms() - t0;
+        if (late)
+            ps->ws[w].comp_late_ms += dt;
+        else
+            ps->ws[w].comp_early_ms += dt;
+    }
+}
+
+static void par_task(void *arg, int me, int nthreads)
+{
+    par_state *ps = arg;
+    thread_state *ts = &ps->th[me];
+    const tile_grid *g = &ps->tg;
+    float *frame = transport_frame(ps->tp, me);
+    const par_stages *stages = ps->stages;
+    if (stages && stages->before) {
+        double t0 = now_ms();
+        stages->before(stages->arg, me, nthreads);
+        ts->before_ms = now_ms() - t0;
+        /* `before` returns when the tables are complete (parallel.h) */
+    }
+    const splat_frame *f = &ps->f;
+    if (nthreads > 1) {
+        replicate_tables(ps, ts);
+        f = &ts->f;
+    }
+    for (int w = me; w < ps->nworkers; w += nthreads)
+        for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++) {
+            tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
+            tile_clear(ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
+        }
+    /* Work sharing: each thread takes the next block front to back, so a
+     * core that is slower or busy with other work splats fewer blocks (the
+     * 2-core VM's cores have rendered 1.6x apart).  The image does not
+     * depend on who splats a block; the plan's worker of a block is whose
+     * work it counts as (splat counts, Table 1), and the rank that would
+     * read it under MPI. */
+    for (;;) {
+        if (atomic_load_explicit(&ps->stop, memory_order_relaxed))
+            break;
+        if (cancelled(ps)) {
+            ts->stopped = 1;
+            atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
+            break;
+        }
+        int k = atomic_fetch_add_explicit(&ps->next_rank, 1, memory_order_relaxed);
+        if (k >= ps->nvis)
+            break;
+        render_block *b = &ps->blocks[ps->vis[k]];
+        /* The block's sub-image is needed only until its pieces are put: it
+         * lives in the thread's own buffer, which stays in that core's
+         * cache, whichever blocks the thread takes. */
+        b->img = ts->img;
+        b->img_cap = ts->img_cap;
+        for (int i = 0; i < 2; i++) {
+            b->part[i] = ts->part[i];
+            b->part_cap[i] = ts->part_cap[i];
+        }
+        int failed = splat_block(f, b, &ts->scratch, &ts->err) != 0;
+        ts->img = b->img;
+        ts->img_cap = b->img_cap;
+        for (int i = 0; i < 2; i++) {
+            ts->part[i] = b->part[i];
+            ts->part_cap[i] = b->part_cap[i];
+        }
+        failed = failed || send_pieces(ps, ts, k, me) != 0;
+        b->img = NULL;
+        b->img_cap = 0;
+        for (int i = 0; i < 2; i++) {
+            b->part[i] = NULL;
+            b->part_cap[i] = 0;
+        }
+        if (failed) {
+            if (!ts->err.code)
+                sp_fail(&ts->err, SP_INTERNAL, "out of memory cutting a block into pieces");
+            ts->stopped = 2;
+            atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
+            break;
+        }
+        ts->splat_ms += b->splat_ms;
+        drain(ps, me, frame, 0);
+    }
+    /* Every piece has been put once every rank is past the barrier (or
+     * someone stopped: then the frame is dropped and a tile simply stops
+     * at its first missing piece). */
+    transport_barrier(ps->tp, me);
+    drain(ps, me, frame, 1);
+    for (int w = me; w < ps->nworkers; w += nthreads)
+        transport_gather(ps->tp, me, (const int(*)[4])ps->owner_rects + ps->owner_start[w],
+                         ps->owner_start[w + 1] - ps->owner_start[w]);
+    if (stages && stages->after) {
+        /* Every tile is in the frame once all are past this barrier.  The
+         * stop flag was last written before the transport barrier, so all
+         * threads agree on it here and skip `after` together. */
+        pool_barrier_wait(&ps->stage_sync, nthreads);
+        if (!atomic_load_explicit(&ps->stop, memory_order_relaxed)) {
+            double t0 = now_ms();
+            stages->after(stages->arg, me, nthreads);
+            ts->after_ms = now_ms() - t0;
+        }
+    }
+}
+
+/* ---- the frame ----------------------------------------------------------------- */
+
+static double max_of(const double *v, int n)
+{
+    double m = 0;
+    for (int i = 0; i < n; i++)
+        if (v[i] > m)
+            m = v[i];
+    return m;
+}
+
+static double imbalance(const double *v, int n)
+{
+    double sum = 0;
+    for (int i = 0; i < n; i++)
+        sum += v[i];
+    double mean = n > 0 ? sum / n : 0;
+    return mean > 0 ? 100.0 * (max_of(v, n) / mean - 1.0) : 0.0;
+}
+
+/* The images block b hands on, front to back (img[]: 0 its body, 1 + i
+ * its part[i]), with the slice of each partial sheet (sheet[]; -1 the
+ * body).  A block of shared slices only has no body. */
+static int block_outputs(const par_state *ps, const render_block *b, int img[3], int sheet[3])
+{
+    const int a = ps->f.axis;
+    int sh[2], n = 0;
+    splat_block_shared(b, a, ps->f.ax_row, sh);
+    const int whole = b->hi[a] - b->lo[a] - sh[0] - sh[1];
+    const int front = ps->f.reverse ? 1 : 0, back = 1 - front; /* part[1]: the last slice */
+    if (sh[front]) {
+        img[n] = 1 + front;
+        sheet[n++] = front ? b->hi[a] - 1 : b->lo[a];
+    }
+    if (whole > 0) {
+        img[n] = 0;
+        sheet[n++] = -1;
+    }
+    if (sh[back]) {
+        img[n] = 1 + back;
+        sheet[n++] = back ? b->hi[a] - 1 : b->lo[a];
+    }
+    return n;
+}
+
+static int setup_tiles(par_state *ps, int ux0, int uy0, int uw, int uh, sp_err *err)
+{
+    const int P = ps->nworkers;
+    tile_grid *g = &ps->tg;
+    tile_grid_init(g, ux0, uy0, uw, uh, P);
+    int nt = tile_count(g);
+    if (grow((void **)&ps->tile_n, &ps->cap_tile_n, nt, sizeof(int)) ||
+        grow((void **)&ps->tile_seq0, &ps->cap_tile_seq0, nt, sizeof(int)) ||
+        grow((void **)&ps->tile_cursor, &ps->cap_tile_cursor, nt, sizeof(int)) ||
+        grow((void **)&ps->owner_tiles, &ps->cap_owner_tiles, nt, sizeof(int)) ||
+        grow((void **)&ps->owner_rects, &ps->cap_owner_rects, nt, sizeof(int[4])))
+        return sp_fail(err, SP_INTERNAL, "out of memory for tiles");
+    memset(ps->tile_n, 0, (size_t)nt * sizeof(int));
+    memset(ps->tile_cursor, 0, (size_t)nt * sizeof(int));
+
+    /* Pieces per tile: one per image of each visible block whose box meets
+     * the tile. */
+    int total = 0;
+    for (int k = 0; k < ps->nvis; k++) {
+        const render_block *b = &ps->blocks[ps->vis[k]];
+        int tr[4], im[3], sl[3];
+        int no = block_outputs(ps, b, im, sl);
+        tile_range(g, (const int[4]){b->x0, b->y0, b->x1, b->y1}, tr);
+        for (int ty = tr[1]; ty < tr[3]; ty++)
+            for (int tx = tr[0]; tx < tr[2]; tx++)
+                ps->tile_n[ty * g->ntx + tx] += no;
+        total += no * (tr[2] - tr[0]) * (tr[3] - tr[1]);
+    }
+    /* Tiles by owner, and each owner's seq numbers tile by tile. */
+    memset(ps->owner_start, 0, sizeof ps->owner_start);
+    for (int t = 0; t < nt; t++)
+        ps->owner_start[tile_owner(g, t) + 1]++;
+    for (int w = 0; w < P; w++)
+        ps->owner_start[w + 1] += ps->owner_start[w];
+    int fill[RENDER_MAX_WORKERS];
+    for (int w = 0; w < P; w++) {
+        fill[w] = ps->owner_start[w];
+        ps->npieces[w] = 0;
+        ps->inbox_bytes[w] = 0;
+    }
+    for (int t = 0; t < nt; t++) {
+        int w = tile_owner(g, t);
+        ps->owner_tiles[fill[w]] = t;
+        tile_rect(g, t, ps->owner_rects[fill[w]]);
+        fill[w]++;
+        ps->tile_seq0[t] = ps->npieces[w];
+        ps->npieces[w] += ps->tile_n[t];
+    }
+    /* Every piece's tile and seq, by block rank; inbox bounds from the
+     * untrimmed pieces (trimming only shrinks them). */
+    if (grow((void **)&ps->piece_tile, &ps->cap_piece_tile, total, sizeof(int)) ||
+        grow((void **)&ps->piece_seq, &ps->cap_piece_seq, total, sizeof(int)) ||
+        grow((void **)&ps->piece_img, &ps->cap_piece_img, total, sizeof(int)) ||
+        grow((void **)&ps->seq_sheet, &ps->cap_seq_sheet, total, sizeof(int)) ||
+        grow((void **)&ps->piece_start, &ps->cap_piece_start, ps->nvis + 1, sizeof(int)))
+        return sp_fail(err, SP_INTERNAL, "out of memory for tiles");
+    ps->seq_base[0] = 0;
+    for (int w = 0; w < P; w++)
+        ps->seq_base[w + 1] = ps->seq_base[w] + ps->npieces[w];
+    int i = 0;
+    for (int k = 0; k < ps->nvis; k++) {
+        const render_block *b = &ps->blocks[ps->vis[k]];
+        int tr[4], im[3], sl[3];
+        int no = block_outputs(ps, b, im, sl);
+        tile_range(g, (const int[4]){b->x0, b->y0, b->x1, b->y1}, tr);
+        ps->piece_start[k] = i;
+        for (int o = 0; o < no; o++)
+        for (int ty = tr[1]; ty < tr[3]; ty++)
+            for (int tx = tr[0]; tx < tr[2]; tx++, i++) {
+                int t = ty * g->ntx + tx, w = tile_owner(g, t);
+                ps->piece_tile[i] = t;
+                ps->piece_img[i] = im[o];
+                ps->piece_seq[i] = ps->tile_seq0[t] + ps->tile_cursor[t]++;
+                ps->seq_sheet[ps->seq_base[w] + ps->piece_seq[i]] = sl[o];
+                int r[4];
+                tile_rect(g, t, r);
+                int pw = (b->x1 < r[2] ? b->x1 : r[2]) - (b->x0 > r[0] ? b->x0 : r[0]);
+                int ph = (b->y1 < r[3] ? b->y1 : r[3]) - (b->y0 > r[1] ? b->y0 : r[1]);
+                ps->inbox_bytes[w] += transport_piece_bytes(pw, ph);
+            }
+    }
+    ps->piece_start[ps->nvis] = i;
+    memset(ps->tile_cursor, 0, (size_t)nt * sizeof(int));
+    return 0;
+}
+
+int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_params *p,
+              par_window *win, sp_err *err)
+{
+    double t0 = now_ms();
+    ps->begun = 0;
+    const int P = p->workers < 1 ? 1 : p->workers > RENDER_MAX_WORKERS ? RENDER_MAX_WORKERS
+                                                                        : p->workers;
+    const int R = p->blocks_per_worker < 1 ? 1 : p->blocks_per_worker;
+    long want = (long)P * R;
+    if (want > ASSIGN_MAX_BLOCKS)
+        want = ASSIGN_MAX_BLOCKS;
+    const int mode = p->assign == ASSIGN_INTERLEAVED ? ASSIGN_INTERLEAVED : ASSIGN_BALANCED;
+    const block_plan *plan;
+    int rc = plan_for(ps, f, n, mode, P, (int)want, &plan, err);
+    if (rc)
+        return rc;
+    ps->p = p;
+    ps->plan = plan;
+    ps->nworkers = P;
+    ps->f = *f;
+    ps->f.occlusion = NULL; /* blocks do not see each other: images repeat */
+
+    /* Blocks: this view's screen boxes and visibility order. */
+    const int nb = plan->nblocks;
+    if (nb > ps->blocks_cap) {
+        render_block *nbl = realloc(ps->blocks, (size_t)nb * sizeof *nbl);
+        if (!nbl)
+            return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
+        memset(nbl + ps->blocks_cap, 0, (size_t)(nb - ps->blocks_cap) * sizeof *nbl);
+        ps->blocks = nbl;
+        int *o = realloc(ps->order, (size_t)nb * sizeof *o);
+        if (o)
+            ps->order = o;
+        int *v = o ? realloc(ps->vis, (size_t)nb * sizeof *v) : NULL;
+        if (v)
+            ps->vis = v;
+        if (!o || !v)
+            return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
+        ps->blocks_cap = nb;
+    }
+    assign_visibility_order(plan, f->depth_step, ps->order);
+    int ux0 = f->buf_w, uy0 = f->buf_h, ux1 = 0, uy1 = 0;
+    ps->nvis = 0;
+    for (int i = 0; i < nb; i++) {
+        int b = ps->order[i];
+        render_block *blk = &ps->blocks[b];
+        memcpy(blk->lo, plan->lo[b], sizeof blk->lo);
+        memcpy(blk->hi, plan->hi[b], sizeof blk->hi);
+        blk->row0 = plan->row0[b];
+        blk->row1 = plan->row1[b];
+        blk->splats = blk->culled = 0;
+        if (plan->count[b] == 0)
+            continue; /* nothing to splat: no block, no pieces */
+        splat_block_bounds(&ps->f, blk);
+        if (!(blk->x1 > blk->x0 && blk->y1 > blk->y0))
+            continue;
+        ps->vis[ps->nvis++] = b;
+        ux0 = blk->x0 < ux0 ? blk->x0 : ux0;
+        uy0 = blk->y0 < uy0 ? blk->y0 : uy0;
+        ux1 = blk->x1 > ux1 ? blk->x1 : ux1;
+        uy1 = blk->y1 > uy1 ? blk->y1 : uy1;
+    }
+    int uw = ux1 > ux0 ? ux1 - ux0 : 0, uh = uy1 > uy0 ? uy1 - uy0 : 0;
+    if (!uw || !uh)
+        ux0 = uy0 = uw = uh = 0;
+    size_t need = (size_t)(uw ? uw : 1) * (uh ? uh : 1) * 4;
+    if (need > ps->frame_cap) {
+        float *fr = malloc(need * sizeof *fr);
+        if (!fr)
+            return sp_fail(err, SP_INTERNAL, "out of memory for the frame");
+        free(ps->frame);
+        ps->frame = fr;
+        ps->frame_cap = need;
+    }
+    if (need > ps->acc_cap) {
+        float *ac = malloc(need * sizeof *ac);
+        if (!ac)
+            return sp_fail(err, SP_INTERNAL, "out of memory for the frame");
+        free(ps->acc);
+        ps->acc = ac;
+        ps->acc_cap = need;
+    }
+    memset(ps->frame, 0, 4 * sizeof *ps->frame); /* the 1-pixel window of an empty frame */
+    if ((rc = setup_tiles(ps, ux0, uy0, uw, uh, err)))
+        return rc;
+
+    /* Threads: worker w's tiles are composited on thread w mod T; blocks go
+     * to whichever thread is free (par_task). */
+    const int T = worker_pool_reserve(ps->pool, P < ps->max_threads ? P : ps->max_threads);
+    ps->nthreads = T;
+    if (T > 1 && (rc = reserve_tables(ps, T, err)))
+        return rc;
+    for (int t = 0; t < T; t++) {
+        thread_state *ts = &ps->th[t];
+        ts->splat_ms = 0;
+        ts->stopped = 0;
+        ts->err.code = 0;
+        ts->err.text[0] = '\0';
+        ts->before_ms = ts->after_ms = 0;
+    }
+    for (int w = 0; w < P; w++)
+        memset(&ps->ws[w], 0, sizeof ps->ws[w]);
+    atomic_store_explicit(&ps->stop, 0, memory_order_relaxed);
+    atomic_store_explicit(&ps->next_rank, 0, memory_order_relaxed);
+    transport_frame_desc d = {P, T, ps->inbox_bytes, ps->npieces, ps->frame, ux0, uy0, uw, uh};
+    if ((rc = transport_begin_frame(ps->tp, &d, err)))
+        return rc;
+    ps->win = (par_window){ps->frame, ux0, uy0, uw, uh, T};
+    *win = ps->win;
+    ps->t_begin = t0;
+    ps->begun = 1;
+    return 0;
+}
+
+int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *err)
+{
+    if (!ps->begun)
+        return sp_fail(err, SP_INTERNAL, "parallel frame run without its set-up");
+    ps->begun = 0;
+    const render_params *p = ps->p;
+    const block_plan *plan = ps->plan;
+    const int P = ps->nworkers, T = ps->nthreads, nb = plan->nblocks;
+    ps->stages = stages;
+    double t_run = now_ms();
+    worker_pool_run(ps->pool, T, par_task, ps);
+    ps->stages = NULL;
+
+    for (int t = 0; t < T; t++) {
+        if (ps->th[t].stopped == 2) {
+            *err = ps->th[t].err;
+            return ps->th[t].err.code ? ps->th[t].err.code : SP_INTERNAL;
+        }
+    }
+    for (int t = 0; t < T; t++)
+        if (ps->th[t].stopped == 1)
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+
+    (void)p;
+    /* each block's work to its worker in the plan */
+    for (int k = 0; k < ps->nvis; k++) {
+        const render_block *b = &ps->blocks[ps->vis[k]];
+        worker_stats *s = &ps->ws[plan->worker[ps->vis[k]]];
+        s->splat_ms += b->splat_ms;
+        s->splats += b->splats;
+    }
+    if (st) {
+        double wsplat[RENDER_MAX_WORKERS], wcomp[RENDER_MAX_WORKERS];
+        double tsplat[RENDER_MAX_WORKERS], tearly[RENDER_MAX_WORKERS], tlate[RENDER_MAX_WORKERS],
+            tcomm[RENDER_MAX_WORKERS];
+        uint64_t splats = 0, bytes = 0;
+        for (int t = 0; t < T; t++) {
+            tsplat[t] = ps->th[t].splat_ms;
+            tearly[t] = tlate[t] = 0;
+        }
+        for (int w = 0; w < P; w++) {
+            const worker_stats *s = &ps->ws[w];
+            wsplat[w] = s->splat_ms;
+            wcomp[w] = s->comp_early_ms + s->comp_late_ms;
+            tearly[w % T] += s->comp_early_ms;
+            tlate[w % T] += s->comp_late_ms;
+            st->worker_splats[w] = s->splats;
+            splats += s->splats;
+        }
+        double before = 0, after = 0;
+        for (int t = 0; t < T; t++) {
+            transport_stats ts;
+            transport_get_stats(ps->tp, t, &ts);
+            tcomm[t] = ts.ms;
+            bytes += ts.bytes;
+            before = ps->th[t].before_ms > before ? ps->th[t].before_ms : before;
+            after = ps->th[t].after_ms > after ? ps->th[t].after_ms : after;
+        }
+        /* set-up: par_begin's own, the renderer's serial steps between the
+         * calls, and the tables built on the pool */
+        st->setup_ms = t_run - ps->t_begin + before;
+        st->splat_ms = max_of(tsplat, T);
+        st->splat_imbalance_pct = imbalance(wsplat, P);
+        st->splat_count_imbalance_pct = assign_imbalance_pct(st->worker_splats, P);
+        st->local_composite_ms = max_of(tearly, T);
+        st->final_composite_ms = max_of(tlate, T) + after;
+        st->final_imbalance_pct = imbalance(wcomp, P);
+        st->communication_ms = max_of(tcomm, T);
+        st->communication_bytes = bytes;
+        st->splats = splats;
+        st->workers = P;
+        st->threads = T;
+        st->blocks = nb;
+    }
+    return 0;
+}
+
+void par_prewake(par_state *ps)
+{
+    worker_pool_prewake(ps->pool);
+}

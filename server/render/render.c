@@ -1,0 +1,1686 @@
+/* The renderer: parameters, the classification cache, per-frame tables and
+ * the dispatch to the splatter (per block, server/render/splat.c) or the SLICE
+ * reference (server/render/slice_ref.c), then the final image (server/render/resample.c).
+ * See docs/design.md, "The renderer". */
+#include "server/render/render.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "server/render/classify.h"
+#include "server/render/clip_face.h"
+#include "server/render/colormap.h"
+#include "server/parallel/fair_gate.h"
+#include "server/render/footprint.h"
+#include "server/render/lod.h"
+#include "server/parallel/parallel.h"
+#include "server/render/resample.h"
+#include "server/render/shade.h"
+#include "server/render/slice_ref.h"
+#include "server/render/splat.h"
+#include "server/data/vcache.h"
+#include "server/render/view.h"
+#include "shared/timing.h"
+
+/* Splat-image density under magnification: pixels per voxel (smallest
+ * spacing) at QUALITY 1.  Quality is bounded by the data: a finer splat
+ * image than this only draws bigger footprints of the same kernel. */
+#define SPLAT_PIXELS_PER_VOXEL 1.0
+#define SPLAT_MAX_PIXELS (2048 * 2048) /* the splat image's cap (memory) */
+#define ERT_ALPHA 0.98f                /* early ray termination (splatting) */
+#define SLICE_STOP_ALPHA 0.999f        /* the reference goes further */
+#define SLICE_STEP 0.5                 /* reference step in units, at QUALITY 1 */
+#define CLS_CACHE_ENTRIES 4 /* unused entries kept: a few volumes, or one at several levels of detail */
+#define MAX_BLOCKS (RENDER_MAX_WORKERS * 64)
+
+/* ---- classification cache -------------------------------------------------
+ * Level 1, per (volume, spacing): every voxel's colour index and normal
+ * code.  Level 2, per opacity setting (alpha band or ISO): the per-unit
+ * opacity of every index, ISO codes, and lazily per sheet axis the lists of
+ * non-transparent voxels (and the SLICE cell map).  The colour band and the
+ * lights are applied per frame through 4096- and 16k-entry tables, so
+ * changing them rebuilds nothing. */
+/* Level 1's arrays, shared by the entries of one (volume, spacing) that
+ * differ in opacity (two clients with different alpha bands on one
+ * volume).  refs and ready under the context's lock. */
+typedef struct cls_codes {
+    int refs;
+    int ready;                      /* 0 building, 1 built, -1 failed */
+    uint16_t *tf, *nrm;
+    size_t charged;                 /* bytes accounted in the memory budget */
+} cls_codes;
+
+/* An entry is used by every frame that pinned it (pins, under the
+ * context's lock) and is changed only while unpinned, or by its builder
+ * while `state` says so; its lazily built parts (lists, cells) are built
+ * under its own `lazy` lock. */
+enum { CLS_BUILDING = 0, CLS_READY = 1, CLS_FAILED = -1 };
+typedef struct cls_entry {
+    int pins;
+    int state;
+    uint64_t last_use;
+    cls_codes *codes;
+    pthread_mutex_t lazy;
+    size_t charged;                 /* bytes of acode, lists, cells in the budget */
+    uint64_t vol_id;
+    int n[3];
+    double spacing[3];
+    cls_range range;
+    uint16_t *tf, *nrm;
+    /* level 2 */
+    int have_opacity;
+    int nalpha;
+    tf_alpha_point alpha[TF_MAX_POINTS];
+    bool iso_on;
+    double iso_value, iso_width, iso_opacity;
+    float unit_alpha[CLS_LUT_SIZE]; /* opacity per unit length, by opacity index */
+    double log_clear[CLS_LUT_SIZE]; /* log(1 - unit_alpha): the per-frame correction's input */
+    uint8_t keep[CLS_LUT_SIZE];     /* opacity index is not transparent */
+    uint16_t *acode;                /* ISO: per-voxel opacity index; NULL: = tf */
+    splat_list list[3];
+    atomic_int list_ready[3];
+    uint8_t *cells;                 /* SLICE empty-cell map, lazily */
+    atomic_int cells_ready;
+} cls_entry;
+
+/* A frame waiting for a workspace (slot_take). */
+typedef struct slot_waiter {
+    struct slot_waiter *next;
+    pthread_cond_t wake;
+    struct render_slot *rs;         /* handed to it */
+    bool make;                      /* or: it may make one */
+} slot_waiter;
+
+/* One frame's workspace: the per-frame tables and buffers.  A frame takes
+ * a slot for its duration, so frames of different clients run at once
+ * (fair_gate.h interleaves them); slots are made on demand and kept. */
+typedef struct render_slot {
+    struct render_slot *next_free;
+    size_t frame_bytes;             /* the workspace estimate of its last frame */
+    /* per-frame tables */
+    float rgb[CLS_LUT_SIZE][4];     /* (r, g, b, 0) */
+    float alpha[CLS_LUT_SIZE];
+    float alpha_half[CLS_LUT_SIZE]; /* for half the sample distance */
+    shade_table *shade;
+    footprint fp;
+    /* splatting */
+    render_block *blocks;
+    render_block **order;
+    int nblocks_alloc;
+    splat_scratch scratch;
+    float *accum;
+    size_t accum_cap;
+    /* SLICE and the final image */
+    float *slice_img;
+    size_t slice_cap;
+    resample_buffers resample;
+    par_state *par;                 /* the parallel splatter (P > 1), its pool */
+    /* P > 1: what the frame's threads fill besides splatting (the stages) */
+    struct {
+        const cls_entry *e;
+        const render_params *p;
+        double sample_units;
+        int shading;
+        atomic_int next_chunk[2];   /* stage_tables: tables and profiles, stamps */
+        atomic_int done_chunk[2];   /* ... and how many of them are complete */
+        render_post *post;          /* run after the final image (render_frame_post) */
+        bool post_ran;
+    } job;
+    pool_barrier stage_sync;        /* within a stage */
+} render_slot;
+
+struct render_context {
+    pthread_mutex_t lock;           /* the classification cache and the free slots */
+    pthread_cond_t built;           /* an entry or its codes finished building */
+    int max_threads;
+    uint64_t clock;
+    vcache *budget;                 /* the memory budget; coarse copies live there */
+    cls_entry **cls;                /* the classification cache */
+    int ncls, cls_cap;
+    render_slot *free_slots;
+    int nfree_slots;
+    int nslots;                     /* made and not freed (in use or free) */
+    double last_slot_take_ms;       /* when a frame last took a slot */
+    slot_waiter *slot_head, *slot_tail; /* frames waiting for one, in arrival order */
+    int own_budget;                 /* budget is a private unbounded one */
+    /* frame workspaces: what frames in flight may hold at once */
+    pthread_cond_t mem_freed;
+    size_t frame_mem_cap, frame_mem_used;
+    fair_gate gate;
+    atomic_int frames_running;      /* frames inside render_frame (STATS) */
+    double max_work;               /* pixels x samples a frame may cost */
+};
+
+/* Accounts bytes of classification in the memory budget (vcache.h; when
+ * they do not fit, the budget's reclaim drops unused entries first).
+ * *acct grows by what was charged. */
+static void cls_drop_unused(render_context *ctx, int keep);
+
+static int cls_charge(render_context *ctx, size_t bytes, size_t *acct, sp_err *err)
+{
+    if (!ctx->budget || bytes == 0)
+        return 0;
+    int rc = vcache_charge(ctx->budget, bytes, err); /* drops unused entries first if needed */
+    if (rc)
+        return rc;
+    *acct += bytes;
+    return 0;
+}
+
+static void cls_uncharge(render_context *ctx, size_t *acct)
+{
+    if (ctx->budget && *acct)
+        vcache_uncharge(ctx->budget, *acct);
+    *acct = 0;
+}
+
+static void opacity_free(render_context *ctx, cls_entry *e)
+{
+    for (int a = 0; a < 3; a++) {
+        splat_list_free(&e->list[a]);
+        atomic_store(&e->list_ready[a], 0);
+    }
+    free(e->acode);
+    free(e->cells);
+    e->acode = NULL;
+    e->cells = NULL;
+    atomic_store(&e->cells_ready, 0);
+    e->have_opacity = 0;
+    cls_uncharge(ctx, &e->charged);
+}
+
+/* Lock held. */
+static void codes_unref(render_context *ctx, cls_codes *c)
+{
+    if (!c || --c->refs > 0)
+        return;
+    free(c->tf);
+    free(c->nrm);
+    cls_uncharge(ctx, &c->charged);
+    free(c);
+}
+
+/* Lock held; e is unpinned and out of the cache. */
+static void entry_free(render_context *ctx, cls_entry *e)
+{
+    opacity_free(ctx, e);
+    codes_unref(ctx, e->codes);
+    pthread_mutex_destroy(&e->lazy);
+    free(e);
+}
+
+static void cls_remove(render_context *ctx, int k)
+{
+    cls_entry *e = ctx->cls[k];
+    ctx->cls[k] = ctx->cls[--ctx->ncls];
+    entry_free(ctx, e);
+}
+
+/* Lock held.  Drops unpinned entries, least recently used first, until at
+ * most `keep` of them are left. */
+static void cls_drop_unused(render_context *ctx, int keep)
+{
+    for (;;) {
+        int unused = 0, lru = -1;
+        for (int k = 0; k < ctx->ncls; k++) {
+            cls_entry *c = ctx->cls[k];
+            if (c->pins || c->state == CLS_BUILDING)
+                continue;
+            unused++;
+            if (lru < 0 || c->last_use < ctx->cls[lru]->last_use)
+                lru = k;
+        }
+        if (unused <= keep || lru < 0)
+            return;
+        cls_remove(ctx, lru);
+    }
+}
+
+static int same_opacity(const cls_entry *e, const render_params *p)
+{
+    if (e->iso_on != p->iso_on)
+        return 0;
+    if (p->iso_on)
+        return e->iso_value == p->iso_value && e->iso_width == p->iso_width &&
+               e->iso_opacity == p->iso_opacity;
+    return e->nalpha == p->nalpha &&
+           memcmp(e->alpha, p->alpha, sizeof p->alpha[0] * (size_t)p->nalpha) == 0;
+}
+
+static void set_opacity_key(cls_entry *e, const render_params *p)
+{
+    e->nalpha = p->nalpha;
+    memcpy(e->alpha, p->alpha, sizeof e->alpha);
+    e->iso_on = p->iso_on;
+    e->iso_value = p->iso_value;
+    e->iso_width = p->iso_width;
+    e->iso_opacity = p->iso_opacity;
+}
+
+static int same_codes_key(const cls_entry *c, const volume *v, const render_params *p)
+{
+    return c->vol_id == v->id && c->n[0] == v->nx && c->n[1] == v->ny && c->n[2] == v->nz &&
+           memcmp(c->spacing, p->spacing, sizeof c->spacing) == 0;
+}
+
+static int build_voxel_codes(render_context *ctx, cls_codes *c, const volume *v,
+                             const double spacing[3], const cls_range *range, sp_err *err)
+{
+    size_t n = (size_t)v->nx * v->ny * v->nz;
+    int rc = cls_charge(ctx, n * (sizeof *c->tf + sizeof *c->nrm), &c->charged, err);
+    if (rc)
+        return rc;
+    c->tf = malloc(n * sizeof *c->tf);
+    c->nrm = malloc(n * sizeof *c->nrm);
+    if (!c->tf || !c->nrm)
+        return sp_fail(err, SP_TOO_LARGE, "not enough memory to classify the volume");
+    for (size_t i = 0; i < n; i++)
+        c->tf[i] = v->valid[i] && isfinite(v->value[i]) ? cls_index(range, v->value[i])
+                                                        : CLS_EMPTY;
+    shade_normals(v, spacing, c->nrm);
+    return 0;
+}
+
+static int build_opacity(render_context *ctx, cls_entry *e, const volume *v,
+                         const render_params *p, double unit, sp_err *err)
+{
+    if (p->iso_on) {
+        /* Levoy 1988: the opacity depends on the gradient magnitude, so it is
+         * a per-voxel code rather than a function of the value. */
+        size_t n = (size_t)v->nx * v->ny * v->nz;
+        int rc = cls_charge(ctx, n * sizeof *e->acode, &e->charged, err);
+        if (rc)
+            return rc;
+        e->acode = malloc(n * sizeof *e->acode);
+        if (!e->acode)
+            return sp_fail(err, SP_TOO_LARGE, "not enough memory to classify the volume");
+        double av = p->iso_opacity;
+        size_t i = 0;
+        for (int z = 0; z < v->nz; z++)
+            for (int y = 0; y < v->ny; y++)
+                for (int x = 0; x < v->nx; x++, i++) {
+                    e->acode[i] = 0;
+                    if (!v->valid[i] || !isfinite(v->value[i]) || !(av > 0))
+                        continue;
+                    double g[3];
+                    shade_gradient_at(v, e->spacing, x, y, z, g);
+                    double gmag = sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * unit;
+                    double a = cls_iso_opacity(v->value[i], gmag, p->iso_value, p->iso_width, av);
+                    e->acode[i] = (uint16_t)lrint(a / av * CLS_ISO_LEVELS);
+                }
+        cls_iso_table(av, e->unit_alpha);
+    } else {
+        cls_alpha_table(p->alpha, p->nalpha, &e->range, e->unit_alpha);
+    }
+    for (int k = 0; k < CLS_LUT_SIZE; k++)
+        e->keep[k] = e->unit_alpha[k] > 0;
+    cls_log_clear_table(e->unit_alpha, CLS_LUT_SIZE, e->log_clear);
+    e->have_opacity = 1;
+    return 0;
+}
+
+/* Lock held: waits until e is no longer being built by another frame. */
+static void wait_built(render_context *ctx, const cls_entry *e)
+{
+    while (e->state == CLS_BUILDING)
+        pthread_cond_wait(&ctx->built, &ctx->lock);
+}
+
+/* The classification of v under p, pinned for the caller (cls_unpin when
+ * the frame is done), built or rebuilt as needed.  Frames of different
+ * clients share entries; an entry another frame uses is never changed
+ * under it (a different opacity gets an entry of its own that shares the
+ * level-1 codes).  The heavy builds run outside the lock. */
+static int classification(render_context *ctx, const volume *v, const render_params *p,
+                          double unit, cls_entry **out, sp_err *err)
+{
+    pthread_mutex_lock(&ctx->lock);
+    cls_entry *e = NULL, *reuse = NULL;
+    cls_codes *share = NULL;
+    for (;;) {
+        e = reuse = NULL;
+        share = NULL;
+        for (int k = 0; k < ctx->ncls; k++) {
+            cls_entry *c = ctx->cls[k];
+            if (c->state == CLS_FAILED || !same_codes_key(c, v, p))
+                continue;
+            if (c->codes->ready >= 0)
+                share = c->codes;
+            if (same_opacity(c, p)) {
+                e = c;
+                break;
+            }
+            if (!c->pins && c->state == CLS_READY)
+                reuse = c;
+        }
+        if (!e)
+            break;
+        e->pins++;
+        wait_built(ctx, e);
+        if (e->state == CLS_READY) {
+            e->last_use = ++ctx->clock;
+            pthread_mutex_unlock(&ctx->lock);
+            *out = e;
+            return 0;
+        }
+        e->pins--; /* its build failed: try again (it is dropped below) */
+        for (int k = 0; k < ctx->ncls; k++)
+            if (ctx->cls[k] == e && !e->pins) {
+                cls_remove(ctx, k);
+                break;
+            }
+    }
+    int rc = 0;
+    cls_codes *codes = NULL;
+    int build_codes = 0;
+    if (reuse) {
+        /* An unused entry of the same volume: rebuild level 2 in place. */
+        e = reuse;
+        e->state = CLS_BUILDING;
+        e->pins = 1;
+        set_opacity_key(e, p);
+        pthread_mutex_unlock(&ctx->lock);
+        opacity_free(ctx, e);
+        codes = e->codes;
+    } else {
+        e = calloc(1, sizeof *e);
+        cls_entry **grown = ctx->ncls < ctx->cls_cap ? ctx->cls
+                            : realloc(ctx->cls, (size_t)(ctx->cls_cap + 8) * sizeof *grown);
+        if (grown && grown != ctx->cls) {
+            ctx->cls = grown;
+            ctx->cls_cap += 8;
+        }
+        if (!e || !grown || pthread_mutex_init(&e->lazy, NULL) != 0) {
+            free(e);
+            pthread_mutex_unlock(&ctx->lock);
+            return sp_fail(err, SP_INTERNAL, "out of memory for the classification");
+        }
+        if (share) {
+            codes = share;
+        } else {
+            codes = calloc(1, sizeof *codes);
+            build_codes = 1;
+        }
+        if (!codes) {
+            pthread_mutex_destroy(&e->lazy);
+            free(e);
+            pthread_mutex_unlock(&ctx->lock);
+            return sp_fail(err, SP_INTERNAL, "out of memory for the classification");
+        }
+        codes->refs++;
+        e->codes = codes;
+        e->vol_id = v->id;
+        e->n[0] = v->nx;
+        e->n[1] = v->ny;
+        e->n[2] = v->nz;
+        memcpy(e->spacing, p->spacing, sizeof e->spacing);
+        cls_range_init(&e->range, v->min, v->max);
+        set_opacity_key(e, p);
+        e->state = CLS_BUILDING;
+        e->pins = 1;
+        ctx->cls[ctx->ncls++] = e;
+        cls_drop_unused(ctx, CLS_CACHE_ENTRIES);
+        pthread_mutex_unlock(&ctx->lock);
+    }
+    if (build_codes)
+        rc = build_voxel_codes(ctx, codes, v, p->spacing, &e->range, err);
+    pthread_mutex_lock(&ctx->lock);
+    if (build_codes) {
+        codes->ready = rc ? -1 : 1;
+        pthread_cond_broadcast(&ctx->built);
+    }
+    /* Shared codes another frame is still building: wait for them. */
+    while (!rc && codes->ready == 0)
+        pthread_cond_wait(&ctx->built, &ctx->lock);
+    if (!rc && codes->ready < 0)
+        rc = sp_fail(err, SP_TOO_LARGE, "not enough memory to classify the volume");
+    pthread_mutex_unlock(&ctx->lock);
+    e->tf = codes->tf;
+    e->nrm = codes->nrm;
+    if (!rc)
+        rc = build_opacity(ctx, e, v, p, unit, err);
+    pthread_mutex_lock(&ctx->lock);
+    e->state = rc ? CLS_FAILED : CLS_READY;
+    e->last_use = ++ctx->clock;
+    if (rc) {
+        e->pins--;
+        for (int k = 0; k < ctx->ncls; k++)
+            if (ctx->cls[k] == e && !e->pins) {
+                cls_remove(ctx, k);
+                break;
+            }
+    }
+    pthread_cond_broadcast(&ctx->built);
+    pthread_mutex_unlock(&ctx->lock);
+    if (rc)
+        return rc;
+    *out = e;
+    return 0;
+}
+
+static void cls_unpin(render_context *ctx, cls_entry *e)
+{
+    pthread_mutex_lock(&ctx->lock);
+    e->pins--;
+    cls_drop_unused(ctx, CLS_CACHE_ENTRIES);
+    pthread_mutex_unlock(&ctx->lock);
+}
+
+static size_t list_bytes(const splat_list *l)
+{
+    return l->count * sizeof *l->vox +
+           ((size_t)l->nslice * l->nrow * l->nchunk + 1) * sizeof *l->chunk_start;
+}
+
+/* The voxel list for sheets along axis, built by the first frame that
+ * needs it (the entry is pinned: nobody frees it meanwhile). */
+static int entry_list(render_context *ctx, cls_entry *e, int axis, sp_err *err)
+{
+    if (atomic_load_explicit(&e->list_ready[axis], memory_order_acquire))
+        return 0;
+    pthread_mutex_lock(&e->lazy);
+    int rc = 0;
+    if (!atomic_load_explicit(&e->list_ready[axis], memory_order_relaxed)) {
+        rc = splat_list_build(&e->list[axis], axis, e->n, e->tf, e->nrm, e->acode, e->keep, err);
+        if (!rc && (rc = cls_charge(ctx, list_bytes(&e->list[axis]), &e->charged, err)))
+            splat_list_free(&e->list[axis]);
+        if (!rc)
+            atomic_store_explicit(&e->list_ready[axis], 1, memory_order_release);
+    }
+    pthread_mutex_unlock(&e->lazy);
+    return rc;
+}
+
+static int entry_cells(render_context *ctx, cls_entry *e, sp_err *err)
+{
+    if (atomic_load_explicit(&e->cells_ready, memory_order_acquire))
+        return 0;
+    pthread_mutex_lock(&e->lazy);
+    int rc = 0;
+    if (!atomic_load_explicit(&e->cells_ready, memory_order_relaxed)) {
+        size_t n = 1;
+        for (int a = 0; a < 3; a++)
+            n *= (size_t)(e->n[a] > 1 ? e->n[a] - 1 : 1);
+        if (!(rc = cls_charge(ctx, n, &e->charged, err))) {
+            e->cells = malloc(n);
+            if (!e->cells)
+                rc = sp_fail(err, SP_TOO_LARGE, "not enough memory for the reference renderer");
+            else {
+                slice_cells(e->n, e->tf, e->acode, e->keep, e->cells);
+                atomic_store_explicit(&e->cells_ready, 1, memory_order_release);
+            }
+        }
+    }
+    pthread_mutex_unlock(&e->lazy);
+    return rc;
+}
+
+/* ---- context and slots ------------------------------------------------------ */
+
+static void slot_free(render_slot *rs)
+{
+    if (!rs)
+        return;
+    for (int k = 0; k < rs->nblocks_alloc; k++)
+        render_block_free(&rs->blocks[k]);
+    free(rs->blocks);
+    free(rs->order);
+    splat_scratch_free(&rs->scratch);
+    footprint_free(&rs->fp);
+    free(rs->shade);
+    free(rs->accum);
+    free(rs->slice_img);
+    resample_free(&rs->resample);
+    par_free(rs->par);
+    pool_barrier_destroy(&rs->stage_sync);
+    free(rs);
+}
+
+static render_slot *slot_new(int max_threads)
+{
+    render_slot *rs = calloc(1, sizeof *rs);
+    if (!rs)
+        return NULL;
+    rs->shade = malloc(sizeof *rs->shade);
+    if (!rs->shade || pool_barrier_init(&rs->stage_sync) != 0) {
+        free(rs->shade);
+        free(rs);
+        return NULL;
+    }
+    shade_table_init(rs->shade);
+    footprint_init(&rs->fp);
+    rs->par = par_new(max_threads);
+    if (!rs->par) {
+        slot_free(rs);
+        return NULL;
+    }
+    return rs;
+}
+
+/* How many workspaces exist at once.  Up to SLOT_BASE (2 x --threads + 2)
+ * a frame gets one at once.  Beyond that it waits for one to be given back,
+ * as long as workspaces keep coming back (under load, frames end every few
+ * ms and the frames in flight recycle a few workspaces, as one workspace
+ * served every frame before frames ran at once); only when none has been
+ * taken for SLOT_PATIENCE_MS, i.e. every workspace is held by a long frame,
+ * is one more made, so a long frame cannot make a short one wait for it to
+ * end.  The frame-workspace budget (--frame-mb) bounds the total. */
+#define SLOT_PATIENCE_MS 20.0
+
+/* Waiters for a slot or workspace memory are woken by what they wait for
+ * and by every cancellation (render_wake_waiters); this is a safety net. */
+#define WAKE_POLL_MS 1000.0
+
+static void timed_wait(pthread_cond_t *cv, pthread_mutex_t *m, double ms)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    long ns = ts.tv_nsec + (long)(ms * 1e6);
+    ts.tv_sec += ns / 1000000000L;
+    ts.tv_nsec = ns % 1000000000L;
+    pthread_cond_timedwait(cv, m, &ts);
+}
+
+static int slot_base(const render_context *ctx)
+{
+    return 2 * ctx->max_threads + 2;
+}
+
+/* Lock held: takes w out of the slot queue. */
+static void slot_unqueue(render_context *ctx, slot_waiter *w)
+{
+    slot_waiter **p = &ctx->slot_head, *prev = NULL;
+    while (*p && *p != w) {
+        prev = *p;
+        p = &(*p)->next;
+    }
+    if (!*p)
+        return;
+    *p = w->next;
+    if (ctx->slot_tail == w)
+        ctx->slot_tail = prev;
+}
+
+/* Workspaces are handed out in arrival order: a waiter queues and the slot
+ * given back goes straight to the first in the queue (nobody arriving later
+ * takes it first). */
+static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, double *waited_ms)
+{
+    double t0 = now_ms();
+    pthread_mutex_lock(&ctx->lock);
+    render_slot *rs = NULL;
+    bool make = false;
+    if (!ctx->slot_head && (rs = ctx->free_slots)) {
+        ctx->free_slots = rs->next_free;
+        ctx->nfree_slots--;
+    } else if (!ctx->slot_head && ctx->nslots < slot_base(ctx)) {
+        make = true;
+        ctx->nslots++;
+    } else {
+        slot_waiter w = {.next = NULL, .rs = NULL, .make = false};
+        pthread_cond_init(&w.wake, NULL);
+        if (ctx->slot_tail)
+            ctx->slot_tail->next = &w;
+        else
+            ctx->slot_head = &w;
+        ctx->slot_tail = &w;
+        for (;;) {
+            if (w.rs || w.make)
+                break;
+            if (cancel && atomic_load_explicit(cancel, memory_order_relaxed)) {
+                slot_unqueue(ctx, &w);
+                break;
+            }
+            double now = now_ms();
+            if (ctx->slot_head == &w && now - ctx->last_slot_take_ms > SLOT_PATIENCE_MS) {
+                /* None has come back for a while: every one is held by a long
+                 * frame, so one more is made. */
+                slot_unqueue(ctx, &w);
+                w.make = true;
+                ctx->nslots++;
+                break;
+            }
+            /* Woken when a slot is handed to it, on a cancellation, or when
+             * the patience has run out (the head only). */
+            double left = ctx->slot_head == &w ? SLOT_PATIENCE_MS - (now - ctx->last_slot_take_ms)
+                                               : WAKE_POLL_MS;
+            timed_wait(&w.wake, &ctx->lock, left > 1 ? left : 1);
+        }
+        pthread_cond_destroy(&w.wake);
+        rs = w.rs;
+        make = w.make;
+    }
+    if (rs || make)
+        ctx->last_slot_take_ms = now_ms();
+    /* The next waiter now measures its patience from this take. */
+    if (ctx->slot_head)
+        pthread_cond_signal(&ctx->slot_head->wake);
+    pthread_mutex_unlock(&ctx->lock);
+    if (make && !(rs = slot_new(ctx->max_threads))) {
+        pthread_mutex_lock(&ctx->lock);
+        ctx->nslots--;
+        pthread_mutex_unlock(&ctx->lock);
+    }
+    if (waited_ms)
+        *waited_ms += now_ms() - t0;
+    return rs;
+}
+
+/* A slot that served a frame of over SLOT_KEEP_BYTES (larger than about
+ * 700 x 700) is not kept (its buffers are sized for that frame and would
+ * stay resident), nor are more than SLOT_BASE idle slots: idle slots hold
+ * at most SLOT_BASE x SLOT_KEEP_BYTES. */
+#define SLOT_KEEP_BYTES (32u << 20)
+
+static void slot_give_back(render_context *ctx, render_slot *rs)
+{
+    pthread_mutex_lock(&ctx->lock);
+    bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES;
+    slot_waiter *w = ctx->slot_head;
+    if (w) {
+        /* Straight to the first waiter: the slot itself, or (a slot sized
+         * for a large frame is not kept) the right to make a new one. */
+        ctx->slot_head = w->next;
+        if (!ctx->slot_head)
+            ctx->slot_tail = NULL;
+        if (keep)
+            w->rs = rs;
+        else
+            w->make = true; /* nslots stays: one freed, one to be made */
+        pthread_cond_signal(&w->wake);
+    } else if (keep && ctx->nfree_slots < slot_base(ctx)) {
+        rs->next_free = ctx->free_slots;
+        ctx->free_slots = rs;
+        ctx->nfree_slots++;
+    } else {
+        keep = false;
+        ctx->nslots--;
+    }
+    pthread_mutex_unlock(&ctx->lock);
+    if (!keep)
+        slot_free(rs);
+}
+
+/* Waits until `bytes` of frame workspace fit beside the frames in flight
+ * (any frame that fits goes: a small frame does not wait behind a large
+ * one that does not).  0, RENDER_CANCELLED, or 413 if it never could. */
+static int frame_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel,
+                             double *waited_ms, sp_err *err)
+{
+    if (bytes > ctx->frame_mem_cap)
+        return sp_fail(err, SP_TOO_LARGE,
+                       "frame needs about %.0f MB of workspace, more than --frame-mb %.0f",
+                       (double)bytes / 1048576.0, (double)ctx->frame_mem_cap / 1048576.0);
+    double t0 = now_ms();
+    int rc = 0;
+    pthread_mutex_lock(&ctx->lock);
+    while (ctx->frame_mem_used + bytes > ctx->frame_mem_cap) {
+        if (cancel && atomic_load_explicit(cancel, memory_order_relaxed)) {
+            rc = sp_fail(err, RENDER_CANCELLED, "render cancelled");
+            break;
+        }
+        timed_wait(&ctx->mem_freed, &ctx->lock, WAKE_POLL_MS);
+    }
+    if (!rc)
+        ctx->frame_mem_used += bytes;
+    pthread_mutex_unlock(&ctx->lock);
+    if (waited_ms)
+        *waited_ms += now_ms() - t0;
+    return rc;
+}
+
+static void frame_mem_release(render_context *ctx, size_t bytes)
+{
+    pthread_mutex_lock(&ctx->lock);
+    ctx->frame_mem_used -= bytes;
+    pthread_cond_broadcast(&ctx->mem_freed);
+    pthread_mutex_unlock(&ctx->lock);
+}
+
+render_context *render_context_new(int max_threads)
+{
+    render_context *ctx = calloc(1, sizeof *ctx);
+    if (!ctx)
+        return NULL;
+    ctx->max_threads = max_threads < 1 ? 1 : max_threads;
+    ctx->max_work = RENDER_DEFAULT_MAX_WORK;
+    if (pthread_mutex_init(&ctx->lock, NULL) != 0) {
+        free(ctx);
+        return NULL;
+    }
+    ctx->frame_mem_cap = (size_t)RENDER_DEFAULT_FRAME_MB << 20;
+    if (pthread_cond_init(&ctx->built, NULL) != 0) {
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx);
+        return NULL;
+    }
+    if (pthread_cond_init(&ctx->mem_freed, NULL) != 0) {
+        pthread_cond_destroy(&ctx->built);
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx);
+        return NULL;
+    }
+
+    if (fair_gate_init(&ctx->gate, ctx->max_threads) != 0) {
+        pthread_cond_destroy(&ctx->built);
+        pthread_mutex_destroy(&ctx->lock);
+        free(ctx);
+        return NULL;
+    }
+    /* Until render_context_set_budget: a private, unbounded one (tests,
+     * benchmarks). */
+    ctx->budget = vcache_new((size_t)-1);
+    ctx->own_budget = 1;
+    render_slot *rs = slot_new(ctx->max_threads);
+    if (!ctx->budget || !rs) {
+        slot_free(rs);
+        render_context_free(ctx);
+        return NULL;
+    }
+    ctx->nslots = 1;
+    slot_give_back(ctx, rs);
+    return ctx;
+}
+
+/* The budget's reclaim: unused classification entries go. */
+static void reclaim_unused(void *arg)
+{
+    render_context *ctx = arg;
+    pthread_mutex_lock(&ctx->lock);
+    cls_drop_unused(ctx, 0);
+    pthread_mutex_unlock(&ctx->lock);
+}
+
+void render_context_set_frame_mb(render_context *ctx, size_t mb)
+{
+    ctx->frame_mem_cap = mb << 20;
+}
+
+void render_context_set_budget(render_context *ctx, vcache *budget, double max_work)
+{
+    if (ctx->own_budget)
+        vcache_free(ctx->budget);
+    ctx->budget = budget;
+    vcache_set_reclaim(budget, reclaim_unused, ctx);
+    ctx->own_budget = 0;
+    if (max_work > 0)
+        ctx->max_work = max_work;
+}
+
+void render_context_free(render_context *ctx)
+{
+    if (!ctx)
+        return;
+    pthread_mutex_lock(&ctx->lock);
+    while (ctx->ncls > 0)
+        cls_remove(ctx, ctx->ncls - 1);
+    pthread_mutex_unlock(&ctx->lock);
+    free(ctx->cls);
+    while (ctx->free_slots) {
+        render_slot *rs = ctx->free_slots;
+        ctx->free_slots = rs->next_free;
+        slot_free(rs);
+    }
+    if (ctx->own_budget)
+        vcache_free(ctx->budget);
+    fair_gate_destroy(&ctx->gate);
+    pthread_cond_destroy(&ctx->mem_freed);
+    pthread_cond_destroy(&ctx->built);
+    pthread_mutex_destroy(&ctx->lock);
+    free(ctx);
+}
+
+/* ---- defaults ------------------------------------------------------------------ */
+
+void render_params_default(render_params *p, const volume *v)
+{
+    memset(p, 0, sizeof *p);
+    p->width = p->height = 512;
+    p->zoom = 1;
+    for (int a = 0; a < 3; a++)
+        p->spacing[a] = v && v->spacing[a] > 0 ? v->spacing[a] : 1.0;
+    float lo = v ? v->min : 0.0f, hi = v ? v->max : 1.0f;
+    if (!(hi > lo))
+        hi = lo + 1.0f;
+    p->ncolor = colormap_preset("gray", lo, hi, p->color, TF_MAX_POINTS);
+    /* A ramp: transparent at the minimum, 0.4 per unit of length at the
+     * maximum.  Typical volumes show their structure through a fog of low
+     * values that stays faint. */
+    p->nalpha = 2;
+    p->alpha[0] = (tf_alpha_point){lo, 0.0f};
+    p->alpha[1] = (tf_alpha_point){hi, 0.4f};
+    p->iso_on = false;
+    p->iso_value = 0.5 * ((double)lo + (double)hi);
+    p->iso_width = 1.0;
+    p->iso_opacity = 0.8;
+    p->shade_on = true;
+    p->ka = 0.3;
+    p->kd = 0.6;
+    p->ks = 0.3;
+    p->shininess = 20;
+    /* Two lights on opposite sides of the viewing axis: a key light from the
+     * upper left and a weaker fill light from the lower right, both in front. */
+    const double key[3] = {-0.5, 0.5, 1.0}, fill[3] = {0.5, -0.5, 1.0};
+    double len = sqrt(1.5);
+    for (int a = 0; a < 3; a++) {
+        p->light[0].dir[a] = key[a] / len;
+        p->light[1].dir[a] = fill[a] / len;
+    }
+    p->light[0].intensity = 0.8;
+    p->light[1].intensity = 0.4;
+    p->clip_on = false;
+    p->clip_ramp_on = false;
+    p->clip_n[2] = 1;
+    p->quality = 1;
+    p->kernel = KERNEL_GAUSS;
+    p->renderer = RENDERER_SPLAT;
+    p->workers = 1;
+    p->blocks_per_worker = 1;
+}
+
+static int check_params(const volume *v, const render_params *p, sp_err *err)
+{
+    if (!v || !v->value || !v->valid || v->nx < 1 || v->ny < 1 || v->nz < 1)
+        return sp_fail(err, SP_CONFLICT, "no volume to render");
+    if (p->width < 1 || p->height < 1 || p->width > 4096 || p->height > 4096)
+        return sp_fail(err, SP_TOO_LARGE, "image size %dx%d outside 1..4096", p->width, p->height);
+    if (!(p->zoom > 0) || !isfinite(p->zoom) || !isfinite(p->pan_x) || !isfinite(p->pan_y) ||
+        !isfinite(p->azimuth) || !isfinite(p->elevation) || !isfinite(p->roll))
+        return sp_fail(err, SP_BAD_REQUEST, "bad view parameters");
+    for (int a = 0; a < 3; a++)
+        if (!(p->spacing[a] > 0) || !isfinite(p->spacing[a]))
+            return sp_fail(err, SP_BAD_REQUEST, "spacing must be positive");
+    if (!(p->quality >= 0.25 && p->quality <= 4))
+        return sp_fail(err, SP_BAD_REQUEST, "quality must be in 0.25..4");
+    if (p->ncolor < 1 || p->ncolor > TF_MAX_POINTS || p->nalpha < 1 || p->nalpha > TF_MAX_POINTS)
+        return sp_fail(err, SP_BAD_REQUEST, "colour and alpha bands need 1..%d points",
+                       TF_MAX_POINTS);
+    if (p->kernel != KERNEL_GAUSS && p->kernel != KERNEL_BOX && p->kernel != KERNEL_TENT)
+        return sp_fail(err, SP_BAD_REQUEST, "unknown kernel");
+    if (p->renderer != RENDERER_SPLAT && p->renderer != RENDERER_SLICE)
+        return sp_fail(err, SP_BAD_REQUEST, "unknown renderer");
+    if (p->iso_on && !(p->iso_width > 0))
+        return sp_fail(err, SP_BAD_REQUEST, "ISO width must be positive");
+    return 0;
+}
+
+static int grow_floats(float **p, size_t *cap, size_t need)
+{
+    if (need <= *cap)
+        return 0;
+    float *q = malloc(need * sizeof *q);
+    if (!q)
+        return -1;
+    free(*p);
+    *p = q;
+    *cap = need;
+    return 0;
+}
+
+/* ---- per-frame tables ---------------------------------------------------------- */
+
+/* Entries [i0, i1) of the colour, opacity and (after shade_prepare)
+ * shading tables, as one index range over the three (TABLE_ENTRIES). */
+#define TABLE_ENTRIES(shading) (2 * CLS_LUT_SIZE + ((shading) ? SHADE_CODES : 0))
+
+static void tables_range(render_slot *rs, const cls_entry *e, const render_params *p,
+                         double sample_units, int i0, int i1)
+{
+    for (int part = 0, base = 0; part < 3 && i0 < i1; part++) {
+        int n = part < 2 ? CLS_LUT_SIZE : SHADE_CODES;
+        int a = i0 - base, b = i1 - base;
+        a = a < 0 ? 0 : a;
+        b = b > n ? n : b;
+        if (a < b) {
+            if (part == 0) {
+                cls_color_table_range(p->color, p->ncolor, &e->range, rs->rgb, a, b);
+            } else if (part == 1) {
+                cls_correct_table_log(e->log_clear + a, b - a, sample_units, rs->alpha + a);
+                /* 1 - (1 - a')^(1/2): the same opacity over half the distance */
+                for (int i = a; i < b; i++)
+                    rs->alpha_half[i] = 1.0f - sqrtf(1.0f - rs->alpha[i]);
+            } else {
+                shade_fill(rs->shade, a, b);
+            }
+        }
+        base += n;
+    }
+}
+
+static void frame_tables(render_slot *rs, const cls_entry *e, const render_params *p,
+                         const view_xform *vx, double sample_units, int want_shading)
+{
+    int shading = want_shading && p->shade_on;
+    if (shading)
+        shade_prepare(rs->shade, p, vx);
+    tables_range(rs, e, p, sample_units, 0, TABLE_ENTRIES(shading));
+}
+
+/* P > 1, the stages on the frame's threads (parallel.h): the tables and
+ * footprint stamps, then the final image.  The work is cut into chunks that
+ * the threads take in turn from shared counters (a slower core does less):
+ * the tables and both footprint profiles, then, once all are filled, the
+ * stamps.  Threads wait for chunks to be *done*, not for each other: a
+ * thread that wakes late (~0.1 ms on this VM) finds the work done and
+ * holds nobody up. */
+#define TABLE_CHUNK 512
+#define STAMP_CHUNK 4
+
+/* Spins until *done reaches n (chunks other threads are finishing). */
+static void wait_chunks(atomic_int *done, int n)
+{
+    for (unsigned k = 0; atomic_load_explicit(done, memory_order_acquire) < n; k++)
+        if (k % 64 == 63)
+            sched_yield();
+}
+
+static void stage_tables(void *arg, int t, int T)
+{
+    render_slot *rs = arg;
+    const int ntab = TABLE_ENTRIES(rs->job.shading), nprof = 2 * FP_PROFILE_ENTRIES;
+    const int nchunk = (ntab + nprof + TABLE_CHUNK - 1) / TABLE_CHUNK;
+    const int nstamp = (FP_STAMPS + STAMP_CHUNK - 1) / STAMP_CHUNK;
+    for (;;) {
+        int a = TABLE_CHUNK * atomic_fetch_add_explicit(&rs->job.next_chunk[0], 1,
+                                                        memory_order_relaxed);
+        if (a >= ntab + nprof)
+            break;
+        int b = a + TABLE_CHUNK;
+        if (a < ntab)
+            tables_range(rs, rs->job.e, rs->job.p, rs->job.sample_units, a,
+                         b < ntab ? b : ntab);
+        if (b > ntab)
+            footprint_fill_profile(&rs->fp, a > ntab ? a - ntab : 0,
+                                   b - ntab < nprof ? b - ntab : nprof);
+        atomic_fetch_add_explicit(&rs->job.done_chunk[0], 1, memory_order_release);
+    }
+    wait_chunks(&rs->job.done_chunk[0], nchunk); /* the stamps read both profiles */
+    for (;;) {
+        int a = STAMP_CHUNK * atomic_fetch_add_explicit(&rs->job.next_chunk[1], 1,
+                                                        memory_order_relaxed);
+        if (a >= FP_STAMPS)
+            break;
+        footprint_fill(&rs->fp, a, a + STAMP_CHUNK < FP_STAMPS ? a + STAMP_CHUNK : FP_STAMPS);
+        atomic_fetch_add_explicit(&rs->job.done_chunk[1], 1, memory_order_release);
+    }
+    wait_chunks(&rs->job.done_chunk[1], nstamp); /* everything a block reads */
+    (void)t;
+    (void)T;
+}
+
+static void stage_final_image(void *arg, int t, int T)
+{
+    render_slot *rs = arg;
+    resample_run(&rs->resample, t, T, &rs->stage_sync);
+    render_post *post = rs->job.post;
+    if (!post)
+        return;
+    /* the image is complete once every thread is past this */
+    pool_barrier_wait(&rs->stage_sync, T);
+    double t0 = now_ms();
+    post->fn(post->arg, t, T);
+    if (t == 0) {
+        post->ms = now_ms() - t0;
+        rs->job.post_ran = true;
+    }
+}
+
+/* ---- a frame's turns and what it holds ------------------------------------------ */
+
+/* What a frame holds while it runs, released by render_frame: its turn at
+ * the gate (fair_gate.h), its pinned classification, its coarse copy. */
+typedef struct frame_turn {
+    render_context *ctx;
+    const atomic_bool *cancel;
+    pthread_t owner;          /* the job thread: only it takes and gives turns */
+    int have_turn;
+    int weight;               /* threads it computes on (fair_gate.h) */
+    double queue_ms;          /* time spent waiting for turns */
+    double first_wait_ms;     /* of which for the first turn */
+    double turn_start_ms;     /* when the turn held began (the quantum) */
+    cls_entry *e;             /* pinned classification, or NULL */
+    volume *lod;              /* a held coarse copy, or NULL */
+} frame_turn;
+
+static int frame_cancelled(const frame_turn *ft)
+{
+    return ft->cancel && atomic_load_explicit(ft->cancel, memory_order_relaxed);
+}
+
+/* Takes the frame's first turn: after classification (which other frames
+ * may share) and before the splatting or resampling. */
+static int frame_take_turn(frame_turn *ft, sp_err *err)
+{
+    if (!fair_gate_enter(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
+                         &ft->turn_start_ms))
+        return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+    ft->have_turn = 1;
+    ft->first_wait_ms = ft->queue_ms;
+    return 0;
+}
+
+/* A unit boundary (splat_frame.unit): stop if the client left; on the job
+ * thread, let a waiting frame have a turn. */
+static int frame_unit(void *arg)
+{
+    frame_turn *ft = arg;
+    if (frame_cancelled(ft))
+        return 1;
+    if (!ft->have_turn || !pthread_equal(pthread_self(), ft->owner))
+        return 0;
+    if (!fair_gate_yield(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
+                         &ft->turn_start_ms)) {
+        ft->have_turn = 0;
+        return 1;
+    }
+    return 0;
+}
+
+static void frame_release(frame_turn *ft)
+{
+    if (ft->have_turn)
+        fair_gate_leave(&ft->ctx->gate, ft->weight);
+    ft->have_turn = 0;
+    if (ft->e)
+        cls_unpin(ft->ctx, ft->e);
+    ft->e = NULL;
+    vcache_release(ft->ctx->budget, ft->lod);
+    ft->lod = NULL;
+}
+
+/* ---- SPLAT ----------------------------------------------------------------------- */
+
+/* The coarse copy of v at a level of detail: shared by every frame through
+ * the volume cache (so it counts in the memory budget), held by ft. */
+static int lod_volume(frame_turn *ft, const volume *v, int level, const volume **out, sp_err *err)
+{
+    char key[64];
+    snprintf(key, sizeof key, "lod|%llu|%d", (unsigned long long)v->id, level);
+    vcache *vc = ft->ctx->budget;
+    volume *l = vcache_get(vc, key);
+    if (!l) {
+        int rc = vcache_admit(vc, v->bytes >> (3 * level), err);
+        if (rc)
+            return rc;
+        l = lod_downsample(v, level);
+        if (!l)
+            return sp_fail(err, SP_TOO_LARGE, "not enough memory for a coarse copy of the volume");
+        if ((rc = vcache_put(vc, key, &l, err)))
+            return rc;
+    }
+    ft->lod = l;
+    *out = l;
+    return 0;
+}
+
+/* Splats v, or its coarse copy at QUALITY's level of detail.  The camera
+ * vx is always that of the full volume; coarse voxel G sits at fine grid
+ * position k G + (k - 1) / 2, k = 2^level. */
+static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const render_params *p,
+                        const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
+                        sp_err *err)
+{
+    int level = lod_level(p->quality, v), rc;
+    const double lk = (double)(1 << level), shift = 0.5 * (lk - 1);
+    const volume *lv = v;
+    render_params lp = *p; /* the parameters as seen on the level's grid */
+    if (level > 0) {
+        if ((rc = lod_volume(ft, v, level, &lv, err)))
+            return rc;
+        for (int a = 0; a < 3; a++)
+            lp.spacing[a] = p->spacing[a] * lk;
+        /* n.p >= d with p = k G + shift  <=>  (k n).G >= d - shift (n.1) */
+        lp.clip_d = p->clip_d - shift * (p->clip_n[0] + p->clip_n[1] + p->clip_n[2]);
+        for (int a = 0; a < 3; a++)
+            lp.clip_n[a] = p->clip_n[a] * lk;
+    }
+    cls_entry *e;
+    double t_cls = now_ms();
+    if ((rc = classification(ft->ctx, lv, &lp, vx->unit, &e, err)))
+        return rc;
+    ft->e = e;
+    double slice_dist;
+    int axis = view_major_axis(vx, &slice_dist);
+    if ((rc = entry_list(ft->ctx, e, axis, err)))
+        return rc;
+    if (st)
+        st->classify_ms += now_ms() - t_cls;
+    if ((rc = frame_take_turn(ft, err)))
+        return rc;
+    /* The pool threads start spinning for this frame now that it computes
+     * (not while it waited for its turn), overlapping their wake-up with
+     * the set-up below. */
+    if (p->workers > 1)
+        par_prewake(rs->par);
+    const double sample_units = lk * slice_dist / vx->unit;
+    /* P > 1: the tables are filled on the pool (stage_tables) */
+    const int parallel = p->workers > 1;
+    if (!parallel)
+        frame_tables(rs, e, p, vx, sample_units, 1);
+    else if (p->shade_on)
+        shade_prepare(rs->shade, p, vx);
+
+    /* The splat image: at the output's resolution, but no finer than
+     * SPLAT_PIXELS_PER_VOXEL per voxel (magnification), times QUALITY. */
+    double s_out = vx->scale;
+    double s_data = SPLAT_PIXELS_PER_VOXEL / vx->unit;
+    double r = p->quality * (s_out < s_data ? s_out : s_data) / s_out;
+    double area = (double)p->width * p->height * r * r;
+    if (area > SPLAT_MAX_PIXELS)
+        r *= sqrt(SPLAT_MAX_PIXELS / area);
+    int bw = (int)ceil(p->width * r - 1e-9), bh = (int)ceil(p->height * r - 1e-9);
+    if (bw < 1)
+        bw = 1;
+    if (bh < 1)
+        bh = 1;
+
+    splat_frame f;
+    memset(&f, 0, sizeof f);
+    f.list = &e->list[axis];
+    f.axis = axis;
+    f.ax_row = e->list[axis].ax_row;
+    f.ax_col = e->list[axis].ax_col;
+    f.buf_w = bw;
+    f.buf_h = bh;
+    double g0[3] = {shift, shift, shift}, X0, Y0;
+    view_project(vx, g0, &X0, &Y0, &f.depth_org);
+    f.org[0] = X0 * r;
+    f.org[1] = Y0 * r;
+    for (int a = 0; a < 3; a++) {
+        double dX, dY, dd;
+        view_axis_step(vx, a, &dX, &dY, &dd);
+        f.step[a][0] = lk * dX * r;
+        f.step[a][1] = lk * dY * r;
+        f.depth_step[a] = lk * dd;
+    }
+    /* Front to back: the nearest slice first; depth grows toward the eye. */
+    f.reverse = f.depth_step[axis] > 0;
+    const double m[2][2] = {{f.step[f.ax_col][0], f.step[f.ax_row][0]},
+                            {f.step[f.ax_col][1], f.step[f.ax_row][1]}};
+    if ((rc = parallel ? footprint_setup(&rs->fp, p->kernel, m, err)
+                       : footprint_build(&rs->fp, p->kernel, m, err)))
+        return rc;
+    f.fp = &rs->fp;
+    f.rgb = (const float(*)[4])rs->rgb;
+    f.alpha = rs->alpha;
+    f.alpha_end = rs->alpha_half;
+    f.end_lo = 0;
+    f.end_hi = e->n[axis] - 1;
+    f.lit = p->shade_on ? (const float(*)[2])rs->shade->lit : NULL;
+    /* A band whose every point is gray interpolates to a gray table, entry
+     * by entry the same operations on equal numbers (cls_color_table). */
+    f.gray = 1;
+    for (int k = 0; k < p->ncolor; k++)
+        f.gray &= p->color[k].r == p->color[k].g && p->color[k].g == p->color[k].b;
+    f.clip_on = lp.clip_on;
+    memcpy(f.clip_n, lp.clip_n, sizeof f.clip_n);
+    f.clip_d = lp.clip_d;
+    /* The domain [0, n-1] of the full volume, in the level's grid. */
+    const int nfull[3] = {v->nx, v->ny, v->nz};
+    for (int a = 0; a < 3; a++) {
+        f.dom_lo[a] = (0 - shift) / lk;
+        f.dom_hi[a] = (nfull[a] - 1 - shift) / lk;
+    }
+    f.ert_alpha = ERT_ALPHA;
+    f.unit = frame_unit;
+    f.unit_arg = ft;
+
+    /* P > 1: the parallel splatter (server/parallel/parallel.c) splats and
+     * composites the blocks on the worker pool and hands back the window. */
+    if (parallel) {
+        double t_par = now_ms();
+        par_window pw;
+        if ((rc = par_begin(rs->par, &f, e->n, p, &pw, err)) ||
+            (rc = resample_prepare(&rs->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->width,
+                                   p->height, p->background, out, pw.threads, err)))
+            return rc;
+        rs->job.e = e;
+        rs->job.p = p;
+        rs->job.sample_units = sample_units;
+        rs->job.shading = p->shade_on;
+        atomic_store_explicit(&rs->job.next_chunk[0], 0, memory_order_relaxed);
+        atomic_store_explicit(&rs->job.next_chunk[1], 0, memory_order_relaxed);
+        atomic_store_explicit(&rs->job.done_chunk[0], 0, memory_order_relaxed);
+        atomic_store_explicit(&rs->job.done_chunk[1], 0, memory_order_relaxed);
+        const par_stages stages = {stage_tables, stage_final_image, rs};
+        if ((rc = par_run(rs->par, &stages, st, err)))
+            return rc;
+        footprint_finish(&rs->fp);
+        if (st)
+            st->setup_ms += t_par - t_start;
+        return 0;
+    }
+
+    /* Blocks: P x R slabs of whole sheets (here P = 1; splat.h, why
+     * slabs), splatted one after the other,
+     * front to back: each is composited under the
+     * frame as soon as it is done, and the frame's opacity so far closes
+     * pixels for the blocks behind (early termination across blocks).  The
+     * parallel renderer hands the same blocks to workers instead. */
+    int want = splat_block_count(e->n, p->workers, p->blocks_per_worker, MAX_BLOCKS);
+    if (want > rs->nblocks_alloc) {
+        render_block *nbl = realloc(rs->blocks, (size_t)want * sizeof *nbl);
+        if (!nbl)
+            return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
+        memset(nbl + rs->nblocks_alloc, 0, (size_t)(want - rs->nblocks_alloc) * sizeof *nbl);
+        rs->blocks = nbl;
+        render_block **no = realloc(rs->order, (size_t)want * sizeof *no);
+        if (!no)
+            return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
+        rs->order = no;
+        rs->nblocks_alloc = want;
+    }
+    int nb = splat_layout_blocks(e->n, axis, want, rs->blocks);
+    int ux0 = bw, uy0 = bh, ux1 = 0, uy1 = 0;
+    for (int k = 0; k < nb; k++) {
+        render_block *b = &rs->blocks[k];
+        splat_block_bounds(&f, b);
+        rs->order[k] = b;
+        if (b->x1 > b->x0 && b->y1 > b->y0) {
+            ux0 = b->x0 < ux0 ? b->x0 : ux0;
+            uy0 = b->y0 < uy0 ? b->y0 : uy0;
+            ux1 = b->x1 > ux1 ? b->x1 : ux1;
+            uy1 = b->y1 > uy1 ? b->y1 : uy1;
+        }
+    }
+    splat_sort_blocks(rs->order, nb);
+    int uw = ux1 > ux0 ? ux1 - ux0 : 0, uh = uy1 > uy0 ? uy1 - uy0 : 0;
+    if (grow_floats(&rs->accum, &rs->accum_cap, (size_t)(uw ? uw : 1) * (uh ? uh : 1) * 4))
+        return sp_fail(err, SP_INTERNAL, "out of memory for the frame");
+    if (nb > 1) {
+        memset(rs->accum, 0, (size_t)uw * uh * 4 * sizeof(float));
+        f.occlusion = rs->accum;
+        f.occ_x0 = ux0;
+        f.occ_y0 = uy0;
+        f.occ_w = uw;
+        f.occ_h = uh;
+    }
+    double t_setup = now_ms(), composite_ms = 0;
+    uint64_t splats = 0;
+    for (int k = 0; k < nb; k++) {
+        render_block *b = rs->order[k];
+        if (frame_unit(ft))
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+        if ((rc = splat_block(&f, b, &rs->scratch, err)))
+            return rc;
+        splats += b->splats;
+        if (nb > 1) {
+            double tc = now_ms();
+            splat_composite_blocks(&rs->order[k], 1, rs->accum, ux0, uy0, uw, uh);
+            composite_ms += now_ms() - tc;
+        }
+    }
+    double t_splat = now_ms() - composite_ms;
+    /* One block: its sub-image is the frame. */
+    const float *frame = nb == 1 ? rs->blocks[0].img : rs->accum;
+    double t_comp = now_ms();
+    if ((rc = resample_to_output(&rs->resample, frame, ux0, uy0, uw, uh, r, p->width, p->height,
+                                 p->background, out, err)))
+        return rc;
+    double t_end = now_ms();
+    if (st) {
+        st->setup_ms = t_setup - t_start;
+        st->splat_ms = t_splat - t_setup;
+        st->local_composite_ms = composite_ms;
+        st->final_composite_ms = t_end - t_comp;
+        st->splats = splats;
+        st->workers = 1;
+        st->blocks = nb;
+        st->worker_splats[0] = splats;
+    }
+    return 0;
+}
+
+/* ---- SLICE ----------------------------------------------------------------------- */
+
+static void slice_setup(render_slot *rs, cls_entry *e, const render_params *p,
+                        const view_xform *vx, int shading, slice_input *in)
+{
+    double step_units = SLICE_STEP / p->quality;
+    frame_tables(rs, e, p, vx, step_units, shading);
+    memset(in, 0, sizeof *in);
+    in->vx = vx;
+    memcpy(in->n, e->n, sizeof in->n);
+    in->tf = e->tf;
+    in->nrm = e->nrm;
+    in->acode = e->acode;
+    in->cell_empty = e->cells;
+    in->rgb = (const float(*)[4])rs->rgb;
+    in->alpha = rs->alpha;
+    in->lit = shading && p->shade_on ? (const float(*)[2])rs->shade->lit : NULL;
+    in->step = step_units * vx->unit;
+    in->clip_on = p->clip_on;
+    memcpy(in->clip_n, p->clip_n, sizeof in->clip_n);
+    in->clip_d = p->clip_d;
+    in->stop_alpha = SLICE_STOP_ALPHA;
+}
+
+/* A SLICE unit: this many ray samples (~5 ms on one core), so that a
+ * frame gives up its turn and sees a cancellation this often. */
+#define SLICE_UNIT_SAMPLES (256 * 1024)
+
+/* Samples along the longest ray through the volume's bounding box: the
+ * box's diagonal over the step (both in world units). */
+static double slice_samples_per_ray(const view_xform *vx, const int n[3], const render_params *p)
+{
+    double d2 = 0;
+    for (int a = 0; a < 3; a++) {
+        double len = (n[a] > 1 ? n[a] - 1 : 1) * p->spacing[a];
+        d2 += len * len;
+    }
+    double step = SLICE_STEP / p->quality * vx->unit;
+    return sqrt(d2) / (step > 0 ? step : 1) + 1;
+}
+
+static int render_slice(render_slot *rs, frame_turn *ft, const volume *v, const render_params *p,
+                        const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
+                        sp_err *err)
+{
+    cls_entry *e;
+    int rc = classification(ft->ctx, v, p, vx->unit, &e, err);
+    if (rc)
+        return rc;
+    ft->e = e;
+    if ((rc = entry_cells(ft->ctx, e, err)))
+        return rc;
+    double t_cls = now_ms();
+    if (st)
+        st->classify_ms = t_cls - t_start;
+    if ((rc = frame_take_turn(ft, err)))
+        return rc;
+    slice_input in;
+    slice_setup(rs, e, p, vx, 1, &in);
+    size_t npx = (size_t)p->width * p->height;
+    if (grow_floats(&rs->slice_img, &rs->slice_cap, npx * 4))
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a %dx%d frame", p->width, p->height);
+    double t_setup = now_ms();
+    const int n[3] = {v->nx, v->ny, v->nz};
+    double per_ray = slice_samples_per_ray(vx, n, p);
+    size_t unit = (size_t)(SLICE_UNIT_SAMPLES / per_ray);
+    unit = unit < 16 ? 16 : unit;
+    for (size_t i = 0; i < npx; i += unit) {
+        if (frame_unit(ft))
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+        slice_render_pixels(&in, rs->slice_img, i, i + unit < npx ? i + unit : npx);
+    }
+    double t_render = now_ms();
+    if ((rc = resample_to_output(&rs->resample, rs->slice_img, 0, 0, p->width, p->height, 1.0,
+                                 p->width, p->height, p->background, out, err)))
+        return rc;
+    if (st) {
+        st->setup_ms = t_setup - t_cls;
+        st->splat_ms = t_render - t_setup;
+        st->final_composite_ms = now_ms() - t_render;
+        st->workers = 1;
+        st->blocks = 1;
+    }
+    return 0;
+}
+
+/* ---- public calls -------------------------------------------------------------- */
+
+double render_frame_work(const volume *v, const render_params *p)
+{
+    view_xform vx;
+    view_setup(&vx, p, v->nx, v->ny, v->nz);
+    const int n[3] = {v->nx, v->ny, v->nz};
+    if (p->renderer == RENDERER_SLICE)
+        return (double)p->width * p->height * slice_samples_per_ray(&vx, n, p);
+    /* The splatter composites every sheet over (at most) the splat image,
+     * which is no finer than the data nor than the output, times QUALITY
+     * (render_splat's r). */
+    double slice_dist;
+    int axis = view_major_axis(&vx, &slice_dist);
+    double s_out = vx.scale, s_data = SPLAT_PIXELS_PER_VOXEL / vx.unit;
+    double r = p->quality * (s_out < s_data ? s_out : s_data) / s_out;
+    double area = (double)p->width * p->height * r * r;
+    if (area > SPLAT_MAX_PIXELS)
+        area = SPLAT_MAX_PIXELS;
+    int level = lod_level(p->quality, v);
+    return area * (double)(n[axis] >> level) + (double)p->width * p->height;
+}
+
+size_t render_frame_bytes(const volume *v, const render_params *p)
+{
+    double px = (double)p->width * p->height;
+    /* the caller's output buffers: RGBA, the converted pixels, the payload */
+    double bytes = px * 12;
+    if (p->renderer == RENDERER_SLICE)
+        return (size_t)(bytes + px * 4 * sizeof(float)); /* the float image */
+    view_xform vx;
+    view_setup(&vx, p, v->nx, v->ny, v->nz);
+    double s_out = vx.scale, s_data = SPLAT_PIXELS_PER_VOXEL / vx.unit;
+    double r = p->quality * (s_out < s_data ? s_out : s_data) / s_out;
+    double area = px * r * r;
+    if (area > SPLAT_MAX_PIXELS)
+        area = SPLAT_MAX_PIXELS;
+    /* RGBA floats: the accumulation, the blocks' sub-images and the sheet
+     * buffers (each at most about the splat image), the resampler's rows;
+     * P > 1 also the shared sheets' sums and two partial sheets (splat.h) */
+    const int images = p->workers > 1 ? 6 : 3;
+    return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float));
+}
+
+int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,
+                 render_stats *st, sp_err *err)
+{
+    return render_frame_post(ctx, v, p, out, NULL, st, err);
+}
+
+int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
+                      uint8_t *out, render_post *post, render_stats *st, sp_err *err)
+{
+    int rc = check_params(v, p, err);
+    if (rc)
+        return rc;
+    if (!ctx || !out)
+        return sp_fail(err, SP_INTERNAL, "render: no context or output");
+    double work = render_frame_work(v, p);
+    if (work > ctx->max_work)
+        return sp_fail(err, SP_TOO_LARGE,
+                       "frame would cost %.3g pixel samples, over the limit of %.3g "
+                       "(--max-frame-work); lower SIZE or QUALITY",
+                       work, ctx->max_work);
+    /* Frames in flight hold their workspaces at once, waiting for turns
+     * included: their sum is bounded (--frame-mb). */
+    size_t mem = render_frame_bytes(v, p);
+    double mem_wait_ms = 0;
+    if ((rc = frame_mem_reserve(ctx, mem, p->cancel, &mem_wait_ms, err)))
+        return rc;
+    render_slot *rs = slot_take(ctx, p->cancel, &mem_wait_ms);
+    if (!rs) {
+        frame_mem_release(ctx, mem);
+        if (p->cancel && atomic_load(p->cancel))
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a frame");
+    }
+    rs->frame_bytes = mem;
+    atomic_fetch_add(&ctx->frames_running, 1);
+    render_stats local;
+    memset(&local, 0, sizeof local);
+    frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self(),
+                     .weight = p->renderer == RENDERER_SPLAT ? p->workers : 1};
+    double t0 = now_ms();
+    view_xform vx;
+    view_setup(&vx, p, v->nx, v->ny, v->nz);
+    /* The clip face is drawn on the finished frame (clip_face.h), so then
+     * the frame is encoded after it, not in the parallel stage. */
+    rs->job.post = p->clip_on && p->clip_ramp_on ? NULL : post;
+    rs->job.post_ran = false;
+    if (post)
+        post->ms = 0;
+    if (p->renderer == RENDERER_SLICE) {
+        rc = render_slice(rs, &ft, v, p, &vx, out, &local, t0, err);
+    } else {
+        rc = render_splat(rs, &ft, v, p, &vx, out, &local, t0, err);
+        local.setup_ms -= local.classify_ms;
+    }
+    if (!rc)
+        clip_face_apply(&vx, v, p, out); /* CLIP ... RAMP: the grey cut face */
+    /* One thread (WORKERS 1, SLICE, or a clip face drawn on the finished
+     * frame): the post work runs here, on the job thread, still holding
+     * the frame's turn. */
+    if (rc == 0 && post && !rs->job.post_ran) {
+        double tp = now_ms();
+        post->fn(post->arg, 0, 1);
+        post->ms = now_ms() - tp;
+    } else if (post && rs->job.post_ran) {
+        /* par_run counted the `after` stage, the post work included */
+        local.final_composite_ms -= post->ms;
+        if (local.final_composite_ms < 0)
+            local.final_composite_ms = 0;
+    }
+    rs->job.post = NULL;
+    frame_release(&ft);
+    slot_give_back(ctx, rs);
+    frame_mem_release(ctx, mem);
+    atomic_fetch_sub(&ctx->frames_running, 1);
+    /* The work only: turns waited for are queue time (the first turn is
+     * taken at the end of the set-up, the others during the splatting). */
+    local.queue_ms = ft.queue_ms + mem_wait_ms;
+    local.total_ms = now_ms() - t0 - ft.queue_ms - (post ? post->ms : 0);
+    local.setup_ms -= ft.first_wait_ms;
+    local.splat_ms -= ft.queue_ms - ft.first_wait_ms;
+    if (local.splat_ms < 0)
+        local.splat_ms = 0;
+    if (st)
+        *st = local;
+    return rc;
+}
+
+/* Trilinear interpolation of the valid values around grid point g. */
+static float probe_value(const volume *v, const double g[3])
+{
+    const int n[3] = {v->nx, v->ny, v->nz};
+    int i[3];
+    double f[3];
+    for (int a = 0; a < 3; a++) {
+        double fl = floor(g[a]);
+        int k = (int)fl;
+        k = k < 0 ? 0 : k > n[a] - 1 ? n[a] - 1 : k;
+        i[a] = k;
+        f[a] = g[a] - k;
+        f[a] = f[a] < 0 ? 0 : f[a] > 1 ? 1 : f[a];
+    }
+    double sum = 0, wsum = 0;
+    for (int q = 0; q < 8; q++) {
+        int c[3];
+        double w = 1;
+        for (int a = 0; a < 3; a++) {
+            int up = (q >> a) & 1;
+            c[a] = i[a] + up;
+            if (c[a] > n[a] - 1)
+                c[a] = n[a] - 1;
+            w *= up ? f[a] : 1 - f[a];
+        }
+        size_t idx = (size_t)c[0] + (size_t)n[0] * ((size_t)c[1] + (size_t)n[1] * c[2]);
+        if (w > 0 && v->valid[idx]) {
+            sum += w * v->value[idx];
+            wsum += w;
+        }
+    }
+    if (wsum > 0)
+        return (float)(sum / wsum);
+    /* No valid corner with weight: the nearest valid corner. */
+    for (int q = 0; q < 8; q++) {
+        int c[3];
+        for (int a = 0; a < 3; a++) {
+            c[a] = i[a] + ((q >> a) & 1);
+            if (c[a] > n[a] - 1)
+                c[a] = n[a] - 1;
+        }
+        size_t idx = (size_t)c[0] + (size_t)n[0] * ((size_t)c[1] + (size_t)n[1] * c[2]);
+        if (v->valid[idx])
+            return v->value[idx];
+    }
+    return NAN;
+}
+
+int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
+                 probe_result *out, sp_err *err)
+{
+    int rc = check_params(v, p, err);
+    if (rc)
+        return rc;
+    if (px < 0 || py < 0 || px >= p->width || py >= p->height)
+        return sp_fail(err, SP_BAD_REQUEST, "pixel %d %d outside the %dx%d image", px, py,
+                       p->width, p->height);
+    render_slot *rs = slot_take(ctx, p->cancel, NULL);
+    if (!rs)
+        return sp_fail(err, SP_TOO_LARGE, "out of memory for a probe");
+    view_xform vx;
+    view_setup(&vx, p, v->nx, v->ny, v->nz);
+    cls_entry *e;
+    rc = classification(ctx, v, p, vx.unit, &e, err);
+    if (!rc && (rc = entry_cells(ctx, e, err)))
+        cls_unpin(ctx, e);
+    int found = 0;
+    double g[3] = {0, 0, 0};
+    float face;
+    bool front = false;
+    if (!rc && clip_face_hit(&vx, v, p, px + 0.5, py + 0.5, g, &face, &front) && front) {
+        /* The opaque cut face is the first thing on the ray. */
+        cls_unpin(ctx, e);
+        slot_give_back(ctx, rs);
+        out->x = g[0];
+        out->y = g[1];
+        out->z = g[2];
+        out->value = face;
+        return 0;
+    }
+    if (!rc) {
+        /* One ray: no turn is needed (less work than a unit). */
+        slice_input in;
+        slice_setup(rs, e, p, &vx, 0, &in);
+        found = slice_probe(&in, px + 0.5, py + 0.5, 0.5, g);
+        cls_unpin(ctx, e);
+        /* Not opaque enough in front of a face behind the samples: the face. */
+        if (!found && clip_face_hit(&vx, v, p, px + 0.5, py + 0.5, g, &face, &front)) {
+            slot_give_back(ctx, rs);
+            out->x = g[0];
+            out->y = g[1];
+            out->z = g[2];
+            out->value = face;
+            return 0;
+        }
+    }
+    slot_give_back(ctx, rs);
+    if (rc)
+        return rc;
+    if (!found)
+        return sp_fail(err, SP_NOT_FOUND, "the ray through %d %d never reaches opacity 0.5", px, py);
+    out->x = g[0];
+    out->y = g[1];
+    out->z = g[2];
+    out->value = probe_value(v, g);
+    return 0;
+}
+
+int render_frames_running(render_context *ctx)
+{
+    return atomic_load(&ctx->frames_running);
+}
+
+void render_wake_waiters(render_context *ctx)
+{
+    pthread_mutex_lock(&ctx->lock);
+    for (slot_waiter *w = ctx->slot_head; w; w = w->next)
+        pthread_cond_signal(&w->wake);
+    pthread_cond_broadcast(&ctx->mem_freed);
+    pthread_mutex_unlock(&ctx->lock);
+    fair_gate_wake_all(&ctx->gate);
+}
+
+int render_workspaces(render_context *ctx)
+{
+    pthread_mutex_lock(&ctx->lock);
+    int n = ctx->nslots;
+    pthread_mutex_unlock(&ctx->lock);
+    return n;
+}

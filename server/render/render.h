@@ -1,0 +1,172 @@
+/* The renderer's public face: render parameters (a copy of a session's view
+ * and classification state), the long-lived render context (classification
+ * cache, worker pool), and the calls RENDER, SAVE and PROBE use.
+ *
+ * Conventions (../shared/PROTOCOL.md): orthographic camera aimed at the
+ * volume centre; VIEW 0 0 looks along +y with +x right and +z up; azimuth
+ * turns about z counter-clockwise seen from +z; elevation lifts the eye
+ * toward +z (VIEW 0 90: straight down, +x right, +y up).  ZOOM 1 = the
+ * bounding sphere just fits the shorter image side.  Opacity `a` is per unit
+ * length, the unit being the smallest voxel spacing.  Colours are
+ * premultiplied; final pixel = C + (1 - A) * background. */
+#ifndef SPLATD_RENDER_H
+#define SPLATD_RENDER_H
+
+#include <stdatomic.h>
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "server/data/volume.h"
+#include "server/parallel/workers.h"
+#include "shared/error.h"
+
+#define TF_MAX_POINTS 64
+#define RENDER_MAX_WORKERS 64
+
+/* Splat reconstruction kernels (footprint.h) */
+enum render_kernel { KERNEL_GAUSS = 0, KERNEL_BOX = 1, KERNEL_TENT = 2 };
+enum render_method { RENDERER_SPLAT = 0, RENDERER_SLICE = 1 };
+/* Blocks to workers (docs/design.md, "The parallel splatter"): BALANCED cuts the volume
+ * into P x R blocks of equal non-empty voxel count and assigns them greedily
+ * largest first; INTERLEAVED is the T3D paper's static scheme (a uniform
+ * grid of blocks dealt out round robin). */
+enum render_assign { ASSIGN_BALANCED = 0, ASSIGN_INTERLEAVED = 1 };
+
+/* render_frame's result when render_params.cancel was set during the frame
+ * (not a protocol code: the client it was for has gone; cf. nginx's 499). */
+#define RENDER_CANCELLED 499
+
+typedef struct tf_color_point { float v, r, g, b; } tf_color_point;  /* data units, 0..1 */
+typedef struct tf_alpha_point { float v, a; } tf_alpha_point;        /* data units, 0..1 */
+
+typedef struct render_light {
+    double dir[3];       /* direction toward the light in view space: x right,
+                            y up, z toward the viewer (lights follow the camera) */
+    double intensity;    /* 0..1+ */
+} render_light;
+
+typedef struct render_params {
+    int width, height;                /* 16..4096 */
+    double azimuth, elevation, roll;  /* degrees */
+    double eye_deg;                   /* a stereo eye: the camera turned about its up axis
+                                         (view.c; 0 = the centre eye, set per frame only) */
+    double zoom;                      /* > 0 */
+    double pan_x, pan_y;              /* image fractions */
+    double spacing[3];                /* voxel spacing, > 0 */
+    int ncolor;                       /* colour band control points (>= 1) */
+    tf_color_point color[TF_MAX_POINTS];
+    int nalpha;                       /* alpha band control points (>= 1) */
+    tf_alpha_point alpha[TF_MAX_POINTS];
+    bool iso_on;
+    double iso_value, iso_width, iso_opacity;
+    bool shade_on;
+    double ka, kd, ks, shininess;
+    render_light light[2];
+    bool clip_on;
+    double clip_n[3], clip_d;         /* keep n.p >= d, p in grid coordinates */
+    bool clip_ramp_on;                /* the cut face as a grey ramp (clip_face.h) */
+    double clip_ramp_v0, clip_ramp_v1; /* data values shown black and white there */
+    double background[3];             /* 0..1 */
+    double quality;                   /* 0.25..4 */
+    int kernel;                       /* enum render_kernel */
+    int renderer;                     /* enum render_method */
+    int workers, blocks_per_worker;   /* parallel decomposition (P, R) */
+    int assign;                       /* enum render_assign (default BALANCED) */
+    const atomic_bool *cancel;        /* checked at every unit (sheet, block, SLICE pixel run);
+                                         NULL = never */
+} render_params;
+
+/* Timings and counts of the last frame, named as in the T3D paper's Table 1. */
+typedef struct render_stats {
+    double queue_ms;                  /* waiting for turns (other clients' frames) */
+    double total_ms, setup_ms, classify_ms, splat_ms, splat_imbalance_pct;
+    double local_composite_ms, final_composite_ms, final_imbalance_pct;
+    double communication_ms;
+    uint64_t communication_bytes;
+    uint64_t splats;                  /* voxels splatted (all workers) */
+    int workers, blocks;
+    uint64_t worker_splats[RENDER_MAX_WORKERS];
+    double splat_count_imbalance_pct; /* max/mean - 1 of worker_splats, % */
+    int threads;                      /* OS threads that ran the workers */
+} render_stats;
+
+typedef struct render_context render_context;
+struct vcache;
+
+/* The default per-frame work limit (render_frame_work): about 20 s of one
+ * core on the SLICE reference, under a second of splatting. */
+#define RENDER_DEFAULT_MAX_WORK 1e9
+/* The default bound on the workspaces of all frames in flight, MiB. */
+#define RENDER_DEFAULT_FRAME_MB 1024
+
+/* max_threads: the pool size cap (--threads); also how many frames compute
+ * at once (fair_gate.h).  Frames from several threads run concurrently,
+ * each in a workspace of its own, sharing the classification cache. */
+render_context *render_context_new(int max_threads);
+void render_context_free(render_context *ctx);
+/* Counts the classification arrays and coarse copies in budget's memory
+ * budget (vcache_charge), and sets the per-frame work limit (<= 0: keep).
+ * Without it a context uses a private unbounded budget. */
+void render_context_set_budget(render_context *ctx, struct vcache *budget, double max_work);
+
+/* Bounds the workspaces (render_frame_bytes) of all frames in flight:
+ * a frame waits until its own fits beside the others (--frame-mb). */
+void render_context_set_frame_mb(render_context *ctx, size_t mb);
+/* The memory a frame works in, estimated from its parameters: its output
+ * buffers and the renderer's (SLICE's float image; the splatter's
+ * accumulation, sub-images and sheets at the splat image's size). */
+size_t render_frame_bytes(const volume *v, const render_params *p);
+
+/* What a frame costs, in pixel samples: SLICE, pixels x samples along the
+ * longest ray; SPLAT, splat-image pixels x sheets (each sheet is composited
+ * over its box) plus the output pixels.  render_frame refuses (413) a frame
+ * over the limit. */
+double render_frame_work(const volume *v, const render_params *p);
+
+/* Frames being rendered now, waiting for turns included (STATS). */
+int render_frames_running(render_context *ctx);
+/* A frame was cancelled: frames waiting for a turn, a workspace or its
+ * memory look at their cancel flags now. */
+void render_wake_waiters(render_context *ctx);
+
+/* Frame workspaces that exist now (in use or kept idle). */
+int render_workspaces(render_context *ctx);
+
+/* Fills p with the defaults for volume v (VIEW 0 0, ZOOM 1, 512x512, gray
+ * colour band and a ramp alpha band over [v->min, v->max], shading on with
+ * two lights on opposite sides, SPLAT, GAUSS, quality 1, spacing from v). */
+void render_params_default(render_params *p, const volume *v);
+
+/* Renders v into out (width*height*4 bytes, rows top first: r g b a, with
+ * the background already composited into r g b and a = accumulated
+ * opacity).  Thread-safe: frames on different threads run at once and
+ * take turns at unit boundaries (fair_gate.h).  Errors: 400 bad params,
+ * 413 too large (image, work limit, memory budget), 500, RENDER_CANCELLED. */
+int render_frame(render_context *ctx, const volume *v, const render_params *p,
+                 uint8_t *out, render_stats *st, sp_err *err);
+
+/* Work on the finished image that runs on the frame's own threads while
+ * the frame still holds its turn (fair_gate.h): the frame encoding
+ * (server/daemon/encode.h; docs/design.md, "The remote path").  fn(arg, thread,
+ * nthreads) is called on each of the frame's threads (one for WORKERS 1 or
+ * SLICE) once `out` is complete, only when the frame succeeded; its time is
+ * ms (thread 0's), not part of the frame's render time. */
+typedef struct render_post {
+    worker_task fn;
+    void *arg;
+    double ms;                /* out */
+} render_post;
+
+/* render_frame, then post (may be NULL) on the frame's threads. */
+int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
+                      uint8_t *out, render_post *post, render_stats *st, sp_err *err);
+
+typedef struct probe_result { double x, y, z; float value; } probe_result;
+
+/* The data value where pixel (px, py)'s ray first passes 0.5 accumulated
+ * opacity, with its grid coordinates.  404 if it never does; 400 if the
+ * pixel is outside the image. */
+int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
+                 probe_result *out, sp_err *err);
+
+#endif

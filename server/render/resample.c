@@ -1,0 +1,405 @@
+#include "server/render/resample.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "server/render/vec4.h"
+
+typedef uint8_t u8x4 __attribute__((vector_size(4)));
+typedef uint8_t u8x16 __attribute__((vector_size(16)));
+typedef int32_t i32x4 __attribute__((vector_size(16)));
+typedef uint16_t u16x16 __attribute__((vector_size(32)));
+
+void resample_free(resample_buffers *b)
+{
+    free(b->bg_row);
+    free(b->row);
+    free(b->packed);
+    free(b->tap_index);
+    free(b->tap_weight);
+    free(b->tap_weight8);
+    memset(b, 0, sizeof *b);
+}
+
+static int grow(void **p, size_t *cap, size_t need, size_t elem)
+{
+    if (need <= *cap)
+        return 0;
+    void *q = malloc(need * elem);
+    if (!q)
+        return -1;
+    free(*p);
+    *p = q;
+    *cap = need;
+    return 0;
+}
+
+static int grow_taps(resample_buffers *b, size_t need)
+{
+    if (need <= b->taps_cap)
+        return 0;
+    int *ti = malloc(need * sizeof *ti);
+    float *tw = malloc(need * sizeof *tw);
+    uint16_t *t8 = malloc(need * sizeof *t8);
+    if (!ti || !tw || !t8) {
+        free(ti);
+        free(tw);
+        free(t8);
+        return -1;
+    }
+    free(b->tap_index);
+    free(b->tap_weight);
+    free(b->tap_weight8);
+    b->tap_index = ti;
+    b->tap_weight = tw;
+    b->tap_weight8 = t8;
+    b->taps_cap = need;
+    return 0;
+}
+
+static inline float clamp_display(float v)
+{
+    return v > 0 ? (v < 255.0f ? v : 255.0f) : 0.0f; /* also NaN -> 0 */
+}
+
+static v4f display_background(const resample_job *j)
+{
+    return (v4f){(float)j->bg[0] * 255.0f, (float)j->bg[1] * 255.0f, (float)j->bg[2] * 255.0f,
+                 0.0f};
+}
+
+/* Bilinear upsampling (r <= 1, also r == 1).  Background and clamping are
+ * applied first, on the (small) splat image: both commute with the linear
+ * interpolation except where a value leaves [0, 1].  The display image is
+ * padded with background pixels (one column/row before, two after), so
+ * that every tap lands inside it.  Pass 1 interpolates each padded row
+ * horizontally, in float, to the output columns that see the window, and
+ * rounds it to 8 bits: a few hundred rows of the window's height.  Pass 2
+ * interpolates between two of those rows for each output row, on 8-bit
+ * channels in 16-bit lanes, 16 bytes at a time: the output's height times
+ * its width is the large count, and it costs the least per pixel there. */
+static int upsample_prepare(resample_buffers *b, sp_err *err)
+{
+    resample_job *j = &b->job;
+    const int W = j->W, H = j->H, ww = j->ww, wh = j->wh;
+    const int pw = ww + 3, ph = wh + 3;
+    if (grow((void **)&b->bg_row, &b->bg_row_cap, (size_t)W, sizeof(uint32_t)) ||
+        grow((void **)&b->row, &b->row_cap, (size_t)pw * 4 * j->nthreads, sizeof(float)) ||
+        grow((void **)&b->packed, &b->packed_cap, (size_t)W * ph, sizeof(uint32_t)) ||
+        grow_taps(b, (size_t)W + H))
+        return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
+    /* Taps: the first of two padded-image indices and the second's weight
+     * (x in float, y in 1/256); output pixels with only padding around get
+     * (0 or n+1, weight 0). */
+    int *xi = b->tap_index, *yi = b->tap_index + W;
+    float *xf = b->tap_weight;
+    uint16_t *yf = b->tap_weight8 + W;
+    for (int o = 0; o < W + H; o++) {
+        int isx = o < W;
+        int c = isx ? o : o - W, w0 = isx ? j->wx0 : j->wy0, n = isx ? ww : wh;
+        double u = (c + 0.5) * j->r - 0.5 - w0;
+        double fl = floor(u);
+        int i = (int)fl;
+        double f = u - fl;
+        if (i < -1 || i >= n) {
+            i = i < -1 ? -1 : n;
+            f = 0;
+        }
+        if (isx) {
+            xi[c] = i + 1;
+            xf[c] = (float)f;
+        } else {
+            yi[c] = i + 1;
+            yf[c] = (uint16_t)lrint(f * 256.0);
+        }
+    }
+    /* A row of background pixels, copied where the window is not. */
+    const v4f bg = display_background(j);
+    uint8_t bgpx[4] = {(uint8_t)(bg[0] + 0.5f), (uint8_t)(bg[1] + 0.5f), (uint8_t)(bg[2] + 0.5f), 0};
+    uint32_t bg32;
+    memcpy(&bg32, bgpx, 4);
+    for (int x = 0; x < W; x++)
+        b->bg_row[x] = bg32;
+    /* The output columns [ox0, ox1) that see the window. */
+    j->ox0 = W;
+    j->ox1 = 0;
+    for (int x = 0; x < W; x++)
+        if (xf[x] != 0 || (xi[x] != 0 && xi[x] != ww + 1)) {
+            j->ox0 = x < j->ox0 ? x : j->ox0;
+            j->ox1 = x + 1;
+        }
+    return 0;
+}
+
+/* Pass 1: padded rows [y0, y1) in display units, each interpolated to the
+ * output columns [ox0, ox1) as 8-bit pixels (row y at packed + y * W). */
+static void upsample_display_rows(resample_buffers *b, int y0, int y1, float *row)
+{
+    const resample_job *j = &b->job;
+    const int W = j->W, ww = j->ww, wh = j->wh, pw = ww + 3;
+    const int ox0 = j->ox0, ox1 = j->ox1;
+    const int *xi = b->tap_index;
+    const float *xf = b->tap_weight;
+    const v4f bg = display_background(j);
+    for (int y = y0; y < y1; y++) {
+        float *d = row;
+        int wy = y - 1;
+        for (int x = 0; x < pw; x++, d += 4) {
+            int wx = x - 1;
+            if (wy < 0 || wy >= wh || wx < 0 || wx >= ww) {
+                v4_store(d, bg);
+                continue;
+            }
+            const float *c = j->win + ((size_t)wy * ww + wx) * 4;
+            float a = c[3] > 0 ? (c[3] < 1 ? c[3] : 1) : 0;
+            v4f v = v4_load(c) * v4_set1(255.0f) + v4_set1(1.0f - a) * bg;
+            for (int k = 0; k < 4; k++)
+                v[k] = clamp_display(v[k]);
+            v4_store(d, v);
+        }
+        uint32_t *out = b->packed + (size_t)y * W;
+        for (int x = ox0; x < ox1; x++) {
+            v4f va = v4_load(row + 4 * xi[x]);
+            v4f v = va + v4_set1(xf[x]) * (v4_load(row + 4 * xi[x] + 4) - va) + v4_set1(0.5f);
+            /* in [0.5, 255.5]: truncation rounds (one vector conversion) */
+            u8x4 px = __builtin_convertvector(__builtin_convertvector(v, i32x4), u8x4);
+            memcpy(&out[x], &px, 4);
+        }
+    }
+}
+
+/* (a (256 - f) + b f + 128) >> 8 per channel of n pixels: 16-bit lanes,
+ * which the sum never leaves. */
+static void lerp_rows8(uint8_t *dst, const uint8_t *ra, const uint8_t *rb, uint16_t f, int n)
+{
+    size_t bytes = (size_t)n * 4, i = 0;
+    const u16x16 fv = (u16x16){0} + f, gv = 256 - fv;
+    for (; i + 16 <= bytes; i += 16) {
+        u8x16 a8, b8;
+        memcpy(&a8, ra + i, 16);
+        memcpy(&b8, rb + i, 16);
+        u16x16 v = (__builtin_convertvector(a8, u16x16) * gv +
+                    __builtin_convertvector(b8, u16x16) * fv + 128) >>
+                   8;
+        u8x16 o = __builtin_convertvector(v, u8x16);
+        memcpy(dst + i, &o, 16);
+    }
+    for (; i < bytes; i++)
+        dst[i] = (uint8_t)((ra[i] * (256 - f) + rb[i] * f + 128) >> 8);
+}
+
+/* Pass 2: output rows [y0, y1). */
+static void upsample_output_rows(resample_buffers *b, int y0, int y1)
+{
+    const resample_job *j = &b->job;
+    const int W = j->W, wh = j->wh;
+    const int ox0 = j->ox0, ox1 = j->ox1;
+    const int *yi = b->tap_index + W;
+    const uint16_t *yf = b->tap_weight8 + W;
+    const uint8_t *bgrow = (const uint8_t *)b->bg_row;
+    for (int y = y0; y < y1; y++) {
+        uint8_t *o = j->out + (size_t)y * W * 4;
+        int bg_row = ox0 >= ox1 || (yf[y] == 0 && (yi[y] == 0 || yi[y] == wh + 1));
+        if (bg_row) {
+            memcpy(o, bgrow, (size_t)W * 4);
+            continue;
+        }
+        memcpy(o, bgrow, (size_t)ox0 * 4);
+        memcpy(o + 4 * (size_t)ox1, bgrow, (size_t)(W - ox1) * 4);
+        const uint32_t *ra = b->packed + (size_t)yi[y] * W, *rb = ra + W;
+        lerp_rows8(o + 4 * (size_t)ox0, (const uint8_t *)(ra + ox0), (const uint8_t *)(rb + ox0),
+                   yf[y], ox1 - ox0);
+    }
+}
+
+#define MAX_TAPS 8
+
+/* Box-filter taps of output index o along one axis (r > 1): the splat
+ * pixels under [o r, (o+1) r), window-relative (-1: outside), weighted by
+ * overlap. */
+static void box_taps(int o, double r, int w0, int wn, int *idx, float *wt)
+{
+    for (int k = 0; k < MAX_TAPS; k++) {
+        idx[k] = -1;
+        wt[k] = 0;
+    }
+    double a = o * r, bnd = (o + 1) * r;
+    int k = 0;
+    for (int i = (int)floor(a); i < bnd && k < MAX_TAPS; i++, k++) {
+        double cover = fmin(bnd, i + 1.0) - fmax(a, (double)i);
+        int j = i - w0;
+        if (j >= 0 && j < wn && cover > 0) {
+            idx[k] = j;
+            wt[k] = (float)(cover / r);
+        }
+    }
+}
+
+static inline uint8_t to_byte(float v)
+{
+    v = v > 0 ? (v < 1 ? v : 1) : 0; /* NaN -> 0 */
+    return (uint8_t)(v * 255.0f + 0.5f);
+}
+
+static void put_pixel(uint8_t *o, v4f c, const double bg[3])
+{
+    float a = c[3] > 0 ? (c[3] < 1 ? c[3] : 1) : 0;
+    for (int k = 0; k < 3; k++)
+        o[k] = to_byte(c[k] + (1 - a) * (float)bg[k]);
+    o[3] = to_byte(a);
+}
+
+/* Box-filtered downsampling (r > 1: the splat image supersamples). */
+static int downsample_prepare(resample_buffers *b, sp_err *err)
+{
+    const resample_job *j = &b->job;
+    const int W = j->W, H = j->H, ww = j->ww;
+    if (grow_taps(b, (size_t)(W + H) * MAX_TAPS) ||
+        grow((void **)&b->row, &b->row_cap, (size_t)(ww > 0 ? ww : 1) * 4 * j->nthreads,
+             sizeof(float)))
+        return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
+    int *xi = b->tap_index, *yi = b->tap_index + (size_t)W * MAX_TAPS;
+    float *xw = b->tap_weight, *yw = b->tap_weight + (size_t)W * MAX_TAPS;
+    for (int x = 0; x < W; x++)
+        box_taps(x, j->r, j->wx0, ww, xi + x * MAX_TAPS, xw + x * MAX_TAPS);
+    for (int y = 0; y < H; y++)
+        box_taps(y, j->r, j->wy0, j->wh, yi + y * MAX_TAPS, yw + y * MAX_TAPS);
+    return 0;
+}
+
+/* Output rows [y0, y1), with this thread's window row. */
+static void downsample_output_rows(resample_buffers *b, int y0, int y1, float *row)
+{
+    const resample_job *j = &b->job;
+    const int W = j->W, ww = j->ww;
+    uint8_t bgpx[4];
+    put_pixel(bgpx, (v4f){0, 0, 0, 0}, j->bg);
+    const int *xi = b->tap_index, *yi = b->tap_index + (size_t)W * MAX_TAPS;
+    const float *xw = b->tap_weight, *yw = b->tap_weight + (size_t)W * MAX_TAPS;
+    for (int y = y0; y < y1; y++) {
+        uint8_t *o = j->out + (size_t)y * W * 4;
+        const int *ty = yi + y * MAX_TAPS;
+        const float *tyw = yw + y * MAX_TAPS;
+        int any = 0;
+        for (int k = 0; k < MAX_TAPS; k++)
+            any |= ty[k] >= 0;
+        if (!any || ww <= 0) {
+            for (int x = 0; x < W; x++)
+                memcpy(o + 4 * x, bgpx, 4);
+            continue;
+        }
+        /* Vertical pass into one window row, then horizontal taps. */
+        memset(row, 0, (size_t)ww * 4 * sizeof *row);
+        for (int k = 0; k < MAX_TAPS; k++) {
+            if (ty[k] < 0)
+                continue;
+            const float *src = j->win + (size_t)ty[k] * ww * 4;
+            v4f wk = v4_set1(tyw[k]);
+            for (int i = 0; i < ww; i++)
+                v4_store(row + 4 * i, v4_load(row + 4 * i) + wk * v4_load(src + 4 * i));
+        }
+        for (int x = 0; x < W; x++) {
+            const int *tx = xi + x * MAX_TAPS;
+            const float *txw = xw + x * MAX_TAPS;
+            v4f c = v4_set1(0.0f);
+            for (int k = 0; k < MAX_TAPS; k++)
+                if (tx[k] >= 0)
+                    c += v4_set1(txw[k]) * v4_load(row + (size_t)tx[k] * 4);
+            put_pixel(o + 4 * x, c, j->bg);
+        }
+    }
+}
+
+/* r == 1: the window is on the output grid; convert pixel by pixel. */
+static void convert_output_rows(const resample_job *j, int y0, int y1)
+{
+    uint8_t bgpx[4];
+    put_pixel(bgpx, (v4f){0, 0, 0, 0}, j->bg);
+    for (int y = y0; y < y1; y++) {
+        uint8_t *o = j->out + (size_t)y * j->W * 4;
+        int wy = y - j->wy0;
+        for (int x = 0; x < j->W; x++) {
+            int wx = x - j->wx0;
+            if (wy < 0 || wy >= j->wh || wx < 0 || wx >= j->ww)
+                memcpy(o + 4 * x, bgpx, 4);
+            else
+                put_pixel(o + 4 * x, v4_load(j->win + ((size_t)wy * j->ww + wx) * 4), j->bg);
+        }
+    }
+}
+
+int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
+                     double r, int W, int H, const double background[3], uint8_t *out,
+                     int nthreads, sp_err *err)
+{
+    resample_job *j = &b->job;
+    j->win = win;
+    j->wx0 = wx0;
+    j->wy0 = wy0;
+    j->ww = ww;
+    j->wh = wh;
+    j->r = r;
+    j->W = W;
+    j->H = H;
+    memcpy(j->bg, background, sizeof j->bg);
+    j->out = out;
+    j->nthreads = nthreads < 1 ? 1 : nthreads;
+    atomic_store_explicit(&b->next_band[0], 0, memory_order_relaxed);
+    atomic_store_explicit(&b->next_band[1], 0, memory_order_relaxed);
+    if (r == 1.0)
+        return 0;
+    return r < 1.0 ? upsample_prepare(b, err) : downsample_prepare(b, err);
+}
+
+/* The next band of rows [*y0, *y1) of n for this pass, or 0 when all are
+ * taken; one thread takes them all in one band. */
+static int next_band(resample_buffers *b, int pass, int n, int nthreads, int *y0, int *y1)
+{
+    if (nthreads == 1) {
+        int first = atomic_fetch_add_explicit(&b->next_band[pass], 1, memory_order_relaxed) == 0;
+        *y0 = 0;
+        *y1 = n;
+        return first && n > 0;
+    }
+    int k = atomic_fetch_add_explicit(&b->next_band[pass], 1, memory_order_relaxed);
+    long a = (long)k * RESAMPLE_BAND_ROWS;
+    if (a >= n)
+        return 0;
+    *y0 = (int)a;
+    *y1 = a + RESAMPLE_BAND_ROWS < n ? (int)a + RESAMPLE_BAND_ROWS : n;
+    return 1;
+}
+
+void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *sync)
+{
+    const resample_job *j = &b->job;
+    int y0, y1;
+    if (j->r == 1.0) {
+        while (next_band(b, 1, j->H, nthreads, &y0, &y1))
+            convert_output_rows(j, y0, y1);
+    } else if (j->r > 1.0) {
+        float *row = b->row + (size_t)thread * (j->ww > 0 ? j->ww : 1) * 4;
+        while (next_band(b, 1, j->H, nthreads, &y0, &y1))
+            downsample_output_rows(b, y0, y1, row);
+    } else {
+        float *row = b->row + (size_t)thread * (j->ww + 3) * 4;
+        while (next_band(b, 0, j->wh + 3, nthreads, &y0, &y1))
+            upsample_display_rows(b, y0, y1, row);
+        if (nthreads > 1)
+            pool_barrier_wait(sync, nthreads);
+        while (next_band(b, 1, j->H, nthreads, &y0, &y1))
+            upsample_output_rows(b, y0, y1);
+    }
+}
+
+int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
+                       double r, int W, int H, const double background[3], uint8_t *out,
+                       sp_err *err)
+{
+    int rc = resample_prepare(b, win, wx0, wy0, ww, wh, r, W, H, background, out, 1, err);
+    if (rc)
+        return rc;
+    resample_run(b, 0, 1, NULL);
+    return 0;
+}

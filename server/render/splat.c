@@ -1,0 +1,817 @@
+#include "server/render/splat.h"
+
+#include <limits.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "server/render/render.h"
+#include "shared/timing.h"
+
+/* ---- voxel lists --------------------------------------------------------- */
+
+void splat_list_axes(int axis, int *ax_row, int *ax_col)
+{
+    /* Columns run along the fastest memory axis available, so that a row
+     * of a list is built from (and for z and y sheets, read like) memory. */
+    static const int row_of[3] = {2, 2, 1}, col_of[3] = {1, 0, 0};
+    *ax_row = row_of[axis];
+    *ax_col = col_of[axis];
+}
+
+void splat_list_free(splat_list *l)
+{
+    free(l->chunk_start);
+    free(l->vox);
+    memset(l, 0, sizeof *l);
+}
+
+int splat_list_build(splat_list *l, int axis, const int n[3], const uint16_t *tf,
+                     const uint16_t *nrm, const uint16_t *acode, const uint8_t keep[CLS_LUT_SIZE],
+                     sp_err *err)
+{
+    memset(l, 0, sizeof *l);
+    if (n[0] > 65535 || n[1] > 65535 || n[2] > 65535)
+        return sp_fail(err, SP_TOO_LARGE, "volume side over 65535 voxels");
+    l->axis = axis;
+    splat_list_axes(axis, &l->ax_row, &l->ax_col);
+    l->nslice = n[axis];
+    l->nrow = n[l->ax_row];
+    l->ncol = n[l->ax_col];
+    l->nchunk = (l->ncol + SPLAT_CHUNK - 1) / SPLAT_CHUNK;
+    size_t nchunks = (size_t)l->nslice * (size_t)l->nrow * (size_t)l->nchunk;
+    l->chunk_start = calloc(nchunks + 1, sizeof *l->chunk_start);
+    if (!l->chunk_start)
+        return sp_fail(err, SP_INTERNAL, "out of memory for voxel lists");
+
+    /* Counting sort in memory order: within a chunk of a list row the
+     * voxels arrive with increasing column, so two passes suffice. */
+#define CHUNK_OF(p) (((size_t)(p)[axis] * l->nrow + (size_t)(p)[l->ax_row]) * l->nchunk + \
+                     (size_t)((p)[l->ax_col] / SPLAT_CHUNK))
+    int p[3];
+    size_t i = 0, count = 0;
+    for (p[2] = 0; p[2] < n[2]; p[2]++)
+        for (p[1] = 0; p[1] < n[1]; p[1]++)
+            for (p[0] = 0; p[0] < n[0]; p[0]++, i++) {
+                uint16_t t = tf[i];
+                if (t == CLS_EMPTY || !keep[acode ? acode[i] : t])
+                    continue;
+                l->chunk_start[CHUNK_OF(p) + 1]++;
+                count++;
+            }
+    if (count > UINT32_MAX) {
+        splat_list_free(l);
+        return sp_fail(err, SP_TOO_LARGE, "too many non-transparent voxels");
+    }
+    for (size_t k = 0; k < nchunks; k++)
+        l->chunk_start[k + 1] += l->chunk_start[k];
+    l->count = count;
+    l->vox = malloc((count ? count : 1) * sizeof *l->vox);
+    uint32_t *fill = malloc((nchunks ? nchunks : 1) * sizeof *fill);
+    if (!l->vox || !fill) {
+        free(fill);
+        splat_list_free(l);
+        return sp_fail(err, SP_INTERNAL, "out of memory for voxel lists");
+    }
+    memcpy(fill, l->chunk_start, nchunks * sizeof *fill);
+    i = 0;
+    for (p[2] = 0; p[2] < n[2]; p[2]++)
+        for (p[1] = 0; p[1] < n[1]; p[1]++)
+            for (p[0] = 0; p[0] < n[0]; p[0]++, i++) {
+                uint16_t t = tf[i];
+                uint16_t a = acode ? acode[i] : t;
+                if (t == CLS_EMPTY || !keep[a])
+                    continue;
+                l->vox[fill[CHUNK_OF(p)]++] = (splat_voxel){(uint16_t)p[l->ax_col], t, nrm[i], a};
+            }
+#undef CHUNK_OF
+    free(fill);
+    return 0;
+}
+
+/* ---- blocks ---------------------------------------------------------------- */
+
+void splat_scratch_free(splat_scratch *s)
+{
+    free(s->sheet);
+    free(s->closed);
+    memset(s, 0, sizeof *s);
+}
+
+void render_block_free(render_block *b)
+{
+    free(b->img);
+    b->img = NULL;
+    b->img_cap = 0;
+    for (int i = 0; i < 2; i++) {
+        free(b->part[i]);
+        b->part[i] = NULL;
+        b->part_cap[i] = 0;
+    }
+}
+
+int splat_block_count(const int n[3], int workers, int blocks_per_worker, int max_blocks)
+{
+    (void)n;
+    long want = (long)(workers > 0 ? workers : 1) * (blocks_per_worker > 0 ? blocks_per_worker : 1);
+    if (want > max_blocks)
+        want = max_blocks;
+    return (int)(want < 1 ? 1 : want);
+}
+
+int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks)
+{
+    /* Slabs: every block spans the whole volume across the sheets and a
+     * run of whole sheets along the sheet axis (splat.h: why). */
+    int ns = n[axis] > 0 ? n[axis] : 1;
+    if (want < 1)
+        want = 1;
+    if (want > ns)
+        want = ns;
+    for (int k = 0; k < want; k++) {
+        render_block *b = &blocks[k];
+        for (int a = 0; a < 3; a++) {
+            b->lo[a] = 0;
+            b->hi[a] = n[a];
+        }
+        b->lo[axis] = (int)((long)ns * k / want);
+        b->hi[axis] = (int)((long)ns * (k + 1) / want);
+        int ar, ac;
+        splat_list_axes(axis, &ar, &ac);
+        b->row0 = 0;
+        b->row1 = n[ar];
+    }
+    return want;
+}
+
+void splat_block_bounds(const splat_frame *f, render_block *b)
+{
+    double xmin = INFINITY, xmax = -INFINITY, ymin = INFINITY, ymax = -INFINITY;
+    for (int corner = 0; corner < 8; corner++) {
+        double X = f->org[0], Y = f->org[1];
+        for (int a = 0; a < 3; a++) {
+            int g = (corner >> a) & 1 ? b->hi[a] - 1 : b->lo[a];
+            X += g * f->step[a][0];
+            Y += g * f->step[a][1];
+        }
+        xmin = fmin(xmin, X);
+        xmax = fmax(xmax, X);
+        ymin = fmin(ymin, Y);
+        ymax = fmax(ymax, Y);
+    }
+    /* Every stamp lies in [floor(X) + ox, floor(X) + ox + kw). */
+    double x0 = floor(xmin) + f->fp->ox, x1 = floor(xmax) + f->fp->ox + f->fp->kw;
+    double y0 = floor(ymin) + f->fp->oy, y1 = floor(ymax) + f->fp->oy + f->fp->kh;
+    x0 = fmax(x0, 0);
+    y0 = fmax(y0, 0);
+    x1 = fmin(x1, f->buf_w);
+    y1 = fmin(y1, f->buf_h);
+    if (!(x1 > x0 && y1 > y0)) /* off screen (also NaN) */
+        x0 = x1 = y0 = y1 = 0;
+    b->x0 = (int)x0;
+    b->x1 = (int)x1;
+    b->y0 = (int)y0;
+    b->y1 = (int)y1;
+    b->depth = f->depth_org;
+    for (int a = 0; a < 3; a++)
+        b->depth += 0.5 * (b->lo[a] + b->hi[a] - 1) * f->depth_step[a];
+}
+
+static int grow(void **p, size_t *cap, size_t need, size_t elem, int zeroed)
+{
+    if (need <= *cap)
+        return 0;
+    void *q = zeroed ? calloc(need, elem) : malloc(need * elem);
+    if (!q)
+        return -1;
+    free(*p);
+    *p = q;
+    *cap = need;
+    return 0;
+}
+
+/* The column range [*c0, *c1) of row (s, r) that keeps n.p >= d. */
+static void clip_columns(const splat_frame *f, int s, int r, int *c0, int *c1)
+{
+    const double *n = f->clip_n;
+    double rest = n[f->axis] * s + n[f->ax_row] * r;
+    double nc = n[f->ax_col];
+    double need = f->clip_d - rest; /* nc * c >= need */
+    if (fabs(nc) < 1e-12) {
+        if (need > 1e-9)
+            *c1 = *c0;
+        return;
+    }
+    double lim = need / nc;
+    if (nc > 0) {
+        double c = ceil(lim - 1e-9);
+        if (c > *c0)
+            *c0 = c > *c1 ? *c1 : (int)c;
+    } else {
+        double c = floor(lim + 1e-9) + 1;
+        if (c < *c1)
+            *c1 = c < *c0 ? *c0 : (int)c;
+    }
+}
+
+/* The sheet's domain clip (see splat_frame.dom_lo): lattice coordinates
+ * (column, row) of a sheet-buffer pixel are an affine function of it; a
+ * pixel is inside when both lie in [lo, hi].  Pixels within half a pixel of
+ * the edge are weighted by their coverage, so that the clip does not
+ * staircase when a coarse splat image is upsampled. */
+typedef struct sheet_domain {
+    double inv[2][2];   /* pixel offset -> lattice offset */
+    double lo[2], hi[2];
+    double px[2];       /* lattice units per pixel across each edge */
+    double inv_px[2];   /* 1 / px */
+    double per_x[2];    /* 1 / inv[k][0]: pixels per lattice unit along a row (0: none) */
+} sheet_domain;
+
+static void sheet_domain_finish(sheet_domain *d)
+{
+    for (int k = 0; k < 2; k++) {
+        d->px[k] = hypot(d->inv[k][0], d->inv[k][1]);
+        d->inv_px[k] = 1.0 / d->px[k];
+        d->per_x[k] = fabs(d->inv[k][0]) < 1e-12 ? 0.0 : 1.0 / d->inv[k][0];
+    }
+}
+
+/* floor and ceil of pixel positions (|x| < 2^62): the library calls cost
+ * more than the rest of a row's span on baseline x86-64 (no SSE4.1). */
+static inline double floor_px(double x)
+{
+    double i = (double)(long long)x;
+    return i > x ? i - 1 : i;
+}
+
+static inline double ceil_px(double x)
+{
+    double i = (double)(long long)x;
+    return i < x ? i + 1 : i;
+}
+
+/* Signed distance in pixels of lattice coordinate value t inside [lo, hi]. */
+static inline double edge_distance(const sheet_domain *d, int k, double t)
+{
+    double a = t - d->lo[k], b = d->hi[k] - t;
+    return (a < b ? a : b) * d->inv_px[k];
+}
+
+/* The pixels [*x0, *x1) of sheet row y whose centres lie within `grow`
+ * pixels of the domain (grow < 0 shrinks it). */
+static void domain_span(const sheet_domain *d, const double base[2], int y, double grow, int *x0,
+                        int *x1)
+{
+    double xa = *x0, xb = *x1 - 1;
+    for (int k = 0; k < 2; k++) {
+        double at0 = d->inv[k][0] * (0.5 - base[0]) + d->inv[k][1] * (y + 0.5 - base[1]);
+        double lo = d->lo[k] - grow * d->px[k], hi = d->hi[k] + grow * d->px[k];
+        if (d->per_x[k] == 0.0) {
+            if (at0 < lo || at0 > hi)
+                xb = xa - 1;
+            continue;
+        }
+        double p = (lo - at0) * d->per_x[k], q = (hi - at0) * d->per_x[k];
+        if (p > q) {
+            double t = p;
+            p = q;
+            q = t;
+        }
+        /* outside +-2^40 pixels the row is cut by the other bound anyway */
+        p = p > -0x1p40 ? p : -0x1p40;
+        q = q < 0x1p40 ? q : 0x1p40;
+        double cp = ceil_px(p), fq = floor_px(q);
+        xa = xa > cp ? xa : cp;
+        xb = xb < fq ? xb : fq;
+    }
+    if (xb < xa) {
+        *x1 = *x0;
+        return;
+    }
+    *x0 = (int)xa;
+    *x1 = (int)xb + 1;
+}
+
+/* The fraction of sheet pixel (x, y) inside the domain: 1 inside, falling
+ * linearly over the last half pixel to each edge (composite_row and
+ * partial_row weigh the pixels outside [in0, in1) by it). */
+static inline float domain_cover(const sheet_domain *dom, const double base[2], int x, int y)
+{
+    double c = 1;
+    for (int k = 0; k < 2; k++) {
+        double t = dom->inv[k][0] * (x + 0.5 - base[0]) + dom->inv[k][1] * (y + 0.5 - base[1]);
+        double e = edge_distance(dom, k, t) + 0.5;
+        c *= e <= 0 ? 0 : e >= 1 ? 1 : e;
+    }
+    return (float)c;
+}
+
+/* Front-to-back "over" of sheet pixels [x0, x1) of row y (sheet
+ * coordinates) into the block image; pixels outside [in0, in1) are edge
+ * pixels of the domain and count with their coverage.  Returns 1 if some
+ * pixel closed (passed the termination threshold). */
+static inline int composite_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
+                                int x1, int in0, int in1, const sheet_domain *dom,
+                                const double base[2], float *img, int iw, uint8_t *closed, float ert)
+{
+    int newly_closed = 0;
+    const float *s = sheet + ((size_t)y * sw + x0) * spp;
+    float *d = img + ((size_t)(y - my) * iw + (x0 - mx)) * 4;
+    uint8_t *cl = closed + (size_t)y * sw + x0;
+    for (int x = x0; x < x1; x++, s += spp, d += 4, cl++) {
+        float sa = s[spp - 1];
+        if (!(sa > 0) || *cl)
+            continue;
+        float cover = x < in0 || x >= in1 ? domain_cover(dom, base, x, y) : 1.0f;
+        float t = 1.0f - d[3];
+        /* Partition of unity keeps sa <= 1 up to rounding. */
+        if (sa > 1.0f)
+            t /= sa;
+        /* a luminance sheet (spp 2) holds (L, A) for (L, L, L, A) */
+        v4f sv = spp == 4 ? v4_load(s) : (v4f){s[0], s[0], s[0], s[1]};
+        v4f acc = v4_load(d) + v4_set1(t * cover) * sv;
+        v4_store(d, acc);
+        if (acc[3] >= ert) {
+            *cl = 1;
+            newly_closed = 1;
+        }
+    }
+    return newly_closed;
+}
+
+/* A shared sheet's row: its pixels in [x0, x1), times their domain
+ * coverage (as composite_row weighs them), added to the partial sheet
+ * `part` as premultiplied RGBA.  Coverage is linear, so the partial sheets
+ * of a shared slice add up to the whole sheet as composite_row would see
+ * it.  Closed pixels are kept: the blocks behind see no closing either. */
+static inline void partial_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
+                               int x1, int in0, int in1, const sheet_domain *dom,
+                               const double base[2], float *part, int iw)
+{
+    const float *s = sheet + ((size_t)y * sw + x0) * spp;
+    float *d = part + ((size_t)(y - my) * iw + (x0 - mx)) * 4;
+    for (int x = x0; x < x1; x++, s += spp, d += 4) {
+        float sa = s[spp - 1];
+        if (!(sa > 0))
+            continue;
+        float cover = x < in0 || x >= in1 ? domain_cover(dom, base, x, y) : 1.0f;
+        v4f sv = spp == 4 ? v4_load(s) : (v4f){s[0], s[0], s[0], s[1]};
+        v4_store(d, v4_load(d) + v4_set1(cover) * sv);
+    }
+}
+
+/* A stamp as one block splats it: where its kept weights start, where
+ * their first pixel is relative to the stamp origin in the sheet buffer,
+ * and which unrolled shape writes them.  Built per block (the sheet's row
+ * stride is the block's) from the footprint's spans, so that a voxel
+ * costs one table entry instead of the span arithmetic. */
+typedef struct stamp_info {
+    const float *w;       /* weights at the first kept (row, column); d/dx, d/dy follow */
+    size_t dst_off;       /* floats from the stamp origin's pixel */
+    int kind;             /* STAMP_KIND(cols, rows), STAMP_GENERIC or STAMP_EMPTY */
+    int j0, i0;           /* first kept row and column (the generic shape) */
+    const uint8_t *span;  /* the footprint's spans of the stamp */
+} stamp_info;
+
+#define STAMP_KIND(cols, rows) (((cols) - 2) * 4 + (rows) - 2) /* 2..5 x 2..5 */
+#define STAMP_GENERIC 16
+#define STAMP_EMPTY 17
+
+static void stamp_table(const footprint *fp, size_t row_floats, int spp, stamp_info st[FP_STAMPS])
+{
+    for (int q = 0; q < FP_STAMPS; q++) {
+        const int qx = q % FP_SUB, qy = q / FP_SUB, kh = fp->kh, kw = fp->kw;
+        const uint8_t *span = footprint_spans(fp, qx, qy);
+        const int j0 = span[2 * kh], rows = span[2 * kh + 1] - j0;
+        const int i0 = span[2 * kh + 2], cols = span[2 * kh + 3] - i0;
+        stamp_info *t = &st[q];
+        t->w = footprint_stamp(fp, qx, qy) + j0 * kw + i0;
+        t->dst_off = (size_t)j0 * row_floats + (size_t)spp * i0;
+        t->j0 = j0;
+        t->i0 = i0;
+        t->span = span;
+        t->kind = rows <= 0 || cols <= 0                              ? STAMP_EMPTY
+                  : cols >= 2 && cols <= 5 && rows >= 2 && rows <= 5 ? STAMP_KIND(cols, rows)
+                                                                     : STAMP_GENERIC;
+    }
+}
+
+typedef float v2f __attribute__((vector_size(8)));
+
+/* Adds col * w into the kept box of a stamp (dst: its first pixel, row
+ * stride in floats), where w = w0 + ex * dw/dx + ey * dw/dy is the stamp
+ * corrected for the centre's residual sub-pixel offset (footprint.h; near
+ * the support's edge w may dip a hair below 0, which compositing tolerates:
+ * pixels of alpha <= 0 are skipped and every touched pixel is cleared after
+ * each sheet).  Weights are computed 4 at a time; the tables are padded, so
+ * reading past a row's end is safe (those lanes are not used), and weights
+ * inside the box but outside a row's span are 0 (dropped with their
+ * derivatives), so adding them changes nothing.
+ *
+ * gray: a luminance sheet (two floats, L and A, per pixel; col = (L, A, L,
+ * A)), two pixels per vector operation; else RGBA, one pixel per
+ * operation.  Callers pass a constant and the function is always inlined,
+ * so each copy keeps one sheet's code (left to the compiler it was called
+ * out of line and tested gray per pixel: +11% instructions per frame). */
+static inline __attribute__((always_inline)) void add_stamp(float *dst, size_t stride, const stamp_info *t, int tstride, int kw,
+                             int kh, v4f ex, v4f ey, v4f col, const int gray)
+{
+    const float *w0 = t->w, *gx = w0 + tstride, *gy = w0 + 2 * tstride;
+    const v2f col1 = {col[0], col[1]};
+#define WEIGHTS(k) (v4_load(w0 + (k)) + ex * v4_load(gx + (k)) + ey * v4_load(gy + (k)))
+    /* RGBA: pixel i += wi col */
+#define ADD_PIXEL(i, wi) v4_store(d + 4 * (i), v4_load(d + 4 * (i)) + v4_set1(wi) * col)
+    /* luminance: pixels i, i+1 += (wa[a], wa[b]) (L, A); pixel i alone */
+#define ADD_PAIR(i, wa, a, b)                                                                      \
+    v4_store(d + 2 * (i), v4_load(d + 2 * (i)) + __builtin_shufflevector(wa, wa, a, a, b, b) * col)
+#define ADD_ONE(i, wi)                                                                             \
+    do {                                                                                           \
+        v2f p_;                                                                                    \
+        __builtin_memcpy(&p_, d + 2 * (i), sizeof p_);                                             \
+        p_ += (v2f){wi, wi} * col1;                                                                \
+        __builtin_memcpy(d + 2 * (i), &p_, sizeof p_);                                             \
+    } while (0)
+    /* one kept pixel, whatever the sheet */
+#define ADD(i, wi)                                                                                 \
+    do {                                                                                           \
+        if (gray)                                                                                  \
+            ADD_ONE(i, wi);                                                                        \
+        else                                                                                       \
+            ADD_PIXEL(i, wi);                                                                      \
+    } while (0)
+    /* pixels i and i + 1, weights wa[a] and wa[b] */
+#define ADD2(i, wa, a, b)                                                                          \
+    do {                                                                                           \
+        if (gray) {                                                                                \
+            ADD_PAIR(i, wa, a, b);                                                                 \
+        } else {                                                                                   \
+            ADD_PIXEL(i, wa[a]);                                                                   \
+            ADD_PIXEL((i) + 1, wa[b]);                                                             \
+        }                                                                                          \
+    } while (0)
+#define ROW2(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
+        ADD2(0, wa, 0, 1);                                                                         \
+    } while (0)
+#define ROW3(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
+        ADD2(0, wa, 0, 1);                                                                         \
+        ADD(2, wa[2]);                                                                             \
+    } while (0)
+#define ROW4(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j));                                                                \
+        ADD2(0, wa, 0, 1);                                                                         \
+        ADD2(2, wa, 2, 3);                                                                         \
+    } while (0)
+#define ROW5(j)                                                                                    \
+    do {                                                                                           \
+        float *d = dst + (size_t)(j) * stride;                                                     \
+        v4f wa = WEIGHTS(kw * (j)), wb = WEIGHTS(kw * (j) + 4);                                    \
+        ADD2(0, wa, 0, 1);                                                                         \
+        ADD2(2, wa, 2, 3);                                                                         \
+        ADD(4, wb[0]);                                                                             \
+    } while (0)
+#define ROWS(R, KH)                                                                                \
+    do {                                                                                           \
+        R(0);                                                                                      \
+        R(1);                                                                                      \
+        if ((KH) > 2)                                                                              \
+            R(2);                                                                                  \
+        if ((KH) > 3)                                                                              \
+            R(3);                                                                                  \
+        if ((KH) > 4)                                                                              \
+            R(4);                                                                                  \
+    } while (0)
+    /* Stamps of 2..5 x 2..5 kept pixels, the usual ones at about a pixel
+     * per voxel, are written out whole. */
+    switch (t->kind) {
+    case STAMP_KIND(2, 2): ROWS(ROW2, 2); return;
+    case STAMP_KIND(2, 3): ROWS(ROW2, 3); return;
+    case STAMP_KIND(2, 4): ROWS(ROW2, 4); return;
+    case STAMP_KIND(2, 5): ROWS(ROW2, 5); return;
+    case STAMP_KIND(3, 2): ROWS(ROW3, 2); return;
+    case STAMP_KIND(3, 3): ROWS(ROW3, 3); return;
+    case STAMP_KIND(3, 4): ROWS(ROW3, 4); return;
+    case STAMP_KIND(3, 5): ROWS(ROW3, 5); return;
+    case STAMP_KIND(4, 2): ROWS(ROW4, 2); return;
+    case STAMP_KIND(4, 3): ROWS(ROW4, 3); return;
+    case STAMP_KIND(4, 4): ROWS(ROW4, 4); return;
+    case STAMP_KIND(4, 5): ROWS(ROW4, 5); return;
+    case STAMP_KIND(5, 2): ROWS(ROW5, 2); return;
+    case STAMP_KIND(5, 3): ROWS(ROW5, 3); return;
+    case STAMP_KIND(5, 4): ROWS(ROW5, 4); return;
+    case STAMP_KIND(5, 5): ROWS(ROW5, 5); return;
+    case STAMP_EMPTY: return;
+    default: {
+        const uint8_t *span = t->span;
+        const int j0 = t->j0, i0 = t->i0, rows = span[2 * kh + 1] - j0;
+        for (int j = 0; j < rows; j++) {
+            float *d = dst + (size_t)j * stride;
+            for (int i = span[2 * (j0 + j)] - i0; i < span[2 * (j0 + j) + 1] - i0; i++) {
+                int k = j * kw + i;
+                ADD(i, w0[k] + ex[0] * gx[k] + ey[0] * gy[k]);
+            }
+        }
+    }
+    }
+#undef ROWS
+#undef ROW5
+#undef ROW4
+#undef ROW3
+#undef ROW2
+#undef ADD2
+#undef ADD
+#undef ADD_ONE
+#undef ADD_PAIR
+#undef ADD_PIXEL
+#undef WEIGHTS
+}
+
+/* Whether every pixel a stamp writes (its spans: footprint.h) is closed;
+ * cl is the closed flag of the stamp origin, rows sw bytes apart. */
+static inline int stamp_closed(const uint8_t *cl, size_t sw, const uint8_t *span, int kh)
+{
+    for (int j = span[2 * kh]; j < span[2 * kh + 1]; j++) {
+        const uint8_t *r = cl + (size_t)j * sw;
+        for (int i = span[2 * j]; i < span[2 * j + 1]; i++)
+            if (!r[i])
+                return 0;
+    }
+    return 1;
+}
+
+/* Marks pixels of the block that are already opaque in front of it (the
+ * frame so far) as closed; the margins are closed too.  Returns 1 if any
+ * pixel of the block is closed. */
+static int init_closed(const splat_frame *f, const render_block *b, uint8_t *closed, int sw,
+                       int sh, int mx, int my)
+{
+    int iw = b->x1 - b->x0, ih = b->y1 - b->y0, any = 0;
+    memset(closed, 1, (size_t)sw * sh);
+    for (int y = 0; y < ih; y++) {
+        uint8_t *cl = closed + (size_t)(y + my) * sw + mx;
+        memset(cl, 0, (size_t)iw);
+        int gy = b->y0 + y - f->occ_y0;
+        if (!f->occlusion || gy < 0 || gy >= f->occ_h)
+            continue;
+        const float *occ = f->occlusion + (size_t)gy * f->occ_w * 4;
+        for (int x = 0; x < iw; x++) {
+            int gx = b->x0 + x - f->occ_x0;
+            if (gx >= 0 && gx < f->occ_w && occ[(size_t)gx * 4 + 3] >= f->ert_alpha) {
+                cl[x] = 1;
+                any = 1;
+            }
+        }
+    }
+    return any;
+}
+
+int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err)
+{
+    double t0 = now_ms();
+    b->splats = b->culled = 0;
+    int iw = b->x1 - b->x0, ih = b->y1 - b->y0;
+    if (iw <= 0 || ih <= 0) {
+        b->splat_ms = 0;
+        return 0;
+    }
+    const footprint *fp = f->fp;
+    const int kw = fp->kw, kh = fp->kh, ox = fp->ox, oy = fp->oy, tstride = fp->stride;
+    /* The sheet buffer is the block's box with a margin of one stamp on each
+     * side, so that stamps cut by the box edge need no clipping. */
+    const int mx = kw, my = kh;
+    const int sw = iw + 2 * mx, sh = ih + 2 * my;
+    /* A gray colour band (and white lights) makes every voxel's colour
+     * (L, L, L, A): the sheet then holds (L, A), half the floats to add,
+     * composite and clear (VolPack's luminance path does the same). */
+    const int gray = f->gray != 0, spp = gray ? 2 : 4;
+    size_t npix = (size_t)sw * (size_t)sh;
+    if (grow((void **)&b->img, &b->img_cap, (size_t)iw * ih * 4, sizeof(float), 0) ||
+        grow((void **)&s->sheet, &s->sheet_cap, npix * spp, sizeof(float), 1) ||
+        grow((void **)&s->closed, &s->closed_cap, npix, 1, 0))
+        return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
+    memset(b->img, 0, (size_t)iw * ih * 4 * sizeof(float));
+    /* Shared slices (render_block): the first and last slice when the rows
+     * stop short of the box's; a single slice is part[0]. */
+    splat_block_shared(b, f->axis, f->ax_row, b->shared);
+    for (int i = 0; i < 2; i++) {
+        if (!b->shared[i])
+            continue;
+        if (grow((void **)&b->part[i], &b->part_cap[i], (size_t)iw * ih * 4, sizeof(float), 0))
+            return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
+        memset(b->part[i], 0, (size_t)iw * ih * 4 * sizeof(float));
+    }
+    int any_closed = init_closed(f, b, s->closed, sw, sh, mx, my);
+
+    const splat_list *l = f->list;
+    const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
+    const float ert = f->ert_alpha;
+    const float (*rgb)[4] = f->rgb;
+    const float (*lit)[2] = f->lit;
+    const size_t row_floats = (size_t)sw * spp;
+    float *const sheet = s->sheet;
+    stamp_info stamps[FP_STAMPS];
+    stamp_table(fp, row_floats, spp, stamps);
+    /* Voxel positions in sheet-buffer pixels; a stamp at floor(X) + ox must
+     * start at >= 0 and end at <= sw (likewise in y). */
+    const float xlo = (float)-ox, xhi = (float)(sw - kw - ox + 1);
+    const float ylo = (float)-oy, yhi = (float)(sh - kh - oy + 1);
+    const double bx = b->x0 - mx, by = b->y0 - my;
+    const float cdx = (float)f->step[ac][0], cdy = (float)f->step[ac][1];
+    const size_t cl_mid = (size_t)(kh / 2) * sw + kw / 2;
+    /* Sheet-buffer pixel -> (column, row) lattice coordinates, for the
+     * domain clip of each sheet. */
+    sheet_domain dom;
+    const double det = f->step[ac][0] * f->step[ar][1] - f->step[ar][0] * f->step[ac][1];
+    dom.inv[0][0] = f->step[ar][1] / det;
+    dom.inv[0][1] = -f->step[ar][0] / det;
+    dom.inv[1][0] = -f->step[ac][1] / det;
+    dom.inv[1][1] = f->step[ac][0] / det;
+    dom.lo[0] = f->dom_lo[ac];
+    dom.lo[1] = f->dom_lo[ar];
+    dom.hi[0] = f->dom_hi[ac];
+    dom.hi[1] = f->dom_hi[ar];
+    sheet_domain_finish(&dom);
+    uint64_t splats = 0, culled = 0;
+
+    int nsl = b->hi[a] - b->lo[a];
+    for (int k = 0; k < nsl; k++) {
+        /* A unit boundary (fair_gate.h): another client's frame may take a
+         * turn here, and a frame whose client left stops here. */
+        if (f->unit && f->unit(f->unit_arg) != 0)
+            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
+        int sl = f->reverse ? b->hi[a] - 1 - k : b->lo[a] + k;
+        const float *alpha = sl == f->end_lo || sl == f->end_hi ? f->alpha_end : f->alpha;
+        /* this slice's rows, and the partial sheet it goes to (-1: none) */
+        int r_lo = b->lo[ar], r_hi = b->hi[ar], part = -1;
+        if (sl == b->lo[a] && b->row0 > r_lo)
+            r_lo = b->row0;
+        if (sl == b->hi[a] - 1 && b->row1 < r_hi)
+            r_hi = b->row1;
+        if (sl == b->lo[a] && b->shared[0])
+            part = 0;
+        else if (sl == b->hi[a] - 1 && b->shared[1])
+            part = 1;
+        /* The sheet's dirty box (stamp origins): positions are linear along
+         * a row, so each row's first and last splat bound it. */
+        int dx0 = INT_MAX, dx1 = INT_MIN, dy0 = INT_MAX, dy1 = INT_MIN;
+        for (int r = r_lo; r < r_hi; r++) {
+            int c0 = b->lo[ac], c1 = b->hi[ac];
+            if (f->clip_on)
+                clip_columns(f, sl, r, &c0, &c1);
+            if (c0 >= c1)
+                continue;
+            size_t v1, v0 = splat_list_find(l, sl, r, c0, &v1);
+            if (v0 == v1)
+                continue;
+            /* Position of column 0 of this row. */
+            const float px = (float)(f->org[0] + sl * f->step[a][0] + r * f->step[ar][0] - bx);
+            const float py = (float)(f->org[1] + sl * f->step[a][1] + r * f->step[ar][1] - by);
+            int first_x = INT_MAX, first_y = 0, last_x = 0, last_y = 0;
+            for (size_t vi = v0; vi < v1; vi++) {
+                const splat_voxel vx = l->vox[vi];
+                if (vx.col >= c1)
+                    break;
+                float X = px + vx.col * cdx, Y = py + vx.col * cdy;
+                if (!(X >= xlo && X < xhi && Y >= ylo && Y < yhi))
+                    continue;
+                /* Fixed point: the pixel, the sub-pixel cell (the stamp) and
+                 * the residual offset within the cell. */
+                float sub_x = X * FP_SUB, sub_y = Y * FP_SUB;
+                int qx = (int)sub_x, qy = (int)sub_y;
+                int sx = (qx >> FP_SUB_BITS) + ox, sy = (qy >> FP_SUB_BITS) + oy;
+                size_t origin = (size_t)sy * sw + sx;
+                if (any_closed) {
+                    /* Early ray termination (Levoy 1990, carried to splatting
+                     * as in the T3D splatter): skip a voxel when every pixel
+                     * its stamp writes is closed.  (Only the centre and corners
+                     * were tested before: a voxel whose stamp still covered
+                     * open pixels was dropped, up to 9/255 of colour that
+                     * the slabs behind a closing one do add, measured on
+                     * walnut; every pixel keeps the image within the 0.02
+                     * left at closing.) */
+                    const uint8_t *cl = s->closed + origin;
+                    if (cl[cl_mid] &&
+                        stamp_closed(cl, (size_t)sw,
+                                     stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))].span,
+                                     kh)) {
+                        culled++;
+                        continue;
+                    }
+                }
+                /* Classification and shading: three table lookups. */
+                /* premultiplied (op (c D + S), op): with c's fourth lane 0,
+                 * op (c D + S (1,1,1,0) + (0,0,0,1)) */
+                const v4f op = v4_set1(alpha[vx.acode]), c = v4_load(rgb[vx.tf]);
+                const v4f rgb_mask = {1, 1, 1, 0}, alpha_lane = {0, 0, 0, 1};
+                v4f col;
+                if (lit)
+                    col = op * (c * v4_set1(lit[vx.nrm][0]) + v4_set1(lit[vx.nrm][1]) * rgb_mask +
+                                alpha_lane);
+                else
+                    col = op * (c + alpha_lane);
+                /* The footprint: one weighted RGBA add per stamp pixel. */
+                const stamp_info *t = &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
+                const v4f ex = v4_set1((sub_x - (float)qx - 0.5f) * (1.0f / FP_SUB));
+                const v4f ey = v4_set1((sub_y - (float)qy - 0.5f) * (1.0f / FP_SUB));
+                if (gray) /* two call sites: each inlined copy has gray constant */
+                    add_stamp(sheet + origin * 2 + t->dst_off, row_floats, t, tstride, kw, kh, ex,
+                              ey, __builtin_shufflevector(col, col, 0, 3, 0, 3), 1);
+                else
+                    add_stamp(sheet + origin * 4 + t->dst_off, row_floats, t, tstride, kw, kh, ex,
+                              ey, col, 0);
+                if (first_x == INT_MAX) {
+                    first_x = sx;
+                    first_y = sy;
+                }
+                last_x = sx;
+                last_y = sy;
+                splats++;
+            }
+            if (first_x == INT_MAX)
+                continue;
+            dx0 = first_x < dx0 ? first_x : dx0;
+            dx0 = last_x < dx0 ? last_x : dx0;
+            dx1 = first_x > dx1 ? first_x : dx1;
+            dx1 = last_x > dx1 ? last_x : dx1;
+            dy0 = first_y < dy0 ? first_y : dy0;
+            dy0 = last_y < dy0 ? last_y : dy0;
+            dy1 = first_y > dy1 ? first_y : dy1;
+            dy1 = last_y > dy1 ? last_y : dy1;
+        }
+        if (dx0 > dx1)
+            continue; /* nothing splatted in this sheet */
+        int x0 = dx0, x1 = dx1 + kw, y0 = dy0, y1 = dy1 + kh;
+        /* Composite the part inside the block box and the domain; clear
+         * everything touched. */
+        int cx0 = x0 < mx ? mx : x0, cx1 = x1 > mx + iw ? mx + iw : x1;
+        int cy0 = y0 < my ? my : y0, cy1 = y1 > my + ih ? my + ih : y1;
+        const double base[2] = {f->org[0] + sl * f->step[a][0] - bx,
+                                f->org[1] + sl * f->step[a][1] - by};
+        for (int y = cy0; y < cy1 && cx0 < cx1; y++) {
+            int rx0 = cx0, rx1 = cx1, in0 = cx0, in1 = cx1;
+            domain_span(&dom, base, y, 0.5, &rx0, &rx1);
+            domain_span(&dom, base, y, -0.5, &in0, &in1);
+            if (part >= 0) {
+                if (rx0 < rx1)
+                    partial_row(s->sheet, spp, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
+                                b->part[part], iw);
+                continue;
+            }
+            if (rx0 < rx1 &&
+                (gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
+                                      b->img, iw, s->closed, ert)
+                      : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
+                                      b->img, iw, s->closed, ert)))
+                any_closed = 1;
+        }
+        for (int y = y0; y < y1; y++)
+            memset(s->sheet + ((size_t)y * sw + x0) * spp, 0,
+                   (size_t)(x1 - x0) * spp * sizeof(float));
+    }
+    b->splats = splats;
+    b->culled = culled;
+    b->splat_ms = now_ms() - t0;
+    return 0;
+}
+
+static int nearer_first(const void *pa, const void *pb)
+{
+    const render_block *a = *(render_block *const *)pa, *b = *(render_block *const *)pb;
+    return (a->depth < b->depth) - (a->depth > b->depth);
+}
+
+void splat_sort_blocks(render_block **order, int n)
+{
+    /* For a grid of boxes under an orthographic view, the depth of the box
+     * centres is monotone along each grid axis, so it is a visibility order. */
+    qsort(order, (size_t)n, sizeof *order, nearer_first);
+}
+
+void splat_composite_blocks(render_block *const *order, int n, float *dst, int dst_x0, int dst_y0,
+                            int dst_w, int dst_h)
+{
+    for (int k = 0; k < n; k++) {
+        const render_block *b = order[k];
+        int x0 = b->x0 > dst_x0 ? b->x0 : dst_x0;
+        int y0 = b->y0 > dst_y0 ? b->y0 : dst_y0;
+        int x1 = b->x1 < dst_x0 + dst_w ? b->x1 : dst_x0 + dst_w;
+        int y1 = b->y1 < dst_y0 + dst_h ? b->y1 : dst_y0 + dst_h;
+        int bw = b->x1 - b->x0;
+        for (int y = y0; y < y1; y++) {
+            const float *s = b->img + ((size_t)(y - b->y0) * bw + (x0 - b->x0)) * 4;
+            float *d = dst + ((size_t)(y - dst_y0) * dst_w + (x0 - dst_x0)) * 4;
+            for (int x = x0; x < x1; x++, s += 4, d += 4) {
+                if (s[3] <= 0)
+                    continue;
+                v4_store(d, v4_load(d) + v4_set1(1.0f - d[3]) * v4_load(s));
+            }
+        }
+    }
+}
