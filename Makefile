@@ -7,7 +7,7 @@
 #   make install PREFIX=/usr/local
 #
 # Sources are picked up by directory: server/<wing>/*.c -> splatd (the wings
-# daemon, data, render, parallel; docs/design.md "The map"), client/*.c ->
+# daemon, data, render, parallel; docs/design.md "The wings"), client/*.c ->
 # splatview, proto/*.c and shared/*.c -> both.  A file per concern; adding a
 # file (or a wing) needs no Makefile change.
 
@@ -49,7 +49,7 @@ TOOL_BIN  := $(TOOL_SRC:tests/tools/%.c=$(BUILD)/tools/%)
 BENCH_SRC := $(wildcard tests/bench/*.c)
 BENCH_BIN := $(BENCH_SRC:tests/bench/%.c=$(BUILD)/bench/%)
 
-# Fuzz harnesses (tests/fuzz/fuzz_*.c, docs/design.md "Fuzzing"): built
+# Fuzz harnesses (tests/fuzz/fuzz_*.c, docs/testing.md "Fuzzing"): built
 # with libFuzzer by make fuzz (FUZZ_ENGINE=1), else with a main() that
 # replays files (make test runs the corpus and the crashes through them).
 FUZZ_SRC   := $(wildcard tests/fuzz/fuzz_*.c)

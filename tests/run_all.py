@@ -112,7 +112,7 @@ SANITIZER_REPORT = re.compile(r"ERROR: (Address|Leak|Undefined)Sanitizer|runtime
 def run_fuzz_replay(kfilter):
     """Each harness in tests/fuzz/ replays its corpus and its crashes
     (tests/fuzz/crashes/<harness>/) once; a sanitizer report, an abort or a
-    non-zero exit fails it (docs/design.md, "Fuzzing")."""
+    non-zero exit fails it (docs/testing.md, "Fuzzing")."""
     for src in sorted(glob.glob(os.path.join(REPO, "tests", "fuzz", "fuzz_*.c"))):
         harness = os.path.splitext(os.path.basename(src))[0]
         name = harness[len("fuzz_"):]

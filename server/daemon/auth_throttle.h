@@ -1,4 +1,4 @@
-/* AUTH guessing, throttled per peer address (docs/design.md, "Hostile
+/* AUTH guessing, throttled per peer address (docs/daemon.md, "Hostile
  * clients").  Every wrong token is answered only after AUTH_FAIL_DELAY_MS
  * (net.c holds the connection meanwhile), and an address with more than
  * AUTH_MAX_FAILS wrong tokens within AUTH_WINDOW_S gets no more tries until

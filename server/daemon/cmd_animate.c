@@ -1,5 +1,5 @@
 /* ANIMATE <t0> <t1> [step] [fps] and STOP: a time series played as frames
- * (TRex; docs/protocol.md, docs/design.md "Time series").
+ * (TRex; docs/protocol.md, docs/daemon.md "Time series").
  *
  * One job per frame: it takes step t's volume from the cache (read ahead
  * by the session's prefetch, prefetch.h, while the frame before rendered),

@@ -536,7 +536,7 @@ int cmd_time(conn *c, int argc, char **argv, sp_err *err)
 }
 
 /* FLIP <x|y|z> ON|OFF: reverses an axis on top of what the file's
- * coordinates say (docs/design.md, "Orientation"), for data without
+ * coordinates say (docs/data.md, "Orientation"), for data without
  * orientation metadata; the volume is decoded again (a job). */
 int cmd_flip(conn *c, int argc, char **argv, sp_err *err)
 {

@@ -280,7 +280,7 @@ static void render_run(job *j)
     }
     if (rj->kind == JOB_RENDER) {
         /* RENDER: the frame is encoded on the frame's own threads, in its
-         * turn (server/daemon/encode.h; docs/design.md, "The remote path"). */
+         * turn (server/daemon/encode.h; docs/daemon.md, "The remote path"). */
         encoded_frame ef;
         rj->rc = frame_render_encoded(srv->render, rj->vol, &rj->rp, rgba, rj->pixfmt,
                                       rj->encoding, rj->level, rj->quality, rj->delta, rj->ref,

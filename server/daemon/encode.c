@@ -1,4 +1,4 @@
-/* Frame encodings on the frame's threads (server/daemon/encode.h; docs/design.md,
+/* Frame encodings on the frame's threads (server/daemon/encode.h; docs/daemon.md,
  * "The remote path"). */
 #include "server/daemon/encode.h"
 

@@ -1,5 +1,5 @@
 /* Frame encodings, run on the frame's own threads while the frame still
- * holds its turn (docs/design.md, "The remote path"; docs/protocol.md,
+ * holds its turn (docs/daemon.md, "The remote path"; docs/protocol.md,
  * FRAME encodings and "Delta frames").
  *
  * - zlib: the pixels are cut into horizontal bands, each compressed as an

@@ -36,7 +36,7 @@ static void *job_thread(void *arg)
 {
     jobq *q = arg;
     /* Job threads (reading, rendering, encoding) yield to the event loop,
-     * so PING stays fast while frames are made (DESIGN.md: 5 ms). */
+     * so PING stays fast while frames are made (docs/design.md, "What done means": 5 ms). */
     render_thread_lower_priority();
     pthread_mutex_lock(&q->lock);
     for (;;) {

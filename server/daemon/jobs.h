@@ -1,6 +1,6 @@
 /* The job queue: work that may block (disk reads, rendering, encoding) runs
- * on job threads so that the event loop never waits (DESIGN.md, data flow
- * step 2).  A job's run() executes on a job thread; its done() runs later
+ * on job threads so that the event loop never waits (docs/design.md, "One
+ * frame", step 2).  A job's run() executes on a job thread; its done() runs later
  * on the event-loop thread, where it may touch connections and sessions.
  *
  * Jobs are served in FIFO order; a connection has at most one job in flight

@@ -546,7 +546,7 @@ static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct soc
     }
     /* Replies are small lines after a large FRAME unit: with Nagle on, the
      * kernel holds the OK until the client's delayed ACK, ~40 ms a frame
-     * (docs/design.md "The remote path").  memcached and Redis do the same. */
+     * (docs/daemon.md "The remote path").  memcached and Redis do the same. */
     int nodelay = 1;
     if (setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &nodelay, sizeof nodelay) != 0 &&
         sa->sa_family != AF_UNIX)

@@ -1,5 +1,5 @@
 /* Path policy: datasets are read only from under the data root, outputs are
- * written only into the output folder.  (DESIGN.md, "Bad input and faults":
+ * written only into the output folder.  (docs/design.md, "Bad input and faults":
  * paths that escape the data root by "..", absolute paths or symlinks.) */
 #ifndef SPLATD_PATHS_H
 #define SPLATD_PATHS_H

@@ -1,4 +1,4 @@
-/* Reading ahead in time (TRex's pipelined reader; docs/design.md "Time
+/* Reading ahead in time (TRex's pipelined reader; docs/daemon.md "Time
  * series"): while a session shows step t, a background job reads and
  * decodes steps t+1 .. t+k (or t-1 .. t-k when stepping backwards) into
  * the volume cache, in the file's reader process, so that the next TIME or

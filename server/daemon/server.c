@@ -48,10 +48,10 @@ int server_start(server *srv)
      * one per client).  With an arena per thread each would keep its own
      * free memory, and with glibc's automatic trimming a buffer freed at the
      * top of a heap is given back and faulted in again by the next frame
-     * (page faults cost ~25 us each on this kind of VM: a 512 x 512 frame's
+     * (page faults measured at ~25 us each on a virtual machine: a 512 x 512 frame's
      * buffers, ~0.5 ms).  So: a few shared arenas, buffers up to 32 MiB from
      * the heap, no automatic trim; net.c's sweep trims when no frame runs
-     * (docs/design.md, "Memory bounded by the flags"). */
+     * (docs/daemon.md, "Memory bounded by the flags"). */
     mallopt(M_ARENA_MAX, 4);
     mallopt(M_MMAP_THRESHOLD, 32 << 20);
     mallopt(M_TRIM_THRESHOLD, 512 << 20);

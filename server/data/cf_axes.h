@@ -1,4 +1,4 @@
-/* Which way a dimension points (docs/design.md, "Orientation"): the
+/* Which way a dimension points (docs/data.md, "Orientation"): the
  * coordinate variable of a dimension (CF conventions section 4: a 1-D
  * variable named like its dimension) says what it is (longitude by units
  * degrees_east or axis X or standard_name, latitude by degrees_north or

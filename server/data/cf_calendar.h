@@ -13,7 +13,7 @@
  *
  * Years are astronomical (year 0 is 1 BC).  Dates are made only for years
  * 1 .. 9999 in standard and julian (which have no year 0) and 0 .. 9999 in
- * the others; outside that nothing is produced (docs/design.md "Time axis").
+ * the others; outside that nothing is produced (docs/data.md "The time axis").
  * Pure arithmetic, no library, thread-safe. */
 #ifndef SPLATD_CF_CALENDAR_H
 #define SPLATD_CF_CALENDAR_H

@@ -78,17 +78,18 @@ typedef struct dataset {
 } dataset;
 
 /* Opens a netCDF file (read-only) and reads all its metadata.  abspath has
- * already been checked against the data root.  Errors: 404 missing file,
- * 400 not netCDF / truncated / empty (the text says why).
- * (Added: the open and the metadata are first done in the dataset's reader
- * process, nc_reader.h, and only then repeated here; a file that crashes or
- * hangs the reader is 400 "<file>: damaged netCDF file (the reader crashed:
- * signal N)" or 400 "<file>: the reader did not finish within S s ...".)
- * (Added: 403 "<file>: dataset 'T' uses external storage (...)" and the
- * like for an HDF5 file whose data would come from other files, checked
- * in the reader before libnetcdf reads it, hdf5_guard.h; 409 when the file
- * is replaced or rewritten while it is being opened; 503 when no reader
- * process can be started or the daemon is out of descriptors or memory.) */
+ * already been checked against the data root.  The open and the metadata
+ * are first done in the dataset's reader process (nc_reader.h) and only
+ * then repeated here.
+ * Errors: 404 missing file; 400 not netCDF / truncated / empty (the text
+ * says why), and for a file that crashes or hangs the reader "<file>:
+ * damaged netCDF file (the reader crashed: signal N)" or "<file>: the
+ * reader did not finish within S s ..."; 403 "<file>: dataset 'T' uses
+ * external storage (...)" and the like for an HDF5 file whose data would
+ * come from other files, checked in the reader before libnetcdf reads it
+ * (hdf5_guard.h); 409 when the file is replaced or rewritten while it is
+ * being opened; 503 when no reader process can be started or the daemon
+ * is out of descriptors or memory. */
 int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out, sp_err *err);
 
 /* Opens a raw brick of nx*ny*nz elements of type "uint8", "uint16", "int16"
@@ -109,17 +110,16 @@ int dataset_first_renderable(const dataset *ds);             /* index or -1 */
 
 /* Decodes variable var at time index t (reading only that hyperslab with
  * nc_get_vara), applying CF packing and missing-value rules, through the
- * cache.  On success *out holds one reference (vcache_release it).
- * (Added: cache may be NULL, giving a private volume that
- * vcache_release(NULL, v) frees; a variable without the time dimension
- * loads for any t < ds->nt, the same volume each time.)
- * Errors: 400 not renderable / bad t, 413 larger than the cache budget,
- * 500 read failure.
- * (Added: a netCDF variable is read and decoded by the dataset's reader
- * process; a reader that crashes is 400 "<file>: damaged netCDF file (the
- * reader crashed reading <var> at time <t>: signal N)", one that runs past
- * its bound 500, a file changed since OPEN 409; the next load starts a new
- * reader.) */
+ * cache.  On success *out holds one reference (vcache_release it).  cache
+ * may be NULL, giving a private volume that vcache_release(NULL, v) frees;
+ * a variable without the time dimension loads for any t < ds->nt, the same
+ * volume each time.  A netCDF variable is read and decoded by the
+ * dataset's reader process; the next load after a failure starts a new
+ * reader.
+ * Errors: 400 not renderable / bad t, and "<file>: damaged netCDF file (the
+ * reader crashed reading <var> at time <t>: signal N)"; 413 larger than the
+ * cache budget; 500 read failure or a reader past its bound; 409 the file
+ * changed since OPEN. */
 int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp_err *err);
 
 /* Which of variable var's axes (x, y, z) its coordinates say run west,

@@ -1,4 +1,4 @@
-/* The HDF5 guard (contract and why in hdf5_guard.h; docs/design.md, "Data
+/* The HDF5 guard (contract and why in hdf5_guard.h; docs/data.md, "Data
  * only from the data root").
  *
  * The walk: H5Lvisit over every link reachable from the root group (it

@@ -1,4 +1,4 @@
-/* The HDF5 guard: data only from the file itself (docs/design.md, "Data only
+/* The HDF5 guard: data only from the file itself (docs/data.md, "Data only
  * from the data root").
  *
  * An HDF5 file (every netCDF-4 file is one) can make the library read bytes

@@ -50,7 +50,7 @@ extern char **environ;
 #define REQUEST_MAGIC 0x6e637271u /* "ncrq" */
 #define REPLY_MAGIC 0x6e637270u   /* "ncrp" */
 #define READY_MAGIC 0x6e637279u   /* "ncry": the reader's first word, once it is up */
-/* For tests only (docs/design.md, "Failures"): a reader started with this
+/* For tests only (docs/data.md, "Hostile files: the reader process"): a reader started with this
  * variable set exits with status 1 before it says it is ready, as one that
  * cannot start (its libraries fail to load, memory runs out) does. */
 #define TEST_FAIL_START_ENV "SPLATD_TEST_READER_FAIL_START"

@@ -13,7 +13,7 @@
  * Dates: the values' "<unit> since <date>" units (read by udunits2) and
  * calendar attribute (CF-1.11 section 4.4.1, default standard) give each
  * step an ISO 8601 date (server/data/cf_calendar.h); months and years as units
- * are not fixed lengths and give none (docs/design.md "Time axis").
+ * are not fixed lengths and give none (docs/data.md "The time axis").
  * The caller holds nc_lock(). */
 #ifndef SPLATD_TIME_AXIS_H
 #define SPLATD_TIME_AXIS_H

@@ -6,7 +6,7 @@
  * vcache_release frees it.
  *
  * The budget bounds everything the cache has handed out, not only its
- * entries (docs/design.md, "Memory"): `live` counts the bytes of every
+ * entries (docs/daemon.md, "Memory bounded by the flags"): `live` counts the bytes of every
  * volume that passed through vcache_put and is not yet freed (cached,
  * held by a session, or both) plus what other holders charged
  * (vcache_charge: the renderer's classification arrays).  Only entries

@@ -1,9 +1,9 @@
-/* Blocks and their workers (DESIGN.md, data flow step 5).
+/* Blocks and their workers (docs/design.md, "One frame", step 4).
  *
  * Blocks are slabs: runs of whole sheets along the frame's sheet axis,
  * spanning the volume across it, so that no sheet's footprints are split
  * between blocks and the image equals one block's (splat.h,
- * splat_layout_blocks; docs/design.md, "No seams").  A plan is made per
+ * splat_layout_blocks; docs/parallel.md, "No seams").  A plan is made per
  * sheet axis.
  *
  * INTERLEAVED is the T3D splatter's static scheme: P x R slabs of equal

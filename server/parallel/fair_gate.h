@@ -1,4 +1,4 @@
-/* Fair turns for concurrent frames (docs/design.md, "Fairness").
+/* Fair turns for concurrent frames (docs/daemon.md, "Fair, preemptible frames").
  *
  * Every frame runs on its own job thread, so one client's large frame
  * cannot hold a thread that another client's small frame needs.  The gate

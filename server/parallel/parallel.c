@@ -260,8 +260,8 @@ static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mod
 /* The tables a block reads per voxel (colour, opacity, shading, footprint
  * stamps, ~230 KB) are written anew every frame, by several threads when
  * `before` fills them.  Read in place, every cache line another core wrote
- * is fetched from that core at the first random access: measured on the
- * 2-core VM, neghip's P=2 splat took 1.32 ms shared and 1.17 ms with a
+ * is fetched from that core at the first random access: measured
+ * (docs/measurements.md), neghip's P=2 splat took 1.32 ms shared and 1.17 ms with a
  * private copy per thread (1.64x and 1.88x of one thread's 2.20 ms).  So
  * each thread copies them once per frame, in sequential order that the
  * prefetcher streams, into memory only it uses, as each T3D processor had
@@ -452,8 +452,8 @@ static void par_task(void *arg, int me, int nthreads)
             tile_clear(ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
         }
     /* Work sharing: each thread takes the next block front to back, so a
-     * core that is slower or busy with other work splats fewer blocks (the
-     * 2-core VM's cores have rendered 1.6x apart).  The image does not
+     * core that is slower or busy with other work splats fewer blocks (two cores
+     * of one virtual machine have been measured 1.6x apart).  The image does not
      * depend on who splats a block; the plan's worker of a block is whose
      * work it counts as (splat counts, Table 1), and the rank that would
      * read it under MPI. */

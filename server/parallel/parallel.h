@@ -1,5 +1,5 @@
-/* The parallel splatter (DESIGN.md, data flow steps 4-5;
- * docs/design.md, "The parallel splatter"): P logical workers, P x R blocks assigned to
+/* The parallel splatter (docs/design.md, "One frame", steps 4-5;
+ * docs/parallel.md, "The parallel splatter"): P logical workers, P x R blocks assigned to
  * them (assign.h), tiles of the frame interleaved among them (tiles.h), all
  * worker-to-worker traffic through a transport (transport.h), on a
  * persistent pool of min(P, max_threads) threads (workers.h).
@@ -35,8 +35,8 @@ typedef struct par_window {
 } par_window;
 
 /* Work the renderer runs on the frame's threads besides splatting, so that
- * nothing of a frame is serial but a short set-up (DESIGN.md, data flow
- * step 5): `before` fills the per-frame tables the blocks read (the splat
+ * nothing of a frame is serial but a short set-up (docs/design.md, "One frame",
+ * step 4): `before` fills the per-frame tables the blocks read (the splat
  * frame's footprint stamps, colour, opacity and shading tables) and
  * `after` turns the complete window into the output image.  Each is called
  * as fn(arg, thread, nthreads) on every thread; NULL: nothing.  `before`

@@ -1,4 +1,4 @@
-/* Image-space side of the parallel splatter (DESIGN.md, data flow step 5):
+/* Image-space side of the parallel splatter (docs/design.md, "One frame", step 4):
  * the frame window is cut into square tiles interleaved among the workers
  * (the T3D splatter's final compositing); a finished block's sub-image is
  * cut along tile lines into pieces, each trimmed to the box of its

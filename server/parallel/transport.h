@@ -1,5 +1,5 @@
-/* Worker-to-worker traffic of the parallel splatter (DESIGN.md, data flow
- * step 5; docs/design.md, "The parallel splatter").  Everything that moves between workers
+/* Worker-to-worker traffic of the parallel splatter (docs/design.md, "One frame",
+ * step 4; docs/parallel.md, "The parallel splatter").  Everything that moves between workers
  * goes through these calls, so that the renderer does not know whether its
  * workers are threads sharing memory (transport_threads.c, the default) or
  * MPI ranks (an implementation would use MPI_Fetch_and_op for reserve,

@@ -1,5 +1,5 @@
 /* The render worker pool: persistent threads that run one task per frame
- * (DESIGN.md, data flow step 5).  The pool lives in the render context;
+ * (docs/design.md, "One frame", step 4).  The pool lives in the render context;
  * threads are created on first need, up to the context's max_threads
  * (--threads), and then kept, so a frame never creates a thread.  The
  * calling thread is worker thread 0, so a frame on n threads wakes n - 1.
@@ -29,7 +29,7 @@ int worker_pool_reserve(worker_pool *p, int n);
 
 /* Wakes sleeping pool threads to spin (SPIN_MS) for the next
  * worker_pool_run: a frame calls it when it starts its serial set-up, so
- * that the threads' wake-up (measured ~0.09 ms on the 2-core VM, against
+ * that the threads' wake-up (measured ~0.09 ms, against
  * 0.013 ms from a spin) overlaps that set-up instead of the frame. */
 void worker_pool_prewake(worker_pool *p);
 

@@ -1,6 +1,6 @@
 /* Semi-automatic boundary opacity (Kindlmann and Durkin, "Semi-Automatic
  * Generation of Transfer Functions for Direct Volume Rendering", IEEE
- * VolVis 1998), the opacity TRex offered its users; docs/design.md
+ * VolVis 1998), the opacity TRex offered its users; docs/render.md
  * "Boundary opacity".
  *
  * A boundary between two materials, blurred by the acquisition or the

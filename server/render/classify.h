@@ -2,7 +2,7 @@
  *
  * A volume's values are quantised to CLS_LUT_SIZE entries over its range
  * [min, max] (the "tf index" of a voxel); the colour band and the alpha band
- * (piecewise linear control points in data units, ../shared/PROTOCOL.md
+ * (piecewise linear control points in data units, docs/protocol.md
  * COLORMAP/OPACITY) are evaluated at the entry centres.  Opacities in the
  * bands are per unit length (the unit is the smallest voxel spacing); the
  * renderers correct them for their actual sample spacing d (TRex, eq. 7):

@@ -1,7 +1,7 @@
 /* The renderer: parameters, the classification cache, per-frame tables and
  * the dispatch to the splatter (per block, server/render/splat.c) or the SLICE
  * reference (server/render/slice_ref.c), then the final image (server/render/resample.c).
- * See docs/design.md, "The renderer". */
+ * See docs/render.md, "The renderer". */
 #include "server/render/render.h"
 
 #include <math.h>
@@ -967,7 +967,7 @@ static void frame_tables(render_slot *rs, const cls_entry *e, const render_param
  * the threads take in turn from shared counters (a slower core does less):
  * the tables and both footprint profiles, then, once all are filled, the
  * stamps.  Threads wait for chunks to be *done*, not for each other: a
- * thread that wakes late (~0.1 ms on this VM) finds the work done and
+ * thread that wakes late (~0.1 ms measured) finds the work done and
  * holds nobody up. */
 #define TABLE_CHUNK 512
 #define STAMP_CHUNK 4

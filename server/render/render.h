@@ -2,7 +2,7 @@
  * and classification state), the long-lived render context (classification
  * cache, worker pool), and the calls RENDER, SAVE and PROBE use.
  *
- * Conventions (../shared/PROTOCOL.md): orthographic camera aimed at the
+ * Conventions (docs/protocol.md): orthographic camera aimed at the
  * volume centre; VIEW 0 0 looks along +y with +x right and +z up; azimuth
  * turns about z counter-clockwise seen from +z; elevation lifts the eye
  * toward +z (VIEW 0 90: straight down, +x right, +y up).  ZOOM 1 = the
@@ -26,7 +26,7 @@
 /* Splat reconstruction kernels (footprint.h) */
 enum render_kernel { KERNEL_GAUSS = 0, KERNEL_BOX = 1, KERNEL_TENT = 2 };
 enum render_method { RENDERER_SPLAT = 0, RENDERER_SLICE = 1 };
-/* Blocks to workers (docs/design.md, "The parallel splatter"): BALANCED cuts the volume
+/* Blocks to workers (docs/parallel.md, "The parallel splatter"): BALANCED cuts the volume
  * into P x R blocks of equal non-empty voxel count and assigns them greedily
  * largest first; INTERLEAVED is the T3D paper's static scheme (a uniform
  * grid of blocks dealt out round robin). */
@@ -147,7 +147,7 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p,
 
 /* Work on the finished image that runs on the frame's own threads while
  * the frame still holds its turn (fair_gate.h): the frame encoding
- * (server/daemon/encode.h; docs/design.md, "The remote path").  fn(arg, thread,
+ * (server/daemon/encode.h; docs/daemon.md, "The remote path").  fn(arg, thread,
  * nthreads) is called on each of the frame's threads (one for WORKERS 1 or
  * SLICE) once `out` is complete, only when the frame succeeded; its time is
  * ms (thread 0's), not part of the frame's render time. */

@@ -1,7 +1,7 @@
 /* The last step of a frame: the splat image (premultiplied RGBA floats,
  * possibly at another resolution than the output) resampled to the output
  * image, with the background composited in (final pixel = C + (1 - A) *
- * background, ../shared/PROTOCOL.md) and converted to 8-bit RGBA.
+ * background, docs/protocol.md) and converted to 8-bit RGBA.
  *
  * The splat image relates to the output by a scale r (splat pixels per
  * output pixel, same origin): r < 1 when a magnified volume was splatted at
@@ -56,8 +56,8 @@ int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, 
                        double r, int W, int H, const double background[3], uint8_t *out,
                        sp_err *err);
 
-/* The same on several threads (the render pool, DESIGN.md data flow step
- * 5): resample_prepare (one thread: memory and filter taps), then
+/* The same on several threads (the render pool, docs/design.md, "One frame", step
+ * 4): resample_prepare (one thread: memory and filter taps), then
  * resample_run on each of nthreads threads, which take bands of
  * RESAMPLE_BAND_ROWS rows in turn (a slower core takes fewer).
  * Upsampling has two passes (the window's rows interpolated horizontally,

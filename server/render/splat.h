@@ -1,6 +1,6 @@
 /* Westover feed-forward splatting, per block (Westover 1990, "Footprint
  * evaluation for volume rendering"; the block decomposition follows the
- * parallel splatter on the Cray T3D, see docs/design.md, "The renderer").
+ * parallel splatter on the Cray T3D, see docs/render.md, "The renderer").
  *
  * The volume is cut into blocks (boxes of voxels).  A block is splatted on
  * its own into its own sub-image, which covers only the block's screen
@@ -152,7 +152,7 @@ void splat_scratch_free(splat_scratch *s);
 void render_block_free(render_block *b);
 
 /* Blocks are slabs: runs of whole rows of sheets along the frame's sheet
- * axis, spanning the volume across it (docs/design.md, "No seams").
+ * axis, spanning the volume across it (docs/parallel.md, "No seams").
  * Westover's sheet buffer adds every footprint of a sheet before the sheet
  * is composited: a pixel's colour is over_k (sum of sheet k's footprints),
  * and "over" does not distribute over that sum.  With 3-D blocks a border

@@ -43,7 +43,7 @@ void view_setup(view_xform *vx, const render_params *p, int nx, int ny, int nz)
      * moves toward +x: x' = cos x - sin z, z' = sin x + cos z (rows are the
      * view axes in world coordinates).  A point at view depth z then moves
      * by -scale z sin(eye) on screen, so the left and right images of it
-     * differ by 2 scale z sin(separation / 2) (docs/design.md "Stereo"). */
+     * differ by 2 scale z sin(separation / 2) (docs/render.md "Stereo"). */
     if (p->eye_deg != 0) {
         double ce = cos(p->eye_deg * DEG), se = sin(p->eye_deg * DEG);
         for (int a = 0; a < 3; a++) {

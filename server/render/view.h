@@ -1,4 +1,4 @@
-/* The orthographic camera and the screen mapping (../shared/PROTOCOL.md,
+/* The orthographic camera and the screen mapping (docs/protocol.md,
  * VIEW/ZOOM/PAN/SPACING).
  *
  * Coordinates:

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Time series (figures, not pass/fail; docs/design.md "Time series"):
+"""Time series (figures, not pass/fail; docs/daemon.md "Time series"):
 ANIMATE's frames per second at 512x512 with 2 workers, on the demo file
 (8 steps, 64x64x32) and a generated series (100 steps of 128^3, netCDF-4,
 one deflated chunk a step: tests/tools/gen_series.c), with the pipelined

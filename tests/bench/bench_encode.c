@@ -1,4 +1,4 @@
-/* Frame encoding, before and after (docs/design.md, "The remote path"):
+/* Frame encoding, before and after (docs/daemon.md, "The remote path"):
  * a 512x512 frame of each bench volume (rendered once), encoded
  *   - as splatd did before: frame_convert then one compress2 on one thread;
  *   - by the frame encoder (server/daemon/encode.h) on the frame's threads

@@ -290,7 +290,7 @@ static volume *seam_brick(const char *file, int nx, int ny, int nz, int bytes)
 /* Worst pixel (largest difference of one channel, 1/255) of WORKERS p r
  * against WORKERS 1 1, over three views (front, above, oblique) and two
  * transfer functions (the default, an opaque iso-surface), for the
- * decompositions make test checks (docs/design.md, "No seams"). */
+ * decompositions make test checks (docs/parallel.md, "No seams"). */
 static void seam_table(render_context *ctx)
 {
     static const struct {

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The remote path (figures, not pass/fail; docs/design.md "The remote path"):
+"""The remote path (figures, not pass/fail; docs/daemon.md "The remote path"):
 frames per second and KB/frame for each frame format over emulated links
 (tests/tools/pace_proxy.py: 20 Mbit/s with 20 ms round trip, 100 Mbit/s
 with 5 ms) and loopback, at 512x512, for three things a user does:

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """make bench: splatd side by side with VTK's CPU ray caster.
 
-DESIGN.md, "Numbers that define done": splatd with 2 workers must be at least
+docs/design.md, "What done means": splatd with 2 workers must be at least
 10x faster than vtkFixedPointVolumeRayCastMapper with 2 threads on the same
 volume, transfer function and 512x512 image.  For neghip, fuel
 (../shared/data) and the synthetic 128^3 and 256^3 volumes of
@@ -245,7 +245,7 @@ class VtkScene:
         prop.SetColor(color)
         prop.SetScalarOpacity(opacity)
         # Opacity per unit of length, the unit being the voxel spacing, as
-        # splatd's OPACITY (PROTOCOL.md): VTK corrects each sample to it.
+        # splatd's OPACITY (docs/protocol.md): VTK corrects each sample to it.
         prop.SetScalarOpacityUnitDistance(1.0)
         prop.SetInterpolationTypeToLinear()
         prop.ShadeOn()

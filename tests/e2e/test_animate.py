@@ -1,4 +1,4 @@
-"""ANIMATE and STOP (docs/protocol.md, docs/design.md "Time series"): one
+"""ANIMATE and STOP (docs/protocol.md, docs/daemon.md "Time series"): one
 STEP line and one FRAME per step, each equal to TIME t + RENDER bit for bit;
 any line stops it after the current frame; pacing to fps; a client that
 never reads holds at most two frames; and with a slow reader the rate is

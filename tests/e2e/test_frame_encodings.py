@@ -1,5 +1,5 @@
 """Frame encodings (docs/protocol.md: FRAME, FORMAT, "Delta frames";
-docs/design.md, "The remote path"): JPEG frames decoded by djpeg against
+docs/daemon.md, "The remote path"): JPEG frames decoded by djpeg against
 the lossless frame, the parallel zlib payload inflated by python's zlib,
 delta frames reconstructed on the client against full frames of the same
 state on a second connection, FORMAT errors and STATE."""

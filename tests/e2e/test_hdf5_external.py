@@ -1,4 +1,4 @@
-"""Data only from the data root (docs/design.md, "Data only from the data
+"""Data only from the data root (docs/data.md, "Data only from the data
 root"): HDF5 (netCDF-4) files inside the root whose data would come from a
 file outside it - external storage, an external link, a virtual dataset -
 are refused with ERR 403 naming the feature and the object, and the daemon

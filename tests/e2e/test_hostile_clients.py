@@ -4,7 +4,7 @@ pin memory past the flags, lock everyone out with silent sockets, spin the
 daemon when descriptors run out, or guess the token quickly.
 
 Each test reproduces one of the attacks and asserts the bound the daemon
-keeps (docs/design.md, "Hostile clients"; docs/splatd.1, MEMORY).
+keeps (docs/daemon.md, "Hostile clients"; docs/splatd.1, MEMORY).
 """
 import os
 import shutil

@@ -1,4 +1,4 @@
-"""Hostile netCDF files (DESIGN.md, "Bad input and faults"): corrupted and
+"""Hostile netCDF files (docs/design.md, "Bad input and faults"): corrupted and
 truncated copies of the WRF (netCDF-4), NCEP (classic) and MINC files from
 ../shared/data, written into a temporary data root.  Each is OPENed, then
 VARS, and VAR / TIME / RENDER on its renderable variables; every reply must

@@ -1,4 +1,4 @@
-"""Geoscience data shown the way its users see it (docs/design.md,
+"""Geoscience data shown the way its users see it (docs/data.md,
 "Orientation"): +x east, +y north, +z up from the file's CF coordinates,
 whatever order it stores them in.
 

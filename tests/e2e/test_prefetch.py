@@ -1,4 +1,4 @@
-"""Reading ahead in time (docs/design.md "Time series"): after TIME moves,
+"""Reading ahead in time (docs/daemon.md "Time series"): after TIME moves,
 the next steps are read in the background, so stepping on waits for
 nothing; checked with a reader slowed down on purpose
 (SPLATD_TEST_READ_DELAY_MS), against the same steps read without it."""

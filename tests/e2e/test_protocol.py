@@ -397,7 +397,7 @@ def test_volume_over_cache_budget_is_413():
 
 
 def test_many_requests_do_not_grow_memory():
-    """Thousands of requests leave no growth (DESIGN.md, numbers that define done)."""
+    """Thousands of requests leave no growth (docs/design.md, "What done means")."""
     import os as _os
 
     def rss_kb(pid):

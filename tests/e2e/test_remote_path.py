@@ -1,4 +1,4 @@
-"""The remote path (docs/design.md "The remote path"): what a plain client
+"""The remote path (docs/daemon.md "The remote path"): what a plain client
 waits for beyond the server's own render and encode time."""
 import statistics
 import time

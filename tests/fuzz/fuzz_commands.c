@@ -1,5 +1,5 @@
 /* Fuzz harness: the request-line parser and the whole command table on a
- * real session (docs/design.md, "Fuzzing").
+ * real session (docs/testing.md, "Fuzzing").
  *
  * One server as server/daemon/main.c builds it (event base, volume cache, render
  * context, job queue, spare netCDF reader) serves a data root of small real

@@ -1,4 +1,4 @@
-/* Fuzz harness: the FRAME decoding the client does (docs/design.md,
+/* Fuzz harness: the FRAME decoding the client does (docs/testing.md,
  * "Fuzzing").  The input is what a server sends; it goes, in pieces of
  * varying size, through one end of a socket pair into splatview's own
  * input state machine (client/net.c: lines, FRAME headers parsed with

@@ -1,4 +1,4 @@
-/* Fuzz harness: the netCDF/HDF5 open path OPEN takes (docs/design.md,
+/* Fuzz harness: the netCDF/HDF5 open path OPEN takes (docs/testing.md,
  * "Fuzzing").  Each input is written to a file in a temp data root and
  * opened with dataset_open_netcdf, which first has a reader process
  * (server/data/nc_reader.c) open it and read its metadata, then reads the

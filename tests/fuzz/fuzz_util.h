@@ -1,4 +1,4 @@
-/* Helpers shared by the fuzz harnesses (docs/design.md, "Fuzzing"): temp
+/* Helpers shared by the fuzz harnesses (docs/testing.md, "Fuzzing"): temp
  * directories, file copies, where the repository and its shared data are. */
 #ifndef SPLATD_FUZZ_UTIL_H
 #define SPLATD_FUZZ_UTIL_H

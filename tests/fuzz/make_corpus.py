@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Regenerates the fuzz seed corpus in tests/fuzz/corpus/ (docs/design.md,
+"""Regenerates the fuzz seed corpus in tests/fuzz/corpus/ (docs/testing.md,
 "Fuzzing").  Nothing here is hand-written binary:
 
   netcdf/    small netCDF files made with ncgen from the headers (ncdump -h)

@@ -1,7 +1,7 @@
 /* gen_hdf5_external <data root> <outside dir>: writes HDF5 (netCDF-4)
  * files into the data root whose data would come from files in the
  * outside directory, and control files that are fine (the e2e test
- * tests/e2e/test_hdf5_external.py, docs/design.md "Data only from the data
+ * tests/e2e/test_hdf5_external.py, docs/data.md "Data only from the data
  * root").
  *
  * Outside (never to be served):

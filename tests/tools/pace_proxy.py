@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A link emulator for tests and make bench: a TCP proxy between a client
 and splatd that paces the server-to-client direction to a given rate and
-adds a round-trip delay (docs/design.md "The remote path").
+adds a round-trip delay (docs/daemon.md "The remote path").
 
 Model: a link of `rate` bits/s with a one-way delay of rtt/2 each way.
 Server-to-client bytes are serialised at the rate (a byte leaves no earlier

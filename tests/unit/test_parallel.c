@@ -1,4 +1,4 @@
-/* The parallel splatter (issue 4; docs/design.md, "The parallel splatter").
+/* The parallel splatter (issue 4; docs/parallel.md, "The parallel splatter").
  *
  *  - transport: concurrent reserve/put from several threads into several
  *    inboxes; every piece arrives whole under its seq number, none overlap;

@@ -3,7 +3,7 @@
  * A ball of constant opacity a per unit length (the alpha band is 0 at
  * value 0 and a at value 1), white, shading off: the alpha of every pixel
  * whose ray crosses the ball must be 1 - (1 - a)^L for the chord length L
- * (../shared/PROTOCOL.md: opacity per unit length, corrected for the sample
+ * (docs/protocol.md: opacity per unit length, corrected for the sample
  * rate), whatever the view, the renderer and QUALITY.  The ball is sampled
  * with partial-volume edge voxels (value = covered fraction), so that its
  * reconstruction has the sphere's radius.  The expected alpha is computed

@@ -1,4 +1,4 @@
-/* Frames of different clients at once (docs/design.md, "Fairness"): one
+/* Frames of different clients at once (docs/daemon.md, "Fair, preemptible frames"): one
  * render context, several threads rendering at the same time with
  * different classifications of the same volume (so the shared
  * classification cache holds entries side by side that share level-1

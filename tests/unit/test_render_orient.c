@@ -1,4 +1,4 @@
-/* View conventions (../shared/PROTOCOL.md, VIEW/SPACING/PAN/ROLL), for both
+/* View conventions (docs/protocol.md, VIEW/SPACING/PAN/ROLL), for both
  * renderers.  A 32^3 volume holds three small opaque markers: red near +x,
  * green near +y, blue near +z (colour band by value).  The expected screen
  * sides follow from the protocol's words alone:

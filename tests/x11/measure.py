@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Figures for docs/design.md, "splatview": end-to-end latency from pointer
+"""Figures for docs/client.md, "splatview": end-to-end latency from pointer
 motion to the new image on screen (median, loopback) and frames per second
 while dragging, on neghip and the WRF file, for the 24-bit and the 8-bit
 visual.  One xdotool process drags for a few seconds, a motion event every

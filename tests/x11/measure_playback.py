@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Playback figures for docs/design.md (splatview, "Playback"): splatview
+"""Playback figures for docs/client.md ("Playback"): splatview
 at its default geometry (a 512x512 image) plays a series with loop on at
 full speed (ANIMATE without fps) for a few seconds; the frames per second
 shown are counted from its -v log ('play frame' lines), the server's own

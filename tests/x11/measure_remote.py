@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Figures for docs/design.md, "splatview on the remote path": splatview
+"""Figures for docs/measurements.md, "splatview on the remote path": splatview
 rotating neghip at 512x512 against splatd through tests/tools/pace_proxy.py
 (PaceProxy: a link of a given rate and round trip; default 20 Mbit/s, 20
 ms), with JPEG while dragging (-jpeg 75) and without (-jpeg 0: zlib level
