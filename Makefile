@@ -28,8 +28,14 @@ WARN     = -Wall -Wextra -Werror -Wshadow -Wno-unused-parameter
 BASEFLAGS = -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -DSPLATD_VERSION=\"$(VERSION)\" \
            -I. -O2 -g $(WARN) -pthread -DSPLATD_DEFAULT_DATA_ROOT=\"$(abspath $(BUILD))/demo\"
 EXTRA_CFLAGS ?=
-SERVER_CFLAGS = $(BASEFLAGS) $(shell pkg-config --cflags $(SERVER_PKGS)) $(EXTRA_CFLAGS)
-SERVER_LIBS   = $(shell pkg-config --libs $(SERVER_PKGS)) -lm -pthread
+# MPI (Open MPI: libopenmpi-dev's mpi-c.pc) when present: splatd --mpi and
+# server/parallel/transport_mpi.c; without it the build works and --mpi says
+# it is not available (docs/parallel.md, "Transport over MPI").
+MPI_PKG       = $(shell pkg-config --exists mpi-c 2>/dev/null && echo mpi-c)
+MPI_CFLAGS    = $(if $(MPI_PKG),-DSPLATD_HAVE_MPI $(shell pkg-config --cflags mpi-c))
+MPI_LIBS      = $(if $(MPI_PKG),$(shell pkg-config --libs mpi-c))
+SERVER_CFLAGS = $(BASEFLAGS) $(shell pkg-config --cflags $(SERVER_PKGS)) $(MPI_CFLAGS) $(EXTRA_CFLAGS)
+SERVER_LIBS   = $(shell pkg-config --libs $(SERVER_PKGS)) $(MPI_LIBS) -lm -pthread
 CLIENT_CFLAGS = $(BASEFLAGS) $(shell pkg-config --cflags $(CLIENT_PKGS)) $(EXTRA_CFLAGS)
 CLIENT_LIBS   = $(shell pkg-config --libs $(CLIENT_PKGS)) -lm -pthread
 

@@ -4,7 +4,7 @@
 # Usage: tools/deps.sh [build|test|bench|fuzz]   (test implies build; bench and fuzz imply test)
 set -e
 want=${1:-build}
-pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev libudunits2-dev libturbojpeg0-dev"
+pkgs="build-essential pkg-config libevent-dev libnetcdf-dev libhdf5-dev zlib1g-dev libpng-dev libx11-dev libxext-dev libudunits2-dev libturbojpeg0-dev libopenmpi-dev openmpi-bin"
 case "$want" in
   # libncarg-data ships the real GCM file with latitude stored north to south
   # that tests/e2e/test_debian_geodata.py reads (tests/data/README.md);
