@@ -25,6 +25,7 @@ def _tracked(dirs, top=True):
     files = [f for f in out.split("\n") if f]
     files += ["Makefile", "README.md"] if top else []
     return [f for f in files if os.path.isfile(os.path.join(REPO, f))
+            and f != "tests/e2e/test_doc_citations.py"
             and not f.startswith(("tests/golden/", "tests/fuzz/corpus/", "tests/fuzz/crashes/"))
             and os.path.splitext(f)[1] in ("", ".c", ".h", ".py", ".md", ".sh", ".supp", ".1")]
 
