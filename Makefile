@@ -26,7 +26,7 @@ CLIENT_PKGS := x11 xext zlib libpng libturbojpeg
 # Recursive (=) so pkg-config runs only when a recipe needs it, after deps.
 WARN     = -Wall -Wextra -Werror -Wshadow -Wno-unused-parameter
 BASEFLAGS = -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -DSPLATD_VERSION=\"$(VERSION)\" \
-           -I. -O2 -g $(WARN) -pthread -DSPLATD_DEFAULT_DATA_ROOT=\"$(abspath $(BUILD))/demo\"
+           -I. -O2 -g $(WARN) -pthread -DSPLATD_DEFAULT_DATA_ROOT=\"$(abspath $(BUILD))/demo\" -DSPLATD_DEFAULT_WEB_ROOT=\"$(abspath web)\"
 EXTRA_CFLAGS ?=
 # MPI (Open MPI: libopenmpi-dev's mpi-c.pc) when present: splatd --mpi and
 # server/parallel/transport_mpi.c; without it the build works and --mpi says

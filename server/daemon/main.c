@@ -18,6 +18,7 @@
 
 #include "server/daemon/jobs.h"
 #include "server/data/nc_reader.h"
+#include "server/daemon/http.h"
 #include "server/daemon/net.h"
 #include "server/daemon/prefetch.h"
 #include "server/render/render.h"
@@ -28,6 +29,9 @@
 
 #ifndef SPLATD_DEFAULT_DATA_ROOT
 #define SPLATD_DEFAULT_DATA_ROOT "build/demo"
+#endif
+#ifndef SPLATD_DEFAULT_WEB_ROOT
+#define SPLATD_DEFAULT_WEB_ROOT "web"
 #endif
 
 
@@ -51,11 +55,13 @@ static void usage(FILE *f)
             "  --line-timeout S   close a connection mid-line for S seconds (default %d)\n"
             "  --log-level L      error|warn|info|debug (default info)\n"
             "  --insecure         allow a non-loopback --bind without a token\n"
+            "  --http-port N      also serve the web page and its API on port N (off unless given)\n"
+            "  --web-root DIR     the page's files (default %s)\n"
             "  --help, --version\n",
             SPLATD_DEFAULT_DATA_ROOT, RENDER_DEFAULT_MAX_WORK, RENDER_DEFAULT_FRAME_MB,
             PREFETCH_MAX_DEPTH,
             DEFAULT_OUTPUT_MB,
-            DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LINE_TIMEOUT_S);
+            DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LINE_TIMEOUT_S, SPLATD_DEFAULT_WEB_ROOT);
 }
 
 static int parse_int(const char *flag, const char *s, long lo, long hi, long *out)
@@ -137,6 +143,7 @@ static void on_signal(evutil_socket_t sig, short what, void *arg)
         return;
     srv->stopping = true;
     log_msg(LOG_INFO, "signal %d: closing %d clients and stopping", (int)sig, srv->nclients);
+    http_stop(srv);
     net_shutdown(srv);
     event_base_loopexit(srv->base, NULL);
 }
@@ -148,9 +155,10 @@ int main(int argc, char **argv)
     server_config *cfg = &srv.cfg;
     server_config_defaults(cfg);
     const char *data_root = SPLATD_DEFAULT_DATA_ROOT, *out_dir = "out", *token_file = NULL;
+    const char *web_root = SPLATD_DEFAULT_WEB_ROOT;
     enum { OPT_BIND = 256, OPT_PORT, OPT_DATA, OPT_OUT, OPT_TOKEN, OPT_MAXC, OPT_CACHE,
            OPT_THREADS, OPT_LOG, OPT_INSECURE, OPT_HELP, OPT_VERSION, OPT_WORK, OPT_OUTPUT,
-           OPT_IDLE, OPT_LINE, OPT_FRAME_MB, OPT_PREFETCH };
+           OPT_IDLE, OPT_LINE, OPT_FRAME_MB, OPT_PREFETCH, OPT_HTTP, OPT_WEB };
     static const struct option opts[] = {
         {"bind", required_argument, NULL, OPT_BIND},
         {"port", required_argument, NULL, OPT_PORT},
@@ -168,6 +176,8 @@ int main(int argc, char **argv)
         {"idle-timeout", required_argument, NULL, OPT_IDLE},
         {"line-timeout", required_argument, NULL, OPT_LINE},
         {"insecure", no_argument, NULL, OPT_INSECURE},
+        {"http-port", required_argument, NULL, OPT_HTTP},
+        {"web-root", required_argument, NULL, OPT_WEB},
         {"help", no_argument, NULL, OPT_HELP},
         {"version", no_argument, NULL, OPT_VERSION},
         {NULL, 0, NULL, 0},
@@ -246,6 +256,12 @@ int main(int argc, char **argv)
             }
             break;
         case OPT_INSECURE: cfg->insecure = true; break;
+        case OPT_HTTP:
+            if (parse_int("--http-port", optarg, 0, 65535, &v))
+                return 2;
+            cfg->http_port = (int)v;
+            break;
+        case OPT_WEB: web_root = optarg; break;
         case 'h':
         case OPT_HELP: usage(stdout); return 0;
         case OPT_VERSION: printf("splatd %s protocol 1\n", SPLATD_VERSION); return 0;
@@ -258,7 +274,8 @@ int main(int argc, char **argv)
         return 2;
     }
     if (resolve_dir("--data-root", data_root, 0, cfg->data_root) ||
-        resolve_dir("--out-dir", out_dir, 1, cfg->out_dir))
+        resolve_dir("--out-dir", out_dir, 1, cfg->out_dir) ||
+        (cfg->http_port >= 0 && resolve_dir("--web-root", web_root, 0, cfg->web_root)))
         return 2;
     if (token_file && read_token_file(token_file, cfg->token, sizeof cfg->token))
         return 2;
@@ -284,7 +301,7 @@ int main(int argc, char **argv)
         return 1;
     }
     sp_err err = {0};
-    if (net_listen(&srv, &err)) {
+    if (net_listen(&srv, &err) || http_start(&srv, &err)) {
         fprintf(stderr, "splatd: %s\n", err.text);
         return 1;
     }
@@ -299,12 +316,16 @@ int main(int argc, char **argv)
             "cache %zu MiB%s",
             SPLATD_VERSION, cfg->bind, cfg->port, cfg->data_root, cfg->out_dir, cfg->threads,
             cfg->cache_bytes >> 20, cfg->token[0] ? "; AUTH required" : "");
+    if (srv.http)
+        log_msg(LOG_INFO, "web page on http://%s:%d/ (files from %s)", cfg->bind, http_port(&srv),
+                cfg->web_root);
     log_msg(LOG_INFO, "memory bound (docs/splatd.1, MEMORY): cache %zu + frames %zu + %d clients "
             "x (%zu output + %d frame + 1 input) MiB = %zu MiB",
             cfg->cache_bytes >> 20, cfg->frame_bytes >> 20, cfg->max_clients,
             cfg->output_limit >> 20, NET_MAX_FRAME_MB, server_memory_bound_mb(cfg));
 
     event_base_dispatch(srv.base);
+    http_stop(&srv);
 
     event_free(srv.sigint_ev);
     event_free(srv.sigterm_ev);

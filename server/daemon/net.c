@@ -225,8 +225,12 @@ void conn_close_after_flush(conn *c)
     }
     c->closing = true;
     bufferevent_disable(c->bev, EV_READ);
+    /* Freed from on_write, on the loop, never here: the caller (a command
+     * handler inside process_input) still holds c.  A socket's output is
+     * rarely empty at this point, a bufferevent pair's always is (its bytes
+     * move to the partner at once), so on_write is triggered, deferred. */
     if (evbuffer_get_length(bufferevent_get_output(c->bev)) == 0 && !c->busy)
-        conn_free(c);
+        bufferevent_trigger(c->bev, EV_WRITE, BEV_TRIG_IGNORE_WATERMARKS | BEV_TRIG_DEFER_CALLBACKS);
 }
 
 void conn_begin_job(conn *c, struct job *j)
@@ -255,6 +259,14 @@ bool conn_end_job(conn *c)
     return true;
 }
 
+/* A socket closes by itself; a bufferevent pair's partner (a web session,
+ * http.c) learns of the end only through an explicit EOF, sent here. */
+static void conn_bev_free(struct bufferevent *bev)
+{
+    bufferevent_flush(bev, EV_WRITE, BEV_FINISHED);
+    bufferevent_free(bev);
+}
+
 static void conn_free(conn *c)
 {
     server *srv = c->srv;
@@ -273,7 +285,7 @@ static void conn_free(conn *c)
             render_wake_waiters(srv->render); /* if its frame waits, it stops waiting */
         }
         if (c->bev) {
-            bufferevent_free(c->bev);
+            conn_bev_free(c->bev);
             c->bev = NULL;
         }
         return;
@@ -290,7 +302,7 @@ static void conn_free(conn *c)
             c->commands, (now_ms() - c->opened_ms) / 1000.0);
     session_clear(&c->sess, srv);
     if (c->bev)
-        bufferevent_free(c->bev);
+        conn_bev_free(c->bev);
     free(c);
 }
 
@@ -527,46 +539,24 @@ static void on_accept_resume(evutil_socket_t fd, short what, void *arg)
     }
 }
 
-static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct sockaddr *sa,
-                      int salen, void *arg)
+/* A new connection on bev (a socket's, or one end of a pair for a web
+ * session): the session, the list, the callbacks and the client cap.
+ * NULL when refused at the cap (the caller has told the peer) or out of
+ * memory; bev is then freed. */
+static conn *conn_open(server *srv, struct bufferevent *bev, const char *peer, const char *host,
+                       bool tell_refusal)
 {
-    server *srv = arg;
-    if (srv->stopping) {
-        evutil_closesocket(fd);
-        return;
-    }
     conn *c = calloc(1, sizeof *c);
-    struct bufferevent *bev =
-        c ? bufferevent_socket_new(srv->base, fd, BEV_OPT_CLOSE_ON_FREE) : NULL;
-    if (!bev) {
-        free(c);
-        evutil_closesocket(fd);
+    if (!c) {
+        bufferevent_free(bev);
         log_msg(LOG_ERROR, "out of memory accepting a connection");
-        return;
+        return NULL;
     }
-    /* Replies are small lines after a large FRAME unit: with Nagle on, the
-     * kernel holds the OK until the client's delayed ACK, ~40 ms a frame
-     * (docs/daemon.md "The remote path").  memcached and Redis do the same. */
-    int nodelay = 1;
-    if (setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &nodelay, sizeof nodelay) != 0 &&
-        sa->sa_family != AF_UNIX)
-        log_limited(&srv->log_conns, LOG_WARN, "TCP_NODELAY: %s", strerror(errno));
     c->srv = srv;
     c->bev = bev;
     c->id = ++srv->total_connections;
     c->opened_ms = now_ms();
-    char host[INET6_ADDRSTRLEN] = "?";
-    int port = 0;
-    if (sa->sa_family == AF_INET) {
-        struct sockaddr_in *in = (struct sockaddr_in *)sa;
-        inet_ntop(AF_INET, &in->sin_addr, host, sizeof host);
-        port = ntohs(in->sin_port);
-    } else if (sa->sa_family == AF_INET6) {
-        struct sockaddr_in6 *in6 = (struct sockaddr_in6 *)sa;
-        inet_ntop(AF_INET6, &in6->sin6_addr, host, sizeof host);
-        port = ntohs(in6->sin6_port);
-    }
-    snprintf(c->peer, sizeof c->peer, "%s:%d", host, port);
+    snprintf(c->peer, sizeof c->peer, "%s", peer);
     snprintf(c->host, sizeof c->host, "%s", host);
     c->active_ms = c->opened_ms;
     session_init(&c->sess, srv);
@@ -582,12 +572,62 @@ static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct soc
     if (srv->nclients > srv->cfg.max_clients && !evict_idle(srv, c)) {
         log_limited(&srv->log_refused, LOG_WARN, "conn %lu: refused %s: %d clients is the limit",
                     c->id, c->peer, srv->cfg.max_clients);
-        conn_err(c, SP_BUSY, "too many clients (limit %d)", srv->cfg.max_clients);
-        conn_close_after_flush(c);
-        return;
+        if (tell_refusal) {
+            conn_err(c, SP_BUSY, "too many clients (limit %d)", srv->cfg.max_clients);
+            conn_close_after_flush(c);
+        } else {
+            conn_free(c);
+        }
+        return NULL;
     }
     log_limited(&srv->log_conns, LOG_INFO, "conn %lu: open from %s (%d clients)", c->id, c->peer,
                 srv->nclients);
+    return c;
+}
+
+conn *net_adopt(server *srv, struct bufferevent *bev, const char *peer, const char *host)
+{
+    if (srv->stopping) {
+        bufferevent_free(bev);
+        return NULL;
+    }
+    return conn_open(srv, bev, peer, host, false);
+}
+
+static void on_accept(struct evconnlistener *lis, evutil_socket_t fd, struct sockaddr *sa,
+                      int salen, void *arg)
+{
+    server *srv = arg;
+    if (srv->stopping) {
+        evutil_closesocket(fd);
+        return;
+    }
+    struct bufferevent *bev = bufferevent_socket_new(srv->base, fd, BEV_OPT_CLOSE_ON_FREE);
+    if (!bev) {
+        evutil_closesocket(fd);
+        log_msg(LOG_ERROR, "out of memory accepting a connection");
+        return;
+    }
+    /* Replies are small lines after a large FRAME unit: with Nagle on, the
+     * kernel holds the OK until the client's delayed ACK, ~40 ms a frame
+     * (docs/daemon.md "The remote path").  memcached and Redis do the same. */
+    int nodelay = 1;
+    if (setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &nodelay, sizeof nodelay) != 0 &&
+        sa->sa_family != AF_UNIX)
+        log_limited(&srv->log_conns, LOG_WARN, "TCP_NODELAY: %s", strerror(errno));
+    char host[INET6_ADDRSTRLEN] = "?", peer[64];
+    int port = 0;
+    if (sa->sa_family == AF_INET) {
+        struct sockaddr_in *in = (struct sockaddr_in *)sa;
+        inet_ntop(AF_INET, &in->sin_addr, host, sizeof host);
+        port = ntohs(in->sin_port);
+    } else if (sa->sa_family == AF_INET6) {
+        struct sockaddr_in6 *in6 = (struct sockaddr_in6 *)sa;
+        inet_ntop(AF_INET6, &in6->sin6_addr, host, sizeof host);
+        port = ntohs(in6->sin6_port);
+    }
+    snprintf(peer, sizeof peer, "%s:%d", host, port);
+    conn_open(srv, bev, peer, host, true);
 }
 
 /* accept(2) failed.  Out of descriptors (or kernel memory), the pending

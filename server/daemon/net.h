@@ -44,6 +44,10 @@ typedef struct conn {
 } conn;
 
 int net_listen(server *srv, sp_err *err);
+/* A connection served like an accepted one, on bev (one end of a
+ * bufferevent pair: a web session, http.c), counted against the client
+ * cap.  NULL (bev freed) when the cap refuses it or the daemon stops. */
+conn *net_adopt(server *srv, struct bufferevent *bev, const char *peer, const char *host);
 /* Stops accepting and closes every connection (jobs in flight are cancelled). */
 void net_shutdown(server *srv);
 

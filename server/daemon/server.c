@@ -34,6 +34,7 @@ void server_config_defaults(server_config *cfg)
     cfg->idle_timeout_s = DEFAULT_IDLE_TIMEOUT_S;
     cfg->line_timeout_s = DEFAULT_LINE_TIMEOUT_S;
     cfg->file_mode = 0644;
+    cfg->http_port = -1;
 }
 
 size_t server_memory_bound_mb(const server_config *cfg)

@@ -41,6 +41,8 @@ typedef struct server_config {
     int idle_timeout_s;       /* --idle-timeout, 0 = never */
     int line_timeout_s;       /* --line-timeout: mid-line */
     unsigned file_mode;       /* mode of files SAVE writes: 0666 & ~umask */
+    int http_port;            /* --http-port: the web front end (http.h); -1 = off */
+    char web_root[4096];      /* --web-root: the page's files */
 } server_config;
 
 typedef struct server {
@@ -52,6 +54,7 @@ typedef struct server {
     struct render_context *render;
     struct series_cache *series;   /* RANGE ALL / HISTOGRAM ALL results (series.h) */
     struct jobq *jobs;
+    struct http_front *http;  /* the web front end, NULL when off (http.h) */
     int nclients;
     struct conn *conns;       /* doubly linked list of open connections */
     double start_ms;
