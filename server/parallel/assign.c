@@ -291,6 +291,34 @@ static void assign_lpt(block_plan *plan)
     }
 }
 
+/* INTERLEAVED's layout: min(want, n[axis]) slabs of whole sheets of
+ * (nearly) equal thickness along axis, written to blocks (room for
+ * `want`).  Returns the number written (>= 1). */
+static int uniform_slabs(const int n[3], int axis, int want, render_block *blocks)
+{
+    /* Slabs: every block spans the whole volume across the sheets and a
+     * run of whole sheets along the sheet axis (splat.h: why). */
+    int ns = n[axis] > 0 ? n[axis] : 1;
+    if (want < 1)
+        want = 1;
+    if (want > ns)
+        want = ns;
+    for (int k = 0; k < want; k++) {
+        render_block *b = &blocks[k];
+        for (int a = 0; a < 3; a++) {
+            b->lo[a] = 0;
+            b->hi[a] = n[a];
+        }
+        b->lo[axis] = (int)((long)ns * k / want);
+        b->hi[axis] = (int)((long)ns * (k + 1) / want);
+        int ar, ac;
+        splat_list_axes(axis, &ar, &ac);
+        b->row0 = 0;
+        b->row1 = n[ar];
+    }
+    return want;
+}
+
 int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers, int nblocks,
                 sp_err *err)
 {
@@ -310,7 +338,7 @@ int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers
     plan->nworkers = nworkers;
     plan->nblocks = 0;
     if (mode == ASSIGN_INTERLEAVED) {
-        int nb = splat_layout_blocks(vc->n, axis, nblocks, plan->grid_tmp);
+        int nb = uniform_slabs(vc->n, axis, nblocks, plan->grid_tmp);
         for (int k = 0; k < nb; k++) {
             memcpy(plan->lo[k], plan->grid_tmp[k].lo, sizeof plan->lo[0]);
             memcpy(plan->hi[k], plan->grid_tmp[k].hi, sizeof plan->hi[0]);

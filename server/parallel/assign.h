@@ -2,12 +2,12 @@
  *
  * Blocks are slabs: runs of whole sheets along the frame's sheet axis,
  * spanning the volume across it, so that no sheet's footprints are split
- * between blocks and the image equals one block's (splat.h,
- * splat_layout_blocks; docs/design.md, "No seams").  A plan is made per
+ * between blocks and the image equals one block's (splat.h, "Blocks are
+ * slabs"; docs/design.md, "No seams").  A plan is made per
  * sheet axis.
  *
  * INTERLEAVED is the T3D splatter's static scheme: P x R slabs of equal
- * thickness (splat_layout_blocks) dealt out round robin, slab k to worker
+ * thickness dealt out round robin, slab k to worker
  * k mod P.  On sparse data it is badly balanced.
  *
  * BALANCED (the default) uses the non-empty voxel counts of the
@@ -76,7 +76,7 @@ typedef struct block_plan {
     int *worker;              /* owner per block */
     uint64_t *load;           /* estimated splats per worker [nworkers] */
     int cap;                  /* blocks allocated (nodes: 2 cap) */
-    render_block *grid_tmp;   /* scratch: splat_layout_blocks output, sort keys */
+    render_block *grid_tmp;   /* scratch: INTERLEAVED's uniform slabs, sort keys */
 } block_plan;
 
 /* Cuts the n-voxel volume (counts vc) into up to `nblocks` slabs across

@@ -37,7 +37,6 @@
 #define SLICE_STOP_ALPHA 0.999f        /* the reference goes further */
 #define SLICE_STEP 0.5                 /* reference step in units, at QUALITY 1 */
 #define CLS_CACHE_ENTRIES 4 /* unused entries kept: a few volumes, or one at several levels of detail */
-#define MAX_BLOCKS (RENDER_MAX_WORKERS * 64)
 
 /* ---- classification cache -------------------------------------------------
  * Level 1, per (volume, spacing): every voxel's colour index and normal
@@ -109,19 +108,12 @@ typedef struct render_slot {
     float alpha_half[CLS_LUT_SIZE]; /* for half the sample distance */
     shade_table *shade;
     footprint fp;
-    /* splatting */
-    render_block *blocks;
-    render_block **order;
-    int nblocks_alloc;
-    splat_scratch scratch;
-    float *accum;
-    size_t accum_cap;
     /* SLICE and the final image */
     float *slice_img;
     size_t slice_cap;
     resample_buffers resample;
-    par_state *par;                 /* the parallel splatter (P > 1), its pool */
-    /* P > 1: what the frame's threads fill besides splatting (the stages) */
+    par_state *par;                 /* the frame driver (parallel.h), its pool */
+    /* what the frame's threads fill besides splatting (the stages) */
     struct {
         const cls_entry *e;
         const render_params *p;
@@ -527,14 +519,8 @@ static void slot_free(render_slot *rs)
 {
     if (!rs)
         return;
-    for (int k = 0; k < rs->nblocks_alloc; k++)
-        render_block_free(&rs->blocks[k]);
-    free(rs->blocks);
-    free(rs->order);
-    splat_scratch_free(&rs->scratch);
     footprint_free(&rs->fp);
     free(rs->shade);
-    free(rs->accum);
     free(rs->slice_img);
     resample_free(&rs->resample);
     par_free(rs->par);
@@ -962,7 +948,7 @@ static void frame_tables(render_slot *rs, const cls_entry *e, const render_param
     tables_range(rs, e, p, sample_units, 0, TABLE_ENTRIES(shading));
 }
 
-/* P > 1, the stages on the frame's threads (parallel.h): the tables and
+/* The stages on the frame's threads (parallel.h): the tables and
  * footprint stamps, then the final image.  The work is cut into chunks that
  * the threads take in turn from shared counters (a slower core does less):
  * the tables and both footprint profiles, then, once all are filled, the
@@ -1159,11 +1145,8 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
     if (p->workers > 1)
         par_prewake(rs->par);
     const double sample_units = lk * slice_dist / vx->unit;
-    /* P > 1: the tables are filled on the pool (stage_tables) */
-    const int parallel = p->workers > 1;
-    if (!parallel)
-        frame_tables(rs, e, p, vx, sample_units, 1);
-    else if (p->shade_on)
+    /* the tables are filled on the frame's threads (stage_tables) */
+    if (p->shade_on)
         shade_prepare(rs->shade, p, vx);
 
     /* The splat image: at the output's resolution, but no finer than
@@ -1203,8 +1186,7 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
     f.reverse = f.depth_step[axis] > 0;
     const double m[2][2] = {{f.step[f.ax_col][0], f.step[f.ax_row][0]},
                             {f.step[f.ax_col][1], f.step[f.ax_row][1]}};
-    if ((rc = parallel ? footprint_setup(&rs->fp, p->kernel, m, err)
-                       : footprint_build(&rs->fp, p->kernel, m, err)))
+    if ((rc = footprint_setup(&rs->fp, p->kernel, m, err)))
         return rc;
     f.fp = &rs->fp;
     f.rgb = (const float(*)[4])rs->rgb;
@@ -1231,109 +1213,30 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
     f.unit = frame_unit;
     f.unit_arg = ft;
 
-    /* P > 1: the parallel splatter (server/parallel/parallel.c) splats and
-     * composites the blocks on the worker pool and hands back the window. */
-    if (parallel) {
-        double t_par = now_ms();
-        par_window pw;
-        if ((rc = par_begin(rs->par, &f, e->n, p, &pw, err)) ||
-            (rc = resample_prepare(&rs->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->width,
-                                   p->height, p->background, out, pw.threads, err)))
-            return rc;
-        rs->job.e = e;
-        rs->job.p = p;
-        rs->job.sample_units = sample_units;
-        rs->job.shading = p->shade_on;
-        atomic_store_explicit(&rs->job.next_chunk[0], 0, memory_order_relaxed);
-        atomic_store_explicit(&rs->job.next_chunk[1], 0, memory_order_relaxed);
-        atomic_store_explicit(&rs->job.done_chunk[0], 0, memory_order_relaxed);
-        atomic_store_explicit(&rs->job.done_chunk[1], 0, memory_order_relaxed);
-        const par_stages stages = {stage_tables, stage_final_image, rs};
-        if ((rc = par_run(rs->par, &stages, st, err)))
-            return rc;
-        footprint_finish(&rs->fp);
-        if (st)
-            st->setup_ms += t_par - t_start;
-        return 0;
-    }
-
-    /* Blocks: P x R slabs of whole sheets (here P = 1; splat.h, why
-     * slabs), splatted one after the other,
-     * front to back: each is composited under the
-     * frame as soon as it is done, and the frame's opacity so far closes
-     * pixels for the blocks behind (early termination across blocks).  The
-     * parallel renderer hands the same blocks to workers instead. */
-    int want = splat_block_count(e->n, p->workers, p->blocks_per_worker, MAX_BLOCKS);
-    if (want > rs->nblocks_alloc) {
-        render_block *nbl = realloc(rs->blocks, (size_t)want * sizeof *nbl);
-        if (!nbl)
-            return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
-        memset(nbl + rs->nblocks_alloc, 0, (size_t)(want - rs->nblocks_alloc) * sizeof *nbl);
-        rs->blocks = nbl;
-        render_block **no = realloc(rs->order, (size_t)want * sizeof *no);
-        if (!no)
-            return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
-        rs->order = no;
-        rs->nblocks_alloc = want;
-    }
-    int nb = splat_layout_blocks(e->n, axis, want, rs->blocks);
-    int ux0 = bw, uy0 = bh, ux1 = 0, uy1 = 0;
-    for (int k = 0; k < nb; k++) {
-        render_block *b = &rs->blocks[k];
-        splat_block_bounds(&f, b);
-        rs->order[k] = b;
-        if (b->x1 > b->x0 && b->y1 > b->y0) {
-            ux0 = b->x0 < ux0 ? b->x0 : ux0;
-            uy0 = b->y0 < uy0 ? b->y0 : uy0;
-            ux1 = b->x1 > ux1 ? b->x1 : ux1;
-            uy1 = b->y1 > uy1 ? b->y1 : uy1;
-        }
-    }
-    splat_sort_blocks(rs->order, nb);
-    int uw = ux1 > ux0 ? ux1 - ux0 : 0, uh = uy1 > uy0 ? uy1 - uy0 : 0;
-    if (grow_floats(&rs->accum, &rs->accum_cap, (size_t)(uw ? uw : 1) * (uh ? uh : 1) * 4))
-        return sp_fail(err, SP_INTERNAL, "out of memory for the frame");
-    if (nb > 1) {
-        memset(rs->accum, 0, (size_t)uw * uh * 4 * sizeof(float));
-        f.occlusion = rs->accum;
-        f.occ_x0 = ux0;
-        f.occ_y0 = uy0;
-        f.occ_w = uw;
-        f.occ_h = uh;
-    }
-    double t_setup = now_ms(), composite_ms = 0;
-    uint64_t splats = 0;
-    for (int k = 0; k < nb; k++) {
-        render_block *b = rs->order[k];
-        if (frame_unit(ft))
-            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
-        if ((rc = splat_block(&f, b, &rs->scratch, err)))
-            return rc;
-        splats += b->splats;
-        if (nb > 1) {
-            double tc = now_ms();
-            splat_composite_blocks(&rs->order[k], 1, rs->accum, ux0, uy0, uw, uh);
-            composite_ms += now_ms() - tc;
-        }
-    }
-    double t_splat = now_ms() - composite_ms;
-    /* One block: its sub-image is the frame. */
-    const float *frame = nb == 1 ? rs->blocks[0].img : rs->accum;
-    double t_comp = now_ms();
-    if ((rc = resample_to_output(&rs->resample, frame, ux0, uy0, uw, uh, r, p->width, p->height,
-                                 p->background, out, err)))
+    /* One frame driver for every P (server/parallel/parallel.c): the
+     * blocks of the plan (assign.h), splatted front to back on the frame's
+     * threads, P = 1 on this thread alone, and composited in visibility
+     * order into the window. */
+    double t_par = now_ms();
+    par_window pw;
+    if ((rc = par_begin(rs->par, &f, e->n, p, &pw, err)) ||
+        (rc = resample_prepare(&rs->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->width,
+                               p->height, p->background, out, pw.threads, err)))
         return rc;
-    double t_end = now_ms();
-    if (st) {
-        st->setup_ms = t_setup - t_start;
-        st->splat_ms = t_splat - t_setup;
-        st->local_composite_ms = composite_ms;
-        st->final_composite_ms = t_end - t_comp;
-        st->splats = splats;
-        st->workers = 1;
-        st->blocks = nb;
-        st->worker_splats[0] = splats;
-    }
+    rs->job.e = e;
+    rs->job.p = p;
+    rs->job.sample_units = sample_units;
+    rs->job.shading = p->shade_on;
+    atomic_store_explicit(&rs->job.next_chunk[0], 0, memory_order_relaxed);
+    atomic_store_explicit(&rs->job.next_chunk[1], 0, memory_order_relaxed);
+    atomic_store_explicit(&rs->job.done_chunk[0], 0, memory_order_relaxed);
+    atomic_store_explicit(&rs->job.done_chunk[1], 0, memory_order_relaxed);
+    const par_stages stages = {stage_tables, stage_final_image, rs};
+    if ((rc = par_run(rs->par, &stages, st, err)))
+        return rc;
+    footprint_finish(&rs->fp);
+    if (st)
+        st->setup_ms += t_par - t_start;
     return 0;
 }
 
@@ -1460,10 +1363,10 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
     double area = px * r * r;
     if (area > SPLAT_MAX_PIXELS)
         area = SPLAT_MAX_PIXELS;
-    /* RGBA floats: the accumulation, the blocks' sub-images and the sheet
-     * buffers (each at most about the splat image), the resampler's rows;
-     * P > 1 also the shared sheets' sums and two partial sheets (splat.h) */
-    const int images = p->workers > 1 ? 6 : 3;
+    /* RGBA floats, each at most about the splat image: the frame window,
+     * the shared sheets' sums, a block's sub-image, its two partial sheets
+     * (splat.h) and the sheet buffer; the resampler's rows */
+    const int images = 6;
     return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float));
 }
 
@@ -1523,8 +1426,8 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     }
     if (!rc)
         clip_face_apply(&vx, v, p, out); /* CLIP ... RAMP: the grey cut face */
-    /* One thread (WORKERS 1, SLICE, or a clip face drawn on the finished
-     * frame): the post work runs here, on the job thread, still holding
+    /* SLICE, or a clip face drawn on the finished frame: the post work
+     * runs here, on the job thread, still holding
      * the frame's turn. */
     if (rc == 0 && post && !rs->job.post_ran) {
         double tp = now_ms();

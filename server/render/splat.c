@@ -110,40 +110,6 @@ void render_block_free(render_block *b)
     }
 }
 
-int splat_block_count(const int n[3], int workers, int blocks_per_worker, int max_blocks)
-{
-    (void)n;
-    long want = (long)(workers > 0 ? workers : 1) * (blocks_per_worker > 0 ? blocks_per_worker : 1);
-    if (want > max_blocks)
-        want = max_blocks;
-    return (int)(want < 1 ? 1 : want);
-}
-
-int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks)
-{
-    /* Slabs: every block spans the whole volume across the sheets and a
-     * run of whole sheets along the sheet axis (splat.h: why). */
-    int ns = n[axis] > 0 ? n[axis] : 1;
-    if (want < 1)
-        want = 1;
-    if (want > ns)
-        want = ns;
-    for (int k = 0; k < want; k++) {
-        render_block *b = &blocks[k];
-        for (int a = 0; a < 3; a++) {
-            b->lo[a] = 0;
-            b->hi[a] = n[a];
-        }
-        b->lo[axis] = (int)((long)ns * k / want);
-        b->hi[axis] = (int)((long)ns * (k + 1) / want);
-        int ar, ac;
-        splat_list_axes(axis, &ar, &ac);
-        b->row0 = 0;
-        b->row1 = n[ar];
-    }
-    return want;
-}
-
 void splat_block_bounds(const splat_frame *f, render_block *b)
 {
     double xmin = INFINITY, xmax = -INFINITY, ymin = INFINITY, ymax = -INFINITY;
@@ -779,39 +745,4 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     b->culled = culled;
     b->splat_ms = now_ms() - t0;
     return 0;
-}
-
-static int nearer_first(const void *pa, const void *pb)
-{
-    const render_block *a = *(render_block *const *)pa, *b = *(render_block *const *)pb;
-    return (a->depth < b->depth) - (a->depth > b->depth);
-}
-
-void splat_sort_blocks(render_block **order, int n)
-{
-    /* For a grid of boxes under an orthographic view, the depth of the box
-     * centres is monotone along each grid axis, so it is a visibility order. */
-    qsort(order, (size_t)n, sizeof *order, nearer_first);
-}
-
-void splat_composite_blocks(render_block *const *order, int n, float *dst, int dst_x0, int dst_y0,
-                            int dst_w, int dst_h)
-{
-    for (int k = 0; k < n; k++) {
-        const render_block *b = order[k];
-        int x0 = b->x0 > dst_x0 ? b->x0 : dst_x0;
-        int y0 = b->y0 > dst_y0 ? b->y0 : dst_y0;
-        int x1 = b->x1 < dst_x0 + dst_w ? b->x1 : dst_x0 + dst_w;
-        int y1 = b->y1 < dst_y0 + dst_h ? b->y1 : dst_y0 + dst_h;
-        int bw = b->x1 - b->x0;
-        for (int y = y0; y < y1; y++) {
-            const float *s = b->img + ((size_t)(y - b->y0) * bw + (x0 - b->x0)) * 4;
-            float *d = dst + ((size_t)(y - dst_y0) * dst_w + (x0 - dst_x0)) * 4;
-            for (int x = x0; x < x1; x++, s += 4, d += 4) {
-                if (s[3] <= 0)
-                    continue;
-                v4_store(d, v4_load(d) + v4_set1(1.0f - d[3]) * v4_load(s));
-            }
-        }
-    }
 }

@@ -11,9 +11,10 @@
  * Duff 1984).  Pixels whose accumulated opacity passes the early ray
  * termination threshold are closed: later voxels covering only closed pixels
  * are not splatted.  The block sub-images are finally composited front to
- * back in visibility order.  Blocks are slabs of whole sheets (see
- * splat_layout_blocks), so that this equals splatting one block.  splat_block and splat_composite_blocks are the
- * units the parallel renderer distributes; neither touches shared state.
+ * back in visibility order (server/parallel/parallel.c, the frame driver).
+ * Blocks are slabs of whole sheets (see "Blocks are slabs" below), so that
+ * this equals splatting one block.  splat_block is the unit the driver
+ * distributes; it touches no shared state.
  *
  * Empty space is never visited voxel by voxel: the voxels to splat come from
  * splat_list, per slice and row runs of non-transparent voxels built once
@@ -166,17 +167,8 @@ void render_block_free(render_block *b);
  * two partial sheets are added before the sum is composited
  * (render_block), which is again the one sheet buffer.  The image equals
  * one block's but for float rounding and early ray termination, which a
- * block behind cannot see (< 0.02 of the colour).
- *
- * Cuts the n[0] x n[1] x n[2] volume into min(want, n[axis]) slabs of
- * whole sheets of (nearly) equal thickness along axis, written to blocks
- * (room for `want`).  Returns the number written (>= 1). */
-int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks);
-
-/* The number of blocks a frame uses: P x R, capped at max_blocks.  (More
- * blocks than asked would lose early termination across block borders:
- * measured, cache-sized 64^3 blocks were slower on 256^3 volumes.) */
-int splat_block_count(const int n[3], int workers, int blocks_per_worker, int max_blocks);
+ * block behind cannot see (< 0.02 of the colour).  The slabs themselves
+ * are cut by the plan (server/parallel/assign.h). */
 
 /* Sets b's screen bounding box and depth for this frame. */
 void splat_block_bounds(const splat_frame *f, render_block *b);
@@ -194,14 +186,5 @@ static inline void splat_block_shared(const render_block *b, int axis, int ax_ro
  * b->part, setting b->shared).  Errors: 500 no memory. */
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err);
 
-/* Sorts blocks front to back (nearest first). */
-void splat_sort_blocks(render_block **order, int n);
-
-/* Composites the blocks (in the order given, front first) under dst, an
- * image of dst_w x dst_h premultiplied RGBA pixels covering the splat image
- * from (dst_x0, dst_y0): dst = dst + (1 - dst.alpha) * block.  Starting
- * from a transparent dst this is the front-to-back over of the blocks. */
-void splat_composite_blocks(render_block *const *order, int n, float *dst, int dst_x0, int dst_y0,
-                            int dst_w, int dst_h);
 
 #endif
