@@ -37,7 +37,7 @@ typedef struct count_entry {
 /* Per logical worker; written only by the thread that runs it. */
 typedef struct worker_stats {
     alignas(64) double splat_ms, comp_early_ms, comp_late_ms;
-    uint64_t splats;
+    uint64_t splats, culled;
 } worker_stats;
 
 typedef struct thread_state {
@@ -48,6 +48,8 @@ typedef struct thread_state {
     size_t part_cap[2];
     int *span;                /* row spans of the block just splatted */
     size_t span_cap;
+    float *occ;               /* its worker's opacity so far, over the frame's window */
+    size_t occ_cap;           /* floats */
     double splat_ms;          /* its blocks' splatting time this frame */
     int stopped;              /* 1 cancelled, 2 failed */
     sp_err err;
@@ -85,7 +87,11 @@ struct par_state {
     int *order;               /* all the plan's blocks, front first */
     int *vis;                 /* the ones with voxels on screen, front first (rank k) */
     int nvis;
-    atomic_int next_rank;     /* the next block (rank k of vis) a thread takes */
+    atomic_int next_worker;   /* the next worker a thread takes */
+    int *wrank;               /* ranks k of vis grouped by worker, front first in each */
+    int cap_wrank;
+    int wrank_start[RENDER_MAX_WORKERS + 1]; /* worker w's: wrank[wrank_start[w]..[w+1]) */
+    int occ_on;               /* some worker has blocks behind its own (occlusion maps) */
     float *frame;
     size_t frame_cap;
     float *acc;               /* shared slices' partial sheets summed, per tile (frame's window) */
@@ -164,12 +170,14 @@ void par_free(par_state *ps)
     free(ps->piece_start);
     free(ps->piece_tile);
     free(ps->piece_seq);
+    free(ps->wrank);
     for (int t = 0; t < RENDER_MAX_WORKERS; t++) {
         splat_scratch_free(&ps->th[t].scratch);
         free(ps->th[t].img);
         free(ps->th[t].part[0]);
         free(ps->th[t].part[1]);
         free(ps->th[t].span);
+        free(ps->th[t].occ);
         free(ps->th[t].tables);
         free(ps->th[t].fp_w);
         free(ps->th[t].fp_span);
@@ -428,6 +436,42 @@ static void drain(par_state *ps, int me, float *frame, int late)
     }
 }
 
+/* A worker's occlusion map (thread_state.occ) holds 0 over the boxes of
+ * its blocks [j0, j1) of wrank: the ones init_closed reads. */
+static void occ_clear(const par_state *ps, thread_state *ts, int j0, int j1)
+{
+    const par_window *win = &ps->win;
+    int x0 = win->x0 + win->w, y0 = win->y0 + win->h, x1 = win->x0, y1 = win->y0;
+    for (int j = j0; j < j1; j++) {
+        const render_block *b = &ps->blocks[ps->vis[ps->wrank[j]]];
+        x0 = b->x0 < x0 ? b->x0 : x0;
+        y0 = b->y0 < y0 ? b->y0 : y0;
+        x1 = b->x1 > x1 ? b->x1 : x1;
+        y1 = b->y1 > y1 ? b->y1 : y1;
+    }
+    for (int y = y0; y < y1; y++)
+        memset(ts->occ + (size_t)(y - win->y0) * win->w + (x0 - win->x0), 0,
+               (size_t)(x1 - x0) * sizeof *ts->occ);
+}
+
+/* Block b (just splatted) under its worker's occlusion map: its body's
+ * opacity composited front to back.  Its shared slices' partial sheets are
+ * left out: their sums are composited by the tiles' owners, and leaving
+ * a layer out only lowers the opacity, so the map never closes a pixel
+ * the frame does not (A = a1 + (1 - a1) a2 >= a2). */
+static void occ_add(const par_state *ps, thread_state *ts, const render_block *b)
+{
+    const par_window *win = &ps->win;
+    const int iw = b->x1 - b->x0;
+    for (int y = b->y0; y < b->y1; y++) {
+        const float *s = b->img + (size_t)(y - b->y0) * iw * 4 + 3;
+        float *o = ts->occ + (size_t)(y - win->y0) * win->w + (b->x0 - win->x0);
+        for (int x = 0; x < iw; x++, s += 4, o++)
+            if (*s > 0)
+                *o += (1.0f - *o) * *s;
+    }
+}
+
 static void par_task(void *arg, int me, int nthreads)
 {
     par_state *ps = arg;
@@ -451,12 +495,15 @@ static void par_task(void *arg, int me, int nthreads)
             tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
             tile_clear(ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
         }
-    /* Work sharing: each thread takes the next block front to back, so a
-     * core that is slower or busy with other work splats fewer blocks (the
-     * 2-core VM's cores have rendered 1.6x apart).  The image does not
-     * depend on who splats a block; the plan's worker of a block is whose
-     * work it counts as (splat counts, Table 1), and the rank that would
-     * read it under MPI. */
+    /* Work sharing by worker: each thread takes the next worker and splats
+     * its blocks front to back, so a core that is slower or busy with other
+     * work takes fewer workers when P > T.  A worker's blocks stay together
+     * because each sees the opacity of the ones before it (occlusion
+     * culling within the worker's own image, splat.h: splat_block): what
+     * it skips lies behind pixels its own blocks made opaque, so it is
+     * hidden in the frame too, and the image depends on (P, R, assignment)
+     * only, not on who splats a worker or when. */
+    splat_frame fw = *f;
     for (;;) {
         if (atomic_load_explicit(&ps->stop, memory_order_relaxed))
             break;
@@ -465,42 +512,63 @@ static void par_task(void *arg, int me, int nthreads)
             atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
             break;
         }
-        int k = atomic_fetch_add_explicit(&ps->next_rank, 1, memory_order_relaxed);
-        if (k >= ps->nvis)
+        int w = atomic_fetch_add_explicit(&ps->next_worker, 1, memory_order_relaxed);
+        if (w >= ps->nworkers)
             break;
-        render_block *b = &ps->blocks[ps->vis[k]];
-        /* The block's sub-image is needed only until its pieces are put: it
-         * lives in the thread's own buffer, which stays in that core's
-         * cache, whichever blocks the thread takes. */
-        b->img = ts->img;
-        b->img_cap = ts->img_cap;
-        for (int i = 0; i < 2; i++) {
-            b->part[i] = ts->part[i];
-            b->part_cap[i] = ts->part_cap[i];
+        const int j0 = ps->wrank_start[w], j1 = ps->wrank_start[w + 1];
+        const int occlude = ps->occ_on && j1 - j0 > 1;
+        if (occlude)
+            occ_clear(ps, ts, j0, j1);
+        for (int j = j0; j < j1; j++) {
+            if (atomic_load_explicit(&ps->stop, memory_order_relaxed))
+                break;
+            if (cancelled(ps)) {
+                ts->stopped = 1;
+                atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
+                break;
+            }
+            const int k = ps->wrank[j];
+            render_block *b = &ps->blocks[ps->vis[k]];
+            fw.occlusion = occlude && j > j0 ? ts->occ : NULL;
+            fw.occ_x0 = ps->win.x0;
+            fw.occ_y0 = ps->win.y0;
+            fw.occ_w = ps->win.w;
+            fw.occ_h = ps->win.h;
+            /* The block's sub-image is needed only until its pieces are put: it
+             * lives in the thread's own buffer, which stays in that core's
+             * cache, whichever blocks the thread takes. */
+            b->img = ts->img;
+            b->img_cap = ts->img_cap;
+            for (int i = 0; i < 2; i++) {
+                b->part[i] = ts->part[i];
+                b->part_cap[i] = ts->part_cap[i];
+            }
+            int failed = splat_block(&fw, b, &ts->scratch, &ts->err) != 0;
+            ts->img = b->img;
+            ts->img_cap = b->img_cap;
+            for (int i = 0; i < 2; i++) {
+                ts->part[i] = b->part[i];
+                ts->part_cap[i] = b->part_cap[i];
+            }
+            if (!failed && occlude && j + 1 < j1)
+                occ_add(ps, ts, b);
+            failed = failed || send_pieces(ps, ts, k, me) != 0;
+            b->img = NULL;
+            b->img_cap = 0;
+            for (int i = 0; i < 2; i++) {
+                b->part[i] = NULL;
+                b->part_cap[i] = 0;
+            }
+            if (failed) {
+                if (!ts->err.code)
+                    sp_fail(&ts->err, SP_INTERNAL, "out of memory cutting a block into pieces");
+                ts->stopped = 2;
+                atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
+                break;
+            }
+            ts->splat_ms += b->splat_ms;
+            drain(ps, me, frame, 0);
         }
-        int failed = splat_block(f, b, &ts->scratch, &ts->err) != 0;
-        ts->img = b->img;
-        ts->img_cap = b->img_cap;
-        for (int i = 0; i < 2; i++) {
-            ts->part[i] = b->part[i];
-            ts->part_cap[i] = b->part_cap[i];
-        }
-        failed = failed || send_pieces(ps, ts, k, me) != 0;
-        b->img = NULL;
-        b->img_cap = 0;
-        for (int i = 0; i < 2; i++) {
-            b->part[i] = NULL;
-            b->part_cap[i] = 0;
-        }
-        if (failed) {
-            if (!ts->err.code)
-                sp_fail(&ts->err, SP_INTERNAL, "out of memory cutting a block into pieces");
-            ts->stopped = 2;
-            atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
-            break;
-        }
-        ts->splat_ms += b->splat_ms;
-        drain(ps, me, frame, 0);
     }
     /* Every piece has been put once every rank is past the barrier (or
      * someone stopped: then the frame is dropped and a tile simply stops
@@ -674,7 +742,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     ps->plan = plan;
     ps->nworkers = P;
     ps->f = *f;
-    ps->f.occlusion = NULL; /* blocks do not see each other: images repeat */
+    ps->f.occlusion = NULL; /* set per block: its worker's map (par_task) */
 
     /* Blocks: this view's screen boxes and visibility order. */
     const int nb = plan->nblocks;
@@ -739,6 +807,24 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     memset(ps->frame, 0, 4 * sizeof *ps->frame); /* the 1-pixel window of an empty frame */
     if ((rc = setup_tiles(ps, ux0, uy0, uw, uh, err)))
         return rc;
+    /* Each worker's blocks, front first (the order vis is in). */
+    if (grow((void **)&ps->wrank, &ps->cap_wrank, ps->nvis, sizeof(int)))
+        return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
+    memset(ps->wrank_start, 0, sizeof ps->wrank_start);
+    for (int k = 0; k < ps->nvis; k++)
+        ps->wrank_start[plan->worker[ps->vis[k]] + 1]++;
+    ps->occ_on = 0;
+    for (int w = 0; w < P; w++) {
+        ps->occ_on |= ps->wrank_start[w + 1] > 1;
+        ps->wrank_start[w + 1] += ps->wrank_start[w];
+    }
+    {
+        int fill[RENDER_MAX_WORKERS];
+        memcpy(fill, ps->wrank_start, sizeof fill);
+        for (int k = 0; k < ps->nvis; k++)
+            ps->wrank[fill[plan->worker[ps->vis[k]]]++] = k;
+    }
+    ps->occ_on = ps->occ_on && f->ert_alpha <= 1.0f; /* else nothing would close */
 
     /* Threads: worker w's tiles are composited on thread w mod T; blocks go
      * to whichever thread is free (par_task). */
@@ -746,6 +832,18 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     ps->nthreads = T;
     if (T > 1 && (rc = reserve_tables(ps, T, err)))
         return rc;
+    for (int t = 0; t < T && ps->occ_on; t++) {
+        thread_state *ts = &ps->th[t];
+        size_t npx = (size_t)uw * uh;
+        if (ts->occ_cap < npx) {
+            float *q = malloc(npx * sizeof *q);
+            if (!q)
+                return sp_fail(err, SP_INTERNAL, "out of memory for the occlusion maps");
+            free(ts->occ);
+            ts->occ = q;
+            ts->occ_cap = npx;
+        }
+    }
     for (int t = 0; t < T; t++) {
         thread_state *ts = &ps->th[t];
         ts->splat_ms = 0;
@@ -757,7 +855,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     for (int w = 0; w < P; w++)
         memset(&ps->ws[w], 0, sizeof ps->ws[w]);
     atomic_store_explicit(&ps->stop, 0, memory_order_relaxed);
-    atomic_store_explicit(&ps->next_rank, 0, memory_order_relaxed);
+    atomic_store_explicit(&ps->next_worker, 0, memory_order_relaxed);
     transport_frame_desc d = {P, T, ps->inbox_bytes, ps->npieces, ps->frame, ux0, uy0, uw, uh};
     if ((rc = transport_begin_frame(ps->tp, &d, err)))
         return rc;
@@ -798,12 +896,13 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         worker_stats *s = &ps->ws[plan->worker[ps->vis[k]]];
         s->splat_ms += b->splat_ms;
         s->splats += b->splats;
+        s->culled += b->culled;
     }
     if (st) {
         double wsplat[RENDER_MAX_WORKERS], wcomp[RENDER_MAX_WORKERS];
         double tsplat[RENDER_MAX_WORKERS], tearly[RENDER_MAX_WORKERS], tlate[RENDER_MAX_WORKERS],
             tcomm[RENDER_MAX_WORKERS];
-        uint64_t splats = 0, bytes = 0;
+        uint64_t splats = 0, culled = 0, bytes = 0;
         for (int t = 0; t < T; t++) {
             tsplat[t] = ps->th[t].splat_ms;
             tearly[t] = tlate[t] = 0;
@@ -816,6 +915,7 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
             tlate[w % T] += s->comp_late_ms;
             st->worker_splats[w] = s->splats;
             splats += s->splats;
+            culled += s->culled;
         }
         double before = 0, after = 0;
         for (int t = 0; t < T; t++) {
@@ -838,6 +938,7 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         st->communication_ms = max_of(tcomm, T);
         st->communication_bytes = bytes;
         st->splats = splats;
+        st->culled = culled;
         st->workers = P;
         st->threads = T;
         st->blocks = nb;

@@ -33,7 +33,13 @@
  * image than this only draws bigger footprints of the same kernel. */
 #define SPLAT_PIXELS_PER_VOXEL 1.0
 #define SPLAT_MAX_PIXELS (2048 * 2048) /* the splat image's cap (memory) */
-#define ERT_ALPHA 0.98f                /* early ray termination (splatting) */
+/* Early ray termination and occlusion culling (splatting): a pixel this
+ * opaque is closed (Levoy 1990; splat.h, splat_block).  0.98 leaves at most
+ * 2% of the colour behind it (< 5/255).  VolPack's opaque threshold
+ * (VP_MAX_RAY_OPACITY, Lacroute & Levoy 1994; its default 1 culls
+ * nothing) is set to the same 0.98 where tests/bench compare the two. */
+#define ERT_ALPHA 0.98f
+#define NO_ERT_ALPHA 2.0f              /* culling off: nothing ever closes */
 #define SLICE_STOP_ALPHA 0.999f        /* the reference goes further */
 #define SLICE_STEP 0.5                 /* reference step in units, at QUALITY 1 */
 #define CLS_CACHE_ENTRIES 4 /* unused entries kept: a few volumes, or one at several levels of detail */
@@ -147,6 +153,7 @@ struct render_context {
     fair_gate gate;
     atomic_int frames_running;      /* frames inside render_frame (STATS) */
     double max_work;               /* pixels x samples a frame may cost */
+    atomic_bool no_cull;            /* render_context_set_culling(ctx, false) */
 };
 
 /* Accounts bytes of classification in the memory budget (vcache.h; when
@@ -783,6 +790,11 @@ static void reclaim_unused(void *arg)
     pthread_mutex_unlock(&ctx->lock);
 }
 
+void render_context_set_culling(render_context *ctx, bool on)
+{
+    atomic_store(&ctx->no_cull, !on);
+}
+
 void render_context_set_frame_mb(render_context *ctx, size_t mb)
 {
     ctx->frame_mem_cap = mb << 20;
@@ -1209,7 +1221,8 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         f.dom_lo[a] = (0 - shift) / lk;
         f.dom_hi[a] = (nfull[a] - 1 - shift) / lk;
     }
-    f.ert_alpha = ERT_ALPHA;
+    f.ert_alpha = atomic_load_explicit(&ft->ctx->no_cull, memory_order_relaxed) ? NO_ERT_ALPHA
+                                                                                 : ERT_ALPHA;
     f.unit = frame_unit;
     f.unit_arg = ft;
 

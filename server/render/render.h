@@ -84,6 +84,7 @@ typedef struct render_stats {
     double communication_ms;
     uint64_t communication_bytes;
     uint64_t splats;                  /* voxels splatted (all workers) */
+    uint64_t culled;                  /* voxels skipped behind opaque pixels (splat.h) */
     int workers, blocks;
     uint64_t worker_splats[RENDER_MAX_WORKERS];
     double splat_count_imbalance_pct; /* max/mean - 1 of worker_splats, % */
@@ -122,6 +123,12 @@ size_t render_frame_bytes(const volume *v, const render_params *p);
  * over its box) plus the output pixels.  render_frame refuses (413) a frame
  * over the limit. */
 double render_frame_work(const volume *v, const render_params *p);
+
+/* Occlusion culling and early ray termination of the splatter (splat.h,
+ * splat_block), on by default.  Off, no pixel is ever closed and every
+ * voxel is splatted: the reference the culled images are measured
+ * against (tests, benchmarks; no protocol command sets it). */
+void render_context_set_culling(render_context *ctx, bool on);
 
 /* Frames being rendered now, waiting for turns included (STATS). */
 int render_frames_running(render_context *ctx);

@@ -95,6 +95,7 @@ void splat_scratch_free(splat_scratch *s)
 {
     free(s->sheet);
     free(s->closed);
+    free(s->open);
     memset(s, 0, sizeof *s);
 }
 
@@ -274,11 +275,13 @@ static inline float domain_cover(const sheet_domain *dom, const double base[2], 
 
 /* Front-to-back "over" of sheet pixels [x0, x1) of row y (sheet
  * coordinates) into the block image; pixels outside [in0, in1) are edge
- * pixels of the domain and count with their coverage.  Returns 1 if some
- * pixel closed (passed the termination threshold). */
+ * pixels of the domain and count with their coverage.  Returns how many
+ * pixels closed (passed the termination threshold); their tiles' open
+ * counts (open_row: the tile row of y) go down by as many. */
 static inline int composite_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
                                 int x1, int in0, int in1, const sheet_domain *dom,
-                                const double base[2], float *img, int iw, uint8_t *closed, float ert)
+                                const double base[2], float *img, int iw, uint8_t *closed, float ert,
+                                uint16_t *open_row)
 {
     int newly_closed = 0;
     const float *s = sheet + ((size_t)y * sw + x0) * spp;
@@ -299,7 +302,8 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
         v4_store(d, acc);
         if (acc[3] >= ert) {
             *cl = 1;
-            newly_closed = 1;
+            open_row[x >> SPLAT_TILE_SHIFT]--;
+            newly_closed++;
         }
     }
     return newly_closed;
@@ -512,30 +516,74 @@ static inline int stamp_closed(const uint8_t *cl, size_t sw, const uint8_t *span
     return 1;
 }
 
-/* Marks pixels of the block that are already opaque in front of it (the
- * frame so far) as closed; the margins are closed too.  Returns 1 if any
- * pixel of the block is closed. */
-static int init_closed(const splat_frame *f, const render_block *b, uint8_t *closed, int sw,
-                       int sh, int mx, int my)
+/* Marks pixels of the block that are already opaque in front of it
+ * (f->occlusion) as closed; the margins are closed too.  Counts the open
+ * pixels of each SPLAT_TILE tile of the sheet buffer into open (ntx tiles
+ * a row).  Returns the block's open pixels. */
+static long init_closed(const splat_frame *f, const render_block *b, uint8_t *closed,
+                        uint16_t *open, int ntx, int nty, int sw, int sh, int mx, int my)
 {
-    int iw = b->x1 - b->x0, ih = b->y1 - b->y0, any = 0;
+    int iw = b->x1 - b->x0, ih = b->y1 - b->y0;
+    long nopen = 0;
     memset(closed, 1, (size_t)sw * sh);
+    memset(open, 0, (size_t)ntx * nty * sizeof *open);
     for (int y = 0; y < ih; y++) {
         uint8_t *cl = closed + (size_t)(y + my) * sw + mx;
+        uint16_t *orow = open + (size_t)((y + my) >> SPLAT_TILE_SHIFT) * ntx;
         memset(cl, 0, (size_t)iw);
         int gy = b->y0 + y - f->occ_y0;
-        if (!f->occlusion || gy < 0 || gy >= f->occ_h)
-            continue;
-        const float *occ = f->occlusion + (size_t)gy * f->occ_w * 4;
-        for (int x = 0; x < iw; x++) {
-            int gx = b->x0 + x - f->occ_x0;
-            if (gx >= 0 && gx < f->occ_w && occ[(size_t)gx * 4 + 3] >= f->ert_alpha) {
-                cl[x] = 1;
-                any = 1;
+        if (f->occlusion && gy >= 0 && gy < f->occ_h) {
+            const float *occ = f->occlusion + (size_t)gy * f->occ_w;
+            for (int x = 0; x < iw; x++) {
+                int gx = b->x0 + x - f->occ_x0;
+                if (gx >= 0 && gx < f->occ_w && occ[gx] >= f->ert_alpha)
+                    cl[x] = 1;
             }
         }
+        for (int x = 0; x < iw; x++)
+            if (!cl[x]) {
+                orow[(x + mx) >> SPLAT_TILE_SHIFT]++;
+                nopen++;
+            }
     }
-    return any;
+    return nopen;
+}
+
+/* Whether tiles [tx0, tx1] x [ty0, ty1] have no open pixel. */
+static inline int tiles_closed(const uint16_t *open, int ntx, int tx0, int ty0, int tx1, int ty1)
+{
+    for (int ty = ty0; ty <= ty1; ty++) {
+        const uint16_t *o = open + (size_t)ty * ntx;
+        for (int tx = tx0; tx <= tx1; tx++)
+            if (o[tx])
+                return 0;
+    }
+    return 1;
+}
+
+/* The voxels of b's slices from the k-th in splatting order on, in the
+ * clip (the ones a block that ends early does not visit). */
+static uint64_t voxels_from(const splat_frame *f, const render_block *b, int k)
+{
+    const splat_list *l = f->list;
+    const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
+    uint64_t n = 0;
+    for (int nsl = b->hi[a] - b->lo[a]; k < nsl; k++) {
+        int sl = f->reverse ? b->hi[a] - 1 - k : b->lo[a] + k;
+        int r_lo = sl == b->lo[a] && b->row0 > b->lo[ar] ? b->row0 : b->lo[ar];
+        int r_hi = sl == b->hi[a] - 1 && b->row1 < b->hi[ar] ? b->row1 : b->hi[ar];
+        for (int r = r_lo; r < r_hi; r++) {
+            int c0 = b->lo[ac], c1 = b->hi[ac];
+            if (f->clip_on)
+                clip_columns(f, sl, r, &c0, &c1);
+            if (c0 >= c1)
+                continue;
+            size_t e0, e1, v0 = splat_list_find(l, sl, r, c0, &e0);
+            size_t v1 = c1 < l->ncol ? splat_list_find(l, sl, r, c1, &e1) : e0;
+            n += v1 - v0;
+        }
+    }
+    return n;
 }
 
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err)
@@ -558,9 +606,12 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
      * composite and clear (VolPack's luminance path does the same). */
     const int gray = f->gray != 0, spp = gray ? 2 : 4;
     size_t npix = (size_t)sw * (size_t)sh;
+    const int ntx = (sw + SPLAT_TILE - 1) >> SPLAT_TILE_SHIFT;
+    const int nty = (sh + SPLAT_TILE - 1) >> SPLAT_TILE_SHIFT;
     if (grow((void **)&b->img, &b->img_cap, (size_t)iw * ih * 4, sizeof(float), 0) ||
         grow((void **)&s->sheet, &s->sheet_cap, npix * spp, sizeof(float), 1) ||
-        grow((void **)&s->closed, &s->closed_cap, npix, 1, 0))
+        grow((void **)&s->closed, &s->closed_cap, npix, 1, 0) ||
+        grow((void **)&s->open, &s->open_cap, (size_t)ntx * nty, sizeof *s->open, 0))
         return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
     memset(b->img, 0, (size_t)iw * ih * 4 * sizeof(float));
     /* Shared slices (render_block): the first and last slice when the rows
@@ -573,7 +624,8 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
             return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
         memset(b->part[i], 0, (size_t)iw * ih * 4 * sizeof(float));
     }
-    int any_closed = init_closed(f, b, s->closed, sw, sh, mx, my);
+    long nopen = init_closed(f, b, s->closed, s->open, ntx, nty, sw, sh, mx, my);
+    int any_closed = nopen < (long)iw * ih;
 
     const splat_list *l = f->list;
     const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
@@ -608,6 +660,13 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
 
     int nsl = b->hi[a] - b->lo[a];
     for (int k = 0; k < nsl; k++) {
+        if (nopen == 0) {
+            /* Every pixel of the box is closed: the rest of the block is
+             * hidden (the whole block, when its worker's blocks in front
+             * closed them all). */
+            culled += voxels_from(f, b, k);
+            break;
+        }
         /* A unit boundary (fair_gate.h): another client's frame may take a
          * turn here, and a frame whose client left stops here. */
         if (f->unit && f->unit(f->unit_arg) != 0)
@@ -640,10 +699,38 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
             const float px = (float)(f->org[0] + sl * f->step[a][0] + r * f->step[ar][0] - bx);
             const float py = (float)(f->org[1] + sl * f->step[a][1] + r * f->step[ar][1] - by);
             int first_x = INT_MAX, first_y = 0, last_x = 0, last_y = 0;
+            const uint32_t *chunk = l->chunk_start + ((size_t)sl * l->nrow + r) * l->nchunk;
+            size_t run_end = v0; /* the voxels of the current chunk end here */
             for (size_t vi = v0; vi < v1; vi++) {
                 const splat_voxel vx = l->vox[vi];
                 if (vx.col >= c1)
                     break;
+                if (vi >= run_end && any_closed) {
+                    /* A new run (the voxels of one chunk of the row): if
+                     * the bounding box of its stamps lies on tiles with no
+                     * open pixel, every voxel of it would be culled below. */
+                    int kc = vx.col / SPLAT_CHUNK;
+                    run_end = chunk[kc + 1];
+                    size_t last = run_end - 1;
+                    while (last > vi && l->vox[last].col >= c1)
+                        last--;
+                    float Xa = px + vx.col * cdx, Ya = py + vx.col * cdy;
+                    float Xb = px + l->vox[last].col * cdx, Yb = py + l->vox[last].col * cdy;
+                    float x0f = (Xa < Xb ? Xa : Xb) + ox, x1f = (Xa < Xb ? Xb : Xa) + ox + kw;
+                    float y0f = (Ya < Yb ? Ya : Yb) + oy, y1f = (Ya < Yb ? Yb : Ya) + oy + kh;
+                    x0f = x0f > 0 ? x0f : 0;
+                    y0f = y0f > 0 ? y0f : 0;
+                    x1f = x1f < (float)(sw - 1) ? x1f : (float)(sw - 1);
+                    y1f = y1f < (float)(sh - 1) ? y1f : (float)(sh - 1);
+                    if (x0f <= x1f && y0f <= y1f &&
+                        tiles_closed(s->open, ntx, (int)x0f >> SPLAT_TILE_SHIFT,
+                                     (int)y0f >> SPLAT_TILE_SHIFT, (int)x1f >> SPLAT_TILE_SHIFT,
+                                     (int)y1f >> SPLAT_TILE_SHIFT)) {
+                        culled += last + 1 - vi;
+                        vi = last;
+                        continue;
+                    }
+                }
                 float X = px + vx.col * cdx, Y = py + vx.col * cdy;
                 if (!(X >= xlo && X < xhi && Y >= ylo && Y < yhi))
                     continue;
@@ -730,12 +817,17 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                                 b->part[part], iw);
                 continue;
             }
-            if (rx0 < rx1 &&
-                (gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
-                                      b->img, iw, s->closed, ert)
-                      : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
-                                      b->img, iw, s->closed, ert)))
-                any_closed = 1;
+            if (rx0 < rx1) {
+                uint16_t *orow = s->open + (size_t)(y >> SPLAT_TILE_SHIFT) * ntx;
+                int nc = gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
+                                              base, b->img, iw, s->closed, ert, orow)
+                              : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
+                                              base, b->img, iw, s->closed, ert, orow);
+                if (nc) {
+                    nopen -= nc;
+                    any_closed = 1;
+                }
+            }
         }
         for (int y = y0; y < y1; y++)
             memset(s->sheet + ((size_t)y * sw + x0) * spp, 0,

@@ -103,11 +103,12 @@ typedef struct splat_frame {
      * composited only inside its projection, so splats do not spill past
      * the volume's faces. */
     double dom_lo[3], dom_hi[3];
-    float ert_alpha;             /* early ray termination threshold (0.98) */
-    /* Optional: opacity already in front of every block (the frame so far,
-     * when blocks are splatted front to back one after another); pixels at
-     * or past ert_alpha there are closed from the start.  NULL: none. */
-    const float *occlusion;      /* premultiplied RGBA, alpha used */
+    float ert_alpha;             /* early ray termination threshold (render.c);
+                                    > 1: nothing closes, every voxel is splatted */
+    /* Optional: opacity already in front of the block (its worker's blocks
+     * before it: parallel.h), one float per pixel; pixels at or past
+     * ert_alpha there are closed from the start.  NULL: none. */
+    const float *occlusion;
     int occ_x0, occ_y0, occ_w, occ_h; /* its window in the splat image */
     /* Optional: called before every sheet of a block, on whichever thread
      * splats it (the frame's unit boundary: render.c's frame_unit); a
@@ -136,7 +137,7 @@ typedef struct render_block {
     size_t img_cap;              /* floats allocated */
     double depth;                /* depth of the box centre (larger = nearer) */
     uint64_t splats;             /* voxels splatted (the work count) */
-    uint64_t culled;             /* voxels skipped by early ray termination */
+    uint64_t culled;             /* voxels skipped behind closed pixels (occlusion culling) */
     double splat_ms;             /* time spent in splat_block */
 } render_block;
 
@@ -147,7 +148,16 @@ typedef struct splat_scratch {
     size_t sheet_cap;            /* floats */
     uint8_t *closed;             /* 1 = pixel past early ray termination */
     size_t closed_cap;
+    uint16_t *open;              /* open pixels per SPLAT_TILE x SPLAT_TILE tile of closed */
+    size_t open_cap;
 } splat_scratch;
+
+/* The coarse opacity map's tile side, pixels (a power of two): splat_block
+ * keeps the number of open pixels of each tile of the sheet buffer, and
+ * skips a run of SPLAT_CHUNK voxels of a row whose stamps all fall on
+ * tiles without one.  8: a run at unit scale spans about 3 x 2 tiles. */
+#define SPLAT_TILE_SHIFT 3
+#define SPLAT_TILE (1 << SPLAT_TILE_SHIFT)
 
 void splat_scratch_free(splat_scratch *s);
 void render_block_free(render_block *b);
@@ -183,7 +193,21 @@ static inline void splat_block_shared(const render_block *b, int axis, int ax_ro
 }
 
 /* Splats block b into its sub-image b->img (and its shared slices into
- * b->part, setting b->shared).  Errors: 500 no memory. */
+ * b->part, setting b->shared).
+ *
+ * Occlusion culling (the splatting analogue of VolPack's skipping of
+ * voxels behind opaque intermediate-image pixels, Lacroute & Levoy 1994,
+ * section 4.2): a pixel whose accumulated opacity (f->occlusion in front
+ * of the block, then the block's own sheets) reaches f->ert_alpha is
+ * closed, and nothing is splatted where every pixel a stamp writes is
+ * closed.  The test is made at three grains, each skipping only voxels
+ * the finer one would skip, so that they change no pixel: the block (all
+ * of its box closed: nothing to do), the sheet (all closed: the block
+ * ends), a run of SPLAT_CHUNK voxels of a row (its stamps' bounding box
+ * on tiles with no open pixel: the run is stepped over through the list's
+ * chunk index without reading its voxels), and the voxel (every pixel of
+ * its stamp closed).  b->culled counts the voxels so skipped.
+ * Errors: 500 no memory. */
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err);
 
 

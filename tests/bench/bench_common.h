@@ -302,17 +302,17 @@ typedef struct bench_vp {
 static inline void bench_vp_open(bench_vp *b, const bench_volume *bv, int same_tf)
 {
     const volume *v = bv->v;
-    const int n = v->nx, channels = same_tf ? 3 : 1;
-    size_t nv = (size_t)n * n * n;
+    const int nx = v->nx, ny = v->ny, nz = v->nz, channels = same_tf ? 3 : 1;
+    size_t nv = (size_t)nx * ny * nz;
     vpContext *vpc = vpCreateContext();
     vp_voxel *vox = malloc(nv * sizeof *vox);
-    VP_CHECK(vpSetVolumeSize(vpc, n, n, n));
+    VP_CHECK(vpSetVolumeSize(vpc, nx, ny, nz));
     VP_CHECK(vpSetVoxelSize(vpc, sizeof(vp_voxel), 3, 2, 1));
     VP_CHECK(vpSetVoxelField(vpc, 0, sizeof(short), (int)offsetof(vp_voxel, normal), VP_NORM_MAX));
     VP_CHECK(vpSetVoxelField(vpc, 1, 1, (int)offsetof(vp_voxel, density), 255));
     VP_CHECK(vpSetVoxelField(vpc, 2, 1, (int)offsetof(vp_voxel, gradient), VP_GRAD_MAX));
-    VP_CHECK(vpSetRawVoxels(vpc, vox, (int)(nv * sizeof *vox), sizeof *vox, n * (int)sizeof *vox,
-                            n * n * (int)sizeof *vox));
+    VP_CHECK(vpSetRawVoxels(vpc, vox, (int)(nv * sizeof *vox), sizeof *vox, nx * (int)sizeof *vox,
+                            nx * ny * (int)sizeof *vox));
     VP_CHECK(vpVolumeNormals(vpc, bv->u8, (int)nv, 1, 2, 0));
     /* The same opacity per unit as splatd's default ramp: 0 at the minimum,
      * 0.4 at the maximum, linear in between. */
@@ -362,7 +362,9 @@ static inline void bench_vp_open(bench_vp *b, const bench_volume *bv, int same_t
     VP_CHECK(vpEnable(vpc, VP_LIGHT_BOTH_SIDES, 1));
     /* Same scale as splatd's ZOOM 1: the bounding sphere of the voxel
      * centres fits the image; VolPack scales the longest side to 1. */
-    double half = 0.5 * sqrt(3.0) * (n - 1) / n;
+    const int longest = nx > ny ? (nx > nz ? nx : nz) : (ny > nz ? ny : nz);
+    double half = 0.5 * sqrt((double)(nx - 1) * (nx - 1) + (double)(ny - 1) * (ny - 1) +
+                             (double)(nz - 1) * (nz - 1)) / longest;
     VP_CHECK(vpCurrentMatrix(vpc, VP_PROJECT));
     VP_CHECK(vpIdentityMatrix(vpc));
     VP_CHECK(vpWindow(vpc, VP_PARALLEL, -half, half, -half, half, -half, half));

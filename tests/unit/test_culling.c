@@ -1,0 +1,258 @@
+/* Occlusion culling (issue 12 step 9; server/render/splat.h, splat_block;
+ * server/parallel/parallel.h, each worker's own opacity map):
+ *
+ *  - the culled frame is within 8/255 in every channel of every pixel of
+ *    the unculled one (render_context_set_culling off: nothing closes,
+ *    every voxel is splatted), on walnut, neghip, fuel (../shared/data) and
+ *    a dense synthetic volume, for several (P, R) and views, with the
+ *    default transfer function and an opaque one;
+ *  - it stays >= 30 dB against the SLICE reference on the dense volumes;
+ *  - it skips work: on an opaque volume most voxels are culled, and the
+ *    splatted and culled counts add up to the voxels splatted without
+ *    culling (every culled voxel is one that is not splatted); on a
+ *    volume too transparent for any pixel to close nothing is culled and
+ *    the frame is the unculled one byte for byte. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+
+#include <cmocka.h>
+
+#include "render_test_util.h"
+
+#define IMG 160
+
+static int worst_pixel(const uint8_t *a, const uint8_t *b, size_t n)
+{
+    int w = 0;
+    for (size_t i = 0; i < n; i++) {
+        int d = abs((int)a[i] - (int)b[i]);
+        w = d > w ? d : w;
+    }
+    return w;
+}
+
+/* n^3 voxels: a ball of radius 0.45 n filled with a ripple of values in
+ * [0.2, 1], 0 outside: 38% of the voxels non-transparent. */
+static volume *dense_ball(int n)
+{
+    volume *v = volume_alloc(n, n, n);
+    size_t i = 0;
+    const double c = 0.5 * (n - 1), r = 0.45 * n;
+    for (int z = 0; z < n; z++)
+        for (int y = 0; y < n; y++)
+            for (int x = 0; x < n; x++, i++) {
+                double d = sqrt((x - c) * (x - c) + (y - c) * (y - c) + (z - c) * (z - c));
+                double s = 0.6 + 0.4 * sin(x * 0.21) * sin(y * 0.17) * sin(z * 0.23);
+                v->value[i] = d < r ? (float)s : 0.0f;
+                v->valid[i] = 1;
+            }
+    volume_finish_stats(v);
+    return v;
+}
+
+/* The alpha band: the default ramp, or opaque (0.9 per unit) from just
+ * above the minimum. */
+static void set_opacity(render_params *p, const volume *v, int opaque)
+{
+    if (!opaque)
+        return;
+    float span = v->max - v->min;
+    p->nalpha = 3;
+    p->alpha[0] = (tf_alpha_point){v->min, 0};
+    p->alpha[1] = (tf_alpha_point){v->min + 0.05f * span, 0.9f};
+    p->alpha[2] = (tf_alpha_point){v->max, 0.9f};
+}
+
+static const int configs[][2] = {{1, 1}, {1, 4}, {2, 1}, {2, 4}, {3, 2}};
+#define NCONFIG (int)(sizeof configs / sizeof configs[0])
+
+/* Worst pixel, culled against unculled, over the configurations, two views
+ * and both alpha bands; asserts <= 8/255. */
+static void check_within_8(const volume *v, const char *name)
+{
+    static const double view[2][2] = {{30, 20}, {200, -50}};
+    render_context *ctx = render_context_new(4);
+    uint8_t *on = test_image(IMG, IMG), *off = test_image(IMG, IMG);
+    int worst = 0;
+    uint64_t culled = 0;
+    for (int opaque = 0; opaque < 2; opaque++)
+        for (int vw = 0; vw < 2; vw++)
+            for (int k = 0; k < NCONFIG; k++) {
+                render_params p;
+                render_params_default(&p, v);
+                p.width = p.height = IMG;
+                set_opacity(&p, v, opaque);
+                p.azimuth = view[vw][0];
+                p.elevation = view[vw][1];
+                p.workers = configs[k][0];
+                p.blocks_per_worker = configs[k][1];
+                render_stats st;
+                sp_err err;
+                assert_int_equal(render_frame(ctx, v, &p, on, &st, &err), 0);
+                culled += st.culled;
+                render_context_set_culling(ctx, false);
+                assert_int_equal(render_frame(ctx, v, &p, off, NULL, &err), 0);
+                render_context_set_culling(ctx, true);
+                int d = worst_pixel(on, off, (size_t)IMG * IMG * 4);
+                if (d > 8)
+                    print_error("%s %s view %d WORKERS %d %d: worst pixel %d/255\n", name,
+                                opaque ? "opaque" : "ramp", vw, configs[k][0], configs[k][1], d);
+                assert_true(d <= 8);
+                worst = d > worst ? d : worst;
+            }
+    print_message("%s: culled vs unculled worst pixel %d/255 (%llu voxels culled)\n", name, worst,
+                  (unsigned long long)culled);
+    assert_true(culled > 0); /* the comparison was of frames that culled something */
+    free(on);
+    free(off);
+    render_context_free(ctx);
+}
+
+static void test_within_8_real(void **state)
+{
+    volume *v = test_load_brick("walnut_128x96x114_uint16le.raw", 128, 96, 114, 2);
+    assert_non_null(v);
+    check_within_8(v, "walnut");
+    volume_free(v);
+    v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
+    assert_non_null(v);
+    check_within_8(v, "neghip");
+    volume_free(v);
+    v = test_load_brick("fuel_64x64x64_uint8.raw", 64, 64, 64, 1);
+    assert_non_null(v);
+    check_within_8(v, "fuel");
+    volume_free(v);
+}
+
+static void test_within_8_dense(void **state)
+{
+    volume *v = dense_ball(96);
+    check_within_8(v, "dense ball 96^3");
+    volume_free(v);
+}
+
+/* The culled frame (WORKERS 2 1 and 2 4) against SLICE: >= 30 dB. */
+static void check_slice(const volume *v, const char *name, int opaque)
+{
+    render_context *ctx = render_context_new(2);
+    uint8_t *a = test_image(IMG, IMG), *b = test_image(IMG, IMG);
+    render_params p;
+    render_params_default(&p, v);
+    p.width = p.height = IMG;
+    set_opacity(&p, v, opaque);
+    p.azimuth = 35;
+    p.elevation = 25;
+    sp_err err;
+    p.renderer = RENDERER_SLICE;
+    assert_int_equal(render_frame(ctx, v, &p, b, NULL, &err), 0);
+    p.renderer = RENDERER_SPLAT;
+    for (int R = 1; R <= 4; R += 3) {
+        p.workers = 2;
+        p.blocks_per_worker = R;
+        assert_int_equal(render_frame(ctx, v, &p, a, NULL, &err), 0);
+        double q = test_psnr(a, b, IMG * IMG);
+        print_message("%s %s WORKERS 2 %d: %.2f dB against SLICE\n", name,
+                      opaque ? "opaque" : "ramp", R, q);
+        assert_true(q >= 30);
+    }
+    free(a);
+    free(b);
+    render_context_free(ctx);
+}
+
+static void test_against_slice(void **state)
+{
+    volume *v = test_load_brick("walnut_128x96x114_uint16le.raw", 128, 96, 114, 2);
+    assert_non_null(v);
+    check_slice(v, "walnut", 0);
+    volume_free(v);
+    v = test_load_brick("neghip_64x64x64_uint8.raw", 64, 64, 64, 1);
+    assert_non_null(v);
+    check_slice(v, "neghip", 0);
+    volume_free(v);
+    v = dense_ball(96);
+    check_slice(v, "dense ball", 0);
+    check_slice(v, "dense ball", 1);
+    volume_free(v);
+}
+
+/* Opaque: most voxels are culled, and splatted + culled = splatted without
+ * culling, for every configuration.  Culling off counts none. */
+static void test_skips_work(void **state)
+{
+    volume *v = dense_ball(96);
+    render_context *ctx = render_context_new(4);
+    uint8_t *img = test_image(IMG, IMG);
+    for (int k = 0; k < NCONFIG; k++) {
+        render_params p;
+        render_params_default(&p, v);
+        p.width = p.height = IMG;
+        set_opacity(&p, v, 1);
+        p.azimuth = 10;
+        p.elevation = 5;
+        p.workers = configs[k][0];
+        p.blocks_per_worker = configs[k][1];
+        render_stats on, off;
+        sp_err err;
+        assert_int_equal(render_frame(ctx, v, &p, img, &on, &err), 0);
+        render_context_set_culling(ctx, false);
+        assert_int_equal(render_frame(ctx, v, &p, img, &off, &err), 0);
+        render_context_set_culling(ctx, true);
+        double frac = (double)on.culled / (double)(on.splats + on.culled);
+        print_message("opaque ball WORKERS %d %d: %llu splatted, %llu culled (%.1f%%); %llu "
+                      "without culling\n",
+                      configs[k][0], configs[k][1], (unsigned long long)on.splats,
+                      (unsigned long long)on.culled, 100 * frac, (unsigned long long)off.splats);
+        assert_int_equal(off.culled, 0);
+        assert_true(on.splats + on.culled == off.splats);
+        /* A ray through the ball closes within a few voxels of 0.9 per
+         * unit; it crosses 2 x 0.45 x 96 = 86 on the diameter. */
+        assert_true(frac > 0.5);
+    }
+    free(img);
+    render_context_free(ctx);
+    volume_free(v);
+}
+
+/* So transparent that no pixel reaches the threshold: nothing is culled
+ * and the frame is the unculled one, byte for byte. */
+static void test_transparent_culls_nothing(void **state)
+{
+    volume *v = dense_ball(64);
+    render_context *ctx = render_context_new(2);
+    uint8_t *a = test_image(IMG, IMG), *b = test_image(IMG, IMG);
+    for (int k = 0; k < NCONFIG; k++) {
+        render_params p;
+        render_params_default(&p, v);
+        p.width = p.height = IMG;
+        p.nalpha = 2;
+        p.alpha[0] = (tf_alpha_point){v->min, 0};
+        p.alpha[1] = (tf_alpha_point){v->max, 0.01f}; /* < 1 - 0.99^60: never 0.98 */
+        p.workers = configs[k][0];
+        p.blocks_per_worker = configs[k][1];
+        render_stats st;
+        sp_err err;
+        assert_int_equal(render_frame(ctx, v, &p, a, &st, &err), 0);
+        assert_int_equal(st.culled, 0);
+        assert_true(st.splats > 0);
+        render_context_set_culling(ctx, false);
+        assert_int_equal(render_frame(ctx, v, &p, b, NULL, &err), 0);
+        render_context_set_culling(ctx, true);
+        assert_memory_equal(a, b, (size_t)IMG * IMG * 4);
+    }
+    free(a);
+    free(b);
+    render_context_free(ctx);
+    volume_free(v);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_within_8_real),   cmocka_unit_test(test_within_8_dense),
+        cmocka_unit_test(test_against_slice),   cmocka_unit_test(test_skips_work),
+        cmocka_unit_test(test_transparent_culls_nothing),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
