@@ -288,6 +288,16 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
     float *d = img + ((size_t)(y - my) * iw + (x0 - mx)) * 4;
     uint8_t *cl = closed + (size_t)y * sw + x0;
     for (int x = x0; x < x1; x++, s += spp, d += 4, cl++) {
+        if ((x & (SPLAT_TILE - 1)) == 0 && !open_row[x >> SPLAT_TILE_SHIFT]) {
+            /* a tile of closed pixels (the coarse opacity map): to the
+             * next one */
+            int n = (x1 - x < SPLAT_TILE ? x1 - x : SPLAT_TILE) - 1;
+            x += n;
+            s += (size_t)n * spp;
+            d += (size_t)n * 4;
+            cl += n;
+            continue;
+        }
         float sa = s[spp - 1];
         if (!(sa > 0) || *cl)
             continue;
@@ -335,12 +345,19 @@ static inline void partial_row(const float *sheet, int spp, int sw, int mx, int 
  * and which unrolled shape writes them.  Built per block (the sheet's row
  * stride is the block's) from the footprint's spans, so that a voxel
  * costs one table entry instead of the span arithmetic. */
+#define CLOSED_WORD 8 /* bytes of a uint64_t: stamp_closed_word */
+
 typedef struct stamp_info {
     const float *w;       /* weights at the first kept (row, column); d/dx, d/dy follow */
     size_t dst_off;       /* floats from the stamp origin's pixel */
     int kind;             /* STAMP_KIND(cols, rows), STAMP_GENERIC or STAMP_EMPTY */
     int j0, i0;           /* first kept row and column (the generic shape) */
     const uint8_t *span;  /* the footprint's spans of the stamp */
+    /* Stamps at most CLOSED_WORD pixels wide and high: rows [cj0, cj1) of
+     * the spans as byte masks of one 8-byte load of the closed flags from
+     * the stamp origin's column (stamp_closed_word); cj0 < 0: too large. */
+    int cj0, cj1;
+    uint64_t cmask[CLOSED_WORD];
 } stamp_info;
 
 #define STAMP_KIND(cols, rows) (((cols) - 2) * 4 + (rows) - 2) /* 2..5 x 2..5 */
@@ -360,6 +377,17 @@ static void stamp_table(const footprint *fp, size_t row_floats, int spp, stamp_i
         t->j0 = j0;
         t->i0 = i0;
         t->span = span;
+        t->cj0 = -1;
+        if (kw <= CLOSED_WORD && kh <= CLOSED_WORD) {
+            t->cj0 = span[2 * kh];
+            t->cj1 = span[2 * kh + 1];
+            for (int j = t->cj0; j < t->cj1; j++) {
+                uint8_t m[CLOSED_WORD] = {0}; /* bytes in memory order: any endianness */
+                for (int i = span[2 * j]; i < span[2 * j + 1]; i++)
+                    m[i] = 0xFF;
+                memcpy(&t->cmask[j], m, sizeof m);
+            }
+        }
         t->kind = rows <= 0 || cols <= 0                              ? STAMP_EMPTY
                   : cols >= 2 && cols <= 5 && rows >= 2 && rows <= 5 ? STAMP_KIND(cols, rows)
                                                                      : STAMP_GENERIC;
@@ -516,6 +544,22 @@ static inline int stamp_closed(const uint8_t *cl, size_t sw, const uint8_t *span
     return 1;
 }
 
+/* stamp_closed for a stamp of at most CLOSED_WORD x CLOSED_WORD pixels: a
+ * row of the stamp is closed when its flag bytes (0 or 1) under the row's
+ * mask are all 1, one 8-byte load a row.  The flags are read as bytes in
+ * memory order (memcpy), compared to the mask's low bits likewise. */
+static inline int stamp_closed_word(const uint8_t *cl, size_t sw, const stamp_info *t)
+{
+    for (int j = t->cj0; j < t->cj1; j++) {
+        uint64_t w;
+        memcpy(&w, cl + (size_t)j * sw, sizeof w);
+        const uint64_t m = t->cmask[j];
+        if ((w & m) != (m & UINT64_C(0x0101010101010101)))
+            return 0;
+    }
+    return 1;
+}
+
 /* Marks pixels of the block that are already opaque in front of it
  * (f->occlusion) as closed; the margins are closed too.  Counts the open
  * pixels of each SPLAT_TILE tile of the sheet buffer into open (ntx tiles
@@ -525,7 +569,7 @@ static long init_closed(const splat_frame *f, const render_block *b, uint8_t *cl
 {
     int iw = b->x1 - b->x0, ih = b->y1 - b->y0;
     long nopen = 0;
-    memset(closed, 1, (size_t)sw * sh);
+    memset(closed, 1, (size_t)sw * sh + CLOSED_WORD); /* + the last word's overrun */
     memset(open, 0, (size_t)ntx * nty * sizeof *open);
     for (int y = 0; y < ih; y++) {
         uint8_t *cl = closed + (size_t)(y + my) * sw + mx;
@@ -610,7 +654,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     const int nty = (sh + SPLAT_TILE - 1) >> SPLAT_TILE_SHIFT;
     if (grow((void **)&b->img, &b->img_cap, (size_t)iw * ih * 4, sizeof(float), 0) ||
         grow((void **)&s->sheet, &s->sheet_cap, npix * spp, sizeof(float), 1) ||
-        grow((void **)&s->closed, &s->closed_cap, npix, 1, 0) ||
+        grow((void **)&s->closed, &s->closed_cap, npix + CLOSED_WORD, 1, 0) ||
         grow((void **)&s->open, &s->open_cap, (size_t)ntx * nty, sizeof *s->open, 0))
         return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
     memset(b->img, 0, (size_t)iw * ih * 4 * sizeof(float));
@@ -750,10 +794,10 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                      * walnut; every pixel keeps the image within the 0.02
                      * left at closing.) */
                     const uint8_t *cl = s->closed + origin;
-                    if (cl[cl_mid] &&
-                        stamp_closed(cl, (size_t)sw,
-                                     stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))].span,
-                                     kh)) {
+                    const stamp_info *t =
+                        &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
+                    if (cl[cl_mid] && (t->cj0 >= 0 ? stamp_closed_word(cl, (size_t)sw, t)
+                                                   : stamp_closed(cl, (size_t)sw, t->span, kh))) {
                         culled++;
                         continue;
                     }

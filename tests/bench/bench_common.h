@@ -299,7 +299,31 @@ typedef struct bench_vp {
  * (the fair comparison); else luminance with one white material, VolPack's
  * fastest classified path.  One context at a time: the tables VolPack
  * keeps pointers to are static. */
+/* The opaque alpha band of bench_cull, in data values t = (d - min) / (max
+ * - min): 0 at the minimum, 0.9 per unit from t = 0.05 on, linear between
+ * (dense opaque material, where occlusion culling matters). */
+#define BENCH_OPAQUE_T 0.05
+#define BENCH_OPAQUE_A 0.9
+
+static inline void bench_opaque_params(render_params *p, const volume *v)
+{
+    float span = v->max - v->min;
+    p->nalpha = 3;
+    p->alpha[0] = (tf_alpha_point){v->min, 0};
+    p->alpha[1] = (tf_alpha_point){v->min + (float)BENCH_OPAQUE_T * span, (float)BENCH_OPAQUE_A};
+    p->alpha[2] = (tf_alpha_point){v->max, (float)BENCH_OPAQUE_A};
+}
+
+/* bench_vp_open with the default ramp (opaque 0) or bench_opaque_params'
+ * band (opaque 1). */
+static inline void bench_vp_open_tf(bench_vp *b, const bench_volume *bv, int same_tf, int opaque);
+
 static inline void bench_vp_open(bench_vp *b, const bench_volume *bv, int same_tf)
+{
+    bench_vp_open_tf(b, bv, same_tf, 0);
+}
+
+static inline void bench_vp_open_tf(bench_vp *b, const bench_volume *bv, int same_tf, int opaque)
 {
     const volume *v = bv->v;
     const int nx = v->nx, ny = v->ny, nz = v->nz, channels = same_tf ? 3 : 1;
@@ -319,7 +343,12 @@ static inline void bench_vp_open(bench_vp *b, const bench_volume *bv, int same_t
     static float density_ramp[256];
     for (int d = 0; d < 256; d++) {
         double t = v->max > v->min ? (d - v->min) / (v->max - v->min) : 0;
-        density_ramp[d] = (float)(t <= 0 ? 0 : t >= 1 ? 0.4 : 0.4 * t);
+        if (opaque)
+            density_ramp[d] = (float)(t <= 0                ? 0
+                                      : t >= BENCH_OPAQUE_T ? BENCH_OPAQUE_A
+                                                            : BENCH_OPAQUE_A * t / BENCH_OPAQUE_T);
+        else
+            density_ramp[d] = (float)(t <= 0 ? 0 : t >= 1 ? 0.4 : 0.4 * t);
     }
     VP_CHECK(vpSetClassifierTable(vpc, 0, 1, density_ramp, sizeof density_ramp));
     VP_CHECK(vpSetd(vpc, VP_MIN_VOXEL_OPACITY, 0.001));

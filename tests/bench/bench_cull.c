@@ -5,8 +5,10 @@
  * renderers read the same values), neghip and fuel (../shared/data), and a
  * dense synthetic 256^3 (bench_common.h's blobs with 50% of the voxels
  * non-transparent).  512x512, shading on, splatd's default transfer
- * function; VolPack on its classified path with the same colour band
- * (bench_vp_open, same_tf), early termination at 0.98 like splatd.
+ * function, then again with an opaque alpha band (bench_opaque_params:
+ * dense opaque material, where culling matters); VolPack on its
+ * classified path with the same colour band and opacity (bench_vp_open_tf,
+ * same_tf), early termination at 0.98 like splatd.
  *
  * Per volume: median ms per frame over the rotating views of splatd
  * WORKERS 2 1 and WORKERS 1 1 and of VolPack, the ratio 2 workers /
@@ -88,11 +90,13 @@ static double process_cpu_ms(void)
  * untimed warm-up that builds the classification); cpu: median CPU ms of
  * all threads per frame; culled_pct: the share of the visited voxels that
  * were culled. */
-static double bench_splatd(render_context *ctx, const bench_volume *bv, int P, int frames,
-                           double *cpu, double *culled_pct)
+static double bench_splatd(render_context *ctx, const bench_volume *bv, int opaque, int P,
+                           int frames, double *cpu, double *culled_pct)
 {
     render_params p;
     bench_params(&p, bv->v);
+    if (opaque)
+        bench_opaque_params(&p, bv->v);
     p.workers = P;
     uint8_t *img = malloc((size_t)IMG * IMG * 4);
     double *t = malloc((size_t)frames * sizeof *t), *c = malloc((size_t)frames * sizeof *c);
@@ -123,11 +127,13 @@ static double bench_splatd(render_context *ctx, const bench_volume *bv, int P, i
 
 /* The worst pixel, culled against unculled, over `views` views with
  * WORKERS P 1, and the worst PSNR of the culled frame against SLICE. */
-static int culled_vs_unculled(render_context *ctx, const bench_volume *bv, int P, int views,
-                              double *psnr)
+static int culled_vs_unculled(render_context *ctx, const bench_volume *bv, int opaque, int P,
+                              int views, double *psnr)
 {
     render_params p;
     bench_params(&p, bv->v);
+    if (opaque)
+        bench_opaque_params(&p, bv->v);
     p.workers = P;
     const size_t n = (size_t)IMG * IMG * 4;
     uint8_t *a = malloc(n), *b = malloc(n), *c = malloc(n);
@@ -154,10 +160,10 @@ static int culled_vs_unculled(render_context *ctx, const bench_volume *bv, int P
     return worst;
 }
 
-static double bench_volpack(const bench_volume *bv, int frames, double *cpu)
+static double bench_volpack(const bench_volume *bv, int opaque, int frames, double *cpu)
 {
     bench_vp vp;
-    bench_vp_open(&vp, bv, 1);
+    bench_vp_open_tf(&vp, bv, 1, opaque);
     double *t = malloc((size_t)frames * sizeof *t), *c = malloc((size_t)frames * sizeof *c);
     bench_vp_frame(&vp, 0); /* warm-up */
     for (int k = 0; k < frames; k++) {
@@ -205,24 +211,28 @@ int main(int argc, char **argv)
            "w2 = splatd WORKERS 2 1, w1 = WORKERS 1 1, w1_off = WORKERS 1 1 culling off, vp = "
            "VolPack 1 thread\n(RGB, same transfer function); _cpu: CPU ms of all threads; culled = "
            "voxels skipped / visited (w2);\nworst = culled vs unculled, /255 (w2, w1); psnr: w2 vs "
-           "SLICE\n",
+           "SLICE; -op: the opaque alpha band (0.9 per unit from 5%% of the range), both renderers\n",
            IMG, IMG, frames);
-    printf("%-9s %8s %7s %7s %7s %7s %7s %7s %7s %6s %7s %8s %7s\n", "volume", "nonempty", "w2",
+    printf("%-11s %7s %7s %7s %7s %7s %7s %7s %7s %6s %7s %8s %7s\n", "volume", "nonempty", "w2",
            "w2_cpu", "w1", "w1_off", "vp", "vp_cpu", "w2/vp", "cpu/vp", "culled", "worst",
            "psnr_dB");
+    for (int opaque = 0; opaque < 2; opaque++)
     for (int k = 0; k < nv; k++) {
         const bench_volume *bv = &vols[k];
         double c2, c1, q, cpu2, cpu1, cpu0, cpuv;
-        double w2 = bench_splatd(ctx, bv, 2, frames, &cpu2, &c2);
-        double w1 = bench_splatd(ctx, bv, 1, frames, &cpu1, &c1);
+        double w2 = bench_splatd(ctx, bv, opaque, 2, frames, &cpu2, &c2);
+        double w1 = bench_splatd(ctx, bv, opaque, 1, frames, &cpu1, &c1);
         render_context_set_culling(ctx, false);
-        double w0 = bench_splatd(ctx, bv, 1, frames, &cpu0, &c1);
+        double w0 = bench_splatd(ctx, bv, opaque, 1, frames, &cpu0, &c1);
         render_context_set_culling(ctx, true);
-        double vp = bench_volpack(bv, frames, &cpuv);
-        int d2 = culled_vs_unculled(ctx, bv, 2, 3, &q), d1 = culled_vs_unculled(ctx, bv, 1, 3, &c1);
-        printf("%-9s %7.1f%% %7.2f %7.2f %7.2f %7.2f %7.2f %7.2f %7.2f %6.2f %6.1f%% %4d %3d %7.2f\n",
-               bv->name, nonempty_pct(bv->v), w2, cpu2, w1, w0, vp, cpuv, w2 / vp, cpu2 / cpuv, c2,
-               d2, d1, q);
+        double vp = bench_volpack(bv, opaque, frames, &cpuv);
+        int d2 = culled_vs_unculled(ctx, bv, opaque, 2, 3, &q);
+        int d1 = culled_vs_unculled(ctx, bv, opaque, 1, 3, &c1);
+        char name[32];
+        snprintf(name, sizeof name, "%s%s", bv->name, opaque ? "-op" : "");
+        printf("%-11s %6.1f%% %7.2f %7.2f %7.2f %7.2f %7.2f %7.2f %7.2f %6.2f %6.1f%% %4d %3d %7.2f\n",
+               name, nonempty_pct(bv->v), w2, cpu2, w1, w0, vp, cpuv, w2 / vp, cpu2 / cpuv, c2, d2,
+               d1, q);
         fflush(stdout);
     }
     render_context_free(ctx);
