@@ -4,15 +4,19 @@
  * worker-to-worker traffic through a transport (transport.h), on a
  * persistent pool of min(P, max_threads) threads (workers.h).
  *
+ * The one frame driver: P = 1 runs through it too, on the calling thread.
  * Per frame: a short serial setup (the plan, block bounds, visibility
- * order, tiles, who receives which pieces), then every thread splats its
- * workers' blocks front to back; after each block it cuts the sub-image
- * along tile lines, puts each piece into its owner's inbox, and composites
+ * order, tiles, who receives which pieces), then every thread takes
+ * workers in turn and splats each one's blocks front to back, each block
+ * culled against the opacity of that worker's blocks in front of it
+ * (splat.h, splat_block); after each block it cuts the sub-image along
+ * tile lines, puts each piece into its owner's inbox, and composites
  * whatever prefix of its own tiles' pieces has arrived.  A barrier, the
  * rest of the compositing, and the frame window is complete.  Compositing
- * follows the visibility order, never the arrival order, and no block sees
- * another's opacity, so the image is a function of (P, R, assignment) only:
- * it repeats bit for bit, whatever the thread count or timing. */
+ * follows the visibility order, never the arrival order, and a block sees
+ * only its own worker's opacity, fixed by the plan, so the image is a
+ * function of (P, R, assignment) only: it repeats bit for bit, whatever
+ * the thread count or timing. */
 #ifndef SPLATD_PARALLEL_H
 #define SPLATD_PARALLEL_H
 

@@ -196,11 +196,11 @@ static inline void splat_block_shared(const render_block *b, int axis, int ax_ro
  * b->part, setting b->shared).
  *
  * Occlusion culling (the splatting analogue of VolPack's skipping of
- * voxels behind opaque intermediate-image pixels, Lacroute & Levoy 1994,
- * section 4.2): a pixel whose accumulated opacity (f->occlusion in front
+ * voxels behind opaque intermediate-image pixels, Lacroute & Levoy 1994):
+ * a pixel whose accumulated opacity (f->occlusion in front
  * of the block, then the block's own sheets) reaches f->ert_alpha is
  * closed, and nothing is splatted where every pixel a stamp writes is
- * closed.  The test is made at three grains, each skipping only voxels
+ * closed.  The test is made at four grains, each skipping only voxels
  * the finer one would skip, so that they change no pixel: the block (all
  * of its box closed: nothing to do), the sheet (all closed: the block
  * ends), a run of SPLAT_CHUNK voxels of a row (its stamps' bounding box
@@ -209,6 +209,5 @@ static inline void splat_block_shared(const render_block *b, int axis, int ax_ro
  * its stamp closed).  b->culled counts the voxels so skipped.
  * Errors: 500 no memory. */
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err);
-
 
 #endif
