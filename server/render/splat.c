@@ -95,6 +95,7 @@ void splat_scratch_free(splat_scratch *s)
 {
     free(s->sheet);
     free(s->closed);
+    free(s->open);
     memset(s, 0, sizeof *s);
 }
 
@@ -108,40 +109,6 @@ void render_block_free(render_block *b)
         b->part[i] = NULL;
         b->part_cap[i] = 0;
     }
-}
-
-int splat_block_count(const int n[3], int workers, int blocks_per_worker, int max_blocks)
-{
-    (void)n;
-    long want = (long)(workers > 0 ? workers : 1) * (blocks_per_worker > 0 ? blocks_per_worker : 1);
-    if (want > max_blocks)
-        want = max_blocks;
-    return (int)(want < 1 ? 1 : want);
-}
-
-int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks)
-{
-    /* Slabs: every block spans the whole volume across the sheets and a
-     * run of whole sheets along the sheet axis (splat.h: why). */
-    int ns = n[axis] > 0 ? n[axis] : 1;
-    if (want < 1)
-        want = 1;
-    if (want > ns)
-        want = ns;
-    for (int k = 0; k < want; k++) {
-        render_block *b = &blocks[k];
-        for (int a = 0; a < 3; a++) {
-            b->lo[a] = 0;
-            b->hi[a] = n[a];
-        }
-        b->lo[axis] = (int)((long)ns * k / want);
-        b->hi[axis] = (int)((long)ns * (k + 1) / want);
-        int ar, ac;
-        splat_list_axes(axis, &ar, &ac);
-        b->row0 = 0;
-        b->row1 = n[ar];
-    }
-    return want;
 }
 
 void splat_block_bounds(const splat_frame *f, render_block *b)
@@ -308,17 +275,29 @@ static inline float domain_cover(const sheet_domain *dom, const double base[2], 
 
 /* Front-to-back "over" of sheet pixels [x0, x1) of row y (sheet
  * coordinates) into the block image; pixels outside [in0, in1) are edge
- * pixels of the domain and count with their coverage.  Returns 1 if some
- * pixel closed (passed the termination threshold). */
+ * pixels of the domain and count with their coverage.  Returns how many
+ * pixels closed (passed the termination threshold); their tiles' open
+ * counts (open_row: the tile row of y) go down by as many. */
 static inline int composite_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
                                 int x1, int in0, int in1, const sheet_domain *dom,
-                                const double base[2], float *img, int iw, uint8_t *closed, float ert)
+                                const double base[2], float *img, int iw, uint8_t *closed, float ert,
+                                uint16_t *open_row)
 {
     int newly_closed = 0;
     const float *s = sheet + ((size_t)y * sw + x0) * spp;
     float *d = img + ((size_t)(y - my) * iw + (x0 - mx)) * 4;
     uint8_t *cl = closed + (size_t)y * sw + x0;
     for (int x = x0; x < x1; x++, s += spp, d += 4, cl++) {
+        if ((x & (SPLAT_TILE - 1)) == 0 && !open_row[x >> SPLAT_TILE_SHIFT]) {
+            /* a tile of closed pixels (the coarse opacity map): to the
+             * next one */
+            int n = (x1 - x < SPLAT_TILE ? x1 - x : SPLAT_TILE) - 1;
+            x += n;
+            s += (size_t)n * spp;
+            d += (size_t)n * 4;
+            cl += n;
+            continue;
+        }
         float sa = s[spp - 1];
         if (!(sa > 0) || *cl)
             continue;
@@ -333,7 +312,8 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
         v4_store(d, acc);
         if (acc[3] >= ert) {
             *cl = 1;
-            newly_closed = 1;
+            open_row[x >> SPLAT_TILE_SHIFT]--;
+            newly_closed++;
         }
     }
     return newly_closed;
@@ -365,12 +345,19 @@ static inline void partial_row(const float *sheet, int spp, int sw, int mx, int 
  * and which unrolled shape writes them.  Built per block (the sheet's row
  * stride is the block's) from the footprint's spans, so that a voxel
  * costs one table entry instead of the span arithmetic. */
+#define CLOSED_WORD 8 /* bytes of a uint64_t: stamp_closed_word */
+
 typedef struct stamp_info {
     const float *w;       /* weights at the first kept (row, column); d/dx, d/dy follow */
     size_t dst_off;       /* floats from the stamp origin's pixel */
     int kind;             /* STAMP_KIND(cols, rows), STAMP_GENERIC or STAMP_EMPTY */
     int j0, i0;           /* first kept row and column (the generic shape) */
     const uint8_t *span;  /* the footprint's spans of the stamp */
+    /* Stamps at most CLOSED_WORD pixels wide and high: rows [cj0, cj1) of
+     * the spans as byte masks of one 8-byte load of the closed flags from
+     * the stamp origin's column (stamp_closed_word); cj0 < 0: too large. */
+    int cj0, cj1;
+    uint64_t cmask[CLOSED_WORD];
 } stamp_info;
 
 #define STAMP_KIND(cols, rows) (((cols) - 2) * 4 + (rows) - 2) /* 2..5 x 2..5 */
@@ -390,6 +377,17 @@ static void stamp_table(const footprint *fp, size_t row_floats, int spp, stamp_i
         t->j0 = j0;
         t->i0 = i0;
         t->span = span;
+        t->cj0 = -1;
+        if (kw <= CLOSED_WORD && kh <= CLOSED_WORD) {
+            t->cj0 = span[2 * kh];
+            t->cj1 = span[2 * kh + 1];
+            for (int j = t->cj0; j < t->cj1; j++) {
+                uint8_t m[CLOSED_WORD] = {0}; /* bytes in memory order: any endianness */
+                for (int i = span[2 * j]; i < span[2 * j + 1]; i++)
+                    m[i] = 0xFF;
+                memcpy(&t->cmask[j], m, sizeof m);
+            }
+        }
         t->kind = rows <= 0 || cols <= 0                              ? STAMP_EMPTY
                   : cols >= 2 && cols <= 5 && rows >= 2 && rows <= 5 ? STAMP_KIND(cols, rows)
                                                                      : STAMP_GENERIC;
@@ -546,30 +544,90 @@ static inline int stamp_closed(const uint8_t *cl, size_t sw, const uint8_t *span
     return 1;
 }
 
-/* Marks pixels of the block that are already opaque in front of it (the
- * frame so far) as closed; the margins are closed too.  Returns 1 if any
- * pixel of the block is closed. */
-static int init_closed(const splat_frame *f, const render_block *b, uint8_t *closed, int sw,
-                       int sh, int mx, int my)
+/* stamp_closed for a stamp of at most CLOSED_WORD x CLOSED_WORD pixels: a
+ * row of the stamp is closed when its flag bytes (0 or 1) under the row's
+ * mask are all 1, one 8-byte load a row.  The flags are read as bytes in
+ * memory order (memcpy), compared to the mask's low bits likewise. */
+static inline int stamp_closed_word(const uint8_t *cl, size_t sw, const stamp_info *t)
 {
-    int iw = b->x1 - b->x0, ih = b->y1 - b->y0, any = 0;
-    memset(closed, 1, (size_t)sw * sh);
+    for (int j = t->cj0; j < t->cj1; j++) {
+        uint64_t w;
+        memcpy(&w, cl + (size_t)j * sw, sizeof w);
+        const uint64_t m = t->cmask[j];
+        if ((w & m) != (m & UINT64_C(0x0101010101010101)))
+            return 0;
+    }
+    return 1;
+}
+
+/* Marks pixels of the block that are already opaque in front of it
+ * (f->occlusion) as closed; the margins are closed too.  Counts the open
+ * pixels of each SPLAT_TILE tile of the sheet buffer into open (ntx tiles
+ * a row).  Returns the block's open pixels. */
+static long init_closed(const splat_frame *f, const render_block *b, uint8_t *closed,
+                        uint16_t *open, int ntx, int nty, int sw, int sh, int mx, int my)
+{
+    int iw = b->x1 - b->x0, ih = b->y1 - b->y0;
+    long nopen = 0;
+    memset(closed, 1, (size_t)sw * sh + CLOSED_WORD); /* + the last word's overrun */
+    memset(open, 0, (size_t)ntx * nty * sizeof *open);
     for (int y = 0; y < ih; y++) {
         uint8_t *cl = closed + (size_t)(y + my) * sw + mx;
+        uint16_t *orow = open + (size_t)((y + my) >> SPLAT_TILE_SHIFT) * ntx;
         memset(cl, 0, (size_t)iw);
         int gy = b->y0 + y - f->occ_y0;
-        if (!f->occlusion || gy < 0 || gy >= f->occ_h)
-            continue;
-        const float *occ = f->occlusion + (size_t)gy * f->occ_w * 4;
-        for (int x = 0; x < iw; x++) {
-            int gx = b->x0 + x - f->occ_x0;
-            if (gx >= 0 && gx < f->occ_w && occ[(size_t)gx * 4 + 3] >= f->ert_alpha) {
-                cl[x] = 1;
-                any = 1;
+        if (f->occlusion && gy >= 0 && gy < f->occ_h) {
+            const float *occ = f->occlusion + (size_t)gy * f->occ_w;
+            for (int x = 0; x < iw; x++) {
+                int gx = b->x0 + x - f->occ_x0;
+                if (gx >= 0 && gx < f->occ_w && occ[gx] >= f->ert_alpha)
+                    cl[x] = 1;
             }
         }
+        for (int x = 0; x < iw; x++)
+            if (!cl[x]) {
+                orow[(x + mx) >> SPLAT_TILE_SHIFT]++;
+                nopen++;
+            }
     }
-    return any;
+    return nopen;
+}
+
+/* Whether tiles [tx0, tx1] x [ty0, ty1] have no open pixel. */
+static inline int tiles_closed(const uint16_t *open, int ntx, int tx0, int ty0, int tx1, int ty1)
+{
+    for (int ty = ty0; ty <= ty1; ty++) {
+        const uint16_t *o = open + (size_t)ty * ntx;
+        for (int tx = tx0; tx <= tx1; tx++)
+            if (o[tx])
+                return 0;
+    }
+    return 1;
+}
+
+/* The voxels of b's slices from the k-th in splatting order on, in the
+ * clip (the ones a block that ends early does not visit). */
+static uint64_t voxels_from(const splat_frame *f, const render_block *b, int k)
+{
+    const splat_list *l = f->list;
+    const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
+    uint64_t n = 0;
+    for (int nsl = b->hi[a] - b->lo[a]; k < nsl; k++) {
+        int sl = f->reverse ? b->hi[a] - 1 - k : b->lo[a] + k;
+        int r_lo = sl == b->lo[a] && b->row0 > b->lo[ar] ? b->row0 : b->lo[ar];
+        int r_hi = sl == b->hi[a] - 1 && b->row1 < b->hi[ar] ? b->row1 : b->hi[ar];
+        for (int r = r_lo; r < r_hi; r++) {
+            int c0 = b->lo[ac], c1 = b->hi[ac];
+            if (f->clip_on)
+                clip_columns(f, sl, r, &c0, &c1);
+            if (c0 >= c1)
+                continue;
+            size_t e0, e1, v0 = splat_list_find(l, sl, r, c0, &e0);
+            size_t v1 = c1 < l->ncol ? splat_list_find(l, sl, r, c1, &e1) : e0;
+            n += v1 - v0;
+        }
+    }
+    return n;
 }
 
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err)
@@ -592,9 +650,12 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
      * composite and clear (VolPack's luminance path does the same). */
     const int gray = f->gray != 0, spp = gray ? 2 : 4;
     size_t npix = (size_t)sw * (size_t)sh;
+    const int ntx = (sw + SPLAT_TILE - 1) >> SPLAT_TILE_SHIFT;
+    const int nty = (sh + SPLAT_TILE - 1) >> SPLAT_TILE_SHIFT;
     if (grow((void **)&b->img, &b->img_cap, (size_t)iw * ih * 4, sizeof(float), 0) ||
         grow((void **)&s->sheet, &s->sheet_cap, npix * spp, sizeof(float), 1) ||
-        grow((void **)&s->closed, &s->closed_cap, npix, 1, 0))
+        grow((void **)&s->closed, &s->closed_cap, npix + CLOSED_WORD, 1, 0) ||
+        grow((void **)&s->open, &s->open_cap, (size_t)ntx * nty, sizeof *s->open, 0))
         return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
     memset(b->img, 0, (size_t)iw * ih * 4 * sizeof(float));
     /* Shared slices (render_block): the first and last slice when the rows
@@ -607,7 +668,8 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
             return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
         memset(b->part[i], 0, (size_t)iw * ih * 4 * sizeof(float));
     }
-    int any_closed = init_closed(f, b, s->closed, sw, sh, mx, my);
+    long nopen = init_closed(f, b, s->closed, s->open, ntx, nty, sw, sh, mx, my);
+    int any_closed = nopen < (long)iw * ih;
 
     const splat_list *l = f->list;
     const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
@@ -642,6 +704,13 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
 
     int nsl = b->hi[a] - b->lo[a];
     for (int k = 0; k < nsl; k++) {
+        if (nopen == 0) {
+            /* Every pixel of the box is closed: the rest of the block is
+             * hidden (the whole block, when its worker's blocks in front
+             * closed them all). */
+            culled += voxels_from(f, b, k);
+            break;
+        }
         /* A unit boundary (fair_gate.h): another client's frame may take a
          * turn here, and a frame whose client left stops here. */
         if (f->unit && f->unit(f->unit_arg) != 0)
@@ -674,10 +743,38 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
             const float px = (float)(f->org[0] + sl * f->step[a][0] + r * f->step[ar][0] - bx);
             const float py = (float)(f->org[1] + sl * f->step[a][1] + r * f->step[ar][1] - by);
             int first_x = INT_MAX, first_y = 0, last_x = 0, last_y = 0;
+            const uint32_t *chunk = l->chunk_start + ((size_t)sl * l->nrow + r) * l->nchunk;
+            size_t run_end = v0; /* the voxels of the current chunk end here */
             for (size_t vi = v0; vi < v1; vi++) {
                 const splat_voxel vx = l->vox[vi];
                 if (vx.col >= c1)
                     break;
+                if (vi >= run_end && any_closed) {
+                    /* A new run (the voxels of one chunk of the row): if
+                     * the bounding box of its stamps lies on tiles with no
+                     * open pixel, every voxel of it would be culled below. */
+                    int kc = vx.col / SPLAT_CHUNK;
+                    run_end = chunk[kc + 1];
+                    size_t last = run_end - 1;
+                    while (last > vi && l->vox[last].col >= c1)
+                        last--;
+                    float Xa = px + vx.col * cdx, Ya = py + vx.col * cdy;
+                    float Xb = px + l->vox[last].col * cdx, Yb = py + l->vox[last].col * cdy;
+                    float x0f = (Xa < Xb ? Xa : Xb) + ox, x1f = (Xa < Xb ? Xb : Xa) + ox + kw;
+                    float y0f = (Ya < Yb ? Ya : Yb) + oy, y1f = (Ya < Yb ? Yb : Ya) + oy + kh;
+                    x0f = x0f > 0 ? x0f : 0;
+                    y0f = y0f > 0 ? y0f : 0;
+                    x1f = x1f < (float)(sw - 1) ? x1f : (float)(sw - 1);
+                    y1f = y1f < (float)(sh - 1) ? y1f : (float)(sh - 1);
+                    if (x0f <= x1f && y0f <= y1f &&
+                        tiles_closed(s->open, ntx, (int)x0f >> SPLAT_TILE_SHIFT,
+                                     (int)y0f >> SPLAT_TILE_SHIFT, (int)x1f >> SPLAT_TILE_SHIFT,
+                                     (int)y1f >> SPLAT_TILE_SHIFT)) {
+                        culled += last + 1 - vi;
+                        vi = last;
+                        continue;
+                    }
+                }
                 float X = px + vx.col * cdx, Y = py + vx.col * cdy;
                 if (!(X >= xlo && X < xhi && Y >= ylo && Y < yhi))
                     continue;
@@ -697,10 +794,10 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                      * walnut; every pixel keeps the image within the 0.02
                      * left at closing.) */
                     const uint8_t *cl = s->closed + origin;
-                    if (cl[cl_mid] &&
-                        stamp_closed(cl, (size_t)sw,
-                                     stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))].span,
-                                     kh)) {
+                    const stamp_info *t =
+                        &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
+                    if (cl[cl_mid] && (t->cj0 >= 0 ? stamp_closed_word(cl, (size_t)sw, t)
+                                                   : stamp_closed(cl, (size_t)sw, t->span, kh))) {
                         culled++;
                         continue;
                     }
@@ -764,12 +861,17 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                                 b->part[part], iw);
                 continue;
             }
-            if (rx0 < rx1 &&
-                (gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
-                                      b->img, iw, s->closed, ert)
-                      : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom, base,
-                                      b->img, iw, s->closed, ert)))
-                any_closed = 1;
+            if (rx0 < rx1) {
+                uint16_t *orow = s->open + (size_t)(y >> SPLAT_TILE_SHIFT) * ntx;
+                int nc = gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
+                                              base, b->img, iw, s->closed, ert, orow)
+                              : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
+                                              base, b->img, iw, s->closed, ert, orow);
+                if (nc) {
+                    nopen -= nc;
+                    any_closed = 1;
+                }
+            }
         }
         for (int y = y0; y < y1; y++)
             memset(s->sheet + ((size_t)y * sw + x0) * spp, 0,
@@ -779,39 +881,4 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     b->culled = culled;
     b->splat_ms = now_ms() - t0;
     return 0;
-}
-
-static int nearer_first(const void *pa, const void *pb)
-{
-    const render_block *a = *(render_block *const *)pa, *b = *(render_block *const *)pb;
-    return (a->depth < b->depth) - (a->depth > b->depth);
-}
-
-void splat_sort_blocks(render_block **order, int n)
-{
-    /* For a grid of boxes under an orthographic view, the depth of the box
-     * centres is monotone along each grid axis, so it is a visibility order. */
-    qsort(order, (size_t)n, sizeof *order, nearer_first);
-}
-
-void splat_composite_blocks(render_block *const *order, int n, float *dst, int dst_x0, int dst_y0,
-                            int dst_w, int dst_h)
-{
-    for (int k = 0; k < n; k++) {
-        const render_block *b = order[k];
-        int x0 = b->x0 > dst_x0 ? b->x0 : dst_x0;
-        int y0 = b->y0 > dst_y0 ? b->y0 : dst_y0;
-        int x1 = b->x1 < dst_x0 + dst_w ? b->x1 : dst_x0 + dst_w;
-        int y1 = b->y1 < dst_y0 + dst_h ? b->y1 : dst_y0 + dst_h;
-        int bw = b->x1 - b->x0;
-        for (int y = y0; y < y1; y++) {
-            const float *s = b->img + ((size_t)(y - b->y0) * bw + (x0 - b->x0)) * 4;
-            float *d = dst + ((size_t)(y - dst_y0) * dst_w + (x0 - dst_x0)) * 4;
-            for (int x = x0; x < x1; x++, s += 4, d += 4) {
-                if (s[3] <= 0)
-                    continue;
-                v4_store(d, v4_load(d) + v4_set1(1.0f - d[3]) * v4_load(s));
-            }
-        }
-    }
 }

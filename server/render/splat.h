@@ -11,9 +11,10 @@
  * Duff 1984).  Pixels whose accumulated opacity passes the early ray
  * termination threshold are closed: later voxels covering only closed pixels
  * are not splatted.  The block sub-images are finally composited front to
- * back in visibility order.  Blocks are slabs of whole sheets (see
- * splat_layout_blocks), so that this equals splatting one block.  splat_block and splat_composite_blocks are the
- * units the parallel renderer distributes; neither touches shared state.
+ * back in visibility order (server/parallel/parallel.c, the frame driver).
+ * Blocks are slabs of whole sheets (see "Blocks are slabs" below), so that
+ * this equals splatting one block.  splat_block is the unit the driver
+ * distributes; it touches no shared state.
  *
  * Empty space is never visited voxel by voxel: the voxels to splat come from
  * splat_list, per slice and row runs of non-transparent voxels built once
@@ -102,11 +103,12 @@ typedef struct splat_frame {
      * composited only inside its projection, so splats do not spill past
      * the volume's faces. */
     double dom_lo[3], dom_hi[3];
-    float ert_alpha;             /* early ray termination threshold (0.98) */
-    /* Optional: opacity already in front of every block (the frame so far,
-     * when blocks are splatted front to back one after another); pixels at
-     * or past ert_alpha there are closed from the start.  NULL: none. */
-    const float *occlusion;      /* premultiplied RGBA, alpha used */
+    float ert_alpha;             /* early ray termination threshold (render.c);
+                                    > 1: nothing closes, every voxel is splatted */
+    /* Optional: opacity already in front of the block (its worker's blocks
+     * before it: parallel.h), one float per pixel; pixels at or past
+     * ert_alpha there are closed from the start.  NULL: none. */
+    const float *occlusion;
     int occ_x0, occ_y0, occ_w, occ_h; /* its window in the splat image */
     /* Optional: called before every sheet of a block, on whichever thread
      * splats it (the frame's unit boundary: render.c's frame_unit); a
@@ -135,7 +137,7 @@ typedef struct render_block {
     size_t img_cap;              /* floats allocated */
     double depth;                /* depth of the box centre (larger = nearer) */
     uint64_t splats;             /* voxels splatted (the work count) */
-    uint64_t culled;             /* voxels skipped by early ray termination */
+    uint64_t culled;             /* voxels skipped behind closed pixels (occlusion culling) */
     double splat_ms;             /* time spent in splat_block */
 } render_block;
 
@@ -146,7 +148,16 @@ typedef struct splat_scratch {
     size_t sheet_cap;            /* floats */
     uint8_t *closed;             /* 1 = pixel past early ray termination */
     size_t closed_cap;
+    uint16_t *open;              /* open pixels per SPLAT_TILE x SPLAT_TILE tile of closed */
+    size_t open_cap;
 } splat_scratch;
+
+/* The coarse opacity map's tile side, pixels (a power of two): splat_block
+ * keeps the number of open pixels of each tile of the sheet buffer, and
+ * skips a run of SPLAT_CHUNK voxels of a row whose stamps all fall on
+ * tiles without one.  8: a run at unit scale spans about 3 x 2 tiles. */
+#define SPLAT_TILE_SHIFT 3
+#define SPLAT_TILE (1 << SPLAT_TILE_SHIFT)
 
 void splat_scratch_free(splat_scratch *s);
 void render_block_free(render_block *b);
@@ -166,17 +177,8 @@ void render_block_free(render_block *b);
  * two partial sheets are added before the sum is composited
  * (render_block), which is again the one sheet buffer.  The image equals
  * one block's but for float rounding and early ray termination, which a
- * block behind cannot see (< 0.02 of the colour).
- *
- * Cuts the n[0] x n[1] x n[2] volume into min(want, n[axis]) slabs of
- * whole sheets of (nearly) equal thickness along axis, written to blocks
- * (room for `want`).  Returns the number written (>= 1). */
-int splat_layout_blocks(const int n[3], int axis, int want, render_block *blocks);
-
-/* The number of blocks a frame uses: P x R, capped at max_blocks.  (More
- * blocks than asked would lose early termination across block borders:
- * measured, cache-sized 64^3 blocks were slower on 256^3 volumes.) */
-int splat_block_count(const int n[3], int workers, int blocks_per_worker, int max_blocks);
+ * block behind cannot see (< 0.02 of the colour).  The slabs themselves
+ * are cut by the plan (server/parallel/assign.h). */
 
 /* Sets b's screen bounding box and depth for this frame. */
 void splat_block_bounds(const splat_frame *f, render_block *b);
@@ -191,17 +193,21 @@ static inline void splat_block_shared(const render_block *b, int axis, int ax_ro
 }
 
 /* Splats block b into its sub-image b->img (and its shared slices into
- * b->part, setting b->shared).  Errors: 500 no memory. */
+ * b->part, setting b->shared).
+ *
+ * Occlusion culling (the splatting analogue of VolPack's skipping of
+ * voxels behind opaque intermediate-image pixels, Lacroute & Levoy 1994):
+ * a pixel whose accumulated opacity (f->occlusion in front
+ * of the block, then the block's own sheets) reaches f->ert_alpha is
+ * closed, and nothing is splatted where every pixel a stamp writes is
+ * closed.  The test is made at four grains, each skipping only voxels
+ * the finer one would skip, so that they change no pixel: the block (all
+ * of its box closed: nothing to do), the sheet (all closed: the block
+ * ends), a run of SPLAT_CHUNK voxels of a row (its stamps' bounding box
+ * on tiles with no open pixel: the run is stepped over through the list's
+ * chunk index without reading its voxels), and the voxel (every pixel of
+ * its stamp closed).  b->culled counts the voxels so skipped.
+ * Errors: 500 no memory. */
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err);
-
-/* Sorts blocks front to back (nearest first). */
-void splat_sort_blocks(render_block **order, int n);
-
-/* Composites the blocks (in the order given, front first) under dst, an
- * image of dst_w x dst_h premultiplied RGBA pixels covering the splat image
- * from (dst_x0, dst_y0): dst = dst + (1 - dst.alpha) * block.  Starting
- * from a transparent dst this is the front-to-back over of the blocks. */
-void splat_composite_blocks(render_block *const *order, int n, float *dst, int dst_x0, int dst_y0,
-                            int dst_w, int dst_h);
 
 #endif

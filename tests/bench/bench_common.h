@@ -299,27 +299,56 @@ typedef struct bench_vp {
  * (the fair comparison); else luminance with one white material, VolPack's
  * fastest classified path.  One context at a time: the tables VolPack
  * keeps pointers to are static. */
+/* The opaque alpha band of bench_cull, in data values t = (d - min) / (max
+ * - min): 0 at the minimum, 0.9 per unit from t = 0.05 on, linear between
+ * (dense opaque material, where occlusion culling matters). */
+#define BENCH_OPAQUE_T 0.05
+#define BENCH_OPAQUE_A 0.9
+
+static inline void bench_opaque_params(render_params *p, const volume *v)
+{
+    float span = v->max - v->min;
+    p->nalpha = 3;
+    p->alpha[0] = (tf_alpha_point){v->min, 0};
+    p->alpha[1] = (tf_alpha_point){v->min + (float)BENCH_OPAQUE_T * span, (float)BENCH_OPAQUE_A};
+    p->alpha[2] = (tf_alpha_point){v->max, (float)BENCH_OPAQUE_A};
+}
+
+/* bench_vp_open with the default ramp (opaque 0) or bench_opaque_params'
+ * band (opaque 1). */
+static inline void bench_vp_open_tf(bench_vp *b, const bench_volume *bv, int same_tf, int opaque);
+
 static inline void bench_vp_open(bench_vp *b, const bench_volume *bv, int same_tf)
 {
+    bench_vp_open_tf(b, bv, same_tf, 0);
+}
+
+static inline void bench_vp_open_tf(bench_vp *b, const bench_volume *bv, int same_tf, int opaque)
+{
     const volume *v = bv->v;
-    const int n = v->nx, channels = same_tf ? 3 : 1;
-    size_t nv = (size_t)n * n * n;
+    const int nx = v->nx, ny = v->ny, nz = v->nz, channels = same_tf ? 3 : 1;
+    size_t nv = (size_t)nx * ny * nz;
     vpContext *vpc = vpCreateContext();
     vp_voxel *vox = malloc(nv * sizeof *vox);
-    VP_CHECK(vpSetVolumeSize(vpc, n, n, n));
+    VP_CHECK(vpSetVolumeSize(vpc, nx, ny, nz));
     VP_CHECK(vpSetVoxelSize(vpc, sizeof(vp_voxel), 3, 2, 1));
     VP_CHECK(vpSetVoxelField(vpc, 0, sizeof(short), (int)offsetof(vp_voxel, normal), VP_NORM_MAX));
     VP_CHECK(vpSetVoxelField(vpc, 1, 1, (int)offsetof(vp_voxel, density), 255));
     VP_CHECK(vpSetVoxelField(vpc, 2, 1, (int)offsetof(vp_voxel, gradient), VP_GRAD_MAX));
-    VP_CHECK(vpSetRawVoxels(vpc, vox, (int)(nv * sizeof *vox), sizeof *vox, n * (int)sizeof *vox,
-                            n * n * (int)sizeof *vox));
+    VP_CHECK(vpSetRawVoxels(vpc, vox, (int)(nv * sizeof *vox), sizeof *vox, nx * (int)sizeof *vox,
+                            nx * ny * (int)sizeof *vox));
     VP_CHECK(vpVolumeNormals(vpc, bv->u8, (int)nv, 1, 2, 0));
     /* The same opacity per unit as splatd's default ramp: 0 at the minimum,
      * 0.4 at the maximum, linear in between. */
     static float density_ramp[256];
     for (int d = 0; d < 256; d++) {
         double t = v->max > v->min ? (d - v->min) / (v->max - v->min) : 0;
-        density_ramp[d] = (float)(t <= 0 ? 0 : t >= 1 ? 0.4 : 0.4 * t);
+        if (opaque)
+            density_ramp[d] = (float)(t <= 0                ? 0
+                                      : t >= BENCH_OPAQUE_T ? BENCH_OPAQUE_A
+                                                            : BENCH_OPAQUE_A * t / BENCH_OPAQUE_T);
+        else
+            density_ramp[d] = (float)(t <= 0 ? 0 : t >= 1 ? 0.4 : 0.4 * t);
     }
     VP_CHECK(vpSetClassifierTable(vpc, 0, 1, density_ramp, sizeof density_ramp));
     VP_CHECK(vpSetd(vpc, VP_MIN_VOXEL_OPACITY, 0.001));
@@ -362,7 +391,9 @@ static inline void bench_vp_open(bench_vp *b, const bench_volume *bv, int same_t
     VP_CHECK(vpEnable(vpc, VP_LIGHT_BOTH_SIDES, 1));
     /* Same scale as splatd's ZOOM 1: the bounding sphere of the voxel
      * centres fits the image; VolPack scales the longest side to 1. */
-    double half = 0.5 * sqrt(3.0) * (n - 1) / n;
+    const int longest = nx > ny ? (nx > nz ? nx : nz) : (ny > nz ? ny : nz);
+    double half = 0.5 * sqrt((double)(nx - 1) * (nx - 1) + (double)(ny - 1) * (ny - 1) +
+                             (double)(nz - 1) * (nz - 1)) / longest;
     VP_CHECK(vpCurrentMatrix(vpc, VP_PROJECT));
     VP_CHECK(vpIdentityMatrix(vpc));
     VP_CHECK(vpWindow(vpc, VP_PARALLEL, -half, half, -half, half, -half, half));
