@@ -86,8 +86,9 @@ $(BIN)/splatview: $(CLIENT_OBJ) $(COMMON_OBJ)
 	$(CC) $^ -o $@ $(CLIENT_LIBS) $(EXTRA_CFLAGS)
 
 # Unit tests link against every server object except main.o, and the
-# client's frame decoders (client/framedec.c: zlib, libturbojpeg).
-$(BUILD)/tests/%: tests/unit/%.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/framedec.o
+# client's frame decoders (client/framedec.c: zlib, libturbojpeg) and model
+# (client/model.c: the vocabulary test holds it to the server's).
+$(BUILD)/tests/%: tests/unit/%.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/framedec.o $(BUILD)/client/model.o
 	@mkdir -p $(dir $@)
 	$(CC) $(SERVER_CFLAGS) $(shell pkg-config --cflags cmocka) $^ -o $@ $(SERVER_LIBS) $(shell pkg-config --libs cmocka libturbojpeg)
 

@@ -1,5 +1,6 @@
 #include "client/model.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -10,20 +11,7 @@
 #include "client/config.h"
 #include "proto/frame.h"
 #include "proto/tokenize.h"
-
-const char *const cmap_names[NPRESETS] = {"gray", "hot", "cool", "rainbow", "bone"};
-
-/* server/render/colormap.c's presets on t in [0,1]: t r g b. */
-static const struct {
-    int n;
-    double p[5][4];
-} presets[NPRESETS] = {
-    {2, {{0, 0, 0, 0}, {1, 1, 1, 1}}},
-    {4, {{0, 0.0416, 0, 0}, {0.375, 1, 0, 0}, {0.75, 1, 1, 0}, {1, 1, 1, 1}}},
-    {2, {{0, 0, 1, 1}, {1, 1, 0, 1}}},
-    {5, {{0, 0, 0, 1}, {0.25, 0, 1, 1}, {0.5, 0, 1, 0}, {0.75, 1, 1, 0}, {1, 1, 0, 0}}},
-    {4, {{0, 0, 0, 0}, {0.375, 0.319, 0.319, 0.444}, {0.75, 0.652, 0.777, 0.777}, {1, 1, 1, 1}}},
-};
+#include "proto/vocab.h"
 
 void model_reset_view(model *m)
 {
@@ -104,11 +92,11 @@ void model_colour_at(const model *m, double x, double lo, double hi, double rgb[
         memcpy(pts, m->color, sizeof(double) * 4 * (size_t)n);
     } else {
         int c = m->colormap >= 0 && m->colormap < NPRESETS ? m->colormap : 0;
-        n = presets[c].n;
+        n = vocab_cmap_presets[c].n;
         for (int i = 0; i < n; i++) {
-            pts[i][0] = lo + presets[c].p[i][0] * (hi - lo);
+            pts[i][0] = lo + vocab_cmap_presets[c].p[i][0] * (hi - lo);
             for (int k = 1; k < 4; k++)
-                pts[i][k] = presets[c].p[i][k];
+                pts[i][k] = vocab_cmap_presets[c].p[i][k];
         }
     }
     if (x <= pts[0][0] || n == 1) {
@@ -192,15 +180,15 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
             int c = m->colormap >= 0 && m->colormap < NPRESETS ? m->colormap : 0;
             if (!append(buf, n, &pos, "COLORMAP"))
                 return false;
-            for (int i = 0; i < presets[c].n; i++)
+            for (int i = 0; i < vocab_cmap_presets[c].n; i++)
                 if (!append(buf, n, &pos, " %.9g %.4g %.4g %.4g",
-                            m->range_lo + presets[c].p[i][0] * (m->range_hi - m->range_lo),
-                            presets[c].p[i][1], presets[c].p[i][2], presets[c].p[i][3]))
+                            m->range_lo + vocab_cmap_presets[c].p[i][0] * (m->range_hi - m->range_lo),
+                            vocab_cmap_presets[c].p[i][1], vocab_cmap_presets[c].p[i][2], vocab_cmap_presets[c].p[i][3]))
                     return false;
             return true;
         }
         if (m->colormap != CMAP_CUSTOM)
-            return append(buf, n, &pos, "COLORMAP %s", cmap_names[m->colormap]);
+            return append(buf, n, &pos, "COLORMAP %s", vocab_colormaps.names[m->colormap]);
         if (!append(buf, n, &pos, "COLORMAP"))
             return false;
         for (int i = 0; i < m->ncolor; i++)
@@ -234,10 +222,12 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
                       m->light[i].intensity);
     }
     case CH_RENDERER:
-        return append(buf, n, &pos, "RENDERER %s", m->renderer == REN_SLICE ? "SLICE" : "SPLAT");
+        return append(buf, n, &pos, "RENDERER %s",
+                      vocab_renderers.names[m->renderer == REN_SLICE ? REN_SLICE : REN_SPLAT]);
     case CH_KERNEL:
         return append(buf, n, &pos, "KERNEL %s",
-                      m->kernel == KER_BOX ? "BOX" : m->kernel == KER_TENT ? "TENT" : "GAUSS");
+                      vocab_kernels.names[m->kernel >= 0 && m->kernel < vocab_kernels.n ? m->kernel
+                                                                                      : KER_GAUSS]);
     case CH_WORKERS: {
         long w = lround(m->workers);
         if (w < 1)
@@ -268,207 +258,371 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
     return false;
 }
 
-static bool num(const char *w, double *out) { return proto_parse_double(w, out); }
+/* model_apply: the line is parsed once by the vocabulary (vocab_parse: the
+ * command, its arity), then one function per modeled command reads its
+ * arguments against the vocabulary's names and limits.  Each parses into
+ * locals and stores only when every argument is good. */
 
-static int find_name(const char *w, const char *const *names, int n)
+typedef long long (*apply_fn)(model *m, int argc, char **argv);
+
+/* A number in lo..hi, as the server's arg_double reads it. */
+static bool num_in(const char *w, double lo, double hi, double *out)
 {
-    for (int i = 0; i < n; i++)
-        if (strcasecmp(w, names[i]) == 0)
-            return i;
-    return -1;
+    double v;
+    if (!proto_parse_double(w, &v) || v < lo || v > hi)
+        return false;
+    *out = v;
+    return true;
 }
+
+static bool long_in(const char *w, long lo, long hi, long *out)
+{
+    long v;
+    if (!proto_parse_long(w, &v) || v < lo || v > hi)
+        return false;
+    *out = v;
+    return true;
+}
+
+/* Data values: any finite number a float holds (the server's -3e38..3e38). */
+#define DATA_MAX 3e38
+
+static long long apply_open(model *m, int argc, char **argv)
+{
+    if (argc == 6) {
+        long d;
+        for (int i = 2; i < 5; i++)
+            if (!long_in(argv[i], 1, VOCAB_RAW_DIM_MAX, &d))
+                return -1;
+        if (vocab_lookup(&vocab_raw_types, argv[5]) < 0)
+            return -1;
+    } else if (argc != 2) {
+        return -1;
+    }
+    char open[sizeof m->open];
+    size_t pos = 0;
+    append(open, sizeof open, &pos, "OPEN");
+    for (int i = 1; i < argc; i++) {
+        /* back to one protocol word each (a quoted path stays quoted) */
+        char word[2 * 1024 + 3];
+        if (!proto_quote_word(argv[i], word, sizeof word) ||
+            !append(open, sizeof open, &pos, " %s", word))
+            return -1;
+    }
+    memcpy(m->open, open, pos + 1);
+    m->var[0] = '\0';
+    m->time = 0;
+    /* A new file starts unflipped, at index 0, at its own spacing. */
+    memset(m->flip, 0, sizeof m->flip);
+    m->nextra = 0;
+    m->extra_sel = 0;
+    m->have_spacing = false;
+    m->exag = 1;
+    return CHBIT(CH_OPEN) | CHBIT(CH_VAR) | CHBIT(CH_TIME) | CHBIT(CH_FLIPX) | CHBIT(CH_FLIPY) |
+           CHBIT(CH_FLIPZ);
+}
+
+static long long apply_var(model *m, int argc, char **argv)
+{
+    if (argc == 3) /* VAR <name> FULL: sent as it is (the channel has no FULL) */
+        return strcasecmp(argv[2], "FULL") == 0 ? 0 : -1;
+    if (strlen(argv[1]) >= sizeof m->var)
+        return -1;
+    snprintf(m->var, sizeof m->var, "%s", argv[1]);
+    m->time = 0;
+    return CHBIT(CH_VAR);
+}
+
+static long long apply_time(model *m, int argc, char **argv)
+{
+    long t;
+    if (!long_in(argv[1], 0, LONG_MAX, &t))
+        return -1;
+    m->time = (double)t;
+    return CHBIT(CH_TIME);
+}
+
+static long long apply_view(model *m, int argc, char **argv)
+{
+    double az, el, roll = 0;
+    if (!num_in(argv[1], -VOCAB_AZIMUTH_MAX, VOCAB_AZIMUTH_MAX, &az) ||
+        !num_in(argv[2], -VOCAB_ELEVATION_MAX, VOCAB_ELEVATION_MAX, &el) ||
+        (argc == 4 && !num_in(argv[3], -VOCAB_AZIMUTH_MAX, VOCAB_AZIMUTH_MAX, &roll)))
+        return -1;
+    m->azimuth = az;
+    m->elevation = el;
+    m->roll = roll;
+    return CHBIT(CH_VIEW);
+}
+
+static long long apply_zoom(model *m, int argc, char **argv)
+{
+    double z;
+    if (!num_in(argv[1], VOCAB_ZOOM_MIN, VOCAB_ZOOM_MAX, &z))
+        return -1;
+    m->zoom = z;
+    return CHBIT(CH_ZOOM);
+}
+
+/* Control points in non-decreasing data order, compared as the 32-bit
+ * floats the server stores. */
+static bool increasing(const double *v, int n, int stride)
+{
+    for (int i = 1; i < n; i++)
+        if ((float)v[i * stride] < (float)v[(i - 1) * stride])
+            return false;
+    return true;
+}
+
+static long long apply_colormap(model *m, int argc, char **argv)
+{
+    if (argc == 2) {
+        int k = vocab_lookup(&vocab_colormaps, argv[1]);
+        if (k < 0)
+            return -1;
+        m->colormap = k;
+        return CHBIT(CH_COLORMAP);
+    }
+    int nargs = argc - 1;
+    if (nargs % 4 != 0 || nargs / 4 > COLOR_MAX_POINTS)
+        return -1;
+    double pts[COLOR_MAX_POINTS][4];
+    for (int i = 0; i < nargs; i++)
+        if (!num_in(argv[1 + i], i % 4 ? 0 : -DATA_MAX, i % 4 ? 1 : DATA_MAX, &pts[i / 4][i % 4]))
+            return -1;
+    if (!increasing(&pts[0][0], nargs / 4, 4))
+        return -1;
+    m->ncolor = nargs / 4;
+    memcpy(m->color, pts, sizeof(double) * 4 * (size_t)m->ncolor);
+    m->colormap = CMAP_CUSTOM;
+    return CHBIT(CH_COLORMAP);
+}
+
+static long long apply_opacity(model *m, int argc, char **argv)
+{
+    if (strcasecmp(argv[1], "AUTO") == 0) /* the server measures the band (STATE brings it) */
+        return 0;
+    int nargs = argc - 1;
+    if (nargs % 2 != 0 || nargs / 2 > ALPHA_MAX_POINTS)
+        return -1;
+    alpha_band b = {.n = nargs / 2};
+    double va[2 * ALPHA_MAX_POINTS];
+    for (int i = 0; i < nargs; i++)
+        if (!num_in(argv[1 + i], i % 2 ? 0 : -DATA_MAX, i % 2 ? 1 : DATA_MAX, &va[i]))
+            return -1;
+    if (!increasing(va, b.n, 2))
+        return -1;
+    for (int i = 0; i < b.n; i++) {
+        b.v[i] = va[2 * i];
+        b.a[i] = va[2 * i + 1];
+    }
+    m->alpha = b;
+    return CHBIT(CH_OPACITY);
+}
+
+static long long apply_iso(model *m, int argc, char **argv)
+{
+    if (argc == 2) {
+        if (strcasecmp(argv[1], "OFF") != 0)
+            return -1;
+        m->iso_on = false;
+        return CHBIT(CH_ISO);
+    }
+    double v, w, a;
+    if (argc != 4 || !num_in(argv[1], -DATA_MAX, DATA_MAX, &v) ||
+        !num_in(argv[2], 1e-30, DATA_MAX, &w) || !num_in(argv[3], 0, 1, &a))
+        return -1;
+    m->iso_on = true;
+    m->iso_value = v;
+    m->iso_width = w;
+    m->iso_opacity = a;
+    return CHBIT(CH_ISO);
+}
+
+static long long apply_shade(model *m, int argc, char **argv)
+{
+    int on = vocab_lookup(&vocab_switch, argv[1]);
+    double x[4];
+    if (on < 0 || (argc != 2 && argc != 6))
+        return -1;
+    if (argc == 6) {
+        for (int i = 0; i < 3; i++)
+            if (!num_in(argv[2 + i], 0, 1, &x[i]))
+                return -1;
+        if (!num_in(argv[5], VOCAB_SHININESS_MIN, VOCAB_SHININESS_MAX, &x[3]))
+            return -1;
+        m->shade_coeffs = true;
+        m->ka = x[0];
+        m->kd = x[1];
+        m->ks = x[2];
+        m->shininess = x[3];
+    }
+    m->shade_on = on == 1;
+    return CHBIT(CH_SHADE);
+}
+
+static long long apply_light(model *m, int argc, char **argv)
+{
+    long i;
+    double d[3], inten;
+    if (!long_in(argv[1], 0, VOCAB_LIGHTS - 1, &i))
+        return -1;
+    for (int k = 0; k < 3; k++)
+        if (!num_in(argv[2 + k], -1e6, 1e6, &d[k]))
+            return -1;
+    if (!num_in(argv[5], 0, VOCAB_LIGHT_INTENSITY_MAX, &inten) ||
+        sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) < 1e-9) /* the server's zero direction */
+        return -1;
+    m->light[i].azimuth = atan2(d[0], d[2]) * 180 / M_PI;
+    m->light[i].elevation = atan2(d[1], hypot(d[0], d[2])) * 180 / M_PI;
+    m->light[i].intensity = inten;
+    return CHBIT(CH_LIGHT0 + (int)i);
+}
+
+static long long apply_renderer(model *m, int argc, char **argv)
+{
+    int k = vocab_lookup(&vocab_renderers, argv[1]);
+    if (k < 0)
+        return -1;
+    m->renderer = k;
+    return CHBIT(CH_RENDERER);
+}
+
+static long long apply_kernel(model *m, int argc, char **argv)
+{
+    int k = vocab_lookup(&vocab_kernels, argv[1]);
+    if (k < 0)
+        return -1;
+    m->kernel = k;
+    return CHBIT(CH_KERNEL);
+}
+
+static long long apply_workers(model *m, int argc, char **argv)
+{
+    long t, b = 0;
+    if (!long_in(argv[1], 1, VOCAB_WORKERS_MAX, &t) ||
+        (argc >= 3 && !long_in(argv[2], 1, VOCAB_BLOCKS_MAX, &b)))
+        return -1;
+    if (argc == 4) /* an assignment: sent as it is (the channel has none) */
+        return vocab_lookup(&vocab_assigns, argv[3]) < 0 ? -1 : 0;
+    m->workers = (double)t;
+    m->blocks = (int)b;
+    return CHBIT(CH_WORKERS);
+}
+
+static long long apply_quality(model *m, int argc, char **argv)
+{
+    double q;
+    if (!num_in(argv[1], VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, &q))
+        return -1;
+    m->quality = q;
+    return CHBIT(CH_QUALITY);
+}
+
+/* FORMAT <pixfmt> [encoding] [level|quality] [delta] (docs/protocol.md):
+ * checked as the server checks it; zlib is modeled (delta is the client's
+ * own choice, m->delta), raw and jpeg are sent as they are (the client
+ * decodes any). */
+static long long apply_format(model *m, int argc, char **argv)
+{
+    int pf = vocab_lookup(&vocab_pixfmts, argv[1]);
+    int n = argc - 2;
+    bool delta = n > 0 && strcasecmp(argv[argc - 1], "delta") == 0;
+    if (delta)
+        n--;
+    int enc = ENC_ZLIB;
+    if (pf < 0 || n > 2 || (n >= 1 && (enc = vocab_lookup(&vocab_encodings, argv[2])) < 0))
+        return -1;
+    long level = -1;
+    if (n == 2 && !(enc == ENC_JPEG
+                        ? long_in(argv[3], VOCAB_JPEG_QUALITY_MIN, VOCAB_JPEG_QUALITY_MAX, &level)
+                        : long_in(argv[3], 0, VOCAB_ZLIB_LEVEL_MAX, &level)))
+        return -1;
+    if (enc == ENC_JPEG && (pf == PIX_RGBA8 || delta))
+        return -1;
+    if (enc != ENC_ZLIB)
+        return 0;
+    m->pixfmt = pf;
+    if (level >= 0)
+        m->zlevel = (double)level;
+    return CHBIT(CH_FORMAT);
+}
+
+static long long apply_flip(model *m, int argc, char **argv)
+{
+    int axis = vocab_lookup(&vocab_axes, argv[1]), on = vocab_lookup(&vocab_switch, argv[2]);
+    if (axis < 0 || on < 0)
+        return -1;
+    m->flip[axis] = on == 1;
+    return CHBIT(CH_FLIPX + axis);
+}
+
+static long long apply_reset(model *m, int argc, char **argv)
+{
+    model_reset_view(m);
+    return (long long)APPLY_RESET | CH_VIEW_BITS;
+}
+
+/* Commands the model does not hold, checked against the vocabulary's
+ * limits and names all the same (a line the server refuses is -1). */
+static long long check_size(model *m, int argc, char **argv)
+{
+    long w, h;
+    return long_in(argv[1], VOCAB_IMAGE_MIN, VOCAB_IMAGE_MAX, &w) &&
+                   long_in(argv[2], VOCAB_IMAGE_MIN, VOCAB_IMAGE_MAX, &h)
+               ? 0
+               : -1;
+}
+
+static long long check_pan(model *m, int argc, char **argv)
+{
+    double dx, dy;
+    return num_in(argv[1], -VOCAB_PAN_MAX, VOCAB_PAN_MAX, &dx) &&
+                   num_in(argv[2], -VOCAB_PAN_MAX, VOCAB_PAN_MAX, &dy)
+               ? 0
+               : -1;
+}
+
+static long long check_stereo(model *m, int argc, char **argv)
+{
+    double deg;
+    if (argc == 2)
+        return strcasecmp(argv[1], "OFF") == 0 ? 0 : -1;
+    return num_in(argv[1], VOCAB_STEREO_MIN_DEG, VOCAB_STEREO_MAX_DEG, &deg) &&
+                   vocab_lookup(&vocab_stereo_modes, argv[2]) >= 0
+               ? 0
+               : -1;
+}
+
+/* The commands the model holds (and checks); the others are sent as they
+ * are. */
+static const apply_fn apply_table[VC_NCOMMANDS] = {
+    [VC_OPEN] = apply_open,         [VC_VAR] = apply_var,
+    [VC_TIME] = apply_time,         [VC_VIEW] = apply_view,
+    [VC_ZOOM] = apply_zoom,         [VC_COLORMAP] = apply_colormap,
+    [VC_OPACITY] = apply_opacity,   [VC_ISO] = apply_iso,
+    [VC_SHADE] = apply_shade,       [VC_LIGHT] = apply_light,
+    [VC_RENDERER] = apply_renderer, [VC_KERNEL] = apply_kernel,
+    [VC_WORKERS] = apply_workers,   [VC_QUALITY] = apply_quality,
+    [VC_FORMAT] = apply_format,     [VC_FLIP] = apply_flip,
+    [VC_RESET] = apply_reset,
+    [VC_SIZE] = check_size,         [VC_PAN] = check_pan,
+    [VC_STEREO] = check_stereo,
+};
 
 long long model_apply(model *m, const char *line)
 {
     char copy[PROTO_MAX_LINE + 1];
-    char *w[PROTO_MAX_WORDS];
     snprintf(copy, sizeof copy, "%s", line);
-    int nw = proto_tokenize(copy, w, PROTO_MAX_WORDS);
-    if (nw <= 0)
+    vocab_request rq;
+    switch (vocab_parse(copy, &rq)) {
+    case VOCAB_OK:
+        break;
+    case VOCAB_EMPTY:
         return 0;
-    const char *c = w[0];
-    double x[8];
-    if (!strcasecmp(c, "OPEN")) {
-        if (nw < 2)
-            return -1;
-        size_t pos = 0;
-        m->open[0] = '\0';
-        append(m->open, sizeof m->open, &pos, "OPEN");
-        for (int i = 1; i < nw; i++) {
-            /* back to one protocol word each (a quoted path stays quoted) */
-            char word[2 * 1024 + 3];
-            if (!proto_quote_word(w[i], word, sizeof word))
-                return -1;
-            append(m->open, sizeof m->open, &pos, " %s", word);
-        }
-        m->var[0] = '\0';
-        m->time = 0;
-        /* A new file starts unflipped, at index 0, at its own spacing. */
-        memset(m->flip, 0, sizeof m->flip);
-        m->nextra = 0;
-        m->extra_sel = 0;
-        m->have_spacing = false;
-        m->exag = 1;
-        return CHBIT(CH_OPEN) | CHBIT(CH_VAR) | CHBIT(CH_TIME) | CHBIT(CH_FLIPX) |
-               CHBIT(CH_FLIPY) | CHBIT(CH_FLIPZ);
+    default:
+        return -1; /* the server answers ERR 400 */
     }
-    if (!strcasecmp(c, "VAR")) {
-        if (nw != 2 || strlen(w[1]) >= sizeof m->var)
-            return -1;
-        snprintf(m->var, sizeof m->var, "%s", w[1]);
-        m->time = 0;
-        return CHBIT(CH_VAR);
-    }
-    if (!strcasecmp(c, "TIME")) {
-        long t;
-        if (nw != 2 || !proto_parse_long(w[1], &t) || t < 0)
-            return -1;
-        m->time = (double)t;
-        return CHBIT(CH_TIME);
-    }
-    if (!strcasecmp(c, "VIEW")) {
-        if ((nw != 3 && nw != 4) || !num(w[1], &x[0]) || !num(w[2], &x[1]) ||
-            (nw == 4 && !num(w[3], &x[2])))
-            return -1;
-        m->azimuth = x[0];
-        m->elevation = x[1];
-        m->roll = nw == 4 ? x[2] : 0;
-        return CHBIT(CH_VIEW);
-    }
-    if (!strcasecmp(c, "ZOOM")) {
-        if (nw != 2 || !num(w[1], &x[0]) || x[0] <= 0)
-            return -1;
-        m->zoom = x[0];
-        return CHBIT(CH_ZOOM);
-    }
-    if (!strcasecmp(c, "COLORMAP")) {
-        if (nw == 2) {
-            int k = find_name(w[1], cmap_names, NPRESETS);
-            if (k < 0)
-                return -1;
-            m->colormap = k;
-            return CHBIT(CH_COLORMAP);
-        }
-        if (nw < 5 || (nw - 1) % 4 != 0 || (nw - 1) / 4 > COLOR_MAX_POINTS)
-            return -1;
-        double pts[COLOR_MAX_POINTS][4];
-        for (int i = 1; i < nw; i++)
-            if (!num(w[i], &pts[(i - 1) / 4][(i - 1) % 4]))
-                return -1;
-        m->ncolor = (nw - 1) / 4;
-        memcpy(m->color, pts, sizeof(double) * 4 * (size_t)m->ncolor);
-        m->colormap = CMAP_CUSTOM;
-        return CHBIT(CH_COLORMAP);
-    }
-    if (!strcasecmp(c, "OPACITY")) {
-        if (nw < 3 || (nw - 1) % 2 != 0 || (nw - 1) / 2 > ALPHA_MAX_POINTS)
-            return -1;
-        alpha_band b = {.n = (nw - 1) / 2};
-        for (int i = 0; i < b.n; i++)
-            if (!num(w[1 + 2 * i], &b.v[i]) || !num(w[2 + 2 * i], &b.a[i]))
-                return -1;
-        m->alpha = b;
-        return CHBIT(CH_OPACITY);
-    }
-    if (!strcasecmp(c, "ISO")) {
-        if (nw == 2 && !strcasecmp(w[1], "OFF")) {
-            m->iso_on = false;
-            return CHBIT(CH_ISO);
-        }
-        if (nw != 4 || !num(w[1], &x[0]) || !num(w[2], &x[1]) || !num(w[3], &x[2]))
-            return -1;
-        m->iso_on = true;
-        m->iso_value = x[0];
-        m->iso_width = x[1];
-        m->iso_opacity = x[2];
-        return CHBIT(CH_ISO);
-    }
-    if (!strcasecmp(c, "SHADE")) {
-        if (nw < 2 || (strcasecmp(w[1], "ON") && strcasecmp(w[1], "OFF")))
-            return -1;
-        if (nw == 6) {
-            for (int i = 0; i < 4; i++)
-                if (!num(w[2 + i], &x[i]))
-                    return -1;
-            m->shade_coeffs = true;
-            m->ka = x[0];
-            m->kd = x[1];
-            m->ks = x[2];
-            m->shininess = x[3];
-        } else if (nw != 2) {
-            return -1;
-        }
-        m->shade_on = !strcasecmp(w[1], "ON");
-        return CHBIT(CH_SHADE);
-    }
-    if (!strcasecmp(c, "LIGHT")) {
-        long i;
-        if (nw != 6 || !proto_parse_long(w[1], &i) || i < 0 || i > 1)
-            return -1;
-        for (int k = 0; k < 4; k++)
-            if (!num(w[2 + k], &x[k]))
-                return -1;
-        if (x[0] == 0 && x[1] == 0 && x[2] == 0)
-            return -1;
-        m->light[i].azimuth = atan2(x[0], x[2]) * 180 / M_PI;
-        m->light[i].elevation = atan2(x[1], hypot(x[0], x[2])) * 180 / M_PI;
-        m->light[i].intensity = x[3];
-        return CHBIT(CH_LIGHT0 + (int)i);
-    }
-    if (!strcasecmp(c, "RENDERER")) {
-        static const char *const names[] = {"SPLAT", "SLICE"};
-        int k = nw == 2 ? find_name(w[1], names, 2) : -1;
-        if (k < 0)
-            return -1;
-        m->renderer = k;
-        return CHBIT(CH_RENDERER);
-    }
-    if (!strcasecmp(c, "KERNEL")) {
-        static const char *const names[] = {"GAUSS", "BOX", "TENT"};
-        int k = nw == 2 ? find_name(w[1], names, 3) : -1;
-        if (k < 0)
-            return -1;
-        m->kernel = k;
-        return CHBIT(CH_KERNEL);
-    }
-    if (!strcasecmp(c, "WORKERS")) {
-        long t, b = 0;
-        if ((nw != 2 && nw != 3) || !proto_parse_long(w[1], &t) || t < 1 ||
-            (nw == 3 && (!proto_parse_long(w[2], &b) || b < 1)))
-            return -1;
-        m->workers = (double)t;
-        m->blocks = (int)b;
-        return CHBIT(CH_WORKERS);
-    }
-    if (!strcasecmp(c, "QUALITY")) {
-        if (nw != 2 || !num(w[1], &x[0]))
-            return -1;
-        m->quality = x[0];
-        return CHBIT(CH_QUALITY);
-    }
-    if (!strcasecmp(c, "FORMAT")) {
-        int pf = nw >= 2 ? frame_pixfmt_parse(w[1]) : -1;
-        if (nw == 5 && !strcasecmp(w[4], "delta"))
-            nw = 4; /* delta is the client's own choice (m->delta) */
-        if (pf < 0 || nw > 4 || (nw >= 3 && strcasecmp(w[2], "zlib")) ||
-            (nw == 4 && !num(w[3], &x[0])))
-            return 0; /* raw, jpeg or odd formats: sent as they are, the client decodes any */
-        m->pixfmt = pf;
-        if (nw == 4)
-            m->zlevel = x[0];
-        return CHBIT(CH_FORMAT);
-    }
-    if (!strcasecmp(c, "FLIP")) {
-        static const char *const axes[] = {"x", "y", "z"};
-        int axis = nw == 3 ? find_name(w[1], axes, 3) : -1;
-        if (axis < 0 || (strcasecmp(w[2], "ON") && strcasecmp(w[2], "OFF")))
-            return -1;
-        m->flip[axis] = !strcasecmp(w[2], "ON");
-        return CHBIT(CH_FLIPX + axis);
-    }
-    if (!strcasecmp(c, "RESET")) {
-        model_reset_view(m);
-        return (long long)APPLY_RESET | CH_VIEW_BITS;
-    }
-    return 0;
+    apply_fn fn = apply_table[vocab_id(rq.cmd)];
+    return fn ? fn(m, rq.argc, rq.argv) : 0;
 }

@@ -12,9 +12,11 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-/* OPACITY AUTO answers a 64-point band (docs/protocol.md); room to edit it. */
-#define ALPHA_MAX_POINTS 128
-#define COLOR_MAX_POINTS 64
+#include "proto/vocab.h"
+
+/* As many control points as the server takes (proto/vocab.h). */
+#define ALPHA_MAX_POINTS VOCAB_MAX_POINTS
+#define COLOR_MAX_POINTS VOCAB_MAX_POINTS
 
 typedef struct alpha_band {
     int n;
@@ -22,14 +24,17 @@ typedef struct alpha_band {
     double a[ALPHA_MAX_POINTS];   /* opacity per unit length, 0..1 */
 } alpha_band;
 
-/* Colour band presets, as the server defines them (server/render/colormap.c:
- * MATLAB's hot, cool, bone; a jet-like rainbow), stretched over the
- * variable's range; CMAP_CUSTOM holds explicit points from -e. */
-enum cmap_id { CMAP_GRAY, CMAP_HOT, CMAP_COOL, CMAP_RAINBOW, CMAP_BONE, NPRESETS, CMAP_CUSTOM = NPRESETS };
-extern const char *const cmap_names[NPRESETS];
+/* Colour band presets, the protocol's (proto/vocab.h: names and points),
+ * stretched over the variable's range; CMAP_CUSTOM holds explicit points
+ * from -e. */
+enum cmap_id {
+    CMAP_GRAY = VOCAB_CMAP_GRAY, CMAP_HOT = VOCAB_CMAP_HOT, CMAP_COOL = VOCAB_CMAP_COOL,
+    CMAP_RAINBOW = VOCAB_CMAP_RAINBOW, CMAP_BONE = VOCAB_CMAP_BONE,
+    NPRESETS = VOCAB_NCOLORMAPS, CMAP_CUSTOM = NPRESETS
+};
 
-enum renderer_id { REN_SPLAT, REN_SLICE };
-enum kernel_id { KER_GAUSS, KER_BOX, KER_TENT };
+enum renderer_id { REN_SPLAT = VOCAB_RENDERER_SPLAT, REN_SLICE = VOCAB_RENDERER_SLICE };
+enum kernel_id { KER_GAUSS = VOCAB_KERNEL_GAUSS, KER_BOX = VOCAB_KERNEL_BOX, KER_TENT = VOCAB_KERNEL_TENT };
 
 typedef struct sv_light {
     double azimuth, elevation;    /* degrees, in view space (lights follow the camera) */
@@ -66,7 +71,7 @@ typedef struct model {
     double iso_value, iso_width, iso_opacity;
     bool shade_on, shade_coeffs;
     double ka, kd, ks, shininess;
-    sv_light light[2];
+    sv_light light[VOCAB_LIGHTS];
     int renderer, kernel;
     double workers;               /* 0: the server's default (nothing sent) */
     int blocks;                   /* 0: unspecified */
@@ -119,10 +124,14 @@ void model_colour_at(const model *m, double x, double lo, double hi, double rgb[
 /* Writes channel ch's request line; false when there is nothing to send
  * (no dataset, no variable yet, server-default workers). */
 bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n);
-/* Interprets a request line into the model: returns the CHBIT mask of the
- * channels it set (APPLY_RESET for RESET), 0 for commands the client does
- * not model (sent as they are), or -1 for a malformed line of a modeled
- * command (the model is left unchanged). */
+/* Interprets a request line into the model, through the protocol's
+ * vocabulary (proto/vocab.h: parsed once, then a function per command):
+ * returns the CHBIT mask of the channels it set (APPLY_RESET for RESET), 0
+ * for a well-formed command the client does not hold (sent as it is, the
+ * server answers it), or -1 for a line the server refuses as well (an
+ * unknown command, the wrong number of arguments, a name outside its set
+ * or a number beyond its limit where the client checks them).  The model
+ * is left unchanged on -1. */
 long long model_apply(model *m, const char *line);
 
 #endif

@@ -8,14 +8,12 @@
 #include "client/app.h"
 #include "client/config.h"
 #include "client/trace.h"
+#include "proto/vocab.h"
 
 static const char *const region_titles[NREGIONS] = {
     [RG_DATA] = "Data", [RG_VIEW] = "View", [RG_CLASS] = "Classification",
     [RG_LIGHT] = "Lighting", [RG_RENDER] = "Render", [RG_OUTPUT] = "Output",
 };
-
-static const char *const renderer_names[] = {"SPLAT", "SLICE"};
-static const char *const kernel_names[] = {"GAUSS", "BOX", "TENT"};
 
 /* ---- callbacks ---- */
 
@@ -235,10 +233,9 @@ void panels_build(app *a)
     /* Clip plane: axis, side, position; the cut face as a grey ramp. */
     w = mk(a, WID_CLIP, W_TOGGLE, "clip", "clip", RG_VIEW, cb_model);
     w->on = &m->clip_on;
-    static const char *const axis_names[3] = {"x", "y", "z"};
     w = mk(a, WID_CLIP_AXIS, W_CHOICE, "clip_axis", "", RG_VIEW, cb_clip_axis);
-    w->options = axis_names;
-    w->noptions = 3;
+    w->options = vocab_axes.names;
+    w->noptions = vocab_axes.n;
     w->sel = &m->clip_axis;
     w = mk(a, WID_CLIP_FLIP, W_TOGGLE, "clip_flip", "-n", RG_VIEW, cb_model);
     w->on = &m->clip_flip;
@@ -252,7 +249,7 @@ void panels_build(app *a)
     w->value_w = 48;
 
     w = mk(a, WID_CMAP, W_CHOICE, "colormap", "colours", RG_CLASS, cb_model);
-    w->options = cmap_names;
+    w->options = vocab_colormaps.names;
     w->noptions = NPRESETS;
     w->sel = &m->colormap;
     w = mk(a, WID_TF, W_TF, "alpha", "alpha band", RG_CLASS, cb_tf);
@@ -279,14 +276,15 @@ void panels_build(app *a)
     }
 
     w = mk(a, WID_RENDERER, W_CHOICE, "renderer", "renderer", RG_RENDER, cb_model);
-    w->options = renderer_names;
-    w->noptions = 2;
+    w->options = vocab_renderers.names;
+    w->noptions = vocab_renderers.n;
     w->sel = &m->renderer;
     w = mk(a, WID_KERNEL, W_CHOICE, "kernel", "kernel", RG_RENDER, cb_model);
-    w->options = kernel_names;
-    w->noptions = 3;
+    w->options = vocab_kernels.names;
+    w->noptions = vocab_kernels.n;
     w->sel = &m->kernel;
-    slider(a, WID_QUALITY, "quality", "quality", RG_RENDER, &m->quality, 0.25, 4, 2, cb_model);
+    slider(a, WID_QUALITY, "quality", "quality", RG_RENDER, &m->quality, VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, 2,
+           cb_model);
     w = slider(a, WID_WORKERS, "workers", "workers", RG_RENDER, &m->workers, 0, 16, 0, cb_model);
     w->integer = true;
     w->zero_text = "auto";

@@ -5,22 +5,23 @@
 #include <string.h>
 #include <zlib.h>
 
-static const char *const pixfmt_names[] = {"rgb8", "rgba8", "gray8"};
-static const char *const encoding_names[] = {"zlib", "raw", "jpeg", "delta"};
+#include "proto/vocab.h"
 
-const char *frame_pixfmt_name(int pixfmt) { return pixfmt_names[pixfmt]; }
-const char *frame_encoding_name(int enc) { return encoding_names[enc]; }
+/* The names are the vocabulary's (proto/vocab.c), in the enums' order. */
+const char *frame_pixfmt_name(int pixfmt) { return vocab_pixfmts.names[pixfmt]; }
+const char *frame_encoding_name(int enc) { return vocab_frame_encodings.names[enc]; }
 
-static int parse_name(const char *name, const char *const *names, int n)
+/* Exact case: FRAME headers are written by the server in lower case. */
+static int parse_name(const char *name, const vocab_names *set)
 {
-    for (int i = 0; i < n; i++)
-        if (strcmp(name, names[i]) == 0)
+    for (int i = 0; i < set->n; i++)
+        if (strcmp(name, set->names[i]) == 0)
             return i;
     return -1;
 }
 
-int frame_pixfmt_parse(const char *name) { return parse_name(name, pixfmt_names, 3); }
-int frame_encoding_parse(const char *name) { return parse_name(name, encoding_names, 4); }
+int frame_pixfmt_parse(const char *name) { return parse_name(name, &vocab_pixfmts); }
+int frame_encoding_parse(const char *name) { return parse_name(name, &vocab_frame_encodings); }
 
 int frame_pixfmt_channels(int pixfmt)
 {
@@ -102,7 +103,7 @@ int frame_parse_header(const char *line, frame_header_info *out)
     if (sscanf(line, "FRAME %lu %d %d %15s %15s %zu%c", &id, &w, &h, fmt, enc, &nbytes, &tail) != 6)
         return -1;
     int pf = frame_pixfmt_parse(fmt), en = frame_encoding_parse(enc);
-    if (pf < 0 || en < 0 || w < 1 || h < 1 || w > 4096 || h > 4096)
+    if (pf < 0 || en < 0 || w < 1 || h < 1 || w > VOCAB_IMAGE_MAX || h > VOCAB_IMAGE_MAX)
         return -1;
     size_t raw = (size_t)w * (size_t)h * (size_t)frame_pixfmt_channels(pf);
     if (en == ENC_RAW && nbytes != raw)

@@ -451,13 +451,12 @@ int cmd_open(conn *c, int argc, char **argv, sp_err *err)
     long nx = 0, ny = 0, nz = 0;
     if (argc == 6) {
         int rc;
-        if ((rc = arg_long("OPEN", "nx", argv[2], 1, 1L << 20, &nx, err)) ||
-            (rc = arg_long("OPEN", "ny", argv[3], 1, 1L << 20, &ny, err)) ||
-            (rc = arg_long("OPEN", "nz", argv[4], 1, 1L << 20, &nz, err)))
+        if ((rc = arg_long("OPEN", "nx", argv[2], 1, VOCAB_RAW_DIM_MAX, &nx, err)) ||
+            (rc = arg_long("OPEN", "ny", argv[3], 1, VOCAB_RAW_DIM_MAX, &ny, err)) ||
+            (rc = arg_long("OPEN", "nz", argv[4], 1, VOCAB_RAW_DIM_MAX, &nz, err)))
             return rc;
-        static const char *const types[] = {"uint8", "uint16", "int16", "float32", NULL};
         int ti;
-        if ((rc = arg_choice("OPEN", "type", argv[5], types, &ti, err)))
+        if ((rc = arg_choice("OPEN", "type", argv[5], vocab_raw_types.names, &ti, err)))
             return rc;
     }
     load_job *lj = load_job_new(c, LOAD_OPEN, err);
@@ -543,10 +542,9 @@ int cmd_flip(conn *c, int argc, char **argv, sp_err *err)
     session *s = &c->sess;
     if (s->var < 0)
         return sp_fail(err, SP_CONFLICT, "FLIP: no renderable variable selected");
-    static const char *const axes[] = {"x", "y", "z", NULL}, *const onoff[] = {"OFF", "ON", NULL};
     int axis, on, rc;
-    if ((rc = arg_choice("FLIP", "axis", argv[1], axes, &axis, err)) ||
-        (rc = arg_choice("FLIP", "state", argv[2], onoff, &on, err)))
+    if ((rc = arg_choice("FLIP", "axis", argv[1], vocab_axes.names, &axis, err)) ||
+        (rc = arg_choice("FLIP", "state", argv[2], vocab_switch.names, &on, err)))
         return rc;
     load_job *lj = reload_job(c, LOAD_FLIP, s->var, s->t, err);
     if (!lj)
@@ -797,8 +795,6 @@ int cmd_range(conn *c, int argc, char **argv, sp_err *err)
     return 0;
 }
 
-#define HISTOGRAM_MAX_BINS 4096
-
 /* HISTOGRAM reads every voxel (~50 ms for 600x600x160), so it is a job.  The
  * session's volume cannot change while the connection waits for it. */
 typedef struct hist_job {
@@ -861,13 +857,13 @@ int cmd_histogram(conn *c, int argc, char **argv, sp_err *err)
     long bins = 64;
     if (argc >= 2 && strcasecmp(argv[1], "ALL") == 0) {
         if (argc == 3 &&
-            (rc = arg_long("HISTOGRAM ALL", "bins", argv[2], 1, HISTOGRAM_MAX_BINS, &bins, err)))
+            (rc = arg_long("HISTOGRAM ALL", "bins", argv[2], 1, VOCAB_HISTOGRAM_MAX_BINS, &bins, err)))
             return rc;
         return cmd_series(c, "HISTOGRAM", (int)bins, err);
     }
     if (argc == 3)
         return sp_fail(err, SP_BAD_REQUEST, "HISTOGRAM: usage: HISTOGRAM [ALL] [bins]");
-    if (argc == 2 && (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, HISTOGRAM_MAX_BINS, &bins, err)))
+    if (argc == 2 && (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, VOCAB_HISTOGRAM_MAX_BINS, &bins, err)))
         return rc;
     /* Bins over [min, max] need a range: a step with no valid value has
      * none (RANGE says "- -"), so it is a state error, not empty bins. */

@@ -433,11 +433,11 @@ static int start_render_job(conn *c, enum render_kind kind, render_job *proto_jo
     rj->delta = s->delta;
     rj->ref = &s->ref;
     if (kind == JOB_RENDER) {
-        if (s->stereo == STEREO_SIDE && 2 * s->rp.width > 4096) {
+        if (s->stereo == STEREO_SIDE && 2 * s->rp.width > VOCAB_IMAGE_MAX) {
             free(rj);
             return sp_fail(err, SP_TOO_LARGE,
-                           "STEREO SIDE: two %d-pixel-wide eyes side by side exceed 4096 pixels",
-                           s->rp.width);
+                           "STEREO SIDE: two %d-pixel-wide eyes side by side exceed %d pixels",
+                           s->rp.width, VOCAB_IMAGE_MAX);
         }
         rj->stereo = s->stereo;
         rj->stereo_deg = s->stereo_deg;

@@ -239,10 +239,15 @@ int cmd_state(conn *c, int argc, char **argv, sp_err *err)
     lb_dbl(&b, p->quality);
     lb_send(c, &b, &n);
     conn_line(c, "SET KERNEL %s",
-              p->kernel == KERNEL_BOX ? "BOX" : p->kernel == KERNEL_TENT ? "TENT" : "GAUSS");
-    conn_line(c, "SET RENDERER %s", p->renderer == RENDERER_SLICE ? "SLICE" : "SPLAT");
+              vocab_kernels.names[p->kernel == KERNEL_BOX    ? VOCAB_KERNEL_BOX
+                                  : p->kernel == KERNEL_TENT ? VOCAB_KERNEL_TENT
+                                                             : VOCAB_KERNEL_GAUSS]);
+    conn_line(c, "SET RENDERER %s",
+              vocab_renderers.names[p->renderer == RENDERER_SLICE ? VOCAB_RENDERER_SLICE
+                                                                  : VOCAB_RENDERER_SPLAT]);
     conn_line(c, "SET WORKERS %d %d %s", p->workers, p->blocks_per_worker,
-              p->assign == ASSIGN_INTERLEAVED ? "INTERLEAVED" : "BALANCED");
+              vocab_assigns.names[p->assign == ASSIGN_INTERLEAVED ? VOCAB_ASSIGN_INTERLEAVED
+                                                                  : VOCAB_ASSIGN_BALANCED]);
     conn_line(c, "SET FORMAT %s %s %d%s", frame_pixfmt_name(s->pixfmt),
               frame_encoding_name(s->encoding), s->encoding == ENC_JPEG ? s->quality : s->level,
               s->delta ? " delta" : "");
@@ -250,8 +255,9 @@ int cmd_state(conn *c, int argc, char **argv, sp_err *err)
     if (s->stereo != STEREO_OFF) { /* a fresh connection has it off */
         lb_word(&b, "STEREO");
         lb_dbl(&b, s->stereo_deg);
-        lb_word(&b, s->stereo == STEREO_PAIR ? "PAIR" : s->stereo == STEREO_SIDE ? "SIDE"
-                                                                               : "ANAGLYPH");
+        lb_word(&b, vocab_stereo_modes.names[s->stereo == STEREO_PAIR   ? VOCAB_STEREO_PAIR
+                                             : s->stereo == STEREO_SIDE ? VOCAB_STEREO_SIDE
+                                                                        : VOCAB_STEREO_ANAGLYPH]);
         lb_send(c, &b, &n);
     }
     conn_ok(c, "%d", n);

@@ -8,19 +8,22 @@
 #include <strings.h>
 
 #include "proto/frame.h"
+#include "proto/vocab.h"
 #include "server/daemon/args.h"
 #include "server/render/colormap.h"
 #include "server/daemon/commands.h"
 
-#define IMAGE_MIN 16
-#define IMAGE_MAX 4096
+/* The renderer's tables hold every control point and worker the
+ * protocol allows (proto/vocab.h has the limits). */
+_Static_assert(TF_MAX_POINTS >= VOCAB_MAX_POINTS, "a transfer function holds VOCAB_MAX_POINTS");
+_Static_assert(RENDER_MAX_WORKERS >= VOCAB_WORKERS_MAX, "the renderer runs VOCAB_WORKERS_MAX");
 
 int cmd_size(conn *c, int argc, char **argv, sp_err *err)
 {
     long w, h;
     int rc;
-    if ((rc = arg_long("SIZE", "width", argv[1], IMAGE_MIN, IMAGE_MAX, &w, err)) ||
-        (rc = arg_long("SIZE", "height", argv[2], IMAGE_MIN, IMAGE_MAX, &h, err)))
+    if ((rc = arg_long("SIZE", "width", argv[1], VOCAB_IMAGE_MIN, VOCAB_IMAGE_MAX, &w, err)) ||
+        (rc = arg_long("SIZE", "height", argv[2], VOCAB_IMAGE_MIN, VOCAB_IMAGE_MAX, &h, err)))
         return rc;
     c->sess.rp.width = (int)w;
     c->sess.rp.height = (int)h;
@@ -32,9 +35,10 @@ int cmd_view(conn *c, int argc, char **argv, sp_err *err)
 {
     double az, el, roll = 0;
     int rc;
-    if ((rc = arg_double("VIEW", "azimuth", argv[1], -3600, 3600, &az, err)) ||
-        (rc = arg_double("VIEW", "elevation", argv[2], -90, 90, &el, err)) ||
-        (argc == 4 && (rc = arg_double("VIEW", "roll", argv[3], -3600, 3600, &roll, err))))
+    if ((rc = arg_double("VIEW", "azimuth", argv[1], -VOCAB_AZIMUTH_MAX, VOCAB_AZIMUTH_MAX, &az, err)) ||
+        (rc = arg_double("VIEW", "elevation", argv[2], -VOCAB_ELEVATION_MAX, VOCAB_ELEVATION_MAX, &el, err)) ||
+        (argc == 4 && (rc = arg_double("VIEW", "roll", argv[3], -VOCAB_AZIMUTH_MAX, VOCAB_AZIMUTH_MAX,
+                                         &roll, err))))
         return rc;
     render_params *p = &c->sess.rp;
     p->azimuth = az;
@@ -47,7 +51,7 @@ int cmd_view(conn *c, int argc, char **argv, sp_err *err)
 int cmd_zoom(conn *c, int argc, char **argv, sp_err *err)
 {
     double z;
-    int rc = arg_double("ZOOM", "factor", argv[1], 0.01, 100, &z, err);
+    int rc = arg_double("ZOOM", "factor", argv[1], VOCAB_ZOOM_MIN, VOCAB_ZOOM_MAX, &z, err);
     if (rc)
         return rc;
     c->sess.rp.zoom = z;
@@ -59,8 +63,8 @@ int cmd_pan(conn *c, int argc, char **argv, sp_err *err)
 {
     double dx, dy;
     int rc;
-    if ((rc = arg_double("PAN", "dx", argv[1], -10, 10, &dx, err)) ||
-        (rc = arg_double("PAN", "dy", argv[2], -10, 10, &dy, err)))
+    if ((rc = arg_double("PAN", "dx", argv[1], -VOCAB_PAN_MAX, VOCAB_PAN_MAX, &dx, err)) ||
+        (rc = arg_double("PAN", "dy", argv[2], -VOCAB_PAN_MAX, VOCAB_PAN_MAX, &dy, err)))
         return rc;
     c->sess.rp.pan_x = dx;
     c->sess.rp.pan_y = dy;
@@ -120,10 +124,12 @@ int cmd_colormap(conn *c, int argc, char **argv, sp_err *err)
     if (argc == 2) {
         tf_color_point pts[TF_MAX_POINTS];
         float lo = s->vol ? s->vol->min : 0.0f, hi = s->vol ? s->vol->max : 1.0f;
-        int n = colormap_preset(argv[1], lo, hi, pts, TF_MAX_POINTS);
-        if (n == 0)
+        int n = colormap_preset(argv[1], lo, hi, pts, VOCAB_MAX_POINTS);
+        if (n == 0) {
+            char names[128];
             return sp_fail(err, SP_BAD_REQUEST, "COLORMAP: unknown preset '%.40s' (one of %s)",
-                           argv[1], colormap_preset_names());
+                           argv[1], vocab_join(&vocab_colormaps, names, sizeof names));
+        }
         memcpy(s->rp.color, pts, sizeof pts[0] * (size_t)n);
         s->rp.ncolor = n;
         snprintf(s->colormap, sizeof s->colormap, "%s", argv[1]);
@@ -138,8 +144,8 @@ int cmd_colormap(conn *c, int argc, char **argv, sp_err *err)
                        "COLORMAP: control points are 4 numbers each (v r g b), got %d numbers",
                        nargs);
     int n = nargs / 4;
-    if (n > TF_MAX_POINTS)
-        return sp_fail(err, SP_BAD_REQUEST, "COLORMAP: at most %d control points", TF_MAX_POINTS);
+    if (n > VOCAB_MAX_POINTS)
+        return sp_fail(err, SP_BAD_REQUEST, "COLORMAP: at most %d control points", VOCAB_MAX_POINTS);
     tf_color_point pts[TF_MAX_POINTS];
     for (int i = 0; i < n; i++) {
         double v, r, g, b;
@@ -179,8 +185,8 @@ int cmd_opacity(conn *c, int argc, char **argv, sp_err *err)
                        "OPACITY: control points are pairs (v a), got %d numbers; usage: OPACITY "
                        "<v> <a> [<v> <a> ...] | OPACITY AUTO [sigma] [width]", nargs);
     int n = nargs / 2;
-    if (n > TF_MAX_POINTS)
-        return sp_fail(err, SP_BAD_REQUEST, "OPACITY: at most %d control points", TF_MAX_POINTS);
+    if (n > VOCAB_MAX_POINTS)
+        return sp_fail(err, SP_BAD_REQUEST, "OPACITY: at most %d control points", VOCAB_MAX_POINTS);
     tf_alpha_point pts[TF_MAX_POINTS];
     for (int i = 0; i < n; i++) {
         double v, a;
@@ -231,9 +237,8 @@ int cmd_iso(conn *c, int argc, char **argv, sp_err *err)
 
 static int parse_on_off(const char *cmd, const char *word, bool *out, sp_err *err)
 {
-    static const char *const onoff[] = {"OFF", "ON", NULL};
     int i;
-    int rc = arg_choice(cmd, "switch", word, onoff, &i, err);
+    int rc = arg_choice(cmd, "switch", word, vocab_switch.names, &i, err);
     if (!rc)
         *out = i == 1;
     return rc;
@@ -252,7 +257,8 @@ int cmd_shade(conn *c, int argc, char **argv, sp_err *err)
     if (argc == 6 && ((rc = arg_double("SHADE", "ka", argv[2], 0, 1, &ka, err)) ||
                       (rc = arg_double("SHADE", "kd", argv[3], 0, 1, &kd, err)) ||
                       (rc = arg_double("SHADE", "ks", argv[4], 0, 1, &ks, err)) ||
-                      (rc = arg_double("SHADE", "shininess", argv[5], 1, 512, &sh, err))))
+                      (rc = arg_double("SHADE", "shininess", argv[5], VOCAB_SHININESS_MIN,
+                                                VOCAB_SHININESS_MAX, &sh, err))))
         return rc;
     p->shade_on = on;
     p->ka = ka;
@@ -268,11 +274,11 @@ int cmd_light(conn *c, int argc, char **argv, sp_err *err)
     long i;
     double d[3], inten;
     int rc;
-    if ((rc = arg_long("LIGHT", "index", argv[1], 0, 1, &i, err)) ||
+    if ((rc = arg_long("LIGHT", "index", argv[1], 0, VOCAB_LIGHTS - 1, &i, err)) ||
         (rc = arg_double("LIGHT", "dx", argv[2], -1e6, 1e6, &d[0], err)) ||
         (rc = arg_double("LIGHT", "dy", argv[3], -1e6, 1e6, &d[1], err)) ||
         (rc = arg_double("LIGHT", "dz", argv[4], -1e6, 1e6, &d[2], err)) ||
-        (rc = arg_double("LIGHT", "intensity", argv[5], 0, 10, &inten, err)))
+        (rc = arg_double("LIGHT", "intensity", argv[5], 0, VOCAB_LIGHT_INTENSITY_MAX, &inten, err)))
         return rc;
     double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
     if (len < 1e-9)
@@ -367,7 +373,7 @@ int cmd_background(conn *c, int argc, char **argv, sp_err *err)
 int cmd_quality(conn *c, int argc, char **argv, sp_err *err)
 {
     double q;
-    int rc = arg_double("QUALITY", "factor", argv[1], 0.25, 4, &q, err);
+    int rc = arg_double("QUALITY", "factor", argv[1], VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, &q, err);
     if (rc)
         return rc;
     c->sess.rp.quality = q;
@@ -377,26 +383,25 @@ int cmd_quality(conn *c, int argc, char **argv, sp_err *err)
 
 int cmd_kernel(conn *c, int argc, char **argv, sp_err *err)
 {
-    static const char *const kernels[] = {"GAUSS", "BOX", "TENT", NULL};
-    static const int ids[] = {KERNEL_GAUSS, KERNEL_BOX, KERNEL_TENT};
+    static const int ids[] = {[VOCAB_KERNEL_GAUSS] = KERNEL_GAUSS, [VOCAB_KERNEL_BOX] = KERNEL_BOX,
+                              [VOCAB_KERNEL_TENT] = KERNEL_TENT};
     int k;
-    int rc = arg_choice("KERNEL", "kernel", argv[1], kernels, &k, err);
+    int rc = arg_choice("KERNEL", "kernel", argv[1], vocab_kernels.names, &k, err);
     if (rc)
         return rc;
     c->sess.rp.kernel = ids[k];
-    conn_ok(c, "%s", kernels[k]);
+    conn_ok(c, "%s", vocab_kernels.names[k]);
     return 0;
 }
 
 int cmd_renderer(conn *c, int argc, char **argv, sp_err *err)
 {
-    static const char *const renderers[] = {"SPLAT", "SLICE", NULL};
     int k;
-    int rc = arg_choice("RENDERER", "renderer", argv[1], renderers, &k, err);
+    int rc = arg_choice("RENDERER", "renderer", argv[1], vocab_renderers.names, &k, err);
     if (rc)
         return rc;
-    c->sess.rp.renderer = k == 0 ? RENDERER_SPLAT : RENDERER_SLICE;
-    conn_ok(c, "%s", renderers[k]);
+    c->sess.rp.renderer = k == VOCAB_RENDERER_SPLAT ? RENDERER_SPLAT : RENDERER_SLICE;
+    conn_ok(c, "%s", vocab_renderers.names[k]);
     return 0;
 }
 
@@ -406,16 +411,17 @@ int cmd_workers(conn *c, int argc, char **argv, sp_err *err)
     long threads, blocks = p->blocks_per_worker > 0 ? p->blocks_per_worker : 1;
     int assign = p->assign;
     int rc;
-    static const char *const assigns[] = {"BALANCED", "INTERLEAVED", NULL};
-    if ((rc = arg_long("WORKERS", "threads", argv[1], 1, RENDER_MAX_WORKERS, &threads, err)) ||
-        (argc >= 3 && (rc = arg_long("WORKERS", "blocks_per_thread", argv[2], 1, 64, &blocks, err))) ||
+    const char *const *assigns = vocab_assigns.names;
+    if ((rc = arg_long("WORKERS", "threads", argv[1], 1, VOCAB_WORKERS_MAX, &threads, err)) ||
+        (argc >= 3 &&
+         (rc = arg_long("WORKERS", "blocks_per_thread", argv[2], 1, VOCAB_BLOCKS_MAX, &blocks, err))) ||
         (argc == 4 && (rc = arg_choice("WORKERS", "assignment", argv[3], assigns, &assign, err))))
         return rc;
     /* The decomposition (P x R blocks, and so the image) is kept as asked;
      * the threads that run it are capped at --threads. */
     p->workers = (int)threads;
     p->blocks_per_worker = (int)blocks;
-    p->assign = assign == 0 ? ASSIGN_BALANCED : ASSIGN_INTERLEAVED;
+    p->assign = assign == VOCAB_ASSIGN_BALANCED ? ASSIGN_BALANCED : ASSIGN_INTERLEAVED;
     int cap = c->srv->cfg.threads;
     conn_ok(c, "%ld %ld %s%s", threads, blocks, assigns[assign],
             threads > cap ? " (threads capped by --threads)" : "");
@@ -449,14 +455,14 @@ int cmd_format(conn *c, int argc, char **argv, sp_err *err)
     int enc = s->encoding;
     int rc;
     if (n >= 1) {
-        static const char *const encs[] = {"zlib", "raw", "jpeg", NULL};
-        if ((rc = arg_choice("FORMAT", "encoding", argv[2], encs, &enc, err)))
+        if ((rc = arg_choice("FORMAT", "encoding", argv[2], vocab_encodings.names, &enc, err)))
             return rc;
     }
     long level = s->level, quality = s->quality;
     if (n == 2) {
-        rc = enc == ENC_JPEG ? arg_long("FORMAT", "quality", argv[3], 1, 100, &quality, err)
-                             : arg_long("FORMAT", "level", argv[3], 0, 9, &level, err);
+        rc = enc == ENC_JPEG ? arg_long("FORMAT", "quality", argv[3], VOCAB_JPEG_QUALITY_MIN,
+                                      VOCAB_JPEG_QUALITY_MAX, &quality, err)
+                             : arg_long("FORMAT", "level", argv[3], 0, VOCAB_ZLIB_LEVEL_MAX, &level, err);
         if (rc)
             return rc;
     }
@@ -499,23 +505,22 @@ int cmd_stereo(conn *c, int argc, char **argv, sp_err *err)
         return sp_fail(err, SP_BAD_REQUEST,
                        "STEREO: usage: STEREO <degrees> PAIR|SIDE|ANAGLYPH | STEREO OFF");
     double deg;
-    int rc = arg_double("STEREO", "separation", argv[1], 0.1, 30, &deg, err);
+    int rc = arg_double("STEREO", "separation", argv[1], VOCAB_STEREO_MIN_DEG,
+                          VOCAB_STEREO_MAX_DEG, &deg, err);
     if (rc)
         return rc;
-    static const char *const modes[] = {"OFF", "PAIR", "SIDE", "ANAGLYPH"};
-    int mode = 0;
-    for (int m = STEREO_PAIR; m <= STEREO_ANAGLYPH; m++)
-        if (strcasecmp(argv[2], modes[m]) == 0)
-            mode = m;
-    if (!mode)
+    static const int modes[] = {[VOCAB_STEREO_PAIR] = STEREO_PAIR, [VOCAB_STEREO_SIDE] = STEREO_SIDE,
+                                [VOCAB_STEREO_ANAGLYPH] = STEREO_ANAGLYPH};
+    int k = vocab_lookup(&vocab_stereo_modes, argv[2]);
+    if (k < 0)
         return sp_fail(err, SP_BAD_REQUEST, "STEREO: expected PAIR, SIDE or ANAGLYPH, got '%.40s'",
                        argv[2]);
-    if (mode == STEREO_SIDE && s->rp.width * 2 > 4096)
+    if (modes[k] == STEREO_SIDE && s->rp.width * 2 > VOCAB_IMAGE_MAX)
         return sp_fail(err, SP_TOO_LARGE,
-                       "STEREO SIDE: two %d-pixel-wide eyes side by side exceed 4096 pixels",
-                       s->rp.width);
-    s->stereo = mode;
+                       "STEREO SIDE: two %d-pixel-wide eyes side by side exceed %d pixels",
+                       s->rp.width, VOCAB_IMAGE_MAX);
+    s->stereo = modes[k];
     s->stereo_deg = deg;
-    conn_ok(c, "%.9g %s", deg, modes[mode]);
+    conn_ok(c, "%.9g %s", deg, vocab_stereo_modes.names[k]);
     return 0;
 }

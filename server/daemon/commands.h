@@ -1,15 +1,11 @@
-/* The command table (Redis style: a row per command with its handler,
- * arity and flags) and the one dispatch function.  Handlers live in
- * cmd_session.c, cmd_data.c, cmd_view.c and cmd_render.c. */
+/* The command table: a handler per command of the protocol's vocabulary
+ * (proto/vocab.h holds the names, arities, flags and usage), and the one
+ * dispatch function.  Handlers live in the cmd_*.c file of their concern. */
 #ifndef SPLATD_COMMANDS_H
 #define SPLATD_COMMANDS_H
 
+#include "proto/vocab.h"
 #include "server/daemon/net.h"
-
-enum {
-    CMD_PREAUTH = 1 << 0,      /* allowed before AUTH succeeds */
-    CMD_NEEDS_DATASET = 1 << 1 /* ERR 409 before OPEN */
-};
 
 /* A handler either replies (data lines, then exactly one OK or ERR) and
  * returns 0, returns an error code with err filled (the dispatcher sends
@@ -19,17 +15,11 @@ enum {
 
 typedef int (*cmd_handler)(conn *c, int argc, char **argv, sp_err *err);
 
-typedef struct command {
-    const char *name;
-    cmd_handler fn;
-    int min_args, max_args;    /* words after the command name; -1 = no upper bound */
-    unsigned flags;
-    const char *usage;
-} command;
-
-/* Parses and runs one request line (modified in place). */
+/* Parses a request line (modified in place) through the vocabulary
+ * (proto/vocab.h: the command, its arity and flags) and runs its handler. */
 void commands_dispatch(conn *c, char *line);
-const command *commands_find(const char *name);
+/* The handler of a vocabulary command (every one has one). */
+cmd_handler commands_handler(int vocab_cmd_id);
 
 /* Handlers (one per command). */
 int cmd_help(conn *, int, char **, sp_err *);
