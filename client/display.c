@@ -5,12 +5,15 @@
 
 #include "client/app.h"
 #include "client/trace.h"
+#include "proto/vocab.h"
 #include "shared/timing.h"
 
 int display_resize(app *a)
 {
     rect r = a->region[RG_IMAGE];
-    int w = r.w > 4096 ? 4096 : r.w, h = r.h > 4096 ? 4096 : r.h;
+    /* the image is at most as large as SIZE allows (proto/vocab.h) */
+    int w = r.w > VOCAB_IMAGE_MAX ? VOCAB_IMAGE_MAX : r.w;
+    int h = r.h > VOCAB_IMAGE_MAX ? VOCAB_IMAGE_MAX : r.h;
     if (a->img_ok && a->img.w == w && a->img.h == h)
         return 0;
     if (a->img_ok)

@@ -597,17 +597,26 @@ static long long check_stereo(model *m, int argc, char **argv)
 /* The commands the model holds (and checks); the others are sent as they
  * are. */
 static const apply_fn apply_table[VC_NCOMMANDS] = {
-    [VC_OPEN] = apply_open,         [VC_VAR] = apply_var,
-    [VC_TIME] = apply_time,         [VC_VIEW] = apply_view,
-    [VC_ZOOM] = apply_zoom,         [VC_COLORMAP] = apply_colormap,
-    [VC_OPACITY] = apply_opacity,   [VC_ISO] = apply_iso,
-    [VC_SHADE] = apply_shade,       [VC_LIGHT] = apply_light,
-    [VC_RENDERER] = apply_renderer, [VC_KERNEL] = apply_kernel,
-    [VC_WORKERS] = apply_workers,   [VC_QUALITY] = apply_quality,
-    [VC_FORMAT] = apply_format,     [VC_FLIP] = apply_flip,
+    [VC_OPEN] = apply_open,
+    [VC_VAR] = apply_var,
+    [VC_TIME] = apply_time,
+    [VC_FLIP] = apply_flip,
+    [VC_SIZE] = check_size,
+    [VC_VIEW] = apply_view,
+    [VC_ZOOM] = apply_zoom,
+    [VC_PAN] = check_pan,
     [VC_RESET] = apply_reset,
-    [VC_SIZE] = check_size,         [VC_PAN] = check_pan,
+    [VC_COLORMAP] = apply_colormap,
+    [VC_OPACITY] = apply_opacity,
+    [VC_ISO] = apply_iso,
+    [VC_SHADE] = apply_shade,
+    [VC_LIGHT] = apply_light,
     [VC_STEREO] = check_stereo,
+    [VC_QUALITY] = apply_quality,
+    [VC_KERNEL] = apply_kernel,
+    [VC_RENDERER] = apply_renderer,
+    [VC_WORKERS] = apply_workers,
+    [VC_FORMAT] = apply_format,
 };
 
 long long model_apply(model *m, const char *line)

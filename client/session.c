@@ -16,6 +16,7 @@
 #include "client/config.h"
 #include "client/trace.h"
 #include "proto/tokenize.h"
+#include "proto/vocab.h"
 #include "shared/timing.h"
 
 void app_message(app *a, bool error, const char *fmt, ...)
@@ -73,9 +74,9 @@ static void invalidate(app *a, unsigned bits)
 /* What sending an OPEN, VAR or RESET does to the server's other state:
  * whatever the server resets, we send again (it costs a few short lines
  * and keeps the client right whatever the server's defaults are). */
-static void after_send(app *a, const char *word)
+static void after_send(app *a, int cmd)
 {
-    if (!strcasecmp(word, "OPEN")) {
+    if (cmd == VC_OPEN) {
         invalidate(a, CHBIT(CH_VAR) | CHBIT(CH_TIME) | CH_CLASSIFY_BITS | CH_VIEW_BITS |
                           CHBIT(CH_SPACING));
         /* OPEN resets the flips (docs/protocol.md FLIP): the server has
@@ -88,10 +89,10 @@ static void after_send(app *a, const char *word)
                                                        sizeof a->sent[CH_FLIPX + k]);
         a->have_var = false;
         a->ds_inflight++;
-    } else if (!strcasecmp(word, "VAR")) {
+    } else if (cmd == VC_VAR) {
         invalidate(a, CHBIT(CH_TIME) | CH_CLASSIFY_BITS);
         a->ds_inflight++;
-    } else if (!strcasecmp(word, "RESET")) {
+    } else if (cmd == VC_RESET) {
         invalidate(a, CH_CLASSIFY_BITS | CH_VIEW_BITS);
         /* RESET turns the clip plane off (docs/protocol.md RESET). */
         snprintf(a->sent[CH_CLIP], sizeof a->sent[CH_CLIP], "CLIP OFF");
@@ -116,6 +117,15 @@ static void first_word(const char *line, char *out, size_t n)
     out[i] = '\0';
 }
 
+/* The vocabulary's id of a request line's command (proto/vocab.h), or -1. */
+static int command_of(const char *line)
+{
+    char word[16];
+    first_word(line, word, sizeof word);
+    const vocab_command *c = vocab_find(word);
+    return c ? vocab_id(c) : -1;
+}
+
 /* Sends channel ch if its line differs from the one last sent. */
 static void send_channel(app *a, int ch)
 {
@@ -128,9 +138,7 @@ static void send_channel(app *a, int ch)
         return;
     snprintf(a->sent[ch], sizeof a->sent[ch], "%s", line);
     a->sent_valid[ch] = true;
-    char word[16];
-    first_word(line, word, sizeof word);
-    after_send(a, word);
+    after_send(a, command_of(line));
 }
 
 static const int render_channels[] = {
@@ -563,18 +571,15 @@ static int next_exec_line(const char **p, char *out, size_t n)
     return 0;
 }
 
-static int exec_kind(const char *word)
+/* The replies the client reads, by command; the others are RQ_OTHER (0). */
+static int exec_kind(int cmd)
 {
-    static const struct {
-        const char *w;
-        int kind;
-    } kinds[] = {{"OPEN", RQ_OPEN}, {"VAR", RQ_VAR},   {"TIME", RQ_TIME},   {"LIST", RQ_LIST},
-                 {"INFO", RQ_INFO}, {"VARS", RQ_VARS}, {"STATS", RQ_STATS}, {"SAVE", RQ_SAVE},
-                 {"PROBE", RQ_PROBE}};
-    for (unsigned i = 0; i < sizeof kinds / sizeof kinds[0]; i++)
-        if (!strcasecmp(word, kinds[i].w))
-            return kinds[i].kind;
-    return RQ_OTHER;
+    static const int kinds[VC_NCOMMANDS] = {
+        [VC_OPEN] = RQ_OPEN, [VC_VAR] = RQ_VAR,     [VC_TIME] = RQ_TIME,
+        [VC_LIST] = RQ_LIST, [VC_INFO] = RQ_INFO,   [VC_VARS] = RQ_VARS,
+        [VC_STATS] = RQ_STATS, [VC_SAVE] = RQ_SAVE, [VC_PROBE] = RQ_PROBE,
+    };
+    return cmd >= 0 ? kinds[cmd] : RQ_OTHER;
 }
 
 /* Sends the -e commands as they are.  On the first connection they also
@@ -589,18 +594,16 @@ static void run_exec(app *a, bool first)
     const char *p = a->args.exec;
     char line[PROTO_MAX_LINE + 1];
     while (next_exec_line(&p, line, sizeof line)) {
-        char word[16];
-        first_word(line, word, sizeof word);
-        if (!strcasecmp(word, "RENDER")) {
+        int cmd = command_of(line);
+        if (cmd == VC_RENDER) {
             a->want_render = true;
             continue;
         }
-        if (!strcasecmp(word, "QUIT"))
+        if (cmd == VC_QUIT)
             continue;
-        int kind = exec_kind(word);
-        if (!send_request(a, kind, -1, line))
+        if (!send_request(a, exec_kind(cmd), -1, line))
             return;
-        after_send(a, word);
+        after_send(a, cmd);
         long long mask = model_apply(target, line);
         if (mask <= 0) /* unmodeled, or malformed (the server will say why) */
             continue;

@@ -15,6 +15,9 @@
 #include "server/data/series.h"
 #include "shared/timing.h"
 
+/* The series cache keeps as many bins as HISTOGRAM ALL may ask for. */
+_Static_assert(SERIES_MAX_BINS >= VOCAB_HISTOGRAM_MAX_BINS, "series bins hold HISTOGRAM's");
+
 /* At most this often a PROGRESS line (plus one when the work starts). */
 #define PROGRESS_EVERY_MS 100.0
 
