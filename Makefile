@@ -88,7 +88,8 @@ $(BIN)/splatview: $(CLIENT_OBJ) $(COMMON_OBJ)
 # Unit tests link against every server object except main.o, and the
 # client's frame decoders (client/framedec.c: zlib, libturbojpeg) and model
 # (client/model.c: the vocabulary test holds it to the server's).
-$(BUILD)/tests/%: tests/unit/%.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/framedec.o $(BUILD)/client/model.o
+$(BUILD)/tests/%: tests/unit/%.c $(SERVER_OBJ) $(COMMON_OBJ) $(BUILD)/client/framedec.o \
+                  $(BUILD)/client/model.o
 	@mkdir -p $(dir $@)
 	$(CC) $(SERVER_CFLAGS) $(shell pkg-config --cflags cmocka) $^ -o $@ $(SERVER_LIBS) $(shell pkg-config --libs cmocka libturbojpeg)
 

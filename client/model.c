@@ -92,11 +92,12 @@ void model_colour_at(const model *m, double x, double lo, double hi, double rgb[
         memcpy(pts, m->color, sizeof(double) * 4 * (size_t)n);
     } else {
         int c = m->colormap >= 0 && m->colormap < NPRESETS ? m->colormap : 0;
-        n = vocab_cmap_presets[c].n;
+        const vocab_cmap_preset *pr = &vocab_cmap_presets[c];
+        n = pr->n;
         for (int i = 0; i < n; i++) {
-            pts[i][0] = lo + vocab_cmap_presets[c].p[i][0] * (hi - lo);
+            pts[i][0] = lo + pr->p[i][0] * (hi - lo);
             for (int k = 1; k < 4; k++)
-                pts[i][k] = vocab_cmap_presets[c].p[i][k];
+                pts[i][k] = pr->p[i][k];
         }
     }
     if (x <= pts[0][0] || n == 1) {
@@ -178,12 +179,13 @@ bool model_format(const model *m, int ch, bool dragging, char *buf, size_t n)
         if (m->colormap != CMAP_CUSTOM && m->range_all && m->range_hi > m->range_lo) {
             /* The preset over the series' range (RANGE ALL), as points. */
             int c = m->colormap >= 0 && m->colormap < NPRESETS ? m->colormap : 0;
+            const vocab_cmap_preset *pr = &vocab_cmap_presets[c];
             if (!append(buf, n, &pos, "COLORMAP"))
                 return false;
-            for (int i = 0; i < vocab_cmap_presets[c].n; i++)
+            for (int i = 0; i < pr->n; i++)
                 if (!append(buf, n, &pos, " %.9g %.4g %.4g %.4g",
-                            m->range_lo + vocab_cmap_presets[c].p[i][0] * (m->range_hi - m->range_lo),
-                            vocab_cmap_presets[c].p[i][1], vocab_cmap_presets[c].p[i][2], vocab_cmap_presets[c].p[i][3]))
+                            m->range_lo + pr->p[i][0] * (m->range_hi - m->range_lo),
+                            (double)pr->p[i][1], (double)pr->p[i][2], (double)pr->p[i][3]))
                     return false;
             return true;
         }
@@ -632,6 +634,8 @@ long long model_apply(model *m, const char *line)
     default:
         return -1; /* the server answers ERR 400 */
     }
+    if (!vocab_has_form(rq.cmd, rq.argc - 1))
+        return -1; /* the handler's usage error */
     apply_fn fn = apply_table[vocab_id(rq.cmd)];
     return fn ? fn(m, rq.argc, rq.argv) : 0;
 }

@@ -34,7 +34,9 @@ enum cmap_id {
 };
 
 enum renderer_id { REN_SPLAT = VOCAB_RENDERER_SPLAT, REN_SLICE = VOCAB_RENDERER_SLICE };
-enum kernel_id { KER_GAUSS = VOCAB_KERNEL_GAUSS, KER_BOX = VOCAB_KERNEL_BOX, KER_TENT = VOCAB_KERNEL_TENT };
+enum kernel_id {
+    KER_GAUSS = VOCAB_KERNEL_GAUSS, KER_BOX = VOCAB_KERNEL_BOX, KER_TENT = VOCAB_KERNEL_TENT
+};
 
 typedef struct sv_light {
     double azimuth, elevation;    /* degrees, in view space (lights follow the camera) */

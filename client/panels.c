@@ -283,8 +283,8 @@ void panels_build(app *a)
     w->options = vocab_kernels.names;
     w->noptions = vocab_kernels.n;
     w->sel = &m->kernel;
-    slider(a, WID_QUALITY, "quality", "quality", RG_RENDER, &m->quality, VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, 2,
-           cb_model);
+    slider(a, WID_QUALITY, "quality", "quality", RG_RENDER, &m->quality, VOCAB_QUALITY_MIN,
+           VOCAB_QUALITY_MAX, 2, cb_model);
     w = slider(a, WID_WORKERS, "workers", "workers", RG_RENDER, &m->workers, 0, 16, 0, cb_model);
     w->integer = true;
     w->zero_text = "auto";

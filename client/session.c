@@ -297,13 +297,13 @@ static bool raw_open_line(const char *path, char *out, size_t n)
 {
     const char *base = strrchr(path, '/');
     base = base ? base + 1 : path;
-    static const char *const types[] = {"uint8", "uint16", "int16", "float32"};
+    const char *const *types = vocab_raw_types.names;
     for (const char *p = base; (p = strchr(p, '_')) != NULL; p++) {
         long nx, ny, nz;
         char type[16];
         int used = 0;
         if (sscanf(p, "_%ldx%ldx%ld_%15[a-z0-9]%n", &nx, &ny, &nz, type, &used) == 4) {
-            for (unsigned t = 0; t < 4; t++)
+            for (int t = 0; t < vocab_raw_types.n; t++)
                 if (!strncmp(type, types[t], strlen(types[t]))) {
                     char word[2 * 1024 + 3];
                     if (!proto_quote_word(path, word, sizeof word))

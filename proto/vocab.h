@@ -66,6 +66,11 @@ typedef struct vocab_command {
     int min_args, max_args;       /* words after the name; -1 = no upper bound */
     unsigned flags;
     const char *usage;            /* HELP's text */
+    /* The argument counts the command has forms for, bit k for k words
+     * (OPEN <path> or OPEN <path> <nx> <ny> <nz> <type>); 0: every count
+     * from min_args to max_args.  The dispatcher checks only the bounds;
+     * the handler refuses the other counts with its own usage. */
+    unsigned forms;
 } vocab_command;
 
 extern const vocab_command vocab_commands[VC_NCOMMANDS];
@@ -73,6 +78,8 @@ extern const vocab_command vocab_commands[VC_NCOMMANDS];
 /* The command named name (any case), or NULL. */
 const vocab_command *vocab_find(const char *name);
 static inline int vocab_id(const vocab_command *c) { return (int)(c - vocab_commands); }
+/* nargs words after the name make one of the command's forms. */
+bool vocab_has_form(const vocab_command *c, int nargs);
 
 /* A closed set of names, matched case-insensitively; NULL-terminated so it
  * can be listed.  The index is the name's meaning (the enums below). */

@@ -295,7 +295,8 @@ int cmd_animate(conn *c, int argc, char **argv, sp_err *err)
         return rc;
     if (argc > 3 && (rc = arg_long("ANIMATE", "step", argv[3], 1, (long)nt, &step, err)))
         return rc;
-    if (argc > 4 && (rc = arg_double("ANIMATE", "fps", argv[4], VOCAB_FPS_MIN, VOCAB_FPS_MAX, &fps, err)))
+    if (argc > 4 &&
+        (rc = arg_double("ANIMATE", "fps", argv[4], VOCAB_FPS_MIN, VOCAB_FPS_MAX, &fps, err)))
         return rc;
     animation *a = calloc(1, sizeof *a);
     if (!a)

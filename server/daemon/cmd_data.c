@@ -856,14 +856,15 @@ int cmd_histogram(conn *c, int argc, char **argv, sp_err *err)
         return rc;
     long bins = 64;
     if (argc >= 2 && strcasecmp(argv[1], "ALL") == 0) {
-        if (argc == 3 &&
-            (rc = arg_long("HISTOGRAM ALL", "bins", argv[2], 1, VOCAB_HISTOGRAM_MAX_BINS, &bins, err)))
+        if (argc == 3 && (rc = arg_long("HISTOGRAM ALL", "bins", argv[2], 1,
+                                        VOCAB_HISTOGRAM_MAX_BINS, &bins, err)))
             return rc;
         return cmd_series(c, "HISTOGRAM", (int)bins, err);
     }
     if (argc == 3)
         return sp_fail(err, SP_BAD_REQUEST, "HISTOGRAM: usage: HISTOGRAM [ALL] [bins]");
-    if (argc == 2 && (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, VOCAB_HISTOGRAM_MAX_BINS, &bins, err)))
+    if (argc == 2 &&
+        (rc = arg_long("HISTOGRAM", "bins", argv[1], 1, VOCAB_HISTOGRAM_MAX_BINS, &bins, err)))
         return rc;
     /* Bins over [min, max] need a range: a step with no valid value has
      * none (RANGE says "- -"), so it is a state error, not empty bins. */

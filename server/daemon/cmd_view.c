@@ -35,10 +35,10 @@ int cmd_view(conn *c, int argc, char **argv, sp_err *err)
 {
     double az, el, roll = 0;
     int rc;
-    if ((rc = arg_double("VIEW", "azimuth", argv[1], -VOCAB_AZIMUTH_MAX, VOCAB_AZIMUTH_MAX, &az, err)) ||
-        (rc = arg_double("VIEW", "elevation", argv[2], -VOCAB_ELEVATION_MAX, VOCAB_ELEVATION_MAX, &el, err)) ||
-        (argc == 4 && (rc = arg_double("VIEW", "roll", argv[3], -VOCAB_AZIMUTH_MAX, VOCAB_AZIMUTH_MAX,
-                                         &roll, err))))
+    const double A = VOCAB_AZIMUTH_MAX, E = VOCAB_ELEVATION_MAX;
+    if ((rc = arg_double("VIEW", "azimuth", argv[1], -A, A, &az, err)) ||
+        (rc = arg_double("VIEW", "elevation", argv[2], -E, E, &el, err)) ||
+        (argc == 4 && (rc = arg_double("VIEW", "roll", argv[3], -A, A, &roll, err))))
         return rc;
     render_params *p = &c->sess.rp;
     p->azimuth = az;
@@ -145,7 +145,8 @@ int cmd_colormap(conn *c, int argc, char **argv, sp_err *err)
                        nargs);
     int n = nargs / 4;
     if (n > VOCAB_MAX_POINTS)
-        return sp_fail(err, SP_BAD_REQUEST, "COLORMAP: at most %d control points", VOCAB_MAX_POINTS);
+        return sp_fail(err, SP_BAD_REQUEST, "COLORMAP: at most %d control points",
+                       VOCAB_MAX_POINTS);
     tf_color_point pts[TF_MAX_POINTS];
     for (int i = 0; i < n; i++) {
         double v, r, g, b;
@@ -186,7 +187,8 @@ int cmd_opacity(conn *c, int argc, char **argv, sp_err *err)
                        "<v> <a> [<v> <a> ...] | OPACITY AUTO [sigma] [width]", nargs);
     int n = nargs / 2;
     if (n > VOCAB_MAX_POINTS)
-        return sp_fail(err, SP_BAD_REQUEST, "OPACITY: at most %d control points", VOCAB_MAX_POINTS);
+        return sp_fail(err, SP_BAD_REQUEST, "OPACITY: at most %d control points",
+                       VOCAB_MAX_POINTS);
     tf_alpha_point pts[TF_MAX_POINTS];
     for (int i = 0; i < n; i++) {
         double v, a;
@@ -373,7 +375,8 @@ int cmd_background(conn *c, int argc, char **argv, sp_err *err)
 int cmd_quality(conn *c, int argc, char **argv, sp_err *err)
 {
     double q;
-    int rc = arg_double("QUALITY", "factor", argv[1], VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, &q, err);
+    int rc =
+        arg_double("QUALITY", "factor", argv[1], VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, &q, err);
     if (rc)
         return rc;
     c->sess.rp.quality = q;
@@ -413,8 +416,8 @@ int cmd_workers(conn *c, int argc, char **argv, sp_err *err)
     int rc;
     const char *const *assigns = vocab_assigns.names;
     if ((rc = arg_long("WORKERS", "threads", argv[1], 1, VOCAB_WORKERS_MAX, &threads, err)) ||
-        (argc >= 3 &&
-         (rc = arg_long("WORKERS", "blocks_per_thread", argv[2], 1, VOCAB_BLOCKS_MAX, &blocks, err))) ||
+        (argc >= 3 && (rc = arg_long("WORKERS", "blocks_per_thread", argv[2], 1, VOCAB_BLOCKS_MAX,
+                                     &blocks, err))) ||
         (argc == 4 && (rc = arg_choice("WORKERS", "assignment", argv[3], assigns, &assign, err))))
         return rc;
     /* The decomposition (P x R blocks, and so the image) is kept as asked;
@@ -462,7 +465,8 @@ int cmd_format(conn *c, int argc, char **argv, sp_err *err)
     if (n == 2) {
         rc = enc == ENC_JPEG ? arg_long("FORMAT", "quality", argv[3], VOCAB_JPEG_QUALITY_MIN,
                                       VOCAB_JPEG_QUALITY_MAX, &quality, err)
-                             : arg_long("FORMAT", "level", argv[3], 0, VOCAB_ZLIB_LEVEL_MAX, &level, err);
+                             : arg_long("FORMAT", "level", argv[3], 0, VOCAB_ZLIB_LEVEL_MAX, &level,
+                                        err);
         if (rc)
             return rc;
     }
@@ -509,7 +513,8 @@ int cmd_stereo(conn *c, int argc, char **argv, sp_err *err)
                           VOCAB_STEREO_MAX_DEG, &deg, err);
     if (rc)
         return rc;
-    static const int modes[] = {[VOCAB_STEREO_PAIR] = STEREO_PAIR, [VOCAB_STEREO_SIDE] = STEREO_SIDE,
+    static const int modes[] = {[VOCAB_STEREO_PAIR] = STEREO_PAIR,
+                                [VOCAB_STEREO_SIDE] = STEREO_SIDE,
                                 [VOCAB_STEREO_ANAGLYPH] = STEREO_ANAGLYPH};
     int k = vocab_lookup(&vocab_stereo_modes, argv[2]);
     if (k < 0)

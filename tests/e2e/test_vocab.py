@@ -22,9 +22,10 @@ def vocab():
     for line in out.splitlines():
         kind, rest = line.split(" ", 1)
         if kind == "CMD":
-            name, lo, hi, pre, ds, usage = rest.split(" ", 5)
+            name, lo, hi, pre, ds, forms, usage = rest.split(" ", 6)
             cmds[name] = dict(min=int(lo), max=int(hi), preauth=pre == "PREAUTH",
-                              dataset=ds == "DATASET", usage=usage)
+                              dataset=ds == "DATASET", usage=usage,
+                              forms=None if forms == "-" else {int(k) for k in forms.split(",")})
             order.append(name)
         elif kind == "NAMES":
             what, *words = rest.split()
@@ -134,6 +135,11 @@ def test_every_command_is_known_with_its_arity_and_flags():
             if spec["dataset"]:
                 st = c.err(" ".join([n] + ["1"] * spec["min"]), 409)
                 assert st == "ERR 409 %s: no dataset open (OPEN one first)" % n, st
+            # counts within the bounds that make no form: the handler's usage
+            for k in range(spec["min"], spec["max"] + 1) if spec["forms"] else ():
+                if k not in spec["forms"]:
+                    st = c.err(" ".join([n] + ["1"] * k), 400)
+                    assert st.startswith("ERR 400 %s: usage: %s " % (n, n)), st
         c.err("NOSUCH", 400)
         assert c.cmd("STOP") == ([], "OK")
         assert c.cmd("quit") == ([], "OK BYE")
@@ -215,7 +221,8 @@ def test_limits_at_and_beyond():
           "SHADE ON 0 1 1 %s" % num(L["SHININESS_MAX"]),
           "SHADE ON 0 1 1 %s" % num(L["SHININESS_MIN"]),
           "LIGHT %d 0 0 1 %s" % (L["LIGHTS"] - 1, num(L["LIGHT_INTENSITY_MAX"])),
-          "STEREO %s PAIR" % num(L["STEREO_MIN_DEG"]), "STEREO %s ANAGLYPH" % num(L["STEREO_MAX_DEG"]),
+          "STEREO %s PAIR" % num(L["STEREO_MIN_DEG"]),
+          "STEREO %s ANAGLYPH" % num(L["STEREO_MAX_DEG"]),
           "STEREO OFF",
           "WORKERS %s %s" % (num(L["WORKERS_MAX"]), num(L["BLOCKS_MAX"])), "WORKERS 1 1",
           "FORMAT rgb8 zlib %s" % num(L["ZLIB_LEVEL_MAX"]),

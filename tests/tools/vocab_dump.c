@@ -5,7 +5,8 @@
  *     vocab_dump
  *
  * One line each:
- *     CMD <name> <min args> <max args, -1 unbounded> <PREAUTH|-> <DATASET|-> <usage>
+ *     CMD <name> <min args> <max args, -1 unbounded> <PREAUTH|-> <DATASET|->
+ *         <forms: argument counts a,b,... or - for every count> <usage>
  *     NAMES <set, spaces as _> <name> ...
  *     LIMIT <macro> <value> */
 #include <stdio.h>
@@ -16,9 +17,17 @@ int main(void)
 {
     for (int i = 0; i < VC_NCOMMANDS; i++) {
         const vocab_command *c = &vocab_commands[i];
-        printf("CMD %s %d %d %s %s %s\n", c->name, c->min_args, c->max_args,
+        printf("CMD %s %d %d %s %s ", c->name, c->min_args, c->max_args,
                c->flags & VOCAB_PREAUTH ? "PREAUTH" : "-",
-               c->flags & VOCAB_NEEDS_DATASET ? "DATASET" : "-", c->usage);
+               c->flags & VOCAB_NEEDS_DATASET ? "DATASET" : "-");
+        if (!c->forms)
+            putchar('-');
+        for (int k = 0, first = 1; k < 32; k++)
+            if (c->forms >> k & 1u) {
+                printf("%s%d", first ? "" : ",", k);
+                first = 0;
+            }
+        printf(" %s\n", c->usage);
     }
     for (int i = 0; i < vocab_nall_names; i++) {
         const vocab_names *s = vocab_all_names[i];

@@ -97,6 +97,9 @@ static void test_client_arity_is_the_vocabulary(void **state)
         long long r = model_apply(&m, samples[s].line);
         if (r < 0)
             fail_msg("%s refused by the client", samples[s].line);
+        char copy0[256], *w0[64];
+        snprintf(copy0, sizeof copy0, "%s", samples[s].line);
+        assert_true(vocab_has_form(c, proto_tokenize(copy0, w0, 64) - 1));
         char copy[256], *words[64];
         snprintf(copy, sizeof copy, "%s", samples[s].line);
         int nw = proto_tokenize(copy, words, 64);
@@ -114,11 +117,14 @@ static void test_client_arity_is_the_vocabulary(void **state)
             char parsed[512];
             snprintf(parsed, sizeof parsed, "%s", line);
             assert_int_equal(vocab_parse(parsed, &rq), out ? VOCAB_BAD_ARITY : VOCAB_OK);
+            /* a count within the bounds may still have no form (OPEN with 2
+             * words): the server's handler refuses it, so does the client */
+            assert_true(!out || !vocab_has_form(c, k));
             model_defaults(&m);
             r = model_apply(&m, line);
-            if (out && r != -1)
-                fail_msg("'%s' (arity %d..%d): client took it (%lld)", line, c->min_args,
-                         c->max_args, r);
+            if (!vocab_has_form(c, k) && r != -1)
+                fail_msg("'%s' (arity %d..%d, forms %#x): client took it (%lld)", line,
+                         c->min_args, c->max_args, c->forms, r);
         }
     }
     /* unbounded: up to the line's word limit */
