@@ -45,7 +45,7 @@ typedef struct frame_header_info {
 } frame_header_info;
 
 /* Parses a header line (without its newline).  Returns 0 or -1 if it is not
- * a well-formed FRAME header within limits (w, h 1..4096). */
+ * a well-formed FRAME header within limits (w, h 1..VOCAB_IMAGE_MAX). */
 int frame_parse_header(const char *line, frame_header_info *out);
 
 /* The largest payload a well-formed header may announce for its encoding
