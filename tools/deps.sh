@@ -9,7 +9,7 @@ case "$want" in
   # libncarg-data ships the real GCM file with latitude stored north to south
   # that tests/e2e/test_debian_geodata.py reads (tests/data/README.md);
   # libjpeg-turbo-progs: djpeg, the independent JPEG decoder of the tests
-  test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd libncarg-data libjpeg-turbo-progs" ;;
+  test|bench|fuzz) pkgs="$pkgs clang libcmocka-dev netcdf-bin python3 xvfb xdotool x11-apps imagemagick netcat-openbsd libncarg-data libjpeg-turbo-progs chromium nodejs $(command -v npm >/dev/null || echo npm)" ;;
 esac
 case "$want" in
   bench) pkgs="$pkgs libvolpack1-dev python3-vtk9 python3-numpy" ;;
