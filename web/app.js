@@ -102,7 +102,7 @@
   const changed = () => m.var ? channels().filter(([ch, line]) => sent[ch] !== line) : [];
 
   // ---- the wire: one request in flight --------------------------------
-  const stats = {inflight: 0, maxInflight: 0, requests: 0, log: [], frames: [], motions: []};
+  const stats = {inflight: 0, maxInflight: 0, requests: 0, log: [], frames: [], motions: [], steps: []};
   let chain = Promise.resolve();
   let dead = false;
   function serial(fn) {
@@ -495,6 +495,7 @@
   let playTimer = null, lastStepAt = 0;
   function setTime(t) {
     m.time = ((t % m.nt) + m.nt) % m.nt;
+    stats.steps.push({t: performance.now(), time: m.time, playing: m.playing});
     $("time").value = String(m.time);
     schedule();
   }
@@ -617,6 +618,29 @@
     // step's (docs/protocol.md, COLORMAP).
     m.cmapLo = m.stepLo;
     m.cmapHi = m.stepHi;
+    drawCbar();
+    schedule();
+  });
+  // Both bands over the range of the step on screen (after TIME or INDEX
+  // moved to values outside them): alpha points move in proportion, as
+  // splatview moves them for RANGE ALL (docs/client.md); a preset is sent
+  // again, which the server stretches over the step's range.
+  $("fit").addEventListener("click", () => {
+    if (!m.alpha.length || !(m.stepHi > m.stepLo)) return;
+    const lo = m.alpha[0].v, hi = m.alpha[m.alpha.length - 1].v;
+    m.alpha = m.alpha.map((p) => ({v: hi > lo ? m.stepLo + (p.v - lo) / (hi - lo) * (m.stepHi - m.stepLo) :
+                                     m.stepLo, a: p.a}));
+    m.alpha[m.alpha.length - 1].v = m.stepHi;
+    if (m.cmap.name) {
+      delete sent.COLORMAP;
+    } else {
+      const pts = m.cmap.points, c0 = pts[0][0], c1 = pts[pts.length - 1][0];
+      m.cmap = {points: pts.map(([v, r, g, b]) => [c1 > c0 ? m.stepLo + (v - c0) / (c1 - c0) *
+                                                   (m.stepHi - m.stepLo) : m.stepLo, r, g, b])};
+    }
+    m.cmapLo = m.stepLo;
+    m.cmapHi = m.stepHi;
+    drawTf();
     drawCbar();
     schedule();
   });

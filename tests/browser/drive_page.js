@@ -4,12 +4,16 @@
 // tests/e2e/test_browser_page.py runs it and checks what it writes:
 //
 //   node drive_page.js <url> <out.json> <screenshot.png> <file> <var>
+//   node drive_page.js --controls <url> <out.json> <file>
+//   node drive_page.js --auth <url> <out.json> <token>
 //
 // At 1280x800 it picks the file and the variable, drags in the image,
 // moves an alpha point, steps time, waits for the final lossless frame and
 // dumps the canvas pixels with the session's STATE; then probes a pixel,
 // saves (the browser's own download), and loads the page again at a
-// phone's width (390x844) to list what overflows the viewport.
+// phone's width (390x844) to list what overflows the viewport.  --controls
+// works the other controls (extra index, play, wheel, renderer, light,
+// quality); --auth answers the token form.
 const fs = require("fs");
 const os = require("os");
 const path = require("path");
@@ -116,8 +120,65 @@ async function authMain(url, outPath, token) {
   }
 }
 
+// Sets an <input>'s value as a user would, with its input event.
+async function setInput(page, sel, value) {
+  await page.$eval(sel, (el, v) => {
+    el.value = String(v);
+    el.dispatchEvent(new Event("input", {bubbles: true}));
+  }, value);
+}
+
+// The other controls: extra-dimension index, play and pause, wheel zoom,
+// renderer, a light, quality; then the canvas and STATE as in main().
+async function controlsMain(url, outPath, file) {
+  const errors = [];
+  const out = {errors};
+  const {browser, close} = await launch();
+  try {
+    const page = await openPage(browser, url, {width: 1280, height: 800, deviceScaleFactor: 1}, errors);
+    await pick(page, file, null);
+    out.extra_visible = await page.evaluate(() => !document.getElementById("extrarow").classList.contains("hidden"));
+    await setInput(page, "#extraidx", 2);
+    await settled(page);
+    out.extra_text = await page.evaluate(() => document.getElementById("extraval").textContent);
+
+    // Play at 10 frames a second for a while, then pause.
+    await setInput(page, "#fps", 10);
+    await page.click("#play");
+    await page.waitForFunction(() => window.splatd.stats.steps.filter((s) => s.playing).length >= 4,
+                               {timeout: 60000});
+    await page.click("#play");
+    await settled(page);
+    out.steps = await page.evaluate(() => window.splatd.stats.steps);
+    out.play_label = await page.evaluate(() => document.getElementById("play").textContent);
+    await page.click("#fit");
+    await settled(page);
+    const [cx, cy] = await viewCentre(page);
+    await page.mouse.move(cx, cy);
+    await page.mouse.wheel({deltaY: -100});
+    await page.mouse.wheel({deltaY: -100});
+    await sleep(400);                      // the wheel's burst ends
+    await settled(page);
+    await page.select("#renderer", "SLICE");
+    await setInput(page, "#l0az", 40);
+    await setInput(page, "#quality", 2);
+    await settled(page);
+    await page.waitForFunction(() => window.splatd.lastFrame.lossless && !window.splatd.lastFrame.drag,
+                               {timeout: 60000});
+    out.model = await page.evaluate(() => ({zoom: window.splatd.model.zoom, time: window.splatd.model.time}));
+    out.canvas = await canvasPixels(page);
+    out.state = await page.evaluate(() => window.splatd.cmd("STATE"));
+    out.log = await page.evaluate(() => window.splatd.stats.log);
+    out.max_inflight = await page.evaluate(() => window.splatd.stats.maxInflight);
+  } finally {
+    fs.writeFileSync(outPath, JSON.stringify(out));
+    await close();
+  }
+}
+
 async function main() {
   if (process.argv[2] === "--auth") return authMain(...process.argv.slice(3));
+  if (process.argv[2] === "--controls") return controlsMain(...process.argv.slice(3));
   const [url, outPath, shotPath, file, varName] = process.argv.slice(2);
   const errors = [];
   const out = {errors};
@@ -213,7 +274,7 @@ async function main() {
   }
 }
 
-module.exports = {launch, watch, openPage, pick, drag, settled, viewCentre, sleep};
+module.exports = {launch, watch, openPage, pick, drag, settled, viewCentre, sleep, setInput, canvasPixels};
 
 if (require.main === module) {
   main().catch((e) => { console.error(e && e.stack || e); process.exit(1); });

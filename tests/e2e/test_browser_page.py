@@ -12,10 +12,12 @@ answers; at a phone's width (390 px) nothing may stick out of the
 viewport.  No expected value comes from the page."""
 import base64
 import json
+import math
 import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import unittest
 
@@ -83,6 +85,20 @@ def _tcp_frame(client, state_lines):
     return hdr, pixels
 
 
+def _assert_canvas_is(c, hdr, pixels):
+    """The page's canvas (RGBA from getImageData) holds the frame's RGB
+    bytes exactly."""
+    assert (c["width"], c["height"]) == (hdr["width"], hdr["height"]) == (512, 512), (c, hdr)
+    rgba = base64.b64decode(c["rgba"])
+    assert len(rgba) == 512 * 512 * 4
+    assert all(a == 255 for a in rgba[3::4]), "canvas not opaque"
+    rgb = bytearray(len(rgba) // 4 * 3)
+    rgb[0::3], rgb[1::3], rgb[2::3] = rgba[0::4], rgba[1::4], rgba[2::4]
+    diff = sum(1 for a, b in zip(rgb, pixels) if a != b)
+    assert diff == 0, "%d of %d bytes differ from the TCP frame" % (diff, len(pixels))
+    assert len(set(pixels)) > 8, "the frame is flat: nothing was rendered"
+
+
 def test_page_canvas_equals_the_tcp_frame():
     ensure_node_modules()
     tmp = tempfile.mkdtemp(prefix="splatd-browser-")
@@ -124,10 +140,12 @@ def test_page_canvas_equals_the_tcp_frame():
             first = views[0]
             assert "FORMAT rgb8 jpeg 75" in log[:log.index("RENDER LATEST")], log
             assert "QUALITY 0.5" in log[:log.index("RENDER LATEST")], log
-            tail = log[views[-1]:]
-            assert tail.index("QUALITY 1") < tail.index("RENDER"), tail
-            assert tail.index("FORMAT rgb8 zlib 1 delta") < tail.index("RENDER"), tail
-            assert "RENDER LATEST" not in tail, tail
+            last_latest = len(log) - 1 - log[::-1].index("RENDER LATEST")
+            # The release: exactly one RENDER, after QUALITY and FORMAT went back.
+            release = log[last_latest + 1:log.index([l for l in log if l.startswith("OPACITY ")][0])]
+            assert release.count("RENDER") == 1 and release[-1] == "RENDER", release
+            assert "QUALITY 1" in release and "FORMAT rgb8 zlib 1 delta" in release, release
+            assert "RENDER LATEST" not in log[last_latest + 1:], log
             assert first < log.index("RENDER LATEST"), log
             assert out["max_inflight"] == 1, out["max_inflight"]
             drag_frames = [f for f in out["frames"] if f["encoding"] == "jpeg"]
@@ -138,16 +156,7 @@ def test_page_canvas_equals_the_tcp_frame():
             # The canvas is the frame TCP renders for the same state, exactly.
             tcp = s.client()
             hdr, pixels = _tcp_frame(tcp, sets)
-            c = out["canvas"]
-            assert (c["width"], c["height"]) == (hdr["width"], hdr["height"]) == (512, 512), (c, hdr)
-            rgba = base64.b64decode(c["rgba"])
-            assert len(rgba) == 512 * 512 * 4
-            assert all(a == 255 for a in rgba[3::4]), "canvas not opaque"
-            rgb = bytearray(len(rgba) // 4 * 3)
-            rgb[0::3], rgb[1::3], rgb[2::3] = rgba[0::4], rgba[1::4], rgba[2::4]
-            diff = sum(1 for a, b in zip(rgb, pixels) if a != b)
-            assert diff == 0, "%d of %d bytes differ from the TCP frame" % (diff, len(pixels))
-            assert len(set(pixels)) > 8, "the frame is flat: nothing was rendered"
+            _assert_canvas_is(out["canvas"], hdr, pixels)
 
             # PROBE at the image centre: the reply TCP gives.
             pr = out["probe"]["probe"]
@@ -211,3 +220,59 @@ def test_page_asks_for_the_token_once():
             assert out["state"].splitlines()[0].startswith("SET OPEN "), out["state"]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def test_page_controls_index_play_wheel_renderer_light():
+    """The extra-dimension index, play (TIME steps paced by the page),
+    the wheel, renderer, a light and quality: each reaches the session,
+    and the canvas is again the TCP frame of the state."""
+    ensure_node_modules()
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from test_extra_dims import cdl
+    root = tempfile.mkdtemp(prefix="splatd-browser-data-")
+    try:
+        with open(os.path.join(root, "extra.cdl"), "w") as f:
+            f.write(cdl())
+        subprocess.run(["ncgen", "-o", os.path.join(root, "extra.nc"),
+                        os.path.join(root, "extra.cdl")], check=True)
+        out_json = os.path.join(root, "out.json")
+        with _server(data_root=root) as s:
+            url = "http://127.0.0.1:%d/" % s.http_port
+            p = _node(["drive_page.js", "--controls", url, out_json, "extra.nc"])
+            out = json.load(open(out_json)) if os.path.exists(out_json) else {}
+            assert p.returncode == 0, "drive_page.js --controls failed:\n" + p.stderr[-3000:]
+            assert out["errors"] == [], out["errors"]
+            assert out["extra_visible"] and out["extra_text"] == "2 of 3", out
+            sets = [l[4:] for l in out["state"].splitlines() if l.startswith("SET ")]
+            assert "INDEX member 2" in sets, sets
+            # fit to step: the alpha band over member 2's range at the step
+            # (V = 100 (member + 1) + lev + 1000 t: 300..303 at t = 0).
+            opacity = [float(x) for x in [l for l in sets if l.startswith("OPACITY ")][0].split()[1:]]
+            t = out["model"]["time"]
+            assert (opacity[0], opacity[-2]) == (300 + 1000 * t, 303 + 1000 * t), (opacity, t)
+            assert "RENDERER SLICE" in sets and "QUALITY 2" in sets, sets
+            light = [l for l in sets if l.startswith("LIGHT 0 ")]
+            assert light, sets
+            dx, dy, dz = (float(x) for x in light[0].split()[2:5])
+            # azimuth 40 degrees in view space: x = cos(el) sin(az), z = cos(el) cos(az)
+            assert abs(math.degrees(math.atan2(dx, dz)) - 40) < 0.01, light
+            zoom = float([l for l in sets if l.startswith("ZOOM ")][0].split()[1])
+            assert abs(zoom - 1.1 ** 2) < 1e-4 and abs(zoom - out["model"]["zoom"]) < 1e-5, (zoom, out["model"])
+            # Play: TIME lines step 0 -> 1 -> 0 ... (two steps: it loops),
+            # no faster than the 10 fps asked for; pause stops it.
+            played = [st for st in out["steps"] if st["playing"]]
+            assert len(played) >= 4, out["steps"]
+            times = [st["time"] for st in played]
+            assert all(b == (a + 1) % 2 for a, b in zip(times, times[1:])), times
+            gaps = [b["t"] - a["t"] for a, b in zip(played, played[1:])]
+            assert min(gaps) >= 90, gaps
+            assert out["play_label"] == "play", out
+            log = out["log"]
+            assert sum(1 for l in log if l.startswith("TIME ")) >= 4, log
+            assert "TIME %d" % out["model"]["time"] in sets, (sets, out["model"])
+            assert out["max_inflight"] == 1
+            tcp = s.client()
+            hdr, pixels = _tcp_frame(tcp, sets)
+            _assert_canvas_is(out["canvas"], hdr, pixels)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
