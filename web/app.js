@@ -189,7 +189,8 @@
       if (dt > 0) fps = (recent.length - 1) * 1000 / dt;
     }
     setStatus(`frame ${f.id} ${f.width}x${f.height} ${f.encoding} ${(f.nbytes / 1024).toFixed(1)} KB` +
-              ` | render ${f.renderMs} ms | ${fps.toFixed(1)} fps` + (f.drag ? " | drag quality" : ""));
+              ` | render ${f.renderMs} ms` + (fps ? ` | ${fps.toFixed(1)} fps` : "") +
+              (f.drag ? " | drag quality" : ""));
   }
 
   // ---- frames ---------------------------------------------------------
@@ -217,7 +218,10 @@
     lastFrame = info;
     stats.frames.push(info);
     if (stats.frames.length > 2000) stats.frames.shift();
-    requestAnimationFrame((ts) => { info.painted = ts; });
+    // The next animation frame is when the new canvas reaches the screen
+    // (the callback's own time: its timestamp argument is the frame's
+    // start, which may precede the draw).
+    requestAnimationFrame(() => { info.painted = performance.now(); });
     frameStatus(info);
   }
 

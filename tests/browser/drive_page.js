@@ -26,7 +26,8 @@ async function launch() {
     headless: true,
     args: ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           "--force-color-profile=srgb", "--user-data-dir=" + profile],
+           "--force-color-profile=srgb", "--user-data-dir=" + profile]
+      .concat((process.env.CHROMIUM_FLAGS || "").split(" ").filter((f) => f)),
     protocolTimeout: 120000,
   });
   const close = async () => {
@@ -226,13 +227,13 @@ async function main() {
       {id: f.id, encoding: f.encoding, drag: f.drag, lossless: f.lossless, nbytes: f.nbytes})));
     out.max_inflight = await page.evaluate(() => window.splatd.stats.maxInflight);
     out.status = await page.evaluate(() => window.splatd.status);
-    await page.screenshot({path: shotPath});
 
     // PROBE on a click at the middle of the image.
     await page.mouse.click(cx, cy);
     await page.waitForFunction(() => window.splatd.lastProbe, {timeout: 60000});
     out.probe = await page.evaluate(() => ({probe: window.splatd.lastProbe,
                                             text: document.getElementById("probe").textContent}));
+    await page.screenshot({path: shotPath});
     // Save: the browser downloads the frame's PNG.
     await page.click("#save");
     await page.waitForFunction(() => window.splatd.saved, {timeout: 60000});
