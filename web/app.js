@@ -153,12 +153,19 @@
     }
     return out;
   }
+  // A HISTOGRAM of a step with no valid value is 409 (docs/protocol.md,
+  // HISTOGRAM): information about the step, as splatview shows it, not an
+  // error of the page.
+  const quietErr = (line, rep) => /^HISTOGRAM/.test(line) && rep.status.startsWith("ERR 409");
   async function send(lines) {
     const text = await postNow(lines);
     const replies = split(text);
     let needAuth = false;
     replies.forEach((rep, i) => {
-      if (!rep.ok) {
+      if (!rep.ok && quietErr(lines[i] || "", rep)) {
+        m.hist = [];
+        rep.info = rep.status.replace(/^ERR 409 HISTOGRAM: /, "");
+      } else if (!rep.ok) {
         const what = (lines[i] || "").split(" ")[0];
         if (rep.status.startsWith("ERR 401") && what.toUpperCase() !== "AUTH") needAuth = true;
         setStatus(`${what}: ${rep.status}`, true);
@@ -265,9 +272,10 @@
       });
       if (frame) await showFrame(frame);
       // An error stays on the status line beside the frame's figures.
-      const errs = replies.map((rep, i) => rep.ok ? null : `${lines[i].split(" ")[0]}: ${rep.status}`)
+      const errs = replies.map((rep, i) => rep.ok ? null : rep.info || `${lines[i].split(" ")[0]}: ${rep.status}`)
         .filter((e) => e);
-      if (errs.length) setStatus((frame ? lastStatus + " | " : "") + errs.join(" | "), true);
+      if (errs.length) setStatus((frame ? lastStatus + " | " : "") + errs.join(" | "),
+                                 replies.some((rep) => !rep.ok && !rep.info));
       if (m.playing) playNext();
     }
   }
@@ -431,10 +439,15 @@
     }
     stopPlay();
     loading++;
+    let failed = false;
     try {
       await serial(async () => {
         const [rep] = await send([line]);
-        if (!rep.ok) return;
+        if (!rep.ok) {          // the previous dataset stays open (docs/protocol.md, OPEN)
+          if (m.file !== null) $("file").value = m.file;
+          failed = true;
+          return;
+        }
         const w = rep.status.split(" ");
         m.file = name;
         m.time = 0;
@@ -457,7 +470,8 @@
     } finally {
       loading--;
     }
-    afterLoad();
+    if (failed) schedule();     // what waited behind it; the error stays on the line
+    else afterLoad();
   }
   // OPEN selects time 0 and every extra index 0, and resets the bands
   // (docs/protocol.md, OPEN and INDEX).
@@ -469,10 +483,11 @@
     if (!name) return;
     stopPlay();
     loading++;
+    let failed = false;
     try {
       await serial(async () => {
         const [rep] = await send(["VAR " + name]);
-        if (!rep.ok) { $("var").value = m.var; return; }
+        if (!rep.ok) { $("var").value = m.var; failed = true; return; }
         parseVarSummary(rep.status.split(" ").slice(1));
         // VAR keeps the time index when the variable has it; the reply
         // does not say which, so TIME is sent again.
@@ -485,7 +500,8 @@
     } finally {
       loading--;
     }
-    afterLoad();
+    if (failed) schedule();
+    else afterLoad();
   }
   function afterLoad() {
     wantFrame = true;

@@ -242,6 +242,24 @@ async function main() {
     for (let i = 0; i < 200 && !fs.existsSync(want); i++) await sleep(50);
     if (fs.existsSync(want)) out.saved.path = want;
 
+    // An ERR goes to the status line and changes nothing: a raw brick
+    // opened with dimensions its size does not match.
+    await page.select("#file", "neghip_64x64x64_uint8.raw");
+    await page.waitForFunction(() => window.splatd.model.file === "neghip_64x64x64_uint8.raw",
+                               {timeout: 60000});
+    await settled(page);
+    await page.$eval("#rawdims", (el) => {
+      el.value = "10 10 10 uint8";
+      el.dispatchEvent(new Event("change", {bubbles: true}));
+    });
+    await page.waitForFunction(() => /^OPEN: ERR /.test(window.splatd.status), {timeout: 60000});
+    await settled(page);
+    out.err = await page.evaluate(async () => ({
+      status: window.splatd.status,
+      error_class: document.getElementById("status").classList.contains("error"),
+      file: document.getElementById("file").value,
+      state: await window.splatd.cmd("STATE")}));
+
     // A phone's width: the controls stack under the image, nothing sticks out.
     const phone = await openPage(browser, url, {width: 390, height: 844, deviceScaleFactor: 1,
                                                 isMobile: true, hasTouch: true}, errors);

@@ -181,6 +181,13 @@ def test_page_canvas_equals_the_tcp_frame():
             w, h, ch, px = read_png(saved["path"])
             assert (w, h, ch) == (512, 512, 3) and px == pixels
 
+            # An ERR is on the status line, and the session is unchanged.
+            err = out["err"]
+            data, st = s.client().cmd("OPEN neghip_64x64x64_uint8.raw 10 10 10 uint8")
+            assert err["status"] == "OPEN: " + st and st.startswith("ERR 400"), (err, st)
+            assert err["error_class"] and err["file"] == "neghip_64x64x64_uint8.raw", err
+            assert err["state"].splitlines()[0] == "SET OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8", err
+
             # A phone's width: controls under the image, nothing overflows.
             ph = out["phone"]
             assert ph["viewport"] == 390, ph
