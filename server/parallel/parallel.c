@@ -87,11 +87,8 @@ struct par_state {
     int *order;               /* all the plan's blocks, front first */
     int *vis;                 /* the ones with voxels on screen, front first (rank k) */
     int nvis;
-    atomic_int next_worker;   /* the next worker a thread takes */
-    int *wrank;               /* ranks k of vis grouped by worker, front first in each */
-    int cap_wrank;
-    int wrank_start[RENDER_MAX_WORKERS + 1]; /* worker w's: wrank[wrank_start[w]..[w+1]) */
-    int occ_on;               /* some worker has blocks behind its own (occlusion maps) */
+    atomic_int next_rank;     /* the next block (rank k of vis) a thread takes */
+    int occ_on;               /* P = 1 with blocks behind blocks: the occlusion map */
     float *frame;
     size_t frame_cap;
     float *acc;               /* shared slices' partial sheets summed, per tile (frame's window) */
@@ -170,7 +167,6 @@ void par_free(par_state *ps)
     free(ps->piece_start);
     free(ps->piece_tile);
     free(ps->piece_seq);
-    free(ps->wrank);
     for (int t = 0; t < RENDER_MAX_WORKERS; t++) {
         splat_scratch_free(&ps->th[t].scratch);
         free(ps->th[t].img);
@@ -436,14 +432,14 @@ static void drain(par_state *ps, int me, float *frame, int late)
     }
 }
 
-/* A worker's occlusion map (thread_state.occ) holds 0 over the boxes of
- * its blocks [j0, j1) of wrank: the ones init_closed reads. */
-static void occ_clear(const par_state *ps, thread_state *ts, int j0, int j1)
+/* The occlusion map (thread_state.occ) holds 0 over the boxes of the
+ * visible blocks: the ones init_closed reads. */
+static void occ_clear(const par_state *ps, thread_state *ts)
 {
     const par_window *win = &ps->win;
     int x0 = win->x0 + win->w, y0 = win->y0 + win->h, x1 = win->x0, y1 = win->y0;
-    for (int j = j0; j < j1; j++) {
-        const render_block *b = &ps->blocks[ps->vis[ps->wrank[j]]];
+    for (int k = 0; k < ps->nvis; k++) {
+        const render_block *b = &ps->blocks[ps->vis[k]];
         x0 = b->x0 < x0 ? b->x0 : x0;
         y0 = b->y0 < y0 ? b->y0 : y0;
         x1 = b->x1 > x1 ? b->x1 : x1;
@@ -454,8 +450,8 @@ static void occ_clear(const par_state *ps, thread_state *ts, int j0, int j1)
                (size_t)(x1 - x0) * sizeof *ts->occ);
 }
 
-/* Block b (just splatted) under its worker's occlusion map: its body's
- * opacity composited front to back.  Its shared slices' partial sheets are
+/* Block b (just splatted) under the occlusion map: its body's opacity
+ * composited front to back.  Its shared slices' partial sheets are
  * left out: their sums are composited by the tiles' owners, and leaving
  * a layer out only lowers the opacity, so the map never closes a pixel
  * the frame does not (A = a1 + (1 - a1) a2 >= a2). */
@@ -495,15 +491,25 @@ static void par_task(void *arg, int me, int nthreads)
             tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
             tile_clear(ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
         }
-    /* Work sharing by worker: each thread takes the next worker and splats
-     * its blocks front to back, so a core that is slower or busy with other
-     * work takes fewer workers when P > T.  A worker's blocks stay together
-     * because each sees the opacity of the ones before it (occlusion
-     * culling within the worker's own image, splat.h: splat_block): what
-     * it skips lies behind pixels its own blocks made opaque, so it is
-     * hidden in the frame too, and the image depends on (P, R, assignment)
-     * only, not on who splats a worker or when. */
+    /* Work sharing: each thread takes the next block front to back, so a
+     * core that is slower or busy with other work splats fewer blocks (the
+     * 2-core VM's cores have rendered 1.6x apart; and a frame's job thread
+     * waits for turns at unit boundaries while the others go on).  The
+     * image does not depend on who splats a block; the plan's worker of a
+     * block is whose work it counts as (splat counts, Table 1), and the rank
+     * that would read it under MPI.
+     *
+     * P = 1 (one thread): each block is culled against the opacity of the
+     * blocks in front of it (ts->occ; splat.h, splat_block), as a single
+     * block culls against its own sheets.  P > 1: blocks do not see each
+     * other's opacity, which would chain each worker's blocks to one
+     * another (a block could start only once its worker's block in front
+     * was done) and take the work sharing away: measured, the eight
+     * clients of tests/e2e/test_parallel_server.py got their first frames
+     * after up to 684-953 ms with such chains against 445-567 ms without. */
     splat_frame fw = *f;
+    if (ps->occ_on)
+        occ_clear(ps, ts);
     for (;;) {
         if (atomic_load_explicit(&ps->stop, memory_order_relaxed))
             break;
@@ -512,24 +518,12 @@ static void par_task(void *arg, int me, int nthreads)
             atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
             break;
         }
-        int w = atomic_fetch_add_explicit(&ps->next_worker, 1, memory_order_relaxed);
-        if (w >= ps->nworkers)
+        int k = atomic_fetch_add_explicit(&ps->next_rank, 1, memory_order_relaxed);
+        if (k >= ps->nvis)
             break;
-        const int j0 = ps->wrank_start[w], j1 = ps->wrank_start[w + 1];
-        const int occlude = ps->occ_on && j1 - j0 > 1;
-        if (occlude)
-            occ_clear(ps, ts, j0, j1);
-        for (int j = j0; j < j1; j++) {
-            if (atomic_load_explicit(&ps->stop, memory_order_relaxed))
-                break;
-            if (cancelled(ps)) {
-                ts->stopped = 1;
-                atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
-                break;
-            }
-            const int k = ps->wrank[j];
+        {
             render_block *b = &ps->blocks[ps->vis[k]];
-            fw.occlusion = occlude && j > j0 ? ts->occ : NULL;
+            fw.occlusion = ps->occ_on && k > 0 ? ts->occ : NULL;
             fw.occ_x0 = ps->win.x0;
             fw.occ_y0 = ps->win.y0;
             fw.occ_w = ps->win.w;
@@ -550,7 +544,7 @@ static void par_task(void *arg, int me, int nthreads)
                 ts->part[i] = b->part[i];
                 ts->part_cap[i] = b->part_cap[i];
             }
-            if (!failed && occlude && j + 1 < j1)
+            if (!failed && ps->occ_on && k + 1 < ps->nvis)
                 occ_add(ps, ts, b);
             failed = failed || send_pieces(ps, ts, k, me) != 0;
             b->img = NULL;
@@ -807,24 +801,8 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     memset(ps->frame, 0, 4 * sizeof *ps->frame); /* the 1-pixel window of an empty frame */
     if ((rc = setup_tiles(ps, ux0, uy0, uw, uh, err)))
         return rc;
-    /* Each worker's blocks, front first (the order vis is in). */
-    if (grow((void **)&ps->wrank, &ps->cap_wrank, ps->nvis, sizeof(int)))
-        return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
-    memset(ps->wrank_start, 0, sizeof ps->wrank_start);
-    for (int k = 0; k < ps->nvis; k++)
-        ps->wrank_start[plan->worker[ps->vis[k]] + 1]++;
-    ps->occ_on = 0;
-    for (int w = 0; w < P; w++) {
-        ps->occ_on |= ps->wrank_start[w + 1] > 1;
-        ps->wrank_start[w + 1] += ps->wrank_start[w];
-    }
-    {
-        int fill[RENDER_MAX_WORKERS];
-        memcpy(fill, ps->wrank_start, sizeof fill);
-        for (int k = 0; k < ps->nvis; k++)
-            ps->wrank[fill[plan->worker[ps->vis[k]]]++] = k;
-    }
-    ps->occ_on = ps->occ_on && f->ert_alpha <= 1.0f; /* else nothing would close */
+    /* P = 1: one thread splats the blocks in visibility order (par_task) */
+    ps->occ_on = P == 1 && ps->nvis > 1 && f->ert_alpha <= 1.0f;
 
     /* Threads: worker w's tiles are composited on thread w mod T; blocks go
      * to whichever thread is free (par_task). */
@@ -832,6 +810,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     ps->nthreads = T;
     if (T > 1 && (rc = reserve_tables(ps, T, err)))
         return rc;
+    ps->occ_on = ps->occ_on && T == 1;
     for (int t = 0; t < T && ps->occ_on; t++) {
         thread_state *ts = &ps->th[t];
         size_t npx = (size_t)uw * uh;
@@ -855,7 +834,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     for (int w = 0; w < P; w++)
         memset(&ps->ws[w], 0, sizeof ps->ws[w]);
     atomic_store_explicit(&ps->stop, 0, memory_order_relaxed);
-    atomic_store_explicit(&ps->next_worker, 0, memory_order_relaxed);
+    atomic_store_explicit(&ps->next_rank, 0, memory_order_relaxed);
     transport_frame_desc d = {P, T, ps->inbox_bytes, ps->npieces, ps->frame, ux0, uy0, uw, uh};
     if ((rc = transport_begin_frame(ps->tp, &d, err)))
         return rc;

@@ -6,17 +6,17 @@
  *
  * The one frame driver: P = 1 runs through it too, on the calling thread.
  * Per frame: a short serial setup (the plan, block bounds, visibility
- * order, tiles, who receives which pieces), then every thread takes
- * workers in turn and splats each one's blocks front to back, each block
- * culled against the opacity of that worker's blocks in front of it
- * (splat.h, splat_block); after each block it cuts the sub-image along
- * tile lines, puts each piece into its owner's inbox, and composites
+ * order, tiles, who receives which pieces), then every thread takes the
+ * next block front to back and splats it (splat.h, splat_block: culled
+ * against its own closed pixels; at P = 1 also against the blocks in front
+ * of it, all on the one thread); after each block it cuts the sub-image
+ * along tile lines, puts each piece into its owner's inbox, and composites
  * whatever prefix of its own tiles' pieces has arrived.  A barrier, the
  * rest of the compositing, and the frame window is complete.  Compositing
- * follows the visibility order, never the arrival order, and a block sees
- * only its own worker's opacity, fixed by the plan, so the image is a
- * function of (P, R, assignment) only: it repeats bit for bit, whatever
- * the thread count or timing. */
+ * follows the visibility order, never the arrival order, and at P > 1 no
+ * block sees another's opacity, so the image is a function of (P, R,
+ * assignment) only: it repeats bit for bit, whatever the thread count or
+ * timing. */
 #ifndef SPLATD_PARALLEL_H
 #define SPLATD_PARALLEL_H
 

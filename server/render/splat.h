@@ -105,8 +105,8 @@ typedef struct splat_frame {
     double dom_lo[3], dom_hi[3];
     float ert_alpha;             /* early ray termination threshold (render.c);
                                     > 1: nothing closes, every voxel is splatted */
-    /* Optional: opacity already in front of the block (its worker's blocks
-     * before it: parallel.h), one float per pixel; pixels at or past
+    /* Optional: opacity already in front of the block (at P = 1 the blocks
+     * before it: parallel.c), one float per pixel; pixels at or past
      * ert_alpha there are closed from the start.  NULL: none. */
     const float *occlusion;
     int occ_x0, occ_y0, occ_w, occ_h; /* its window in the splat image */

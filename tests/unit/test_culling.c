@@ -1,5 +1,5 @@
 /* Occlusion culling (issue 12 step 9; server/render/splat.h, splat_block;
- * server/parallel/parallel.h, each worker's own opacity map):
+ * server/parallel/parallel.c, P = 1's map of the blocks in front):
  *
  *  - the culled frame is within 8/255 in every channel of every pixel of
  *    the unculled one (render_context_set_culling off: nothing closes,
