@@ -48,7 +48,7 @@ typedef struct thread_state {
     size_t part_cap[2];
     int *span;                /* row spans of the block just splatted */
     size_t span_cap;
-    float *occ;               /* its worker's opacity so far, over the frame's window */
+    float *occ;               /* P = 1: the blocks' opacity so far, over the frame's window */
     size_t occ_cap;           /* floats */
     double splat_ms;          /* its blocks' splatting time this frame */
     int stopped;              /* 1 cancelled, 2 failed */
@@ -736,7 +736,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
     ps->plan = plan;
     ps->nworkers = P;
     ps->f = *f;
-    ps->f.occlusion = NULL; /* set per block: its worker's map (par_task) */
+    ps->f.occlusion = NULL; /* set per block at P = 1 (par_task) */
 
     /* Blocks: this view's screen boxes and visibility order. */
     const int nb = plan->nblocks;

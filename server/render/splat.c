@@ -706,7 +706,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     for (int k = 0; k < nsl; k++) {
         if (nopen == 0) {
             /* Every pixel of the box is closed: the rest of the block is
-             * hidden (the whole block, when its worker's blocks in front
+             * hidden (the whole block, when the blocks in front
              * closed them all). */
             culled += voxels_from(f, b, k);
             break;
