@@ -16,7 +16,7 @@ SOURCE_DIRS = ("server", "client", "proto", "shared", "tests", "tools", "docs")
 CODE_DIRS = ("server", "client", "proto", "shared")
 # docs/x.md, "Heading" -- the comma optional, the quote possibly on the next
 # line of a comment (a leading `*` or `#`).
-CITATION = re.compile(r'docs/([\w.-]+\.md),?\s*(?:[*#]\s*)?"([^"]+)"')
+CITATION = re.compile(r'docs/([\w.-]+\.md),?[ \t]*(?:\n[ \t]*[*#]?[ \t]*)?"((?:[^"\n]|\n[ \t]*[*#])+)"')
 DOC_NAME = re.compile(r'\bdocs/([\w.-]+\.(?:md|1|png))')
 
 
