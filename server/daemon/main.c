@@ -143,6 +143,9 @@ static void on_signal(evutil_socket_t sig, short what, void *arg)
 
 int main(int argc, char **argv)
 {
+    /* A netCDF reader process is this program started again: it never
+     * returns from here (server/data/nc_reader.h). */
+    nc_reader_entry(argc, argv);
     server srv;
     memset(&srv, 0, sizeof srv);
     server_config *cfg = &srv.cfg;

@@ -14,6 +14,7 @@
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <poll.h>
 #include <pthread.h>
 #include <signal.h>
@@ -40,7 +41,12 @@
 
 extern char **environ;
 
-#define READER_ENV "SPLATD_NC_READER"
+/* A reader is started as READER_EXE READER_FLAG <fd> <parent pid>; its
+ * environment has CHILD_ENV set, so that a program started so which lacks
+ * the entry call (and so runs its own main instead) cannot start readers
+ * of its own in turn. */
+#define READER_FLAG "--reader-child"
+#define CHILD_ENV "SPLATD_NC_READER_CHILD"
 #define READER_EXE "/proc/self/exe"
 #define DEFAULT_TIMEOUT_S 30.0
 /* A load may take nc_reader_timeout_s() plus one second per this many
@@ -303,35 +309,36 @@ static int reader_main(int fd)
     return 0; /* the daemon closed the dataset (or died) */
 }
 
-/* Runs before main in any program linking this file (splatd, the tests):
- * with SPLATD_NC_READER set, the process is a reader and never reaches
- * main.  It ends with _exit: no atexit handlers, no leak report. */
-__attribute__((constructor)) static void nc_reader_entry(void)
+void nc_reader_entry(int argc, char **argv)
 {
-    const char *env = getenv(READER_ENV);
-    if (!env)
+    if (argc < 2 || strcmp(argv[1], READER_FLAG) != 0)
         return;
-    int fd = -1;
-    long parent = -1;
-    if (sscanf(env, "%d:%ld", &fd, &parent) != 2 || fd < 3)
+    /* From here on this process is a reader and never returns to the
+     * caller's main.  It ends with _exit: no atexit handlers, no leak
+     * report. */
+    char *end;
+    long fd = argc == 4 ? strtol(argv[2], &end, 10) : -1;
+    if (fd < 3 || fd > INT_MAX || *end)
         _exit(2);
-    unsetenv(READER_ENV);
+    long parent = strtol(argv[3], &end, 10);
+    if (*end)
+        _exit(2);
 #ifdef __linux__
     /* No reader outlives its daemon, even one that was killed. */
     prctl(PR_SET_PDEATHSIG, SIGKILL);
 #endif
     if ((long)getppid() != parent)
         _exit(1);
-    reader_setup(fd);
+    reader_setup((int)fd);
     warm_up();
     const char *fail = getenv(TEST_FAIL_START_ENV);
     if (fail && strcmp(fail, "1") == 0)
         _exit(1);
     /* Up: from here on a death is the file's doing (nc_reader.h). */
     uint32_t ready = READY_MAGIC;
-    if (write_full(fd, &ready, sizeof ready) != 0)
+    if (write_full((int)fd, &ready, sizeof ready) != 0)
         _exit(3);
-    _exit(reader_main(fd));
+    _exit(reader_main((int)fd));
 }
 
 /* ======================================================= the daemon side */
@@ -349,6 +356,9 @@ static int spare_fd = -1;
 /* Starts a reader process; the spawn lock is held. */
 static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
 {
+    if (getenv(CHILD_ENV))
+        return sp_fail(err, SP_BUSY, "cannot start a reader process: this process was itself started as "
+                       "one, and its program does not call nc_reader_entry first");
     size_t nenv = 0;
     while (environ[nenv])
         nenv++;
@@ -357,13 +367,13 @@ static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
         return sp_fail(err, SP_INTERNAL, "out of memory");
     size_t k = 0;
     for (size_t i = 0; i < nenv; i++)
-        if (strncmp(environ[i], READER_ENV "=", sizeof READER_ENV) != 0)
+        if (strncmp(environ[i], CHILD_ENV "=", sizeof CHILD_ENV) != 0)
             envp[k++] = environ[i];
-    char var[64];
-    envp[k++] = var;
+    char child_var[] = CHILD_ENV "=1";
+    envp[k++] = child_var;
     envp[k] = NULL;
-    char name[] = "splatd-nc-reader";
-    char *argv[] = {name, NULL};
+    char name[] = "splatd-nc-reader", flag[] = READER_FLAG, fd_arg[24], parent_arg[24];
+    char *argv[] = {name, flag, fd_arg, parent_arg, NULL};
 
     int sv[2], e = 0;
     pid_t pid = -1;
@@ -371,7 +381,8 @@ static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
         e = errno;
     } else {
         fcntl(sv[0], F_SETFD, FD_CLOEXEC);
-        snprintf(var, sizeof var, "%s=%d:%ld", READER_ENV, sv[1], (long)getpid());
+        snprintf(fd_arg, sizeof fd_arg, "%d", sv[1]);
+        snprintf(parent_arg, sizeof parent_arg, "%ld", (long)getpid());
         e = posix_spawn(&pid, READER_EXE, NULL, NULL, argv, envp);
         close(sv[1]);
         if (e)

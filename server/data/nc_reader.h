@@ -5,15 +5,21 @@
  * ERR and the daemon keeps serving everyone).
  *
  * A reader is this same executable (/proc/self/exe) started with
- * posix_spawn and SPLATD_NC_READER=<fd>:<parent pid> in its environment: a
- * constructor in nc_reader.c sees the variable and runs the reader loop
- * instead of main.  It opens the file itself, reads all its metadata
- * (proving the header safe before the daemon reads it), then serves loads
- * of one variable at one time step over a socket pair until the dataset is
- * closed.  A fresh process rather than a fork: no copy of the daemon's
- * threads, locks or memory (a long-lived fork would pin every page the
- * daemon had at fork time), and a heap of its own that stays warm across
- * loads. */
+ * posix_spawn as `splatd-nc-reader --reader-child <fd> <parent pid>`: the
+ * program's main calls nc_reader_entry first, which sees the flag and runs
+ * the reader loop instead of the program.  It reads all the file's
+ * metadata (proving the header safe), then serves loads of one variable at
+ * one time step over a socket pair until the dataset is closed.  A fresh
+ * process rather than a fork: no copy of the daemon's threads, locks or
+ * memory (a long-lived fork would pin every page the daemon had at fork
+ * time), and a heap of its own that stays warm across loads.
+ *
+ * An explicit entry, not a constructor that runs before main in whatever
+ * program links this file: which programs can be readers is then written
+ * in their mains (splatd, and the tests, fuzzers and benchmarks that open
+ * netCDF datasets), and nothing runs ahead of main unseen.  Called first
+ * in main, it finds the process as a constructor did: one thread, no
+ * descriptors of the program's own yet. */
 #ifndef SPLATD_NC_READER_H
 #define SPLATD_NC_READER_H
 
@@ -25,6 +31,16 @@
 #include "shared/error.h"
 
 typedef struct nc_reader nc_reader;
+
+/* The reader's entry point: returns at once unless argv is a reader's
+ * (argv[1] is "--reader-child"); then this process is a reader and never
+ * returns.  Every program that opens netCDF datasets calls it first thing
+ * in main (a libFuzzer harness: in LLVMFuzzerInitialize, which libFuzzer
+ * calls before it parses the arguments).  A program that does not, started
+ * as a reader, runs its own main instead: it is refused readers of its own
+ * (503), and its parent's start of it fails as one that exits before it is
+ * up. */
+void nc_reader_entry(int argc, char **argv);
 
 /* Starts the reader of ds (relpath, abspath set; st: the file as stat saw
  * it at OPEN) and has it open the file and read its metadata as

@@ -29,6 +29,7 @@
 #include <netcdf.h>
 
 #include "server/data/dataset.h"
+#include "server/data/nc_reader.h"
 #include "shared/timing.h"
 #include "tests/bench/bench_common.h"
 
@@ -144,6 +145,7 @@ static int bench(const char *path, const char *label, const char *var, size_t t,
 
 int main(int argc, char **argv)
 {
+    nc_reader_entry(argc, argv); /* a reader process started by the benchmark (nc_reader.h) */
     int runs = 20;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--runs") == 0 && i + 1 < argc)

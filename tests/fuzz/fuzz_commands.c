@@ -81,8 +81,9 @@ static void add_file(const char *src, const char *name, bool netcdf)
 
 int LLVMFuzzerInitialize(int *argc, char ***argv)
 {
-    (void)argc;
-    (void)argv;
+    /* A reader process started by the harness (nc_reader.h): libFuzzer
+     * calls this before it reads the arguments. */
+    nc_reader_entry(*argc, *argv);
     log_threshold = getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR;
     setenv("SPLATD_READER_TIMEOUT", "10", 0);
     signal(SIGPIPE, SIG_IGN);

@@ -39,8 +39,9 @@ static void remove_tree(void)
 
 int LLVMFuzzerInitialize(int *argc, char ***argv)
 {
-    (void)argc;
-    (void)argv;
+    /* A reader process started by the harness (nc_reader.h): libFuzzer
+     * calls this before it reads the arguments. */
+    nc_reader_entry(*argc, *argv);
     log_threshold = getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR;
     /* The reader's bound (nc_reader.h): a file that makes libnetcdf loop
      * costs this much per input. */

@@ -16,6 +16,7 @@
 #include <sys/stat.h>
 
 #include "server/data/dataset.h"
+#include "server/data/nc_reader.h"
 #include "tests/unit/ds_test_util.h"
 
 static char scratch[1024];
@@ -1002,8 +1003,9 @@ static void test_demo_dataset(void **state)
     dataset_close(ds);
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
+    nc_reader_entry(argc, argv); /* a reader process started by the tests (nc_reader.h) */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_wrf),
         cmocka_unit_test(test_ncep),

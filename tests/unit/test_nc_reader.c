@@ -487,8 +487,66 @@ static void test_reader_that_fails_to_start_is_503(void **state)
     assert_int_equal(zombies, 0);
 }
 
-int main(void)
+/* A reader is this program started again with the reader's flag, which
+ * main hands to nc_reader_entry first: its command line says so, and its
+ * parent is this process. */
+static void test_reader_is_started_through_main(void **state)
 {
+    (void)state;
+    dataset *ds = open_wrf();
+    pid_t pid = nc_reader_pid(ds->reader);
+    char path[64], cmd[256] = {0};
+    snprintf(path, sizeof path, "/proc/%d/cmdline", (int)pid);
+    FILE *f = fopen(path, "rb");
+    assert_non_null(f);
+    size_t n = fread(cmd, 1, sizeof cmd - 1, f);
+    fclose(f);
+    /* argv: the name, the flag, the socket's descriptor, the parent. */
+    const char *arg[4];
+    size_t at = 0;
+    for (int i = 0; i < 4; i++) {
+        assert_true(at < n);
+        arg[i] = cmd + at;
+        at += strlen(arg[i]) + 1;
+    }
+    assert_int_equal(at, n);
+    assert_string_equal(arg[0], "splatd-nc-reader");
+    assert_string_equal(arg[1], "--reader-child");
+    assert_true(atoi(arg[2]) > 2);
+    assert_int_equal(atol(arg[3]), (long)getpid());
+    dataset_close(ds);
+}
+
+/* A process started as a reader whose program lacks the entry call runs
+ * its own main; it is refused readers of its own (503), so such a program
+ * cannot start readers without end. */
+static void test_a_reader_starts_no_readers(void **state)
+{
+    (void)state;
+    setenv("SPLATD_NC_READER_CHILD", "1", 1);
+    /* The spare started before is taken by the first OPEN; the next
+     * needs a new process. */
+    char path[4096];
+    shared_path("nibabel_minc1_4d.mnc", path, sizeof path);
+    sp_err err;
+    dataset *first = NULL;
+    int rc = dataset_open_netcdf(path, "minc.nc", &first, &err);
+    assert_true(rc == 0 || rc == SP_BUSY);
+    shared_path("geocat_NCEP_06_climo.nc", path, sizeof path);
+    dataset *other = NULL;
+    assert_int_equal(dataset_open_netcdf(path, "ncep.nc", &other, &err), SP_BUSY);
+    assert_null(other);
+    assert_string_equal(err.text, "cannot start a reader process: this process was itself started as one, and its "
+                                  "program does not call nc_reader_entry first");
+    unsetenv("SPLATD_NC_READER_CHILD");
+    other = open_path(path);
+    dataset_close(other);
+    dataset_close(first);
+}
+
+int main(int argc, char **argv)
+{
+    nc_reader_entry(argc, argv); /* a reader process started by the tests (nc_reader.h) */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_headers_that_crash_the_library),
         cmocka_unit_test(test_headers_that_hang_the_library),
@@ -500,6 +558,8 @@ int main(void)
         cmocka_unit_test(test_reader_that_fails_to_start_is_503),
         cmocka_unit_test(test_readers_hold_no_inherited_sockets),
         cmocka_unit_test(test_one_reader_per_file_none_left_behind),
+        cmocka_unit_test(test_reader_is_started_through_main),
+        cmocka_unit_test(test_a_reader_starts_no_readers),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

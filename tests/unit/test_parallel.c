@@ -27,6 +27,7 @@
 #include "render_test_util.h"
 #include "server/parallel/assign.h"
 #include "server/data/dataset.h"
+#include "server/data/nc_reader.h"
 #include "server/render/resample.h"
 #include "server/parallel/tiles.h"
 #include "server/parallel/transport.h"
@@ -1000,8 +1001,9 @@ static void test_table1_stats(void **state)
     volume_free(v);
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
+    nc_reader_entry(argc, argv); /* a reader process started by the tests (nc_reader.h) */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_transport_threads), cmocka_unit_test(test_tiles_cut_and_composite),
         cmocka_unit_test(test_counts_exact),      cmocka_unit_test(test_plans),

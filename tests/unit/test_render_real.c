@@ -13,6 +13,7 @@
 
 #include "render_test_util.h"
 #include "server/data/dataset.h"
+#include "server/data/nc_reader.h"
 #include "server/data/vcache.h"
 
 #define IMG 200
@@ -131,8 +132,9 @@ static void test_stats(void **state)
     volume_free(v);
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
+    nc_reader_entry(argc, argv); /* a reader process started by the tests (nc_reader.h) */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_neghip),     cmocka_unit_test(test_fuel),
         cmocka_unit_test(test_walnut),     cmocka_unit_test(test_wrf_qvapor),
