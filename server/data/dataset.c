@@ -1,5 +1,7 @@
 /* Datasets: opening netCDF files, their metadata, and decoding one variable
  * at one time step into a volume (raw bricks: raw_brick.c). */
+/* O_PATH */
+#define _GNU_SOURCE
 #include "server/data/dataset.h"
 
 #include <errno.h>
@@ -49,28 +51,85 @@ static void copy_text(char *dst, size_t cap, const char *src)
     dst[n] = '\0';
 }
 
-int ds_check_file(const char *abspath, const char *relpath, char resolved[4096], struct stat *st,
-                  sp_err *err)
+/* open(2)'s failure on relpath as a protocol error. */
+static int open_failure(int e, const char *relpath, sp_err *err)
 {
+    if (e == ENOENT || e == ENOTDIR)
+        return sp_fail(err, SP_NOT_FOUND, "no such file: %s", relpath);
+    if (e == EACCES || e == EPERM)
+        return sp_fail(err, SP_FORBIDDEN, "permission denied: %s", relpath);
+    if (e == EMFILE || e == ENFILE || e == ENOMEM)
+        return sp_fail(err, SP_BUSY, "cannot open %s now: %s; try again later", relpath, strerror(e));
+    return sp_fail(err, SP_BAD_REQUEST, "cannot open %s: %s", relpath, strerror(e));
+}
+
+/* 403 when name in dir is a symbolic link: one made on the checked path
+ * after the check. */
+static bool is_symlink_at(int dir, const char *name)
+{
+    struct stat lst;
+    return fstatat(dir, name, &lst, AT_SYMLINK_NOFOLLOW) == 0 && S_ISLNK(lst.st_mode);
+}
+
+int ds_open_file(const char *abspath, const char *relpath, int *out_fd, struct stat *st, sp_err *err)
+{
+    *out_fd = -1;
     memset(st, 0, sizeof *st);
-    resolved[0] = '\0';
-    if (strlen(abspath) >= 4096 || strlen(relpath) >= sizeof ((dataset *)0)->relpath)
+    char path[sizeof ((dataset *)0)->abspath];
+    if (strlen(abspath) >= sizeof path || strlen(relpath) >= sizeof ((dataset *)0)->relpath)
         return sp_fail(err, SP_BAD_REQUEST, "path too long");
-    if (stat(abspath, st) != 0) {
-        int e = errno;
-        if (e == ENOENT || e == ENOTDIR)
-            return sp_fail(err, SP_NOT_FOUND, "no such file: %s", relpath);
-        if (e == EACCES)
-            return sp_fail(err, SP_FORBIDDEN, "permission denied: %s", relpath);
-        return sp_fail(err, SP_BAD_REQUEST, "cannot stat %s: %s", relpath, strerror(e));
+    memcpy(path, abspath, strlen(abspath) + 1);
+    /* Component by component, none of them followed if it is a symbolic
+     * link (O_PATH: a directory one may only search is walked as well):
+     * the file opened is the one at the path as it was resolved, which
+     * has none (realpath, path_resolve_under), whatever is renamed or
+     * linked on it meanwhile. */
+    int dir = path[0] == '/' ? open("/", O_PATH | O_DIRECTORY | O_CLOEXEC) : AT_FDCWD;
+    if (dir == -1)
+        return open_failure(errno, relpath, err);
+    char *name = path, *slash;
+    int rc = 0;
+    while (!rc && (slash = strchr(name, '/'))) {
+        *slash = '\0';
+        if (name[0] && strcmp(name, ".") != 0) {
+            int next = openat(dir, name, O_PATH | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+            int e = errno;
+            if (next < 0)
+                rc = is_symlink_at(dir, name)
+                         ? sp_fail(err, SP_FORBIDDEN, "%s: a symbolic link was made on its path", relpath)
+                         : open_failure(e, relpath, err);
+            if (dir != AT_FDCWD)
+                close(dir);
+            dir = next;
+        }
+        name = slash + 1;
     }
-    if (!S_ISREG(st->st_mode))
-        return sp_fail(err, SP_BAD_REQUEST, "not a regular file: %s", relpath);
-    if (!realpath(abspath, resolved)) {
-        snprintf(resolved, 4096, "%s", abspath);
+    /* Looked at before it is opened: a device, FIFO or directory is never
+     * opened at all (O_NONBLOCK covers one put there in between). */
+    struct stat lst;
+    if (!rc && fstatat(dir, name, &lst, AT_SYMLINK_NOFOLLOW) != 0)
+        rc = open_failure(errno, relpath, err);
+    else if (!rc && S_ISLNK(lst.st_mode))
+        rc = sp_fail(err, SP_FORBIDDEN, "%s: a symbolic link was made on its path", relpath);
+    else if (!rc && !S_ISREG(lst.st_mode))
+        rc = sp_fail(err, SP_BAD_REQUEST, "not a regular file: %s", relpath);
+    int fd = -1;
+    if (!rc) {
+        fd = openat(dir, name, O_RDONLY | O_NONBLOCK | O_NOCTTY | O_NOFOLLOW | O_CLOEXEC);
+        if (fd < 0)
+            rc = errno == ELOOP ? sp_fail(err, SP_FORBIDDEN, "%s: a symbolic link was made on its path", relpath)
+                                : open_failure(errno, relpath, err);
     }
-    if (st->st_size == 0)
-        return sp_fail(err, SP_BAD_REQUEST, "empty file: %s", relpath);
+    if (dir != AT_FDCWD && dir >= 0)
+        close(dir);
+    if (!rc && (fstat(fd, st) != 0 || !S_ISREG(st->st_mode)))
+        rc = sp_fail(err, SP_BAD_REQUEST, "not a regular file: %s", relpath);
+    if (rc) {
+        if (fd >= 0)
+            close(fd);
+        return rc;
+    }
+    *out_fd = fd;
     return 0;
 }
 
@@ -80,6 +139,7 @@ int ds_new(const char *relpath, const char *resolved, const struct stat *st, dat
     if (!ds)
         return sp_fail(err, SP_INTERNAL, "out of memory");
     ds->ncid = -1;
+    ds->fd = -1;
     ds->time_dim = -1;
     ds->nt = 1;
     snprintf(ds->relpath, sizeof ds->relpath, "%s", relpath);
@@ -123,6 +183,8 @@ void dataset_close(dataset *ds)
     if (atomic_fetch_sub(&ds->extra_holders, 1) > 0)
         return; /* another holder still reads it */
     nc_reader_stop(ds->reader);
+    if (ds->fd >= 0)
+        close(ds->fd);
     if (ds->ncid >= 0) {
         nc_lock();
         nc_close(ds->ncid);
@@ -384,12 +446,13 @@ static int still_the_file(int fd, const struct stat *st, const char *relpath, sp
     return 0;
 }
 
-/* Opens ds->abspath and reads its metadata into ds; the lock is held.  On
- * failure the file is closed again (ds->ncid = -1).
+/* Reads the metadata of the netCDF file open as fd (st: as the daemon's
+ * fstat saw it) into ds; the lock is held.  On failure the file is closed
+ * again (ds->ncid = -1).  fd stays the caller's.
  *
- * The file is opened once, as a descriptor, and checked to be the one st
- * describes; the HDF5 guard (in the reader) and libnetcdf then open that
- * descriptor's file through /proc/self/fd/N, not the name, so a file
+ * The daemon opened the file once (ds_open_file) and passed the
+ * descriptor; the HDF5 guard (in the reader) and libnetcdf open that
+ * descriptor's file through /proc/self/fd/N, never the name, so a file
  * renamed over the name meanwhile is never the one read.  A fstat after
  * the metadata read closes the other gap, a rewrite in place: any write
  * since st was taken changes the status-change time, so a file whose bytes
@@ -400,28 +463,14 @@ static int still_the_file(int fd, const struct stat *st, const char *relpath, sp
  * open dataset, whose layout HDF5 holds from its H5Dopen in nc_open.  The
  * daemon's own metadata read (dataset_open_netcdf) gets the same checks:
  * it reads the very file the reader checked, unchanged. */
-static int open_file(dataset *ds, const struct stat *st, bool guard, sp_err *err)
+static int open_file(dataset *ds, int fd, const struct stat *st, bool guard, sp_err *err)
 {
     const char *relpath = ds->relpath;
-    /* O_NONBLOCK: a FIFO renamed over the name must not block the open. */
-    int fd = open(ds->abspath, O_RDONLY | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
-    if (fd < 0) {
-        int e = errno;
-        if (e == ENOENT || e == ENOTDIR)
-            return sp_fail(err, SP_NOT_FOUND, "no such file: %s", relpath);
-        if (e == EACCES || e == EPERM)
-            return sp_fail(err, SP_FORBIDDEN, "permission denied: %s", relpath);
-        if (e == EMFILE || e == ENFILE || e == ENOMEM)
-            return sp_fail(err, SP_BUSY, "cannot open %s now: %s; try again later", relpath, strerror(e));
-        return sp_fail(err, SP_BAD_REQUEST, "cannot open %s: %s", relpath, strerror(e));
-    }
     int rc = still_the_file(fd, st, relpath, err);
     if (!rc && guard)
         rc = hdf5_guard_check(fd, relpath, err);
-    if (rc) {
-        close(fd);
+    if (rc)
         return rc;
-    }
     char path[64];
     snprintf(path, sizeof path, "/proc/self/fd/%d", fd);
     int ncid;
@@ -432,7 +481,6 @@ static int open_file(dataset *ds, const struct stat *st, bool guard, sp_err *err
         int probe = dup(fd), e = errno;
         if (probe >= 0)
             close(probe);
-        close(fd);
         if (probe < 0 && (e == EMFILE || e == ENFILE))
             return sp_fail(err, SP_BUSY, "cannot open %s now: %s; try again later", relpath, strerror(e));
         if (status == NC_ENOMEM)
@@ -466,7 +514,6 @@ static int open_file(dataset *ds, const struct stat *st, bool guard, sp_err *err
         rc = read_metadata(ds, err);
     if (!rc)
         rc = still_the_file(fd, st, relpath, err);
-    close(fd);
     if (rc) {
         nc_close(ds->ncid);
         ds->ncid = -1;
@@ -474,22 +521,28 @@ static int open_file(dataset *ds, const struct stat *st, bool guard, sp_err *err
     return rc;
 }
 
-int ds_open_in_reader(dataset *ds, const struct stat *st, sp_err *err)
+int ds_open_in_reader(dataset *ds, int fd, const struct stat *st, sp_err *err)
 {
-    return open_file(ds, st, true, err);
+    return open_file(ds, fd, st, true, err);
 }
 
 int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out, sp_err *err)
 {
     *out = NULL;
-    char resolved[4096];
+    int fd;
     struct stat st;
-    int rc = ds_check_file(abspath, relpath, resolved, &st, err);
+    int rc = ds_open_file(abspath, relpath, &fd, &st, err);
     if (rc)
         return rc;
-    dataset *ds;
-    if ((rc = ds_new(relpath, resolved, &st, &ds, err)))
+    dataset *ds = NULL;
+    if (st.st_size == 0)
+        rc = sp_fail(err, SP_BAD_REQUEST, "empty file: %s", relpath);
+    if (!rc)
+        rc = ds_new(relpath, abspath, &st, &ds, err);
+    if (rc) {
+        close(fd);
         return rc;
+    }
 
     /* First in the dataset's reader process: a file that crashes libnetcdf
      * or HDF5, or makes them loop, costs that process (the file's ordinary
@@ -497,17 +550,26 @@ int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out,
      * described cleanly is read here, by the same code on the same bytes,
      * for its metadata; then closed again: every data read is the
      * reader's. */
-    if ((rc = nc_reader_start(ds, &st, &ds->reader, err))) {
+    int daemon_fd = fcntl(fd, F_DUPFD_CLOEXEC, 3);
+    if (daemon_fd < 0) {
+        int e = errno;
+        close(fd);
+        free_dataset(ds);
+        return sp_fail(err, SP_BUSY, "cannot open %s now: %s; try again later", relpath, strerror(e));
+    }
+    if ((rc = nc_reader_start(ds, fd, &st, &ds->reader, err))) {
+        close(daemon_fd);
         free_dataset(ds);
         return rc;
     }
     nc_lock();
-    rc = open_file(ds, &st, false, err);
+    rc = open_file(ds, daemon_fd, &st, false, err);
     if (!rc) {
         nc_close(ds->ncid);
         ds->ncid = -1;
     }
     nc_unlock();
+    close(daemon_fd);
     if (rc) {
         dataset_close(ds);
         return rc;

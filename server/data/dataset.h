@@ -69,6 +69,7 @@ typedef struct dataset {
     /* private */
     int ncid;                    /* -1 when closed / raw (netCDF: open only inside
                                     the reader process, see nc_reader.h) */
+    int fd;                      /* raw: the file, open since OPEN (ds_open_file); else -1 */
     int raw_type;                /* raw brick element type */
     double *dim_step;            /* ndims uniform coordinate steps, 0 = none (added:
                                     computed at open so dataset_spacing needs no I/O) */

@@ -6,24 +6,29 @@
 
 #include "server/data/dataset.h"
 
-/* Checks that abspath names a non-empty regular file, resolves it into
- * resolved (PATH_MAX-sized, 4096) and fills *st.  Errors: 404 missing,
- * 403 permission denied, 400 not a regular file / empty file / too long. */
-int ds_check_file(const char *abspath, const char *relpath, char resolved[4096], struct stat *st,
-                  sp_err *err);
+/* The one open of a dataset's file (docs/design.md, "Data only from the
+ * data root"): abspath, as path_resolve_under resolved and checked it (no
+ * symbolic links, under the data root), opened one component at a time
+ * with none followed, read-only, into *fd (close-on-exec), and fstat'ed
+ * into *st.  Every later read is through this descriptor (or the reader's
+ * copy of it), never the name again.  Errors: 404 missing, 403 permission
+ * denied or a symbolic link made on the path since it was resolved, 400
+ * not a regular file or too long, 503 out of descriptors or memory. */
+int ds_open_file(const char *abspath, const char *relpath, int *fd, struct stat *st, sp_err *err);
 
 /* A new, empty dataset with relpath/abspath/cache_id set (no dims or vars). */
 int ds_new(const char *relpath, const char *resolved, const struct stat *st, dataset **out,
            sp_err *err);
 
-/* dataset.c, for the reader process (nc_reader.c): opens the netCDF file of
- * ds (from ds_new), checks it with the HDF5 guard (hdf5_guard.h: 403 for a
+/* dataset.c, for the reader process (nc_reader.c): opens the netCDF file
+ * open as fd (passed by the daemon; it stays the caller's) for ds (from
+ * ds_new), checks it with the HDF5 guard (hdf5_guard.h: 403 for a
  * file whose data would come from other files) and reads all its metadata,
  * leaving it open (409 when the file is no longer the one st describes,
  * before or after the read); and loads
  * variable var at time index t (of the variable's own time dimension) into
  * a new private volume. */
-int ds_open_in_reader(dataset *ds, const struct stat *st, sp_err *err);
+int ds_open_in_reader(dataset *ds, int fd, const struct stat *st, sp_err *err);
 int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], uint32_t stride,
                       volume **out, sp_err *err);
 

@@ -70,11 +70,11 @@ typedef struct reader_request {
     uint64_t t;
     uint64_t extra[16];     /* REQ_LOAD: extra dimensions' indices, by position (INDEX) */
     uint32_t stride, pad2;  /* REQ_LOAD: a preview's stride (0, 1: all) */
-    /* REQ_OPEN: the file as the daemon's stat saw it */
+    /* REQ_OPEN (which carries the file's descriptor, SCM_RIGHTS): the file
+     * as the daemon's fstat saw it at OPEN */
     uint64_t dev, ino;
     int64_t size, mtime_s, mtime_ns, ctime_s, ctime_ns;
     char relpath[sizeof ((dataset *)0)->relpath];
-    char abspath[sizeof ((dataset *)0)->abspath];
 } reader_request;
 
 typedef struct reader_reply {
@@ -91,6 +91,7 @@ struct nc_reader {
     pthread_mutex_t lock;   /* one request at a time */
     pid_t pid;              /* -1: not running (never started, died, killed) */
     int fd;                 /* the daemon's end of the socket pair, non-blocking */
+    int file_fd;            /* the file, as OPEN opened it (ds_open_file): each start gets a copy */
     reader_request open;    /* the REQ_OPEN that (re)starts it */
 };
 
@@ -108,21 +109,6 @@ double nc_reader_timeout_s(void)
 
 /* ======================================================= the reader side */
 
-static int read_full(int fd, void *buf, size_t len)
-{
-    char *p = buf;
-    while (len) {
-        ssize_t r = read(fd, p, len);
-        if (r < 0 && errno == EINTR)
-            continue;
-        if (r <= 0)
-            return -1;
-        p += r;
-        len -= (size_t)r;
-    }
-    return 0;
-}
-
 static int write_full(int fd, const void *buf, size_t len)
 {
     const char *p = buf;
@@ -134,6 +120,44 @@ static int write_full(int fd, const void *buf, size_t len)
             return -1;
         p += w;
         len -= (size_t)w;
+    }
+    return 0;
+}
+
+/* read_full for a request: a descriptor that comes with it (REQ_OPEN's
+ * file) is put in *passed (the first; any other is closed). */
+static int read_request(int fd, reader_request *req, int *passed)
+{
+    char *p = (char *)req;
+    size_t len = sizeof *req;
+    while (len) {
+        union {
+            struct cmsghdr h;
+            char space[CMSG_SPACE(sizeof(int) * 4)];
+        } ctl;
+        struct iovec iov = {.iov_base = p, .iov_len = len};
+        struct msghdr msg = {.msg_iov = &iov, .msg_iovlen = 1, .msg_control = ctl.space,
+                             .msg_controllen = sizeof ctl.space};
+        ssize_t r = recvmsg(fd, &msg, MSG_CMSG_CLOEXEC);
+        if (r < 0 && errno == EINTR)
+            continue;
+        if (r <= 0)
+            return -1;
+        for (struct cmsghdr *c = CMSG_FIRSTHDR(&msg); c; c = CMSG_NXTHDR(&msg, c)) {
+            if (c->cmsg_level != SOL_SOCKET || c->cmsg_type != SCM_RIGHTS)
+                continue;
+            size_t n = (c->cmsg_len - CMSG_LEN(0)) / sizeof(int);
+            for (size_t i = 0; i < n; i++) {
+                int got;
+                memcpy(&got, CMSG_DATA(c) + i * sizeof(int), sizeof got);
+                if (*passed < 0)
+                    *passed = got;
+                else
+                    close(got);
+            }
+        }
+        p += r;
+        len -= (size_t)r;
     }
     return 0;
 }
@@ -251,18 +275,25 @@ static void warm_up(void)
     free(mem.memory);
 }
 
-static int reader_open(const reader_request *req, dataset **ds, sp_err *err)
+/* The file comes as a descriptor the daemon opened (file_fd), never as a
+ * name: ds_open_in_reader checks it against the daemon's fstat at OPEN
+ * (409 for a file rewritten since), runs the HDF5 guard on it and has
+ * libnetcdf read that same file. */
+static int reader_open(const reader_request *req, int file_fd, dataset **ds, sp_err *err)
 {
-    struct stat now;
-    if (stat(req->abspath, &now) != 0 || (uint64_t)now.st_dev != req->dev || (uint64_t)now.st_ino != req->ino ||
-        now.st_size != req->size || now.st_mtim.tv_sec != req->mtime_s || now.st_mtim.tv_nsec != req->mtime_ns ||
-        now.st_ctim.tv_sec != req->ctime_s || now.st_ctim.tv_nsec != req->ctime_ns)
-        return sp_fail(err, SP_CONFLICT, "%s changed since it was opened; OPEN it again", req->relpath);
-    /* ds_open_in_reader opens the file once more, checks that descriptor
-     * against now (so against the daemon's stat), runs the HDF5 guard on
-     * it and has libnetcdf read that same file. */
-    int rc = ds_new(req->relpath, req->abspath, &now, ds, err);
-    return rc ? rc : ds_open_in_reader(*ds, &now, err);
+    if (file_fd < 0)
+        return sp_fail(err, SP_INTERNAL, "reader: no file came with the request");
+    struct stat then;
+    memset(&then, 0, sizeof then);
+    then.st_dev = (dev_t)req->dev;
+    then.st_ino = (ino_t)req->ino;
+    then.st_size = (off_t)req->size;
+    then.st_mtim.tv_sec = (time_t)req->mtime_s;
+    then.st_mtim.tv_nsec = (long)req->mtime_ns;
+    then.st_ctim.tv_sec = (time_t)req->ctime_s;
+    then.st_ctim.tv_nsec = (long)req->ctime_ns;
+    int rc = ds_new(req->relpath, "", &then, ds, err);
+    return rc ? rc : ds_open_in_reader(*ds, file_fd, &then, err);
 }
 
 static int reader_main(int fd)
@@ -270,10 +301,11 @@ static int reader_main(int fd)
     dataset *ds = NULL;
     int fault = 0; /* nc_reader_test_fault */
     reader_request req;
-    while (read_full(fd, &req, sizeof req) == 0) {
+    int file_fd = -1;
+    while (read_request(fd, &req, &file_fd) == 0) {
         if (req.magic != REQUEST_MAGIC)
             return 2;
-        req.relpath[sizeof req.relpath - 1] = req.abspath[sizeof req.abspath - 1] = '\0';
+        req.relpath[sizeof req.relpath - 1] = '\0';
         reader_reply rep;
         memset(&rep, 0, sizeof rep);
         rep.magic = REPLY_MAGIC;
@@ -290,7 +322,11 @@ static int reader_main(int fd)
         while (req.op == REQ_LOAD && fault == NC_READER_FAULT_HANG_ON_LOAD)
             pause();
         if (req.op == REQ_OPEN)
-            rep.rc = ds ? sp_fail(&err, SP_INTERNAL, "reader: already open") : reader_open(&req, &ds, &err);
+            rep.rc = ds ? sp_fail(&err, SP_INTERNAL, "reader: already open") : reader_open(&req, file_fd, &ds, &err);
+        if (file_fd >= 0) {
+            close(file_fd); /* libnetcdf has its own open of it */
+            file_fd = -1;
+        }
         else if (req.op == REQ_LOAD && ds)
             rep.rc = ds_load_in_reader(ds, req.var, (size_t)req.t, req.extra, req.stride, &v, &err);
         else
@@ -457,6 +493,37 @@ static int io_with_deadline(int fd, void *buf, size_t len, bool sending, double 
     return 0;
 }
 
+/* Sends the first bytes of buf with descriptor pass_fd attached (the
+ * reader receives it with them), the rest as io_with_deadline does. */
+static int send_with_fd(int fd, const void *buf, size_t len, int pass_fd, double deadline)
+{
+    for (;;) {
+        union {
+            struct cmsghdr h;
+            char space[CMSG_SPACE(sizeof(int))];
+        } ctl;
+        memset(&ctl, 0, sizeof ctl);
+        struct iovec iov = {.iov_base = (void *)buf, .iov_len = len};
+        struct msghdr msg = {.msg_iov = &iov, .msg_iovlen = 1, .msg_control = ctl.space,
+                             .msg_controllen = sizeof ctl.space};
+        struct cmsghdr *c = CMSG_FIRSTHDR(&msg);
+        c->cmsg_level = SOL_SOCKET;
+        c->cmsg_type = SCM_RIGHTS;
+        c->cmsg_len = CMSG_LEN(sizeof(int));
+        memcpy(CMSG_DATA(c), &pass_fd, sizeof pass_fd);
+        ssize_t n = sendmsg(fd, &msg, MSG_NOSIGNAL);
+        if (n > 0)
+            return io_with_deadline(fd, (char *)buf + n, len - (size_t)n, true, deadline);
+        if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
+            return -1;
+        double left = deadline - now_ms();
+        if (left <= 0)
+            return -2;
+        struct pollfd pfd = {.fd = fd, .events = POLLOUT};
+        poll(&pfd, 1, left > 1000 ? 1000 : (int)left + 1);
+    }
+}
+
 /* Ends the reader: kill (a no-op for one that died), reap, forget. */
 static int reap(nc_reader *r)
 {
@@ -475,13 +542,14 @@ static int reap(nc_reader *r)
 
 /* Sends req and reads the reply (and a load's payload into v).  On a dead
  * or stuck reader, reaps it and says what happened. */
-static int request(nc_reader *r, const reader_request *req, const char *relpath, const char *doing,
+static int request(nc_reader *r, const reader_request *req, int pass_fd, const char *relpath, const char *doing,
                    double timeout_s, int timeout_code, volume *v, sp_err *err)
 {
     const char *sep = doing[0] ? " " : "";
     double deadline = now_ms() + timeout_s * 1e3;
     reader_reply rep;
-    int io = io_with_deadline(r->fd, (void *)req, sizeof *req, true, deadline);
+    int io = pass_fd >= 0 ? send_with_fd(r->fd, req, sizeof *req, pass_fd, deadline)
+                          : io_with_deadline(r->fd, (void *)req, sizeof *req, true, deadline);
     if (!io)
         io = io_with_deadline(r->fd, &rep, sizeof rep, false, deadline);
     size_t n = v ? (size_t)v->nx * (size_t)v->ny * (size_t)v->nz : 0;
@@ -582,7 +650,7 @@ static int start(nc_reader *r, const char *relpath, sp_err *err)
     }
     if (rc)
         return rc;
-    rc = request(r, &r->open, relpath, "", nc_reader_timeout_s(), SP_BAD_REQUEST, NULL, err);
+    rc = request(r, &r->open, r->file_fd, relpath, "", nc_reader_timeout_s(), SP_BAD_REQUEST, NULL, err);
     if (rc)
         reap(r);
     return rc;
@@ -615,12 +683,14 @@ static void release(nc_reader *r)
     pthread_mutex_unlock(&registry_lock);
     if (last) {
         reap(r);
+        if (r->file_fd >= 0)
+            close(r->file_fd);
         pthread_mutex_destroy(&r->lock);
         free(r);
     }
 }
 
-int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, sp_err *err)
+int nc_reader_start(const dataset *ds, int file_fd, const struct stat *st, nc_reader **out, sp_err *err)
 {
     *out = NULL;
     pthread_mutex_lock(&registry_lock);
@@ -629,11 +699,13 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
         r = r->next;
     if (r) {
         r->refs++;
+        close(file_fd); /* it has a descriptor of the same file */
     } else if ((r = calloc(1, sizeof *r))) {
         r->refs = 1;
         pthread_mutex_init(&r->lock, NULL);
         r->pid = -1;
         r->fd = -1;
+        r->file_fd = file_fd;
         r->open.magic = REQUEST_MAGIC;
         r->open.op = REQ_OPEN;
         r->open.dev = (uint64_t)st->st_dev;
@@ -643,13 +715,14 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
         r->open.mtime_ns = (int64_t)st->st_mtim.tv_nsec;
         r->open.ctime_s = (int64_t)st->st_ctim.tv_sec;
         r->open.ctime_ns = (int64_t)st->st_ctim.tv_nsec;
-        snprintf(r->open.abspath, sizeof r->open.abspath, "%s", ds->abspath);
         r->next = registry;
         registry = r;
     }
     pthread_mutex_unlock(&registry_lock);
-    if (!r)
+    if (!r) {
+        close(file_fd);
         return sp_fail(err, SP_INTERNAL, "out of memory");
+    }
     /* A new reader opens the file; a shared one that has died since is
      * started again now, so that the file's errors come with the OPEN. */
     pthread_mutex_lock(&r->lock);
@@ -694,7 +767,7 @@ int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, const uin
         char doing[320];
         snprintf(doing, sizeof doing, "reading %s at time %zu", ds->vars[var].name, t);
         double bytes = (double)v->nx * v->ny * v->nz * (sizeof(float) + 1);
-        rc = request(r, &req, ds->relpath, doing, nc_reader_timeout_s() + bytes / LOAD_BYTES_PER_S, SP_INTERNAL, v,
+        rc = request(r, &req, -1, ds->relpath, doing, nc_reader_timeout_s() + bytes / LOAD_BYTES_PER_S, SP_INTERNAL, v,
                      err);
     }
     pthread_mutex_unlock(&r->lock);

@@ -42,12 +42,15 @@ typedef struct nc_reader nc_reader;
  * up. */
 void nc_reader_entry(int argc, char **argv);
 
-/* Starts the reader of ds (relpath, abspath set; st: the file as stat saw
- * it at OPEN) and has it open the file and read its metadata as
- * dataset_open_netcdf does; or gives ds the running reader of the same file
- * (it has done that already).  Returns what that open returned (with its
- * text: 403 from the HDF5 guard, hdf5_guard.h, for a file whose data would
- * come from other files), or:
+/* Starts the reader of ds (relpath set) for the file open as file_fd
+ * (ds_open_file; this call owns it from now on and closes it when the
+ * reader ends; st: its fstat at OPEN), passing it the descriptor, and has
+ * it read the file's metadata as dataset_open_netcdf does; or gives ds the
+ * running reader of the same file (it has done that already).  A reader
+ * never opens a name: a restarted one gets a copy of the same descriptor,
+ * and refuses the file (409) when it is no longer as st saw it.  Returns
+ * what that open returned (with its text: 403 from the HDF5 guard,
+ * hdf5_guard.h, for a file whose data would come from other files), or:
  *   400 "<file>: damaged netCDF file (the reader crashed: signal N)" (or
  *       "exit status N": a library that calls exit(), a sanitizer report);
  *   400 "<file>: the reader did not finish within S s ..." (killed);
@@ -62,7 +65,7 @@ void nc_reader_entry(int argc, char **argv);
  *       then a fresh one) are needed for the 503.
  * $SPLATD_TEST_READER_FAIL_START=1 in the environment (tests only) makes
  * every reader started exit with status 1 before it is up. */
-int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, sp_err *err);
+int nc_reader_start(const dataset *ds, int file_fd, const struct stat *st, nc_reader **out, sp_err *err);
 
 /* Has the reader read and decode variable var (an index valid in ds) at
  * time index t (of the variable's own time dimension) into v, allocated

@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "server/data/cf_axes.h"
 #include "server/data/cf_decode.h"
@@ -61,19 +62,24 @@ int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny,
         __builtin_mul_overflow(n, es, &expected) || n > (size_t)INT_MAX)
         return sp_fail(err, SP_BAD_REQUEST, "raw dimensions %ld x %ld x %ld are too large", nx, ny, nz);
 
-    char resolved[4096];
+    int fd;
     struct stat st;
-    int rc = ds_check_file(abspath, relpath, resolved, &st, err);
-    if (rc && !(rc == SP_BAD_REQUEST && st.st_size == 0 && S_ISREG(st.st_mode)))
+    int rc = ds_open_file(abspath, relpath, &fd, &st, err);
+    if (rc)
         return rc;
     if ((uint64_t)st.st_size != (uint64_t)expected)
-        return sp_fail(err, SP_BAD_REQUEST,
-                       "raw brick size mismatch: %ld x %ld x %ld %s needs %zu bytes, %s has %lld bytes",
-                       nx, ny, nz, type, expected, relpath, (long long)st.st_size);
-
-    dataset *ds;
-    if ((rc = ds_new(relpath, resolved, &st, &ds, err)))
+        rc = sp_fail(err, SP_BAD_REQUEST,
+                     "raw brick size mismatch: %ld x %ld x %ld %s needs %zu bytes, %s has %lld bytes", nx,
+                     ny, nz, type, expected, relpath, (long long)st.st_size);
+    dataset *ds = NULL;
+    if (!rc)
+        rc = ds_new(relpath, abspath, &st, &ds, err);
+    if (rc) {
+        close(fd);
         return rc;
+    }
+    /* Every load reads this descriptor, never the name again. */
+    ds->fd = fd;
     snprintf(ds->format, sizeof ds->format, "raw");
     /* The same bytes read with another shape or type are another volume. */
     size_t idlen = strlen(ds->cache_id);
@@ -148,8 +154,23 @@ static void swap_bytes(unsigned char *p, size_t n, size_t es)
 
 /* A preview of a raw brick: every k-th sample of every k-th row of every
  * k-th slice, read row by row (1/k^2 of the file). */
-static int raw_brick_load_strided(const dataset *ds, const ds_var *var, uint32_t k, FILE *f,
-                                  volume *v, sp_err *err)
+/* pread until len bytes or the end: the bytes read. */
+static size_t read_at(int fd, void *buf, size_t len, off_t at)
+{
+    size_t got = 0;
+    while (got < len) {
+        ssize_t r = pread(fd, (char *)buf + got, len - got, at + (off_t)got);
+        if (r < 0 && errno == EINTR)
+            continue;
+        if (r <= 0)
+            break;
+        got += (size_t)r;
+    }
+    return got;
+}
+
+static int raw_brick_load_strided(const dataset *ds, const ds_var *var, uint32_t k, volume *v,
+                                  sp_err *err)
 {
     size_t es = cf_type_size(ds->raw_type);
     unsigned char *row = malloc(var->nx * es);
@@ -160,7 +181,7 @@ static int raw_brick_load_strided(const dataset *ds, const ds_var *var, uint32_t
     for (size_t z = 0; z < var->nz; z += k)
         for (size_t y = 0; y < var->ny; y += k) {
             off_t at = (off_t)(((z * var->ny) + y) * var->nx * es);
-            if (fseeko(f, at, SEEK_SET) != 0 || fread(row, es, var->nx, f) != var->nx) {
+            if (read_at(ds->fd, row, var->nx * es, at) != var->nx * es) {
                 free(row);
                 return sp_fail(err, SP_INTERNAL, "short read of %s", ds->relpath);
             }
@@ -176,19 +197,12 @@ int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume
     size_t n = var->nx * var->ny * var->nz;
     size_t es = cf_type_size(ds->raw_type);
     size_t expected = n * es;
-    FILE *f = fopen(ds->abspath, "rb");
-    if (!f)
-        return sp_fail(err, errno == ENOENT ? SP_NOT_FOUND : SP_INTERNAL, "cannot open %s: %s",
-                       ds->relpath, strerror(errno));
     struct stat st;
-    if (fstat(fileno(f), &st) != 0 || (uint64_t)st.st_size != (uint64_t)expected) {
-        fclose(f);
+    if (fstat(ds->fd, &st) != 0 || (uint64_t)st.st_size != (uint64_t)expected)
         return sp_fail(err, SP_INTERNAL, "raw brick %s changed since OPEN: needs %zu bytes, has %lld",
                        ds->relpath, expected, (long long)st.st_size);
-    }
     if (stride > 1) {
-        int rc = raw_brick_load_strided(ds, var, stride, f, v, err);
-        fclose(f);
+        int rc = raw_brick_load_strided(ds, var, stride, v, err);
         if (rc)
             return rc;
         size_t m = (size_t)v->nx * v->ny * v->nz;
@@ -202,18 +216,11 @@ int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume
     /* The stored elements (at most 4 bytes each) go straight into the value
      * array and are decoded in place. */
     unsigned char *dst = (unsigned char *)v->value;
-    size_t got = 0;
-    while (got < expected) {
-        size_t r = fread(dst + got, 1, expected - got, f);
-        if (r == 0)
-            break;
-        got += r;
-    }
-    int read_error = ferror(f);
-    fclose(f);
+    errno = 0;
+    size_t got = read_at(ds->fd, dst, expected, 0);
     if (got != expected)
         return sp_fail(err, SP_INTERNAL, "short read of %s: %zu of %zu bytes%s", ds->relpath, got,
-                       expected, read_error ? " (I/O error)" : "");
+                       expected, errno ? " (I/O error)" : "");
     if (es > 1 && !host_is_little_endian())
         swap_bytes(dst, n, es);
     cf_rules rules;

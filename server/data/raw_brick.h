@@ -1,7 +1,8 @@
 /* Raw bricks: a headerless file of nx*ny*nz elements, x fastest, little-
  * endian, of type uint8, uint16, int16 or float32 (the layout of the classic
  * volume-rendering test volumes: neghip, fuel, bucky, walnut ...).  Opened
- * with dataset_open_raw (dataset.h); read with stdio, the one file only. */
+ * with dataset_open_raw (dataset.h); read with pread from the descriptor
+ * OPEN opened (ds_open_file), the one file only. */
 #ifndef SPLATD_RAW_BRICK_H
 #define SPLATD_RAW_BRICK_H
 

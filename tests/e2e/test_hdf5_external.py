@@ -102,9 +102,10 @@ def lowest_free_fd(pid):
 
 def test_out_of_descriptors_is_503_not_a_damaged_file():
     """RLIMIT_NOFILE of the running daemon lowered to its lowest free
-    descriptor (prlimit(2): root is held to it too): no socket pair for a
-    reader, no descriptor for the file.  Both OPENs answer 503; with the
-    limit back the same OPEN works."""
+    descriptor (prlimit(2): root is held to it too): no descriptor for the
+    file, which the daemon opens before anything else.  Both OPENs answer
+    503 (a refused OPEN takes nothing, so the second meets the same); with
+    the limit back the same OPEN works."""
     tmp, root = make_files()
     try:
         with Server(data_root=root) as s:
@@ -115,13 +116,9 @@ def test_out_of_descriptors_is_503_not_a_damaged_file():
             saved = resource.prlimit(pid, resource.RLIMIT_NOFILE)
             resource.prlimit(pid, resource.RLIMIT_NOFILE, (lowest_free_fd(pid), saved[1]))
             try:
-                # The first takes the spare (started before), which opens
-                # the file; the daemon's own open of it finds no descriptor.
-                st = c.err("OPEN good4.nc", 503)
-                assert st == ("ERR 503 cannot open good4.nc now: Too many open files; try again later"), st
-                # No spare now, and no socket pair for a new one.
-                st = c.err("OPEN good4.nc", 503)
-                assert st == "ERR 503 cannot start a reader process: Too many open files", st
+                for _ in range(2):
+                    st = c.err("OPEN good4.nc", 503)
+                    assert st == ("ERR 503 cannot open good4.nc now: Too many open files; try again later"), st
                 assert c.cmd("PING")[1] == "OK PONG"
             finally:
                 resource.prlimit(pid, resource.RLIMIT_NOFILE, saved)

@@ -1003,6 +1003,56 @@ static void test_demo_dataset(void **state)
     dataset_close(ds);
 }
 
+/* ------------------------------------------------- the one open */
+static void write_bytes(const char *path, unsigned char first, size_t n)
+{
+    FILE *f = fopen(path, "wb");
+    assert_non_null(f);
+    for (size_t i = 0; i < n; i++)
+        fputc(first + (int)i, f);
+    fclose(f);
+}
+
+/* The file is opened once, at OPEN (ds_open_file): a symbolic link made on
+ * the resolved path after its check (a directory or the file itself) is
+ * refused, and a file renamed over the name later is never read: loads
+ * read the bytes that were opened. */
+static void test_opened_once_by_descriptor(void **state)
+{
+    (void)state;
+    char dir[2048], path[4096], link[2048], via[4096], last[4096], other[4096];
+    sp_err err;
+    dataset *ds = NULL;
+    snprintf(dir, sizeof dir, "%s/real", scratch);
+    assert_int_equal(mkdir(dir, 0755), 0);
+    snprintf(path, sizeof path, "%s/a.raw", dir);
+    write_bytes(path, 0, 8);
+    snprintf(link, sizeof link, "%s/link", scratch);
+    assert_int_equal(symlink(dir, link), 0);
+    snprintf(via, sizeof via, "%s/a.raw", link);
+    assert_int_equal(dataset_open_raw(via, "a.raw", 2, 2, 2, "uint8", &ds, &err), SP_FORBIDDEN);
+    assert_string_equal(err.text, "a.raw: a symbolic link was made on its path");
+    assert_null(ds);
+    assert_int_equal(dataset_open_netcdf(via, "a.nc", &ds, &err), SP_FORBIDDEN);
+    assert_string_equal(err.text, "a.nc: a symbolic link was made on its path");
+    snprintf(last, sizeof last, "%s/b.raw", dir);
+    assert_int_equal(symlink(path, last), 0);
+    assert_int_equal(dataset_open_raw(last, "b.raw", 2, 2, 2, "uint8", &ds, &err), SP_FORBIDDEN);
+    assert_string_equal(err.text, "b.raw: a symbolic link was made on its path");
+    assert_null(ds);
+
+    assert_int_equal(dataset_open_raw(path, "a.raw", 2, 2, 2, "uint8", &ds, &err), 0);
+    snprintf(other, sizeof other, "%s/c.raw", dir);
+    write_bytes(other, 100, 8);
+    assert_int_equal(rename(other, path), 0);
+    vcache_release(cache, load_and_compare(ds, "value", 0, (stats){0.0, 7.0, 8}));
+    dataset_close(ds);
+    /* A new OPEN opens the new file. */
+    assert_int_equal(dataset_open_raw(path, "a.raw", 2, 2, 2, "uint8", &ds, &err), 0);
+    vcache_release(cache, load_and_compare(ds, "value", 0, (stats){100.0, 107.0, 8}));
+    dataset_close(ds);
+}
+
 int main(int argc, char **argv)
 {
     nc_reader_entry(argc, argv); /* a reader process started by the tests (nc_reader.h) */
@@ -1021,6 +1071,7 @@ int main(int argc, char **argv)
         cmocka_unit_test(test_axes_and_positions),
         cmocka_unit_test(test_concurrent_loads),
         cmocka_unit_test(test_demo_dataset),
+        cmocka_unit_test(test_opened_once_by_descriptor),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
