@@ -73,7 +73,8 @@ typedef struct dataset {
     int raw_type;                /* raw brick element type */
     double *dim_step;            /* ndims uniform coordinate steps, 0 = none (added:
                                     computed at open so dataset_spacing needs no I/O) */
-    struct nc_reader *reader;    /* netCDF: the reader process (added, nc_reader.h) */
+    const struct format_ops *fmt; /* its format: open, load, close (format.h) */
+    struct nc_reader *reader;    /* netCDF: the reader process (nc_reader.h) */
     struct cf_axis *dim_axis;    /* ndims: what each dimension's coordinate says (cf_axes.h) */
     atomic_int extra_holders;    /* dataset_ref calls not yet closed (0: one holder) */
 } dataset;

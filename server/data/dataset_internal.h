@@ -1,4 +1,5 @@
-/* What dataset.c and raw_brick.c share; not for the rest of the daemon. */
+/* What dataset.c, the formats (format.h) and the reader share; not for the
+ * rest of the daemon. */
 #ifndef SPLATD_DATASET_INTERNAL_H
 #define SPLATD_DATASET_INTERNAL_H
 
@@ -20,7 +21,7 @@ int ds_open_file(const char *abspath, const char *relpath, int *fd, struct stat 
 int ds_new(const char *relpath, const char *resolved, const struct stat *st, dataset **out,
            sp_err *err);
 
-/* dataset.c, for the reader process (nc_reader.c): opens the netCDF file
+/* format_netcdf.c, for the reader process (nc_reader.c): opens the netCDF file
  * open as fd (passed by the daemon; it stays the caller's) for ds (from
  * ds_new), checks it with the HDF5 guard (hdf5_guard.h: 403 for a
  * file whose data would come from other files) and reads all its metadata,
@@ -32,8 +33,9 @@ int ds_open_in_reader(dataset *ds, int fd, const struct stat *st, sp_err *err);
 int ds_load_in_reader(dataset *ds, int var, size_t t, const uint64_t extra[16], uint32_t stride,
                       volume **out, sp_err *err);
 
-/* raw_brick.c: reads the whole brick of ds into v (allocated nx*ny*nz). */
-/* stride > 1: every stride-th sample along each axis (a preview). */
-int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume *v, sp_err *err);
+/* Copies src into dst[cap], truncating (netCDF names may be 256 bytes). */
+void ds_copy_text(char *dst, size_t cap, const char *src);
+/* Samples along an axis of n at stride k (0, 1: all n). */
+size_t ds_strided(size_t n, uint32_t k);
 
 #endif

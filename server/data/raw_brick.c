@@ -11,6 +11,7 @@
 #include "server/data/cf_axes.h"
 #include "server/data/cf_decode.h"
 #include "server/data/dataset_internal.h"
+#include "server/data/format.h"
 
 static const struct {
     const char *name;
@@ -47,10 +48,20 @@ static int add_gattr(dataset *ds, const char *name, const char *value)
     return a->name && a->value ? 0 : -1;
 }
 
-int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny, long nz,
-                     const char *type, dataset **out, sp_err *err)
+/* Only when OPEN names a shape and type: a raw brick has no signature. */
+static int raw_probe(int fd, const struct stat *st, const format_args *a)
 {
-    *out = NULL;
+    (void)fd;
+    (void)st;
+    return a->raw ? 2 : 0;
+}
+
+static int raw_open(dataset *ds, int fd, const struct stat *st, const format_args *a, sp_err *err)
+{
+    /* Every load reads this descriptor, never the name again. */
+    ds->fd = fd;
+    const long nx = a->nx, ny = a->ny, nz = a->nz;
+    const char *type = a->type;
     nc_type t = raw_type_parse(type);
     if (t == NC_NAT)
         return sp_fail(err, SP_BAD_REQUEST, "unknown raw type %s (uint8, uint16, int16 or float32)", type);
@@ -61,25 +72,10 @@ int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny,
     if (__builtin_mul_overflow((size_t)nx, (size_t)ny, &n) || __builtin_mul_overflow(n, (size_t)nz, &n) ||
         __builtin_mul_overflow(n, es, &expected) || n > (size_t)INT_MAX)
         return sp_fail(err, SP_BAD_REQUEST, "raw dimensions %ld x %ld x %ld are too large", nx, ny, nz);
-
-    int fd;
-    struct stat st;
-    int rc = ds_open_file(abspath, relpath, &fd, &st, err);
-    if (rc)
-        return rc;
-    if ((uint64_t)st.st_size != (uint64_t)expected)
-        rc = sp_fail(err, SP_BAD_REQUEST,
-                     "raw brick size mismatch: %ld x %ld x %ld %s needs %zu bytes, %s has %lld bytes", nx,
-                     ny, nz, type, expected, relpath, (long long)st.st_size);
-    dataset *ds = NULL;
-    if (!rc)
-        rc = ds_new(relpath, abspath, &st, &ds, err);
-    if (rc) {
-        close(fd);
-        return rc;
-    }
-    /* Every load reads this descriptor, never the name again. */
-    ds->fd = fd;
+    if ((uint64_t)st->st_size != (uint64_t)expected)
+        return sp_fail(err, SP_BAD_REQUEST,
+                       "raw brick size mismatch: %ld x %ld x %ld %s needs %zu bytes, %s has %lld bytes", nx,
+                       ny, nz, type, expected, ds->relpath, (long long)st->st_size);
     snprintf(ds->format, sizeof ds->format, "raw");
     /* The same bytes read with another shape or type are another volume. */
     size_t idlen = strlen(ds->cache_id);
@@ -93,10 +89,8 @@ int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny,
     ds->time_values = calloc(1, sizeof *ds->time_values);
     if (!ds->dims || !ds->vars || !ds->gattrs || !ds->dim_step || !ds->time_values ||
         add_gattr(ds, "raw_type", type) || add_gattr(ds, "byte_order", "little-endian") ||
-        add_gattr(ds, "layout", "x fastest")) {
-        dataset_close(ds);
+        add_gattr(ds, "layout", "x fastest"))
         return sp_fail(err, SP_INTERNAL, "out of memory");
-    }
 
     /* Dimensions in netCDF order, slowest first: z, y, x. */
     const char *names[3] = {"z", "y", "x"};
@@ -130,7 +124,6 @@ int dataset_open_raw(const char *abspath, const char *relpath, long nx, long ny,
     ds->time_dim = -1;
     ds->nt = 1;
     ds->time_values[0] = 0.0;
-    *out = ds;
     return 0;
 }
 
@@ -192,8 +185,12 @@ static int raw_brick_load_strided(const dataset *ds, const ds_var *var, uint32_t
     return 0;
 }
 
-int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume *v, sp_err *err)
+static int raw_load(dataset *ds, int var_index, size_t t, const uint64_t extra[16], uint32_t stride,
+                    volume *v, sp_err *err)
 {
+    (void)t; /* one step, no extra dimensions */
+    (void)extra;
+    const ds_var *var = &ds->vars[var_index];
     size_t n = var->nx * var->ny * var->nz;
     size_t es = cf_type_size(ds->raw_type);
     size_t expected = n * es;
@@ -228,3 +225,14 @@ int raw_brick_load(const dataset *ds, const ds_var *var, uint32_t stride, volume
     cf_decode(&rules, dst, n, v->value, v->valid);
     return 0;
 }
+
+static void raw_close(dataset *ds)
+{
+    if (ds->fd >= 0)
+        close(ds->fd);
+    ds->fd = -1;
+}
+
+const format_ops format_raw = {
+    .name = "raw", .probe = raw_probe, .open = raw_open, .load = raw_load, .close = raw_close,
+};
