@@ -2,8 +2,10 @@
  * brick, its metadata (dimensions, variables, attributes, time axis) and the
  * decoding of one variable at one time step into a volume.
  *
- * All libnetcdf calls are serialised by one global lock (libnetcdf is not
- * thread-safe); dataset functions may be called from job threads.
+ * Formats sit behind one table (format.h); every libnetcdf call on a
+ * file's bytes runs in the dataset's reader process (nc_reader.h), where
+ * one lock serialises them (nc_lock.h).  Dataset functions may be called
+ * from job threads.
  *
  * Every failing function returns a protocol code (see shared/error.h). */
 #ifndef SPLATD_DATASET_H
@@ -49,7 +51,7 @@ typedef struct ds_var {
 
 typedef struct dataset {
     char relpath[1024];          /* as the client named it, relative to the data root */
-    char abspath[4096];          /* resolved path */
+    char abspath[4096];          /* resolved path (opened once at OPEN; "" in a reader) */
     char format[32];             /* "classic", "64-bit offset", "64-bit data",
                                     "netCDF-4", "netCDF-4 classic model", "raw" */
     ds_dim *dims;
@@ -65,32 +67,34 @@ typedef struct dataset {
     char time_units[128];        /* e.g. "hours since 1970-01-01", "" */
     char time_calendar[64];      /* the calendar attribute as written (one word), "" */
     time_ref time_ref;           /* dates of time_values (time_ref.ok false: none) */
+    char time_why[96];           /* time_ref.why's text when it came from the reader (ds_meta.h) */
     char cache_id[4200];         /* abspath + size + mtime: the vcache key prefix */
     /* private */
-    int ncid;                    /* -1 when closed / raw (netCDF: open only inside
-                                    the reader process, see nc_reader.h) */
+    int ncid;                    /* -1 in the daemon (netCDF: open only inside the
+                                    reader process, see nc_reader.h) */
     int fd;                      /* raw: the file, open since OPEN (ds_open_file); else -1 */
     int raw_type;                /* raw brick element type */
-    double *dim_step;            /* ndims uniform coordinate steps, 0 = none (added:
-                                    computed at open so dataset_spacing needs no I/O) */
+    double *dim_step;            /* ndims uniform coordinate steps, 0 = none (read at
+                                    open, so dataset_spacing needs no I/O) */
     const struct format_ops *fmt; /* its format: open, load, close (format.h) */
     struct nc_reader *reader;    /* netCDF: the reader process (nc_reader.h) */
     struct cf_axis *dim_axis;    /* ndims: what each dimension's coordinate says (cf_axes.h) */
     atomic_int extra_holders;    /* dataset_ref calls not yet closed (0: one holder) */
 } dataset;
 
-/* Opens a netCDF file (read-only) and reads all its metadata.  abspath has
- * already been checked against the data root.  Errors: 404 missing file,
- * 400 not netCDF / truncated / empty (the text says why).
- * (Added: the open and the metadata are first done in the dataset's reader
- * process, nc_reader.h, and only then repeated here; a file that crashes or
- * hangs the reader is 400 "<file>: damaged netCDF file (the reader crashed:
- * signal N)" or 400 "<file>: the reader did not finish within S s ...".)
- * (Added: 403 "<file>: dataset 'T' uses external storage (...)" and the
- * like for an HDF5 file whose data would come from other files, checked
- * in the reader before libnetcdf reads it, hdf5_guard.h; 409 when the file
- * is replaced or rewritten while it is being opened; 503 when no reader
- * process can be started or the daemon is out of descriptors or memory.) */
+/* Opens a netCDF file (read-only) and reads all its metadata: the file is
+ * opened once (ds_open_file: abspath as path_resolve_under resolved and
+ * checked it) and its descriptor handed to the dataset's reader process
+ * (nc_reader.h), which reads the header, HDF5 guard first, and sends the
+ * metadata back as one message (ds_meta.h).  Errors: 404 missing file, 403
+ * a symbolic link made on the path since its check; 400 not netCDF /
+ * truncated / empty (the text says why), a file that crashes or hangs the
+ * reader: "<file>: damaged netCDF file (the reader crashed: signal N)" or
+ * "<file>: the reader did not finish within S s ..."; 403 "<file>: dataset
+ * 'T' uses external storage (...)" and the like for an HDF5 file whose
+ * data would come from other files (hdf5_guard.h); 409 when the file is
+ * rewritten while it is being opened; 503 when no reader process can be
+ * started or the daemon is out of descriptors or memory. */
 int dataset_open_netcdf(const char *abspath, const char *relpath, dataset **out, sp_err *err);
 
 /* Opens a raw brick of nx*ny*nz elements of type "uint8", "uint16", "int16"
@@ -109,19 +113,17 @@ void dataset_close(dataset *ds);
 int dataset_find_var(const dataset *ds, const char *name);   /* index or -1 */
 int dataset_first_renderable(const dataset *ds);             /* index or -1 */
 
-/* Decodes variable var at time index t (reading only that hyperslab with
- * nc_get_vara), applying CF packing and missing-value rules, through the
- * cache.  On success *out holds one reference (vcache_release it).
- * (Added: cache may be NULL, giving a private volume that
- * vcache_release(NULL, v) frees; a variable without the time dimension
- * loads for any t < ds->nt, the same volume each time.)
- * Errors: 400 not renderable / bad t, 413 larger than the cache budget,
- * 500 read failure.
- * (Added: a netCDF variable is read and decoded by the dataset's reader
- * process; a reader that crashes is 400 "<file>: damaged netCDF file (the
- * reader crashed reading <var> at time <t>: signal N)", one that runs past
- * its bound 500, a file changed since OPEN 409; the next load starts a new
- * reader.) */
+/* Decodes variable var at time index t (reading only that hyperslab),
+ * applying CF packing and missing-value rules, through the cache; the
+ * format reads it (format.h: a netCDF variable in the dataset's reader
+ * process).  On success *out holds one reference (vcache_release it).
+ * cache may be NULL, giving a private volume that vcache_release(NULL, v)
+ * frees; a variable without the time dimension loads for any t < ds->nt,
+ * the same volume each time.  Errors: 400 not renderable / bad t, 413
+ * larger than the cache budget, 500 read failure; a reader that crashes
+ * is 400 "<file>: damaged netCDF file (the reader crashed reading <var> at
+ * time <t>: signal N)", one that runs past its bound 500, a file changed
+ * since OPEN 409; the next load starts a new reader. */
 int dataset_load(dataset *ds, int var, size_t t, vcache *cache, volume **out, sp_err *err);
 
 /* Which of variable var's axes (x, y, z) its coordinates say run west,

@@ -19,6 +19,7 @@
 #include "server/data/cf_axes.h"
 #include "server/data/cf_decode.h"
 #include "server/data/dataset_internal.h"
+#include "server/data/ds_meta.h"
 #include "server/data/hdf5_guard.h"
 #include "server/data/minc_scale.h"
 #include "server/data/nc_attr_text.h"
@@ -291,12 +292,13 @@ static int still_the_file(int fd, const struct stat *st, const char *relpath, sp
     return 0;
 }
 
-/* Reads the metadata of the netCDF file open as fd (st: as the daemon's
- * fstat saw it) into ds; the lock is held.  On failure the file is closed
- * again (ds->ncid = -1).  fd stays the caller's.
+/* In the reader: reads the metadata of the netCDF file open as fd (st: as
+ * the daemon's fstat saw it at OPEN) into ds; the lock is held.  On
+ * failure the file is closed again (ds->ncid = -1).  fd stays the
+ * caller's.
  *
  * The daemon opened the file once (ds_open_file) and passed the
- * descriptor; the HDF5 guard (in the reader) and libnetcdf open that
+ * descriptor; the HDF5 guard and libnetcdf open that
  * descriptor's file through /proc/self/fd/N, never the name, so a file
  * renamed over the name meanwhile is never the one read.  A fstat after
  * the metadata read closes the other gap, a rewrite in place: any write
@@ -306,13 +308,12 @@ static int still_the_file(int fd, const struct stat *st, const char *relpath, sp
  * header: its external-storage lists, layouts, link targets) are thus the
  * bytes the guard checked; a later rewrite cannot add another file to an
  * open dataset, whose layout HDF5 holds from its H5Dopen in nc_open.  The
- * daemon's own metadata read (dataset_open_netcdf) gets the same checks:
- * it reads the very file the reader checked, unchanged. */
-static int open_file(dataset *ds, int fd, const struct stat *st, bool guard, sp_err *err)
+ * daemon reads none of it: it gets the metadata as a message (ds_meta.h). */
+static int open_file(dataset *ds, int fd, const struct stat *st, sp_err *err)
 {
     const char *relpath = ds->relpath;
     int rc = still_the_file(fd, st, relpath, err);
-    if (!rc && guard)
+    if (!rc)
         rc = hdf5_guard_check(fd, relpath, err);
     if (rc)
         return rc;
@@ -368,7 +369,7 @@ static int open_file(dataset *ds, int fd, const struct stat *st, bool guard, sp_
 
 int ds_open_in_reader(dataset *ds, int fd, const struct stat *st, sp_err *err)
 {
-    return open_file(ds, fd, st, true, err);
+    return open_file(ds, fd, st, err);
 }
 
 
@@ -464,33 +465,22 @@ static int netcdf_open(dataset *ds, int fd, const struct stat *st, const format_
         close(fd);
         return sp_fail(err, SP_BAD_REQUEST, "empty file: %s", ds->relpath);
     }
-    /* First in the dataset's reader process: a file that crashes libnetcdf
+    /* In the dataset's reader process only: a file that crashes libnetcdf
      * or HDF5, or makes them loop, costs that process (the file's ordinary
-     * errors, too, come from there).  Only a file the reader opened and
-     * described cleanly is read here, by the same code on the same bytes,
-     * for its metadata; then closed again: every data read is the
-     * reader's. */
-    int daemon_fd = fcntl(fd, F_DUPFD_CLOEXEC, 3);
-    if (daemon_fd < 0) {
-        int e = errno;
-        close(fd);
-        return sp_fail(err, SP_BUSY, "cannot open %s now: %s; try again later", ds->relpath, strerror(e));
-    }
+     * errors, too, come from there).  Its answer is the metadata, which
+     * the daemon takes as it comes (checked, ds_meta.h): the daemon makes
+     * no libnetcdf call on the file at all. */
     int rc = nc_reader_start(ds, fd, st, &ds->reader, err);
-    if (!rc) {
-        nc_lock();
-        rc = open_file(ds, daemon_fd, st, false, err);
-        if (!rc) {
-            nc_close(ds->ncid);
-            ds->ncid = -1;
-        }
-        nc_unlock();
-    }
-    close(daemon_fd);
-    if (!rc)
-        log_msg(LOG_DEBUG, "dataset %s: %s, %d dims, %d vars, nt %zu", ds->relpath, ds->format, ds->ndims,
-                ds->nvars, ds->nt);
-    return rc;
+    if (rc)
+        return rc;
+    const unsigned char *meta;
+    size_t len;
+    nc_reader_metadata(ds->reader, &meta, &len);
+    if ((rc = ds_meta_decode(ds, meta, len, err)))
+        return rc;
+    log_msg(LOG_DEBUG, "dataset %s: %s, %d dims, %d vars, nt %zu", ds->relpath, ds->format, ds->ndims,
+            ds->nvars, ds->nt);
+    return 0;
 }
 
 static int netcdf_load(dataset *ds, int var, size_t t, const uint64_t extra[16], uint32_t stride, volume *v,

@@ -36,6 +36,7 @@
 #endif
 
 #include "server/data/dataset_internal.h"
+#include "server/data/ds_meta.h"
 #include "server/data/hdf5_guard.h"
 #include "shared/timing.h"
 
@@ -80,7 +81,10 @@ typedef struct reader_request {
 typedef struct reader_reply {
     uint32_t magic;
     int32_t rc;
-    uint64_t voxels;   /* REQ_LOAD, rc 0: the payload is voxels floats + voxels bytes */
+    /* rc 0: what follows.  REQ_LOAD: count floats and count validity
+     * bytes; REQ_OPEN: the file's metadata, a message of count bytes
+     * (ds_meta.h). */
+    uint64_t count;
     char text[sizeof ((sp_err *)0)->text];
 } reader_reply;
 
@@ -91,6 +95,8 @@ struct nc_reader {
     pthread_mutex_t lock;   /* one request at a time */
     pid_t pid;              /* -1: not running (never started, died, killed) */
     int fd;                 /* the daemon's end of the socket pair, non-blocking */
+    unsigned char *meta;    /* the first start's metadata message (ds_meta.h), for every sharer */
+    size_t meta_len;
     int file_fd;            /* the file, as OPEN opened it (ds_open_file): each start gets a copy */
     reader_request open;    /* the REQ_OPEN that (re)starts it */
 };
@@ -331,13 +337,22 @@ static int reader_main(int fd)
             rep.rc = ds_load_in_reader(ds, req.var, (size_t)req.t, req.extra, req.stride, &v, &err);
         else
             rep.rc = sp_fail(&err, SP_INTERNAL, "reader: bad request");
+        /* An open's answer is the metadata, so the daemon reads none of the
+         * file itself. */
+        unsigned char *meta = NULL;
+        size_t meta_len = 0;
+        if (!rep.rc && req.op == REQ_OPEN && ds_meta_encode(ds, &meta, &meta_len) != 0)
+            rep.rc = sp_fail(&err, SP_INTERNAL, "out of memory describing %s", req.relpath);
         if (rep.rc)
             memcpy(rep.text, err.text, sizeof rep.text);
         size_t n = v ? (size_t)v->nx * (size_t)v->ny * (size_t)v->nz : 0;
-        rep.voxels = n;
+        rep.count = meta ? meta_len : n;
         int bad = write_full(fd, &rep, sizeof rep);
         if (!bad && v)
             bad = write_full(fd, v->value, n * sizeof *v->value) || write_full(fd, v->valid, n);
+        if (!bad && meta)
+            bad = write_full(fd, meta, meta_len);
+        free(meta);
         volume_free(v);
         if (bad)
             return 3;
@@ -540,8 +555,9 @@ static int reap(nc_reader *r)
     return status;
 }
 
-/* Sends req and reads the reply (and a load's payload into v).  On a dead
- * or stuck reader, reaps it and says what happened. */
+/* Sends req and reads the reply (and a load's payload into v; an open's
+ * metadata into r->meta the first time, and read past after a restart).
+ * On a dead or stuck reader, reaps it and says what happened. */
 static int request(nc_reader *r, const reader_request *req, int pass_fd, const char *relpath, const char *doing,
                    double timeout_s, int timeout_code, volume *v, sp_err *err)
 {
@@ -555,11 +571,30 @@ static int request(nc_reader *r, const reader_request *req, int pass_fd, const c
     size_t n = v ? (size_t)v->nx * (size_t)v->ny * (size_t)v->nz : 0;
     if (!io && rep.magic != REPLY_MAGIC)
         io = -1;
+    if (!io && rep.rc == 0 && req->op == REQ_OPEN) {
+        if (rep.count == 0 || rep.count > DS_META_MAX_BYTES) {
+            reap(r);
+            return sp_fail(err, SP_INTERNAL, "%s: the reader sent %llu bytes of metadata", relpath,
+                           (unsigned long long)rep.count);
+        }
+        unsigned char *meta = malloc((size_t)rep.count);
+        if (!meta) {
+            reap(r);
+            return sp_fail(err, SP_INTERNAL, "out of memory reading the metadata of %s", relpath);
+        }
+        io = io_with_deadline(r->fd, meta, (size_t)rep.count, false, deadline);
+        if (!io && !r->meta) {
+            r->meta = meta;
+            r->meta_len = (size_t)rep.count;
+        } else {
+            free(meta);
+        }
+    }
     if (!io && rep.rc == 0 && v) {
-        if (rep.voxels != n) {
+        if (rep.count != n) {
             reap(r);
             return sp_fail(err, SP_INTERNAL, "%s: the reader sent %llu voxels, not %zu", relpath,
-                           (unsigned long long)rep.voxels, n);
+                           (unsigned long long)rep.count, n);
         }
         io = io_with_deadline(r->fd, v->value, n * sizeof *v->value, false, deadline);
         if (!io)
@@ -685,6 +720,7 @@ static void release(nc_reader *r)
         reap(r);
         if (r->file_fd >= 0)
             close(r->file_fd);
+        free(r->meta);
         pthread_mutex_destroy(&r->lock);
         free(r);
     }
@@ -785,6 +821,12 @@ int nc_reader_test_fault(nc_reader *r, int fault)
     int rc = r->pid > 0 ? io_with_deadline(r->fd, &req, sizeof req, true, now_ms() + 1e3) : -1;
     pthread_mutex_unlock(&r->lock);
     return rc ? -1 : 0;
+}
+
+void nc_reader_metadata(const nc_reader *r, const unsigned char **buf, size_t *len)
+{
+    *buf = r->meta;
+    *len = r->meta_len;
 }
 
 pid_t nc_reader_pid(nc_reader *r)

@@ -45,8 +45,9 @@ void nc_reader_entry(int argc, char **argv);
 /* Starts the reader of ds (relpath set) for the file open as file_fd
  * (ds_open_file; this call owns it from now on and closes it when the
  * reader ends; st: its fstat at OPEN), passing it the descriptor, and has
- * it read the file's metadata as dataset_open_netcdf does; or gives ds the
- * running reader of the same file (it has done that already).  A reader
+ * it read the file's metadata, which it sends back (nc_reader_metadata);
+ * or gives ds the running reader of the same file (it has done that
+ * already).  A reader
  * never opens a name: a restarted one gets a copy of the same descriptor,
  * and refuses the file (409) when it is no longer as st saw it.  Returns
  * what that open returned (with its text: 403 from the HDF5 guard,
@@ -66,6 +67,11 @@ void nc_reader_entry(int argc, char **argv);
  * $SPLATD_TEST_READER_FAIL_START=1 in the environment (tests only) makes
  * every reader started exit with status 1 before it is up. */
 int nc_reader_start(const dataset *ds, int file_fd, const struct stat *st, nc_reader **out, sp_err *err);
+
+/* The metadata message (ds_meta.h) the reader sent when it first opened
+ * the file: set once nc_reader_start has succeeded, unchanged while r is
+ * held. */
+void nc_reader_metadata(const nc_reader *r, const unsigned char **buf, size_t *len);
 
 /* Has the reader read and decode variable var (an index valid in ds) at
  * time index t (of the variable's own time dimension) into v, allocated

@@ -103,9 +103,12 @@ def lowest_free_fd(pid):
 def test_out_of_descriptors_is_503_not_a_damaged_file():
     """RLIMIT_NOFILE of the running daemon lowered to its lowest free
     descriptor (prlimit(2): root is held to it too): no descriptor for the
-    file, which the daemon opens before anything else.  Both OPENs answer
-    503 (a refused OPEN takes nothing, so the second meets the same); with
-    the limit back the same OPEN works."""
+    file, which the daemon opens first, 503 (twice: a refused OPEN takes
+    nothing).  Two more (the open walks the path holding a directory while
+    it opens the next component): the file opens and the spare reader
+    started before takes it, but no next spare starts; one more again: the
+    next file opens but no socket pair for its reader, 503.  With the limit
+    back the same OPEN works."""
     tmp, root = make_files()
     try:
         with Server(data_root=root) as s:
@@ -114,11 +117,19 @@ def test_out_of_descriptors_is_503_not_a_damaged_file():
             time.sleep(0.5)  # the spare reader is up, the start-up probe closed
             pid = s.proc.pid
             saved = resource.prlimit(pid, resource.RLIMIT_NOFILE)
-            resource.prlimit(pid, resource.RLIMIT_NOFILE, (lowest_free_fd(pid), saved[1]))
+            low = lowest_free_fd(pid)
+            resource.prlimit(pid, resource.RLIMIT_NOFILE, (low, saved[1]))
             try:
                 for _ in range(2):
                     st = c.err("OPEN good4.nc", 503)
                     assert st == ("ERR 503 cannot open good4.nc now: Too many open files; try again later"), st
+                resource.prlimit(pid, resource.RLIMIT_NOFILE, (low + 2, saved[1]))
+                st = c.cmd("OPEN good4.nc")[1]
+                assert st == "OK good4.nc good 4 4 4 1 0 63", st
+                resource.prlimit(pid, resource.RLIMIT_NOFILE, (low + 3, saved[1]))
+                st = c.err("OPEN good.nc", 503)
+                assert st == "ERR 503 cannot start a reader process: Too many open files", st
+                assert c.cmd("RANGE")[1] == INSIDE_RANGE  # the open dataset is kept
                 assert c.cmd("PING")[1] == "OK PONG"
             finally:
                 resource.prlimit(pid, resource.RLIMIT_NOFILE, saved)
