@@ -382,7 +382,9 @@ int dataset_load_timed(dataset *ds, int var, size_t t, const ds_selection *sel, 
 
 /* For tests: SPLATD_TEST_READ_DELAY_MS (milliseconds) added to every step
  * decoded from a file, to make reading slower than rendering (the time-series
- * pipeline's tests and bench_animate.py). */
+ * pipeline's tests and bench_animate.py).  Its two statics are the
+ * process's on purpose: the variable is read once, and the delay models
+ * one disk that every reader of the process waits on. */
 static void test_read_delay(void)
 {
     static atomic_int delay_ms = -1;

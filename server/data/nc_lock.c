@@ -9,6 +9,8 @@
 #define HAVE_HDF5_HEADERS 1
 #endif
 
+/* This file's one state, process-wide because what it guards is:
+ * libnetcdf's and HDF5's global state belongs to the process (nc_lock.h). */
 static pthread_mutex_t netcdf_mutex = PTHREAD_MUTEX_INITIALIZER;
 
 #ifdef HAVE_HDF5_HEADERS

@@ -89,7 +89,7 @@ typedef struct reader_reply {
 } reader_reply;
 
 struct nc_reader {
-    /* guarded by registry_lock: */
+    /* guarded by readers.registry_lock: */
     int refs;               /* datasets using it: those of one file share it */
     struct nc_reader *next;
     pthread_mutex_t lock;   /* one request at a time */
@@ -394,15 +394,35 @@ void nc_reader_entry(int argc, char **argv)
 
 /* ======================================================= the daemon side */
 
-/* Serialises spawns: between socketpair and posix_spawn the reader's end is
- * inheritable, and only that reader may get it.  Guards the spare, too. */
-static pthread_mutex_t spawn_lock = PTHREAD_MUTEX_INITIALIZER;
-
-/* One reader kept started ahead of need: starting one (exec, dynamic
- * linking, library initialisation) costs ~25 ms on the reference machine,
- * which an OPEN then does not wait for. */
-static pid_t spare_pid = -1;
-static int spare_fd = -1;
+/* The process's readers: the one state of this file, named here.  It is
+ * process-wide by what it holds, not for convenience: readers are this
+ * process's children (waitpid, PR_SET_PDEATHSIG), started from its one
+ * executable; the spawn lock guards descriptors every thread of the
+ * process inherits alike; and the registry exists so that every session
+ * of the process that opens one file shares one reader, which a pool per
+ * caller would defeat.  So there is one, and no caller passes it. */
+static struct reader_pool {
+    /* Serialises spawns: between socketpair and posix_spawn the reader's
+     * end is inheritable, and only that reader may get it.  Guards the
+     * spare, too. */
+    pthread_mutex_t spawn_lock;
+    /* One reader kept started ahead of need: starting one (exec, dynamic
+     * linking, library initialisation) costs ~25 ms on the reference
+     * machine, which an OPEN then does not wait for. */
+    pid_t spare_pid;
+    int spare_fd;
+    /* The readers in use, so that datasets of one file (clients viewing
+     * the same data, a client opening its file again) share one warm
+     * reader. */
+    pthread_mutex_t registry_lock;
+    nc_reader *registry;
+} readers = {
+    .spawn_lock = PTHREAD_MUTEX_INITIALIZER,
+    .spare_pid = -1,
+    .spare_fd = -1,
+    .registry_lock = PTHREAD_MUTEX_INITIALIZER,
+    .registry = NULL,
+};
 
 /* Starts a reader process; the spawn lock is held. */
 static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
@@ -453,35 +473,35 @@ static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
 static int spawn_reader(nc_reader *r, sp_err *err)
 {
     int rc = 0, status;
-    pthread_mutex_lock(&spawn_lock);
-    if (spare_pid > 0) {
-        if (waitpid(spare_pid, &status, WNOHANG) == 0) {
-            r->pid = spare_pid;
-            r->fd = spare_fd;
+    pthread_mutex_lock(&readers.spawn_lock);
+    if (readers.spare_pid > 0) {
+        if (waitpid(readers.spare_pid, &status, WNOHANG) == 0) {
+            r->pid = readers.spare_pid;
+            r->fd = readers.spare_fd;
         } else {
-            close(spare_fd);
+            close(readers.spare_fd);
         }
-        spare_pid = -1;
-        spare_fd = -1;
+        readers.spare_pid = -1;
+        readers.spare_fd = -1;
     }
     if (r->pid < 0)
         rc = spawn_locked(&r->pid, &r->fd, err);
     if (!rc) {
         sp_err ignored;
-        spawn_locked(&spare_pid, &spare_fd, &ignored);
+        spawn_locked(&readers.spare_pid, &readers.spare_fd, &ignored);
     }
-    pthread_mutex_unlock(&spawn_lock);
+    pthread_mutex_unlock(&readers.spawn_lock);
     return rc;
 }
 
 void nc_reader_prestart(void)
 {
-    pthread_mutex_lock(&spawn_lock);
-    if (spare_pid < 0) {
+    pthread_mutex_lock(&readers.spawn_lock);
+    if (readers.spare_pid < 0) {
         sp_err ignored;
-        spawn_locked(&spare_pid, &spare_fd, &ignored);
+        spawn_locked(&readers.spare_pid, &readers.spare_fd, &ignored);
     }
-    pthread_mutex_unlock(&spawn_lock);
+    pthread_mutex_unlock(&readers.spawn_lock);
 }
 
 /* 0 done, -1 the reader closed the socket (died), -2 deadline passed. */
@@ -691,11 +711,6 @@ static int start(nc_reader *r, const char *relpath, sp_err *err)
     return rc;
 }
 
-/* The readers in use, so that datasets of one file (clients viewing the
- * same data, a client opening its file again) share one warm reader. */
-static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
-static nc_reader *registry;
-
 static bool same_file(const nc_reader *r, const struct stat *st)
 {
     return r->open.dev == (uint64_t)st->st_dev && r->open.ino == (uint64_t)st->st_ino &&
@@ -707,15 +722,15 @@ static bool same_file(const nc_reader *r, const struct stat *st)
 /* Ends a reader no dataset uses any more. */
 static void release(nc_reader *r)
 {
-    pthread_mutex_lock(&registry_lock);
+    pthread_mutex_lock(&readers.registry_lock);
     bool last = --r->refs == 0;
     if (last)
-        for (nc_reader **p = &registry; *p; p = &(*p)->next)
+        for (nc_reader **p = &readers.registry; *p; p = &(*p)->next)
             if (*p == r) {
                 *p = r->next;
                 break;
             }
-    pthread_mutex_unlock(&registry_lock);
+    pthread_mutex_unlock(&readers.registry_lock);
     if (last) {
         reap(r);
         if (r->file_fd >= 0)
@@ -729,8 +744,8 @@ static void release(nc_reader *r)
 int nc_reader_start(const dataset *ds, int file_fd, const struct stat *st, nc_reader **out, sp_err *err)
 {
     *out = NULL;
-    pthread_mutex_lock(&registry_lock);
-    nc_reader *r = registry;
+    pthread_mutex_lock(&readers.registry_lock);
+    nc_reader *r = readers.registry;
     while (r && !same_file(r, st))
         r = r->next;
     if (r) {
@@ -751,10 +766,10 @@ int nc_reader_start(const dataset *ds, int file_fd, const struct stat *st, nc_re
         r->open.mtime_ns = (int64_t)st->st_mtim.tv_nsec;
         r->open.ctime_s = (int64_t)st->st_ctim.tv_sec;
         r->open.ctime_ns = (int64_t)st->st_ctim.tv_nsec;
-        r->next = registry;
-        registry = r;
+        r->next = readers.registry;
+        readers.registry = r;
     }
-    pthread_mutex_unlock(&registry_lock);
+    pthread_mutex_unlock(&readers.registry_lock);
     if (!r) {
         close(file_fd);
         return sp_fail(err, SP_INTERNAL, "out of memory");

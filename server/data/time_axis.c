@@ -37,7 +37,9 @@ bool time_units_is_since(const char *units)
 
 /* udunits2 is not thread-safe: its unit system is loaded once and every
  * call into it holds ut_mutex.  The system stays loaded for the life of
- * the process. */
+ * the process.  This file's state, named: process-wide because the unit
+ * database is one read-only table for every file and session, loaded once
+ * (~10 ms) rather than per caller. */
 static pthread_once_t ut_once = PTHREAD_ONCE_INIT;
 static pthread_mutex_t ut_mutex = PTHREAD_MUTEX_INITIALIZER;
 static ut_system *ut_sys;

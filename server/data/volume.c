@@ -4,6 +4,9 @@
 #include <stdatomic.h>
 #include <stdlib.h>
 
+/* This file's one state: volume ids are unique within the process (caches
+ * of data derived from a volume key on them, volume.h), so their counter
+ * is the process's. */
 static atomic_uint_fast64_t next_volume_id = 1;
 
 volume *volume_alloc(int nx, int ny, int nz)
