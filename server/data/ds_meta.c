@@ -30,7 +30,7 @@ typedef struct out {
 
 static void put(out *o, const void *src, size_t n)
 {
-    if (o->failed)
+    if (o->failed || n == 0)
         return;
     if (o->cap - o->len < n) {
         size_t cap = o->cap ? o->cap : 4096;
@@ -180,6 +180,8 @@ static bool take(in *c, void *dst, size_t n, const char *what)
 {
     if (c->bad)
         return false;
+    if (n == 0)
+        return true;
     if (c->left < n) {
         c->bad = what;
         return false;

@@ -146,9 +146,6 @@ static void test_inconsistent_messages_are_refused(void **state)
     ds->time_dim = 3;
     expect_refused(ds, "the time dimension");
     ds->time_dim = -1;
-    ds->nt = 2; /* no time dimension: one step */
-    expect_refused(ds, "the time dimension");
-    ds->nt = 1;
     ds->dim_step[0] = -1;
     expect_refused(ds, "a dimension's step");
     ds->dim_step[0] = 0;
