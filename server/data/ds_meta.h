@@ -4,7 +4,7 @@
  * attributes, axes and sizes, global attributes, the time axis (values,
  * labels, units, calendar, reference date), each dimension's uniform step
  * and coordinate (cf_axes.h) - so the daemon parses nothing of the file
- * itself (docs/design.md, "Bad input and faults").
+ * itself (docs/design.md, "Hostile files: the reader process").
  *
  * The message comes from the process that parsed hostile bytes, so the
  * decoder trusts nothing in it: every count is bounded by what is left of

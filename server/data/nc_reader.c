@@ -1,10 +1,11 @@
 /* The reader process of a netCDF dataset (contract in nc_reader.h).
  *
  * Wire (a SOCK_STREAM socket pair, one request at a time): the daemon sends
- * a fixed-size reader_request; the reader answers a reader_reply, followed
- * for a load by the volume's nx*ny*nz float values and then as many
- * validity bytes, written straight from its buffers and read straight into
- * the daemon's volume.  The daemon waits with poll and a deadline; EOF on
+ * a fixed-size reader_request (an open's with the file's descriptor,
+ * SCM_RIGHTS); the reader answers a reader_reply, followed for an open by
+ * the metadata message (ds_meta.h) and for a load by the volume's nx*ny*nz
+ * float values and then as many validity bytes, written straight from its
+ * buffers and read straight into the daemon's volume.  The daemon waits with poll and a deadline; EOF on
  * the socket means the reader died (it never closes it otherwise), and
  * waitpid says how. */
 /* memfd_create (the warm-up) */
@@ -57,9 +58,10 @@ extern char **environ;
 #define REQUEST_MAGIC 0x6e637271u /* "ncrq" */
 #define REPLY_MAGIC 0x6e637270u   /* "ncrp" */
 #define READY_MAGIC 0x6e637279u   /* "ncry": the reader's first word, once it is up */
-/* For tests only (docs/design.md, "Failures"): a reader started with this
- * variable set exits with status 1 before it says it is ready, as one that
- * cannot start (its libraries fail to load, memory runs out) does. */
+/* For tests only (docs/design.md, "Hostile files: the reader process",
+ * Failures): a reader started with this variable set exits with status 1
+ * before it says it is ready, as one that cannot start (its libraries fail
+ * to load, memory runs out) does. */
 #define TEST_FAIL_START_ENV "SPLATD_TEST_READER_FAIL_START"
 
 enum { REQ_OPEN = 1, REQ_LOAD = 2, REQ_FAULT = 3 };

@@ -1,8 +1,8 @@
 /* The reader process of a netCDF dataset: every libnetcdf call on the bytes
- * of a file that may be hostile runs first in a separate process, so that a
- * crash or an endless loop inside libnetcdf or HDF5 costs that process, not
- * the daemon (DESIGN.md, "Bad input and faults": a hostile file gets a clear
- * ERR and the daemon keeps serving everyone).
+ * of a file that may be hostile runs in a separate process, so that a crash
+ * or an endless loop inside libnetcdf or HDF5 costs that process, not the
+ * daemon (docs/design.md, "Hostile files: the reader process": a hostile
+ * file gets a clear ERR and the daemon keeps serving everyone).
  *
  * A reader is this same executable (/proc/self/exe) started with
  * posix_spawn as `splatd-nc-reader --reader-child <fd> <parent pid>`: the
