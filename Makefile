@@ -7,7 +7,7 @@
 #   make install PREFIX=/usr/local
 #
 # Sources are picked up by directory: server/<wing>/*.c -> splatd (the wings
-# daemon, data, render, parallel; docs/design.md "The map"), client/*.c ->
+# daemon, data, render, parallel; docs/design.md "The wings"), client/*.c ->
 # splatview, proto/*.c and shared/*.c -> both.  A file per concern; adding a
 # file (or a wing) needs no Makefile change.
 
@@ -26,10 +26,16 @@ CLIENT_PKGS := x11 xext zlib libpng libturbojpeg
 # Recursive (=) so pkg-config runs only when a recipe needs it, after deps.
 WARN     = -Wall -Wextra -Werror -Wshadow -Wno-unused-parameter
 BASEFLAGS = -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -DSPLATD_VERSION=\"$(VERSION)\" \
-           -I. -O2 -g $(WARN) -pthread -DSPLATD_DEFAULT_DATA_ROOT=\"$(abspath $(BUILD))/demo\"
+           -I. -O2 -g $(WARN) -pthread -DSPLATD_DEFAULT_DATA_ROOT=\"$(abspath $(BUILD))/demo\" -DSPLATD_DEFAULT_WEB_ROOT=\"$(abspath web)\"
 EXTRA_CFLAGS ?=
-SERVER_CFLAGS = $(BASEFLAGS) $(shell pkg-config --cflags $(SERVER_PKGS)) $(EXTRA_CFLAGS)
-SERVER_LIBS   = $(shell pkg-config --libs $(SERVER_PKGS)) -lm -pthread
+# MPI (Open MPI: libopenmpi-dev's mpi-c.pc) when present: splatd --mpi and
+# server/parallel/transport_mpi.c; without it the build works and --mpi says
+# it is not available (docs/parallel.md, "Transport over MPI").
+MPI_PKG       = $(shell pkg-config --exists mpi-c 2>/dev/null && echo mpi-c)
+MPI_CFLAGS    = $(if $(MPI_PKG),-DSPLATD_HAVE_MPI $(shell pkg-config --cflags mpi-c))
+MPI_LIBS      = $(if $(MPI_PKG),$(shell pkg-config --libs mpi-c))
+SERVER_CFLAGS = $(BASEFLAGS) $(shell pkg-config --cflags $(SERVER_PKGS)) $(MPI_CFLAGS) $(EXTRA_CFLAGS)
+SERVER_LIBS   = $(shell pkg-config --libs $(SERVER_PKGS)) $(MPI_LIBS) -lm -pthread
 CLIENT_CFLAGS = $(BASEFLAGS) $(shell pkg-config --cflags $(CLIENT_PKGS)) $(EXTRA_CFLAGS)
 CLIENT_LIBS   = $(shell pkg-config --libs $(CLIENT_PKGS)) -lm -pthread
 
@@ -49,7 +55,7 @@ TOOL_BIN  := $(TOOL_SRC:tests/tools/%.c=$(BUILD)/tools/%)
 BENCH_SRC := $(wildcard tests/bench/*.c)
 BENCH_BIN := $(BENCH_SRC:tests/bench/%.c=$(BUILD)/bench/%)
 
-# Fuzz harnesses (tests/fuzz/fuzz_*.c, docs/design.md "Fuzzing"): built
+# Fuzz harnesses (tests/fuzz/fuzz_*.c, docs/testing.md "Fuzzing"): built
 # with libFuzzer by make fuzz (FUZZ_ENGINE=1), else with a main() that
 # replays files (make test runs the corpus and the crashes through them).
 FUZZ_SRC   := $(wildcard tests/fuzz/fuzz_*.c)

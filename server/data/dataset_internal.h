@@ -7,7 +7,7 @@
 
 #include "server/data/dataset.h"
 
-/* The one open of a dataset's file (docs/design.md, "Data only from the
+/* The one open of a dataset's file (docs/data.md, "Data only from the
  * data root"): abspath, as path_resolve_under resolved and checked it (no
  * symbolic links, under the data root), opened one component at a time
  * with none followed, read-only, into *fd (close-on-exec), and fstat'ed
