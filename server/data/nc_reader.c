@@ -1,10 +1,11 @@
 /* The reader process of a netCDF dataset (contract in nc_reader.h).
  *
  * Wire (a SOCK_STREAM socket pair, one request at a time): the daemon sends
- * a fixed-size reader_request; the reader answers a reader_reply, followed
- * for a load by the volume's nx*ny*nz float values and then as many
- * validity bytes, written straight from its buffers and read straight into
- * the daemon's volume.  The daemon waits with poll and a deadline; EOF on
+ * a fixed-size reader_request (an open's with the file's descriptor,
+ * SCM_RIGHTS); the reader answers a reader_reply, followed for an open by
+ * the metadata message (ds_meta.h) and for a load by the volume's nx*ny*nz
+ * float values and then as many validity bytes, written straight from its
+ * buffers and read straight into the daemon's volume.  The daemon waits with poll and a deadline; EOF on
  * the socket means the reader died (it never closes it otherwise), and
  * waitpid says how. */
 /* memfd_create (the warm-up) */
@@ -14,6 +15,7 @@
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <poll.h>
 #include <pthread.h>
 #include <signal.h>
@@ -35,12 +37,18 @@
 #endif
 
 #include "server/data/dataset_internal.h"
+#include "server/data/ds_meta.h"
 #include "server/data/hdf5_guard.h"
 #include "shared/timing.h"
 
 extern char **environ;
 
-#define READER_ENV "SPLATD_NC_READER"
+/* A reader is started as READER_EXE READER_FLAG <fd> <parent pid>; its
+ * environment has CHILD_ENV set, so that a program started so which lacks
+ * the entry call (and so runs its own main instead) cannot start readers
+ * of its own in turn. */
+#define READER_FLAG "--reader-child"
+#define CHILD_ENV "SPLATD_NC_READER_CHILD"
 #define READER_EXE "/proc/self/exe"
 #define DEFAULT_TIMEOUT_S 30.0
 /* A load may take nc_reader_timeout_s() plus one second per this many
@@ -50,9 +58,10 @@ extern char **environ;
 #define REQUEST_MAGIC 0x6e637271u /* "ncrq" */
 #define REPLY_MAGIC 0x6e637270u   /* "ncrp" */
 #define READY_MAGIC 0x6e637279u   /* "ncry": the reader's first word, once it is up */
-/* For tests only (docs/data.md, "Hostile files: the reader process"): a reader started with this
- * variable set exits with status 1 before it says it is ready, as one that
- * cannot start (its libraries fail to load, memory runs out) does. */
+/* For tests only (docs/data.md, "Hostile files: the reader process",
+ * Failures): a reader started with this variable set exits with status 1
+ * before it says it is ready, as one that cannot start (its libraries fail
+ * to load, memory runs out) does. */
 #define TEST_FAIL_START_ENV "SPLATD_TEST_READER_FAIL_START"
 
 enum { REQ_OPEN = 1, REQ_LOAD = 2, REQ_FAULT = 3 };
@@ -64,27 +73,33 @@ typedef struct reader_request {
     uint64_t t;
     uint64_t extra[16];     /* REQ_LOAD: extra dimensions' indices, by position (INDEX) */
     uint32_t stride, pad2;  /* REQ_LOAD: a preview's stride (0, 1: all) */
-    /* REQ_OPEN: the file as the daemon's stat saw it */
+    /* REQ_OPEN (which carries the file's descriptor, SCM_RIGHTS): the file
+     * as the daemon's fstat saw it at OPEN */
     uint64_t dev, ino;
     int64_t size, mtime_s, mtime_ns, ctime_s, ctime_ns;
     char relpath[sizeof ((dataset *)0)->relpath];
-    char abspath[sizeof ((dataset *)0)->abspath];
 } reader_request;
 
 typedef struct reader_reply {
     uint32_t magic;
     int32_t rc;
-    uint64_t voxels;   /* REQ_LOAD, rc 0: the payload is voxels floats + voxels bytes */
+    /* rc 0: what follows.  REQ_LOAD: count floats and count validity
+     * bytes; REQ_OPEN: the file's metadata, a message of count bytes
+     * (ds_meta.h). */
+    uint64_t count;
     char text[sizeof ((sp_err *)0)->text];
 } reader_reply;
 
 struct nc_reader {
-    /* guarded by registry_lock: */
+    /* guarded by readers.registry_lock: */
     int refs;               /* datasets using it: those of one file share it */
     struct nc_reader *next;
     pthread_mutex_t lock;   /* one request at a time */
     pid_t pid;              /* -1: not running (never started, died, killed) */
     int fd;                 /* the daemon's end of the socket pair, non-blocking */
+    unsigned char *meta;    /* the first start's metadata message (ds_meta.h), for every sharer */
+    size_t meta_len;
+    int file_fd;            /* the file, as OPEN opened it (ds_open_file): each start gets a copy */
     reader_request open;    /* the REQ_OPEN that (re)starts it */
 };
 
@@ -102,21 +117,6 @@ double nc_reader_timeout_s(void)
 
 /* ======================================================= the reader side */
 
-static int read_full(int fd, void *buf, size_t len)
-{
-    char *p = buf;
-    while (len) {
-        ssize_t r = read(fd, p, len);
-        if (r < 0 && errno == EINTR)
-            continue;
-        if (r <= 0)
-            return -1;
-        p += r;
-        len -= (size_t)r;
-    }
-    return 0;
-}
-
 static int write_full(int fd, const void *buf, size_t len)
 {
     const char *p = buf;
@@ -128,6 +128,44 @@ static int write_full(int fd, const void *buf, size_t len)
             return -1;
         p += w;
         len -= (size_t)w;
+    }
+    return 0;
+}
+
+/* read_full for a request: a descriptor that comes with it (REQ_OPEN's
+ * file) is put in *passed (the first; any other is closed). */
+static int read_request(int fd, reader_request *req, int *passed)
+{
+    char *p = (char *)req;
+    size_t len = sizeof *req;
+    while (len) {
+        union {
+            struct cmsghdr h;
+            char space[CMSG_SPACE(sizeof(int) * 4)];
+        } ctl;
+        struct iovec iov = {.iov_base = p, .iov_len = len};
+        struct msghdr msg = {.msg_iov = &iov, .msg_iovlen = 1, .msg_control = ctl.space,
+                             .msg_controllen = sizeof ctl.space};
+        ssize_t r = recvmsg(fd, &msg, MSG_CMSG_CLOEXEC);
+        if (r < 0 && errno == EINTR)
+            continue;
+        if (r <= 0)
+            return -1;
+        for (struct cmsghdr *c = CMSG_FIRSTHDR(&msg); c; c = CMSG_NXTHDR(&msg, c)) {
+            if (c->cmsg_level != SOL_SOCKET || c->cmsg_type != SCM_RIGHTS)
+                continue;
+            size_t n = (c->cmsg_len - CMSG_LEN(0)) / sizeof(int);
+            for (size_t i = 0; i < n; i++) {
+                int got;
+                memcpy(&got, CMSG_DATA(c) + i * sizeof(int), sizeof got);
+                if (*passed < 0)
+                    *passed = got;
+                else
+                    close(got);
+            }
+        }
+        p += r;
+        len -= (size_t)r;
     }
     return 0;
 }
@@ -245,18 +283,25 @@ static void warm_up(void)
     free(mem.memory);
 }
 
-static int reader_open(const reader_request *req, dataset **ds, sp_err *err)
+/* The file comes as a descriptor the daemon opened (file_fd), never as a
+ * name: ds_open_in_reader checks it against the daemon's fstat at OPEN
+ * (409 for a file rewritten since), runs the HDF5 guard on it and has
+ * libnetcdf read that same file. */
+static int reader_open(const reader_request *req, int file_fd, dataset **ds, sp_err *err)
 {
-    struct stat now;
-    if (stat(req->abspath, &now) != 0 || (uint64_t)now.st_dev != req->dev || (uint64_t)now.st_ino != req->ino ||
-        now.st_size != req->size || now.st_mtim.tv_sec != req->mtime_s || now.st_mtim.tv_nsec != req->mtime_ns ||
-        now.st_ctim.tv_sec != req->ctime_s || now.st_ctim.tv_nsec != req->ctime_ns)
-        return sp_fail(err, SP_CONFLICT, "%s changed since it was opened; OPEN it again", req->relpath);
-    /* ds_open_in_reader opens the file once more, checks that descriptor
-     * against now (so against the daemon's stat), runs the HDF5 guard on
-     * it and has libnetcdf read that same file. */
-    int rc = ds_new(req->relpath, req->abspath, &now, ds, err);
-    return rc ? rc : ds_open_in_reader(*ds, &now, err);
+    if (file_fd < 0)
+        return sp_fail(err, SP_INTERNAL, "reader: no file came with the request");
+    struct stat then;
+    memset(&then, 0, sizeof then);
+    then.st_dev = (dev_t)req->dev;
+    then.st_ino = (ino_t)req->ino;
+    then.st_size = (off_t)req->size;
+    then.st_mtim.tv_sec = (time_t)req->mtime_s;
+    then.st_mtim.tv_nsec = (long)req->mtime_ns;
+    then.st_ctim.tv_sec = (time_t)req->ctime_s;
+    then.st_ctim.tv_nsec = (long)req->ctime_ns;
+    int rc = ds_new(req->relpath, "", &then, ds, err);
+    return rc ? rc : ds_open_in_reader(*ds, file_fd, &then, err);
 }
 
 static int reader_main(int fd)
@@ -264,10 +309,11 @@ static int reader_main(int fd)
     dataset *ds = NULL;
     int fault = 0; /* nc_reader_test_fault */
     reader_request req;
-    while (read_full(fd, &req, sizeof req) == 0) {
+    int file_fd = -1;
+    while (read_request(fd, &req, &file_fd) == 0) {
         if (req.magic != REQUEST_MAGIC)
             return 2;
-        req.relpath[sizeof req.relpath - 1] = req.abspath[sizeof req.abspath - 1] = '\0';
+        req.relpath[sizeof req.relpath - 1] = '\0';
         reader_reply rep;
         memset(&rep, 0, sizeof rep);
         rep.magic = REPLY_MAGIC;
@@ -284,18 +330,31 @@ static int reader_main(int fd)
         while (req.op == REQ_LOAD && fault == NC_READER_FAULT_HANG_ON_LOAD)
             pause();
         if (req.op == REQ_OPEN)
-            rep.rc = ds ? sp_fail(&err, SP_INTERNAL, "reader: already open") : reader_open(&req, &ds, &err);
+            rep.rc = ds ? sp_fail(&err, SP_INTERNAL, "reader: already open") : reader_open(&req, file_fd, &ds, &err);
+        if (file_fd >= 0) {
+            close(file_fd); /* libnetcdf has its own open of it */
+            file_fd = -1;
+        }
         else if (req.op == REQ_LOAD && ds)
             rep.rc = ds_load_in_reader(ds, req.var, (size_t)req.t, req.extra, req.stride, &v, &err);
         else
             rep.rc = sp_fail(&err, SP_INTERNAL, "reader: bad request");
+        /* An open's answer is the metadata, so the daemon reads none of the
+         * file itself. */
+        unsigned char *meta = NULL;
+        size_t meta_len = 0;
+        if (!rep.rc && req.op == REQ_OPEN && ds_meta_encode(ds, &meta, &meta_len) != 0)
+            rep.rc = sp_fail(&err, SP_INTERNAL, "out of memory describing %s", req.relpath);
         if (rep.rc)
             memcpy(rep.text, err.text, sizeof rep.text);
         size_t n = v ? (size_t)v->nx * (size_t)v->ny * (size_t)v->nz : 0;
-        rep.voxels = n;
+        rep.count = meta ? meta_len : n;
         int bad = write_full(fd, &rep, sizeof rep);
         if (!bad && v)
             bad = write_full(fd, v->value, n * sizeof *v->value) || write_full(fd, v->valid, n);
+        if (!bad && meta)
+            bad = write_full(fd, meta, meta_len);
+        free(meta);
         volume_free(v);
         if (bad)
             return 3;
@@ -303,52 +362,76 @@ static int reader_main(int fd)
     return 0; /* the daemon closed the dataset (or died) */
 }
 
-/* Runs before main in any program linking this file (splatd, the tests):
- * with SPLATD_NC_READER set, the process is a reader and never reaches
- * main.  It ends with _exit: no atexit handlers, no leak report. */
-__attribute__((constructor)) static void nc_reader_entry(void)
+void nc_reader_entry(int argc, char **argv)
 {
-    const char *env = getenv(READER_ENV);
-    if (!env)
+    if (argc < 2 || strcmp(argv[1], READER_FLAG) != 0)
         return;
-    int fd = -1;
-    long parent = -1;
-    if (sscanf(env, "%d:%ld", &fd, &parent) != 2 || fd < 3)
+    /* From here on this process is a reader and never returns to the
+     * caller's main.  It ends with _exit: no atexit handlers, no leak
+     * report. */
+    char *end;
+    long fd = argc == 4 ? strtol(argv[2], &end, 10) : -1;
+    if (fd < 3 || fd > INT_MAX || *end)
         _exit(2);
-    unsetenv(READER_ENV);
+    long parent = strtol(argv[3], &end, 10);
+    if (*end)
+        _exit(2);
 #ifdef __linux__
     /* No reader outlives its daemon, even one that was killed. */
     prctl(PR_SET_PDEATHSIG, SIGKILL);
 #endif
     if ((long)getppid() != parent)
         _exit(1);
-    reader_setup(fd);
+    reader_setup((int)fd);
     warm_up();
     const char *fail = getenv(TEST_FAIL_START_ENV);
     if (fail && strcmp(fail, "1") == 0)
         _exit(1);
     /* Up: from here on a death is the file's doing (nc_reader.h). */
     uint32_t ready = READY_MAGIC;
-    if (write_full(fd, &ready, sizeof ready) != 0)
+    if (write_full((int)fd, &ready, sizeof ready) != 0)
         _exit(3);
-    _exit(reader_main(fd));
+    _exit(reader_main((int)fd));
 }
 
 /* ======================================================= the daemon side */
 
-/* Serialises spawns: between socketpair and posix_spawn the reader's end is
- * inheritable, and only that reader may get it.  Guards the spare, too. */
-static pthread_mutex_t spawn_lock = PTHREAD_MUTEX_INITIALIZER;
-
-/* One reader kept started ahead of need: starting one (exec, dynamic
- * linking, library initialisation) costs ~25 ms on the reference machine,
- * which an OPEN then does not wait for. */
-static pid_t spare_pid = -1;
-static int spare_fd = -1;
+/* The process's readers: the one state of this file, named here.  It is
+ * process-wide by what it holds, not for convenience: readers are this
+ * process's children (waitpid, PR_SET_PDEATHSIG), started from its one
+ * executable; the spawn lock guards descriptors every thread of the
+ * process inherits alike; and the registry exists so that every session
+ * of the process that opens one file shares one reader, which a pool per
+ * caller would defeat.  So there is one, and no caller passes it. */
+static struct reader_pool {
+    /* Serialises spawns: between socketpair and posix_spawn the reader's
+     * end is inheritable, and only that reader may get it.  Guards the
+     * spare, too. */
+    pthread_mutex_t spawn_lock;
+    /* One reader kept started ahead of need: starting one (exec, dynamic
+     * linking, library initialisation) costs ~25 ms on the reference
+     * machine, which an OPEN then does not wait for. */
+    pid_t spare_pid;
+    int spare_fd;
+    /* The readers in use, so that datasets of one file (clients viewing
+     * the same data, a client opening its file again) share one warm
+     * reader. */
+    pthread_mutex_t registry_lock;
+    nc_reader *registry;
+} readers = {
+    .spawn_lock = PTHREAD_MUTEX_INITIALIZER,
+    .spare_pid = -1,
+    .spare_fd = -1,
+    .registry_lock = PTHREAD_MUTEX_INITIALIZER,
+    .registry = NULL,
+};
 
 /* Starts a reader process; the spawn lock is held. */
 static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
 {
+    if (getenv(CHILD_ENV))
+        return sp_fail(err, SP_BUSY, "cannot start a reader process: this process was itself started as "
+                       "one, and its program does not call nc_reader_entry first");
     size_t nenv = 0;
     while (environ[nenv])
         nenv++;
@@ -357,13 +440,13 @@ static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
         return sp_fail(err, SP_INTERNAL, "out of memory");
     size_t k = 0;
     for (size_t i = 0; i < nenv; i++)
-        if (strncmp(environ[i], READER_ENV "=", sizeof READER_ENV) != 0)
+        if (strncmp(environ[i], CHILD_ENV "=", sizeof CHILD_ENV) != 0)
             envp[k++] = environ[i];
-    char var[64];
-    envp[k++] = var;
+    char child_var[] = CHILD_ENV "=1";
+    envp[k++] = child_var;
     envp[k] = NULL;
-    char name[] = "splatd-nc-reader";
-    char *argv[] = {name, NULL};
+    char name[] = "splatd-nc-reader", flag[] = READER_FLAG, fd_arg[24], parent_arg[24];
+    char *argv[] = {name, flag, fd_arg, parent_arg, NULL};
 
     int sv[2], e = 0;
     pid_t pid = -1;
@@ -371,7 +454,8 @@ static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
         e = errno;
     } else {
         fcntl(sv[0], F_SETFD, FD_CLOEXEC);
-        snprintf(var, sizeof var, "%s=%d:%ld", READER_ENV, sv[1], (long)getpid());
+        snprintf(fd_arg, sizeof fd_arg, "%d", sv[1]);
+        snprintf(parent_arg, sizeof parent_arg, "%ld", (long)getpid());
         e = posix_spawn(&pid, READER_EXE, NULL, NULL, argv, envp);
         close(sv[1]);
         if (e)
@@ -391,35 +475,35 @@ static int spawn_locked(pid_t *pid_out, int *fd_out, sp_err *err)
 static int spawn_reader(nc_reader *r, sp_err *err)
 {
     int rc = 0, status;
-    pthread_mutex_lock(&spawn_lock);
-    if (spare_pid > 0) {
-        if (waitpid(spare_pid, &status, WNOHANG) == 0) {
-            r->pid = spare_pid;
-            r->fd = spare_fd;
+    pthread_mutex_lock(&readers.spawn_lock);
+    if (readers.spare_pid > 0) {
+        if (waitpid(readers.spare_pid, &status, WNOHANG) == 0) {
+            r->pid = readers.spare_pid;
+            r->fd = readers.spare_fd;
         } else {
-            close(spare_fd);
+            close(readers.spare_fd);
         }
-        spare_pid = -1;
-        spare_fd = -1;
+        readers.spare_pid = -1;
+        readers.spare_fd = -1;
     }
     if (r->pid < 0)
         rc = spawn_locked(&r->pid, &r->fd, err);
     if (!rc) {
         sp_err ignored;
-        spawn_locked(&spare_pid, &spare_fd, &ignored);
+        spawn_locked(&readers.spare_pid, &readers.spare_fd, &ignored);
     }
-    pthread_mutex_unlock(&spawn_lock);
+    pthread_mutex_unlock(&readers.spawn_lock);
     return rc;
 }
 
 void nc_reader_prestart(void)
 {
-    pthread_mutex_lock(&spawn_lock);
-    if (spare_pid < 0) {
+    pthread_mutex_lock(&readers.spawn_lock);
+    if (readers.spare_pid < 0) {
         sp_err ignored;
-        spawn_locked(&spare_pid, &spare_fd, &ignored);
+        spawn_locked(&readers.spare_pid, &readers.spare_fd, &ignored);
     }
-    pthread_mutex_unlock(&spawn_lock);
+    pthread_mutex_unlock(&readers.spawn_lock);
 }
 
 /* 0 done, -1 the reader closed the socket (died), -2 deadline passed. */
@@ -446,6 +530,37 @@ static int io_with_deadline(int fd, void *buf, size_t len, bool sending, double 
     return 0;
 }
 
+/* Sends the first bytes of buf with descriptor pass_fd attached (the
+ * reader receives it with them), the rest as io_with_deadline does. */
+static int send_with_fd(int fd, const void *buf, size_t len, int pass_fd, double deadline)
+{
+    for (;;) {
+        union {
+            struct cmsghdr h;
+            char space[CMSG_SPACE(sizeof(int))];
+        } ctl;
+        memset(&ctl, 0, sizeof ctl);
+        struct iovec iov = {.iov_base = (void *)buf, .iov_len = len};
+        struct msghdr msg = {.msg_iov = &iov, .msg_iovlen = 1, .msg_control = ctl.space,
+                             .msg_controllen = sizeof ctl.space};
+        struct cmsghdr *c = CMSG_FIRSTHDR(&msg);
+        c->cmsg_level = SOL_SOCKET;
+        c->cmsg_type = SCM_RIGHTS;
+        c->cmsg_len = CMSG_LEN(sizeof(int));
+        memcpy(CMSG_DATA(c), &pass_fd, sizeof pass_fd);
+        ssize_t n = sendmsg(fd, &msg, MSG_NOSIGNAL);
+        if (n > 0)
+            return io_with_deadline(fd, (char *)buf + n, len - (size_t)n, true, deadline);
+        if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
+            return -1;
+        double left = deadline - now_ms();
+        if (left <= 0)
+            return -2;
+        struct pollfd pfd = {.fd = fd, .events = POLLOUT};
+        poll(&pfd, 1, left > 1000 ? 1000 : (int)left + 1);
+    }
+}
+
 /* Ends the reader: kill (a no-op for one that died), reap, forget. */
 static int reap(nc_reader *r)
 {
@@ -462,25 +577,46 @@ static int reap(nc_reader *r)
     return status;
 }
 
-/* Sends req and reads the reply (and a load's payload into v).  On a dead
- * or stuck reader, reaps it and says what happened. */
-static int request(nc_reader *r, const reader_request *req, const char *relpath, const char *doing,
+/* Sends req and reads the reply (and a load's payload into v; an open's
+ * metadata into r->meta the first time, and read past after a restart).
+ * On a dead or stuck reader, reaps it and says what happened. */
+static int request(nc_reader *r, const reader_request *req, int pass_fd, const char *relpath, const char *doing,
                    double timeout_s, int timeout_code, volume *v, sp_err *err)
 {
     const char *sep = doing[0] ? " " : "";
     double deadline = now_ms() + timeout_s * 1e3;
     reader_reply rep;
-    int io = io_with_deadline(r->fd, (void *)req, sizeof *req, true, deadline);
+    int io = pass_fd >= 0 ? send_with_fd(r->fd, req, sizeof *req, pass_fd, deadline)
+                          : io_with_deadline(r->fd, (void *)req, sizeof *req, true, deadline);
     if (!io)
         io = io_with_deadline(r->fd, &rep, sizeof rep, false, deadline);
     size_t n = v ? (size_t)v->nx * (size_t)v->ny * (size_t)v->nz : 0;
     if (!io && rep.magic != REPLY_MAGIC)
         io = -1;
+    if (!io && rep.rc == 0 && req->op == REQ_OPEN) {
+        if (rep.count == 0 || rep.count > DS_META_MAX_BYTES) {
+            reap(r);
+            return sp_fail(err, SP_INTERNAL, "%s: the reader sent %llu bytes of metadata", relpath,
+                           (unsigned long long)rep.count);
+        }
+        unsigned char *meta = malloc((size_t)rep.count);
+        if (!meta) {
+            reap(r);
+            return sp_fail(err, SP_INTERNAL, "out of memory reading the metadata of %s", relpath);
+        }
+        io = io_with_deadline(r->fd, meta, (size_t)rep.count, false, deadline);
+        if (!io && !r->meta) {
+            r->meta = meta;
+            r->meta_len = (size_t)rep.count;
+        } else {
+            free(meta);
+        }
+    }
     if (!io && rep.rc == 0 && v) {
-        if (rep.voxels != n) {
+        if (rep.count != n) {
             reap(r);
             return sp_fail(err, SP_INTERNAL, "%s: the reader sent %llu voxels, not %zu", relpath,
-                           (unsigned long long)rep.voxels, n);
+                           (unsigned long long)rep.count, n);
         }
         io = io_with_deadline(r->fd, v->value, n * sizeof *v->value, false, deadline);
         if (!io)
@@ -571,16 +707,11 @@ static int start(nc_reader *r, const char *relpath, sp_err *err)
     }
     if (rc)
         return rc;
-    rc = request(r, &r->open, relpath, "", nc_reader_timeout_s(), SP_BAD_REQUEST, NULL, err);
+    rc = request(r, &r->open, r->file_fd, relpath, "", nc_reader_timeout_s(), SP_BAD_REQUEST, NULL, err);
     if (rc)
         reap(r);
     return rc;
 }
-
-/* The readers in use, so that datasets of one file (clients viewing the
- * same data, a client opening its file again) share one warm reader. */
-static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
-static nc_reader *registry;
 
 static bool same_file(const nc_reader *r, const struct stat *st)
 {
@@ -593,36 +724,41 @@ static bool same_file(const nc_reader *r, const struct stat *st)
 /* Ends a reader no dataset uses any more. */
 static void release(nc_reader *r)
 {
-    pthread_mutex_lock(&registry_lock);
+    pthread_mutex_lock(&readers.registry_lock);
     bool last = --r->refs == 0;
     if (last)
-        for (nc_reader **p = &registry; *p; p = &(*p)->next)
+        for (nc_reader **p = &readers.registry; *p; p = &(*p)->next)
             if (*p == r) {
                 *p = r->next;
                 break;
             }
-    pthread_mutex_unlock(&registry_lock);
+    pthread_mutex_unlock(&readers.registry_lock);
     if (last) {
         reap(r);
+        if (r->file_fd >= 0)
+            close(r->file_fd);
+        free(r->meta);
         pthread_mutex_destroy(&r->lock);
         free(r);
     }
 }
 
-int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, sp_err *err)
+int nc_reader_start(const dataset *ds, int file_fd, const struct stat *st, nc_reader **out, sp_err *err)
 {
     *out = NULL;
-    pthread_mutex_lock(&registry_lock);
-    nc_reader *r = registry;
+    pthread_mutex_lock(&readers.registry_lock);
+    nc_reader *r = readers.registry;
     while (r && !same_file(r, st))
         r = r->next;
     if (r) {
         r->refs++;
+        close(file_fd); /* it has a descriptor of the same file */
     } else if ((r = calloc(1, sizeof *r))) {
         r->refs = 1;
         pthread_mutex_init(&r->lock, NULL);
         r->pid = -1;
         r->fd = -1;
+        r->file_fd = file_fd;
         r->open.magic = REQUEST_MAGIC;
         r->open.op = REQ_OPEN;
         r->open.dev = (uint64_t)st->st_dev;
@@ -632,13 +768,14 @@ int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, s
         r->open.mtime_ns = (int64_t)st->st_mtim.tv_nsec;
         r->open.ctime_s = (int64_t)st->st_ctim.tv_sec;
         r->open.ctime_ns = (int64_t)st->st_ctim.tv_nsec;
-        snprintf(r->open.abspath, sizeof r->open.abspath, "%s", ds->abspath);
-        r->next = registry;
-        registry = r;
+        r->next = readers.registry;
+        readers.registry = r;
     }
-    pthread_mutex_unlock(&registry_lock);
-    if (!r)
+    pthread_mutex_unlock(&readers.registry_lock);
+    if (!r) {
+        close(file_fd);
         return sp_fail(err, SP_INTERNAL, "out of memory");
+    }
     /* A new reader opens the file; a shared one that has died since is
      * started again now, so that the file's errors come with the OPEN. */
     pthread_mutex_lock(&r->lock);
@@ -683,7 +820,7 @@ int nc_reader_load(nc_reader *r, const dataset *ds, int var, size_t t, const uin
         char doing[320];
         snprintf(doing, sizeof doing, "reading %s at time %zu", ds->vars[var].name, t);
         double bytes = (double)v->nx * v->ny * v->nz * (sizeof(float) + 1);
-        rc = request(r, &req, ds->relpath, doing, nc_reader_timeout_s() + bytes / LOAD_BYTES_PER_S, SP_INTERNAL, v,
+        rc = request(r, &req, -1, ds->relpath, doing, nc_reader_timeout_s() + bytes / LOAD_BYTES_PER_S, SP_INTERNAL, v,
                      err);
     }
     pthread_mutex_unlock(&r->lock);
@@ -701,6 +838,12 @@ int nc_reader_test_fault(nc_reader *r, int fault)
     int rc = r->pid > 0 ? io_with_deadline(r->fd, &req, sizeof req, true, now_ms() + 1e3) : -1;
     pthread_mutex_unlock(&r->lock);
     return rc ? -1 : 0;
+}
+
+void nc_reader_metadata(const nc_reader *r, const unsigned char **buf, size_t *len)
+{
+    *buf = r->meta;
+    *len = r->meta_len;
 }
 
 pid_t nc_reader_pid(nc_reader *r)

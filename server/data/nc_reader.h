@@ -1,19 +1,25 @@
 /* The reader process of a netCDF dataset: every libnetcdf call on the bytes
- * of a file that may be hostile runs first in a separate process, so that a
- * crash or an endless loop inside libnetcdf or HDF5 costs that process, not
- * the daemon (docs/design.md, "Bad input and faults": a hostile file gets a clear
- * ERR and the daemon keeps serving everyone).
+ * of a file that may be hostile runs in a separate process, so that a crash
+ * or an endless loop inside libnetcdf or HDF5 costs that process, not the
+ * daemon (docs/data.md, "Hostile files: the reader process": a hostile
+ * file gets a clear ERR and the daemon keeps serving everyone).
  *
  * A reader is this same executable (/proc/self/exe) started with
- * posix_spawn and SPLATD_NC_READER=<fd>:<parent pid> in its environment: a
- * constructor in nc_reader.c sees the variable and runs the reader loop
- * instead of main.  It opens the file itself, reads all its metadata
- * (proving the header safe before the daemon reads it), then serves loads
- * of one variable at one time step over a socket pair until the dataset is
- * closed.  A fresh process rather than a fork: no copy of the daemon's
- * threads, locks or memory (a long-lived fork would pin every page the
- * daemon had at fork time), and a heap of its own that stays warm across
- * loads. */
+ * posix_spawn as `splatd-nc-reader --reader-child <fd> <parent pid>`: the
+ * program's main calls nc_reader_entry first, which sees the flag and runs
+ * the reader loop instead of the program.  It reads all the file's
+ * metadata (proving the header safe), then serves loads of one variable at
+ * one time step over a socket pair until the dataset is closed.  A fresh
+ * process rather than a fork: no copy of the daemon's threads, locks or
+ * memory (a long-lived fork would pin every page the daemon had at fork
+ * time), and a heap of its own that stays warm across loads.
+ *
+ * An explicit entry, not a constructor that runs before main in whatever
+ * program links this file: which programs can be readers is then written
+ * in their mains (splatd, and the tests, fuzzers and benchmarks that open
+ * netCDF datasets), and nothing runs ahead of main unseen.  Called first
+ * in main, it finds the process as a constructor did: one thread, no
+ * descriptors of the program's own yet. */
 #ifndef SPLATD_NC_READER_H
 #define SPLATD_NC_READER_H
 
@@ -26,12 +32,26 @@
 
 typedef struct nc_reader nc_reader;
 
-/* Starts the reader of ds (relpath, abspath set; st: the file as stat saw
- * it at OPEN) and has it open the file and read its metadata as
- * dataset_open_netcdf does; or gives ds the running reader of the same file
- * (it has done that already).  Returns what that open returned (with its
- * text: 403 from the HDF5 guard, hdf5_guard.h, for a file whose data would
- * come from other files), or:
+/* The reader's entry point: returns at once unless argv is a reader's
+ * (argv[1] is "--reader-child"); then this process is a reader and never
+ * returns.  Every program that opens netCDF datasets calls it first thing
+ * in main (a libFuzzer harness: in LLVMFuzzerInitialize, which libFuzzer
+ * calls before it parses the arguments).  A program that does not, started
+ * as a reader, runs its own main instead: it is refused readers of its own
+ * (503), and its parent's start of it fails as one that exits before it is
+ * up. */
+void nc_reader_entry(int argc, char **argv);
+
+/* Starts the reader of ds (relpath set) for the file open as file_fd
+ * (ds_open_file; this call owns it from now on and closes it when the
+ * reader ends; st: its fstat at OPEN), passing it the descriptor, and has
+ * it read the file's metadata, which it sends back (nc_reader_metadata);
+ * or gives ds the running reader of the same file (it has done that
+ * already).  A reader
+ * never opens a name: a restarted one gets a copy of the same descriptor,
+ * and refuses the file (409) when it is no longer as st saw it.  Returns
+ * what that open returned (with its text: 403 from the HDF5 guard,
+ * hdf5_guard.h, for a file whose data would come from other files), or:
  *   400 "<file>: damaged netCDF file (the reader crashed: signal N)" (or
  *       "exit status N": a library that calls exit(), a sanitizer report);
  *   400 "<file>: the reader did not finish within S s ..." (killed);
@@ -46,7 +66,12 @@ typedef struct nc_reader nc_reader;
  *       then a fresh one) are needed for the 503.
  * $SPLATD_TEST_READER_FAIL_START=1 in the environment (tests only) makes
  * every reader started exit with status 1 before it is up. */
-int nc_reader_start(const dataset *ds, const struct stat *st, nc_reader **out, sp_err *err);
+int nc_reader_start(const dataset *ds, int file_fd, const struct stat *st, nc_reader **out, sp_err *err);
+
+/* The metadata message (ds_meta.h) the reader sent when it first opened
+ * the file: set once nc_reader_start has succeeded, unchanged while r is
+ * held. */
+void nc_reader_metadata(const nc_reader *r, const unsigned char **buf, size_t *len);
 
 /* Has the reader read and decode variable var (an index valid in ds) at
  * time index t (of the variable's own time dimension) into v, allocated
