@@ -104,6 +104,7 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "STAT communication_bytes %llu", (unsigned long long)r->communication_bytes);
     conn_line(c, "STAT encode_ms %.3f", s->last_encode_ms);
     conn_line(c, "STAT splats %llu", (unsigned long long)r->splats);
+    conn_line(c, "STAT culled %llu", (unsigned long long)r->culled);
     conn_line(c, "STAT workers %d", r->workers);
     conn_line(c, "STAT threads %d", r->threads);
     conn_line(c, "STAT blocks %d", r->blocks);
