@@ -23,6 +23,8 @@
 #include "server/daemon/prefetch.h"
 #include "server/render/render.h"
 #include "server/daemon/server.h"
+#include "server/parallel/mpi_frame.h"
+#include "server/parallel/transport_mpi.h"
 #include "server/data/vcache.h"
 #include "shared/log.h"
 #include "shared/timing.h"
@@ -57,6 +59,7 @@ static void usage(FILE *f)
             "  --insecure         allow a non-loopback --bind without a token\n"
             "  --http-port N      also serve the web page and its API on port N (off unless given)\n"
             "  --web-root DIR     the page's files (default %s)\n"
+            "  --mpi              under mpirun: rank 0 serves, every rank renders (docs/parallel.md)\n"
             "  --help, --version\n",
             SPLATD_DEFAULT_DATA_ROOT, RENDER_DEFAULT_MAX_WORK, RENDER_DEFAULT_FRAME_MB,
             PREFETCH_MAX_DEPTH,
@@ -148,6 +151,31 @@ static void on_signal(evutil_socket_t sig, short what, void *arg)
     event_base_loopexit(srv->base, NULL);
 }
 
+/* A rank > 0 under --mpi: no listener, no clients; it renders its part
+ * of each frame rank 0 orders, until rank 0 stops.  Signals are rank 0's
+ * to act on (mpirun passes SIGTERM and SIGINT to every rank): this rank
+ * ends when rank 0 says so at its own shutdown. */
+static int mpi_rank_main(const server_config *cfg)
+{
+    signal(SIGTERM, SIG_IGN);
+    signal(SIGINT, SIG_IGN);
+    signal(SIGPIPE, SIG_IGN);
+    render_context *ctx = render_context_new(cfg->threads);
+    vcache *budget = vcache_new(cfg->cache_bytes);
+    int rc = 1;
+    if (ctx && budget) {
+        /* rank 0 checked the frame's cost and workspace already */
+        render_context_set_budget(ctx, budget, 1e300);
+        render_context_set_frame_mb(ctx, (size_t)1 << 30);
+        rc = mpi_frame_serve(ctx) ? 1 : 0;
+    }
+    mpi_frame_stop();
+    render_context_free(ctx);
+    vcache_free(budget);
+    transport_mpi_finalize();
+    return rc;
+}
+
 int main(int argc, char **argv)
 {
     /* A netCDF reader process is this program started again: it never
@@ -161,7 +189,7 @@ int main(int argc, char **argv)
     const char *web_root = SPLATD_DEFAULT_WEB_ROOT;
     enum { OPT_BIND = 256, OPT_PORT, OPT_DATA, OPT_OUT, OPT_TOKEN, OPT_MAXC, OPT_CACHE,
            OPT_THREADS, OPT_LOG, OPT_INSECURE, OPT_HELP, OPT_VERSION, OPT_WORK, OPT_OUTPUT,
-           OPT_IDLE, OPT_LINE, OPT_FRAME_MB, OPT_PREFETCH, OPT_HTTP, OPT_WEB };
+           OPT_IDLE, OPT_LINE, OPT_FRAME_MB, OPT_PREFETCH, OPT_HTTP, OPT_WEB, OPT_MPI };
     static const struct option opts[] = {
         {"bind", required_argument, NULL, OPT_BIND},
         {"port", required_argument, NULL, OPT_PORT},
@@ -181,11 +209,12 @@ int main(int argc, char **argv)
         {"insecure", no_argument, NULL, OPT_INSECURE},
         {"http-port", required_argument, NULL, OPT_HTTP},
         {"web-root", required_argument, NULL, OPT_WEB},
+        {"mpi", no_argument, NULL, OPT_MPI},
         {"help", no_argument, NULL, OPT_HELP},
         {"version", no_argument, NULL, OPT_VERSION},
         {NULL, 0, NULL, 0},
     };
-    int opt;
+    int opt, use_mpi = 0;
     long v;
     while ((opt = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
         switch (opt) {
@@ -265,6 +294,7 @@ int main(int argc, char **argv)
             cfg->http_port = (int)v;
             break;
         case OPT_WEB: web_root = optarg; break;
+        case OPT_MPI: use_mpi = 1; break;
         case 'h':
         case OPT_HELP: usage(stdout); return 0;
         case OPT_VERSION: printf("splatd %s protocol 1\n", SPLATD_VERSION); return 0;
@@ -276,6 +306,27 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    /* --mpi: every rank parses the same flags; rank 0 goes on as the
+     * daemon, the others only render the frames it orders (mpi_frame.h). */
+    int mpi_rank = 0, mpi_size = 1;
+    if (use_mpi) {
+        sp_err merr = {0};
+        if (!transport_mpi_available()) {
+            fprintf(stderr, "splatd: --mpi is not available: splatd was built without MPI\n");
+            return 2;
+        }
+        if (transport_mpi_init(&argc, &argv, &mpi_rank, &mpi_size, &merr) ||
+            mpi_frame_start(mpi_rank, mpi_size, &merr)) {
+            fprintf(stderr, "splatd: --mpi: %s\n", merr.text);
+            transport_mpi_finalize();
+            return 2;
+        }
+        if (mpi_rank > 0)
+            return mpi_rank_main(cfg);
+        if (mpi_size > 1)
+            log_msg(LOG_INFO, "MPI: rank 0 of %d; SPLAT frames render on every rank", mpi_size);
+    }
+
     if (resolve_dir("--data-root", data_root, 0, cfg->data_root) ||
         resolve_dir("--out-dir", out_dir, 1, cfg->out_dir) ||
         (cfg->http_port >= 0 && resolve_dir("--web-root", web_root, 0, cfg->web_root)))
@@ -333,6 +384,10 @@ int main(int argc, char **argv)
     event_free(srv.sigint_ev);
     event_free(srv.sigterm_ev);
     server_stop(&srv);
+    if (use_mpi) {
+        mpi_frame_stop();
+        transport_mpi_finalize();
+    }
     log_msg(LOG_INFO, "stopped");
     return 0;
 }

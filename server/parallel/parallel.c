@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "server/parallel/assign.h"
+#include "server/parallel/mpi_frame.h"
 #include "server/render/classify.h"
 #include "server/render/shade.h"
 #include "server/parallel/tiles.h"
@@ -68,7 +69,19 @@ typedef struct thread_state {
 struct par_state {
     int max_threads;
     worker_pool *pool;
-    transport *tp;
+    transport *tp;            /* the frame's: tp_threads, or the MPI frames' (mpi_frame.h) */
+    transport *tp_threads;
+    /* Across MPI processes (par_set_mpi): this process runs the logical
+     * workers w with w % nproc == proc, and its threads share those. */
+    int mpi, nproc, proc;
+    int local[RENDER_MAX_WORKERS]; /* the workers this process runs, in order */
+    int nlocal;
+    int (*local_rects)[4];    /* their tiles' rectangles, for the gather */
+    int nlocal_rects, cap_local_rects;
+    int *lvis;                /* ranks k of vis of this process's workers' blocks, front first */
+    int cap_lvis;
+    int nwork;                /* blocks the threads take: nvis, or those of lvis */
+    transport_frame_desc desc;
     count_entry counts[PAR_COUNT_ENTRIES];
     uint64_t clock;
 
@@ -124,7 +137,7 @@ par_state *par_new(int max_threads)
     ps->max_threads = max_threads < 1 ? 1 : max_threads > RENDER_MAX_WORKERS ? RENDER_MAX_WORKERS
                                                                              : max_threads;
     ps->pool = worker_pool_new(ps->max_threads);
-    ps->tp = transport_threads_new(RENDER_MAX_WORKERS, ps->max_threads);
+    ps->tp = ps->tp_threads = transport_threads_new(RENDER_MAX_WORKERS, ps->max_threads);
     atomic_init(&ps->stop, 0);
     if (pool_barrier_init(&ps->stage_sync) != 0) {
         worker_pool_free(ps->pool);
@@ -144,8 +157,10 @@ void par_free(par_state *ps)
     if (!ps)
         return;
     worker_pool_free(ps->pool);
-    transport_free(ps->tp);
+    transport_free(ps->tp_threads);
     pool_barrier_destroy(&ps->stage_sync);
+    free(ps->local_rects);
+    free(ps->lvis);
     for (int k = 0; k < PAR_COUNT_ENTRIES; k++) {
         voxel_counts_free(&ps->counts[k].vc);
         assign_plan_free(&ps->counts[k].plan);
@@ -400,7 +415,8 @@ static int send_pieces(par_state *ps, thread_state *ts, int k, int from)
 static void drain(par_state *ps, int me, float *frame, int late)
 {
     const tile_grid *g = &ps->tg;
-    for (int w = me; w < ps->nworkers; w += ps->nthreads) {
+    for (int i = me; i < ps->nlocal; i += ps->nthreads) {
+        const int w = ps->local[i];
         double t0 = now_ms();
         for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++) {
             int t = ps->owner_tiles[j];
@@ -468,6 +484,31 @@ static void occ_add(const par_state *ps, thread_state *ts, const render_block *b
     }
 }
 
+/* The end of a frame's task across MPI processes: the barrier, the
+ * gather and the frame-wide MPI calls are one per process (transport_mpi.h),
+ * so the process's threads meet first and one of them makes each. */
+static void mpi_task_end(par_state *ps, int me, int nthreads, float *frame)
+{
+    pool_barrier_wait(&ps->stage_sync, nthreads);
+    if (me == 0)
+        transport_barrier(ps->tp, 0);
+    pool_barrier_wait(&ps->stage_sync, nthreads);
+    drain(ps, me, frame, 1);
+    pool_barrier_wait(&ps->stage_sync, nthreads);
+    if (me == 0)
+        transport_gather(ps->tp, 0, (const int(*)[4])ps->local_rects, ps->nlocal_rects);
+    /* Only rank 0 has the whole window: only it makes the output image. */
+    const par_stages *stages = ps->stages;
+    if (ps->proc == 0 && stages && stages->after) {
+        pool_barrier_wait(&ps->stage_sync, nthreads);
+        if (!atomic_load_explicit(&ps->stop, memory_order_relaxed)) {
+            double t0 = now_ms();
+            stages->after(stages->arg, me, nthreads);
+            ps->th[me].after_ms = now_ms() - t0;
+        }
+    }
+}
+
 static void par_task(void *arg, int me, int nthreads)
 {
     par_state *ps = arg;
@@ -486,8 +527,8 @@ static void par_task(void *arg, int me, int nthreads)
         replicate_tables(ps, ts);
         f = &ts->f;
     }
-    for (int w = me; w < ps->nworkers; w += nthreads)
-        for (int j = ps->owner_start[w]; j < ps->owner_start[w + 1]; j++) {
+    for (int i = me; i < ps->nlocal; i += nthreads)
+        for (int j = ps->owner_start[ps->local[i]]; j < ps->owner_start[ps->local[i] + 1]; j++) {
             tile_clear(frame, g->x0, g->y0, g->w, ps->owner_rects[j]);
             tile_clear(ps->acc, g->x0, g->y0, g->w, ps->owner_rects[j]);
         }
@@ -518,10 +559,12 @@ static void par_task(void *arg, int me, int nthreads)
             atomic_store_explicit(&ps->stop, 1, memory_order_relaxed);
             break;
         }
-        int k = atomic_fetch_add_explicit(&ps->next_rank, 1, memory_order_relaxed);
-        if (k >= ps->nvis)
+        int taken = atomic_fetch_add_explicit(&ps->next_rank, 1, memory_order_relaxed);
+        if (taken >= ps->nwork)
             break;
         {
+            /* across MPI processes: this process's workers' blocks only */
+            const int k = ps->mpi ? ps->lvis[taken] : taken;
             render_block *b = &ps->blocks[ps->vis[k]];
             fw.occlusion = ps->occ_on && k > 0 ? ts->occ : NULL;
             fw.occ_x0 = ps->win.x0;
@@ -563,6 +606,10 @@ static void par_task(void *arg, int me, int nthreads)
             ts->splat_ms += b->splat_ms;
             drain(ps, me, frame, 0);
         }
+    }
+    if (ps->mpi) {
+        mpi_task_end(ps, me, nthreads, frame);
+        return;
     }
     /* Every piece has been put once every rank is past the barrier (or
      * someone stopped: then the frame is dropped and a tile simply stops
@@ -806,7 +853,34 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
 
     /* Threads: worker w's tiles are composited on thread w mod T; blocks go
      * to whichever thread is free (par_task). */
-    const int T = worker_pool_reserve(ps->pool, P < ps->max_threads ? P : ps->max_threads);
+    ps->tp = ps->mpi ? mpi_frame_transport() : ps->tp_threads;
+    ps->nproc = ps->mpi ? mpi_frame_nranks() : 1;
+    ps->proc = ps->mpi ? mpi_frame_rank() : 0;
+    ps->nlocal = 0;
+    for (int w = ps->proc; w < P; w += ps->nproc)
+        ps->local[ps->nlocal++] = w;
+    ps->nlocal_rects = 0;
+    ps->nwork = ps->nvis;
+    if (ps->mpi) {
+        if (grow((void **)&ps->lvis, &ps->cap_lvis, ps->nvis, sizeof(int)))
+            return sp_fail(err, SP_INTERNAL, "out of memory for blocks");
+        ps->nwork = 0;
+        for (int k = 0; k < ps->nvis; k++)
+            if (plan->worker[ps->vis[k]] % ps->nproc == ps->proc)
+                ps->lvis[ps->nwork++] = k;
+        int nr = 0;
+        for (int i = 0; i < ps->nlocal; i++)
+            nr += ps->owner_start[ps->local[i] + 1] - ps->owner_start[ps->local[i]];
+        if (grow((void **)&ps->local_rects, &ps->cap_local_rects, nr, sizeof(int[4])))
+            return sp_fail(err, SP_INTERNAL, "out of memory for tiles");
+        for (int i = 0; i < ps->nlocal; i++)
+            for (int j = ps->owner_start[ps->local[i]]; j < ps->owner_start[ps->local[i] + 1]; j++)
+                memcpy(ps->local_rects[ps->nlocal_rects++], ps->owner_rects[j], sizeof(int[4]));
+    }
+    /* A process without workers (P < N) still takes part in the frame's
+     * collective calls, on one thread. */
+    int want_threads = ps->nlocal < ps->max_threads ? ps->nlocal : ps->max_threads;
+    const int T = worker_pool_reserve(ps->pool, want_threads < 1 ? 1 : want_threads);
     ps->nthreads = T;
     if (T > 1 && (rc = reserve_tables(ps, T, err)))
         return rc;
@@ -835,8 +909,12 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
         memset(&ps->ws[w], 0, sizeof ps->ws[w]);
     atomic_store_explicit(&ps->stop, 0, memory_order_relaxed);
     atomic_store_explicit(&ps->next_rank, 0, memory_order_relaxed);
-    transport_frame_desc d = {P, T, ps->inbox_bytes, ps->npieces, ps->frame, ux0, uy0, uw, uh};
-    if ((rc = transport_begin_frame(ps->tp, &d, err)))
+    transport_frame_desc d = {P, ps->mpi ? ps->nproc : T, ps->inbox_bytes, ps->npieces, ps->frame,
+                              ux0, uy0, uw, uh};
+    ps->desc = d;
+    /* Across processes the transport's frame starts with par_run, after
+     * every rank has agreed to render it (mpi_frame_agree). */
+    if (!ps->mpi && (rc = transport_begin_frame(ps->tp, &d, err)))
         return rc;
     ps->win = (par_window){ps->frame, ux0, uy0, uw, uh, T};
     *win = ps->win;
@@ -855,8 +933,51 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
     const int P = ps->nworkers, T = ps->nthreads, nb = plan->nblocks;
     ps->stages = stages;
     double t_run = now_ms();
+    if (ps->mpi) {
+        if (!mpi_frame_agree(true))
+            return sp_fail(err, SP_BUSY, "an MPI rank could not render its part of the frame");
+        int rc = transport_begin_frame(ps->tp, &ps->desc, err);
+        if (rc)
+            return rc;
+    }
     worker_pool_run(ps->pool, T, par_task, ps);
     ps->stages = NULL;
+    transport_stats tps = {0, 0, 0};
+    if (ps->mpi) {
+        /* Each worker ran on one process: summed over the processes, its
+         * figures are the frame's (collective, whatever the frame's fate). */
+        for (int k = 0; k < ps->nvis; k++) {
+            const render_block *b = &ps->blocks[ps->vis[k]];
+            const int w = plan->worker[ps->vis[k]];
+            if (w % ps->nproc != ps->proc)
+                continue; /* splatted elsewhere */
+            worker_stats *s = &ps->ws[w];
+            s->splat_ms += b->splat_ms;
+            s->splats += b->splats;
+            s->culled += b->culled;
+        }
+        double sum[RENDER_MAX_WORKERS * 5 + 1];
+        for (int w = 0; w < P; w++) {
+            const worker_stats *s = &ps->ws[w];
+            sum[5 * w] = s->splat_ms;
+            sum[5 * w + 1] = s->comp_early_ms;
+            sum[5 * w + 2] = s->comp_late_ms;
+            sum[5 * w + 3] = (double)s->splats;
+            sum[5 * w + 4] = (double)s->culled;
+        }
+        transport_get_stats(ps->tp, 0, &tps);
+        sum[5 * P] = (double)tps.bytes;
+        mpi_frame_sum(sum, 5 * P + 1);
+        for (int w = 0; w < P; w++) {
+            worker_stats *s = &ps->ws[w];
+            s->splat_ms = sum[5 * w];
+            s->comp_early_ms = sum[5 * w + 1];
+            s->comp_late_ms = sum[5 * w + 2];
+            s->splats = (uint64_t)sum[5 * w + 3];
+            s->culled = (uint64_t)sum[5 * w + 4];
+        }
+        tps.bytes = (uint64_t)sum[5 * P];
+    }
 
     for (int t = 0; t < T; t++) {
         if (ps->th[t].stopped == 2) {
@@ -870,7 +991,7 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
 
     (void)p;
     /* each block's work to its worker in the plan */
-    for (int k = 0; k < ps->nvis; k++) {
+    for (int k = 0; k < ps->nvis && !ps->mpi; k++) {
         const render_block *b = &ps->blocks[ps->vis[k]];
         worker_stats *s = &ps->ws[plan->worker[ps->vis[k]]];
         s->splat_ms += b->splat_ms;
@@ -890,18 +1011,22 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
             const worker_stats *s = &ps->ws[w];
             wsplat[w] = s->splat_ms;
             wcomp[w] = s->comp_early_ms + s->comp_late_ms;
-            tearly[w % T] += s->comp_early_ms;
-            tlate[w % T] += s->comp_late_ms;
+            if (w % ps->nproc == ps->proc) { /* this process's threads' time */
+                int i = w / ps->nproc;
+                tearly[i % T] += s->comp_early_ms;
+                tlate[i % T] += s->comp_late_ms;
+            }
             st->worker_splats[w] = s->splats;
             splats += s->splats;
             culled += s->culled;
         }
         double before = 0, after = 0;
         for (int t = 0; t < T; t++) {
-            transport_stats ts;
-            transport_get_stats(ps->tp, t, &ts);
-            tcomm[t] = ts.ms;
-            bytes += ts.bytes;
+            transport_stats ts = tps;
+            if (!ps->mpi)
+                transport_get_stats(ps->tp, t, &ts);
+            tcomm[t] = ps->mpi && t > 0 ? 0 : ts.ms;
+            bytes += ps->mpi && t > 0 ? 0 : ts.bytes;
             before = ps->th[t].before_ms > before ? ps->th[t].before_ms : before;
             after = ps->th[t].after_ms > after ? ps->th[t].after_ms : after;
         }
@@ -923,6 +1048,11 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         st->blocks = nb;
     }
     return 0;
+}
+
+void par_set_mpi(par_state *ps, int on)
+{
+    ps->mpi = on && mpi_frame_on();
 }
 
 void par_prewake(par_state *ps)

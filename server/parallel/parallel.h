@@ -69,6 +69,14 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const render_
               par_window *win, sp_err *err);
 int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *err);
 
+/* The next frames run across the MPI processes (mpi_frame.h) or not: on
+ * every process, with the same inputs, between par_begin's callers' order
+ * and mpi_frame_end.  Process r runs the workers w with w % N == r; only
+ * rank 0 runs `after`.  Table 1 in st then counts every rank's workers
+ * (splats, culled, imbalances, communication bytes summed over the
+ * processes); the times are this process's threads'. */
+void par_set_mpi(par_state *ps, int on);
+
 /* Called when a frame starts, before its serial set-up: the pool threads
  * start spinning for it (worker_pool_prewake). */
 void par_prewake(par_state *ps);

@@ -17,6 +17,7 @@
 #include "server/render/clip_face.h"
 #include "server/render/colormap.h"
 #include "server/parallel/fair_gate.h"
+#include "server/parallel/mpi_frame.h"
 #include "server/render/footprint.h"
 #include "server/render/lod.h"
 #include "server/parallel/parallel.h"
@@ -1044,6 +1045,7 @@ typedef struct frame_turn {
     double turn_start_ms;     /* when the turn held began (the quantum) */
     cls_entry *e;             /* pinned classification, or NULL */
     volume *lod;              /* a held coarse copy, or NULL */
+    int mpi;                  /* runs across the MPI processes (mpi_frame.h) */
 } frame_turn;
 
 static int frame_cancelled(const frame_turn *ft)
@@ -1070,7 +1072,10 @@ static int frame_unit(void *arg)
     frame_turn *ft = arg;
     if (frame_cancelled(ft))
         return 1;
-    if (!ft->have_turn || !pthread_equal(pthread_self(), ft->owner))
+    /* A frame across MPI processes holds the MPI frame lock throughout:
+     * the fair-turn quantum applies between the frames of one process
+     * only, never midway through a frame the other ranks take part in. */
+    if (ft->mpi || !ft->have_turn || !pthread_equal(pthread_self(), ft->owner))
         return 0;
     if (!fair_gate_yield(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
                          &ft->turn_start_ms)) {
@@ -1156,6 +1161,7 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
      * the set-up below. */
     if (p->workers > 1)
         par_prewake(rs->par);
+    par_set_mpi(rs->par, ft->mpi);
     const double sample_units = lk * slice_dist / vx->unit;
     /* the tables are filled on the frame's threads (stage_tables) */
     if (p->shade_on)
@@ -1423,6 +1429,13 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self(),
                      .weight = p->renderer == RENDERER_SPLAT ? p->workers : 1};
     double t0 = now_ms();
+    /* SPLAT frames run on every MPI process: rank 0 sends the order, the
+     * others are here because they received it (mpi_frame_serve). */
+    if (p->renderer == RENDERER_SPLAT && mpi_frame_on()) {
+        ft.mpi = 1;
+        if (mpi_frame_rank() == 0)
+            rc = mpi_frame_order(v, p, err);
+    }
     view_xform vx;
     view_setup(&vx, p, v->nx, v->ny, v->nz);
     /* The clip face is drawn on the finished frame (clip_face.h), so then
@@ -1431,7 +1444,9 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     rs->job.post_ran = false;
     if (post)
         post->ms = 0;
-    if (p->renderer == RENDERER_SLICE) {
+    if (rc) {
+        /* the order did not go out: nothing was rendered */
+    } else if (p->renderer == RENDERER_SLICE) {
         rc = render_slice(rs, &ft, v, p, &vx, out, &local, t0, err);
     } else {
         rc = render_splat(rs, &ft, v, p, &vx, out, &local, t0, err);
@@ -1453,6 +1468,8 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
             local.final_composite_ms = 0;
     }
     rs->job.post = NULL;
+    if (ft.mpi)
+        mpi_frame_end();
     frame_release(&ft);
     slot_give_back(ctx, rs);
     frame_mem_release(ctx, mem);

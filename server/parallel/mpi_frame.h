@@ -1,0 +1,61 @@
+/* Frames across MPI processes (`mpirun -np N splatd --mpi`; docs/parallel.md,
+ * "Transport over MPI").  Rank 0 runs the daemon; ranks > 0 never listen:
+ * they wait in mpi_frame_serve for frame orders.  A SPLAT frame on rank 0
+ * sends an order (the render parameters by value, the volume's identity,
+ * and the volume itself when the other ranks do not hold it yet); then
+ * every rank runs the same pipeline on the same inputs, so the frame's plan
+ * (blocks, tiles, pieces) is the same everywhere, and par_run on process r
+ * runs the logical workers w with w % N == r, their pieces moving through
+ * the MPI transport (transport_mpi.h), their tiles gathered to rank 0.
+ *
+ * Every rank agrees before the frame's first collective call
+ * (mpi_frame_agree), so a frame that fails or is cancelled on any rank
+ * before its compositing starts is dropped by all of them together; once
+ * it runs it completes everywhere (a cancelled frame on rank 0 stops
+ * splatting but still reaches the barrier and the gather).
+ *
+ * One frame at a time: rank 0 holds the MPI frame lock from the order to
+ * the last collective call, and every MPI call of the process happens
+ * under it (MPI_THREAD_SERIALIZED use).  The parameters and the volume
+ * header travel as raw bytes: every rank runs the same binary on the same
+ * architecture (homogeneous cluster). */
+#ifndef SPLATD_MPI_FRAME_H
+#define SPLATD_MPI_FRAME_H
+
+#include <stdbool.h>
+
+#include "server/data/volume.h"
+#include "server/parallel/transport.h"
+#include "server/render/render.h"
+#include "shared/error.h"
+
+/* After transport_mpi_init, on every rank (collective): creates the
+ * transport of the frames.  nranks == 1 leaves frames on threads. */
+int mpi_frame_start(int rank, int nranks, sp_err *err);
+/* Rank 0 at shutdown tells the others to stop (they return from
+ * mpi_frame_serve); every rank then frees the transport.  Collective. */
+void mpi_frame_stop(void);
+
+/* More than one MPI process takes part in SPLAT frames. */
+bool mpi_frame_on(void);
+int mpi_frame_rank(void);
+int mpi_frame_nranks(void);
+transport *mpi_frame_transport(void);
+
+/* Rank 0: takes the frame lock and sends the frame's order.  Always pair
+ * with mpi_frame_end, whatever it returns. */
+int mpi_frame_order(const volume *v, const render_params *p, sp_err *err);
+/* The frame is over on this rank: if it never reached the agreement, it
+ * votes no there (so the other ranks drop it too); rank 0 releases the lock. */
+void mpi_frame_end(void);
+/* Before the frame's first collective call, every rank says whether it is
+ * ready; true when all are.  Clears the frame's pending vote. */
+bool mpi_frame_agree(bool ok);
+/* Sums n doubles over all ranks, in place (collective). */
+void mpi_frame_sum(double *v, int n);
+
+/* Ranks > 0: renders the orders rank 0 sends with ctx until it says quit.
+ * Returns 0, or the MPI error that ended it. */
+int mpi_frame_serve(render_context *ctx);
+
+#endif
