@@ -1,0 +1,214 @@
+"""`mpirun -np N splatd --mpi` (docs/parallel.md, "Transport over MPI"):
+rank 0 serves the protocol, every rank splats its logical workers' blocks
+(worker w on process w % N) and the pieces move through the MPI transport.
+The image is a function of (P, R, assignment) only (docs/parallel.md, "The
+parallel splatter"), so under MPI it must be byte for byte the image the
+threaded daemon renders with the same WORKERS, checked here against a plain
+bin/splatd on real data from ../shared/data; and within the seam bound
+(8/255) of WORKERS 1 1.  Also: two renders repeat bit for bit, Table 1's
+splat counts are summed over the ranks, SIGTERM to rank 0 or to mpirun ends
+every rank within seconds, and `splatd --mpi` without mpirun is a 1-rank
+daemon.  Under the sanitized run the runner's ASan build runs under
+mpirun with leak checking off (Open MPI keeps its start-up allocations)."""
+import hashlib
+import os
+import shutil
+import signal
+import subprocess
+import time
+
+from harness import Server, Client
+
+MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+           "OMPI_MCA_rmaps_base_oversubscribe": "1", "ASAN_OPTIONS": "detect_leaks=0"}
+
+NEGHIP = "OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8"
+GEOCAT = "OPEN geocat_NCEP_06_climo.nc"
+SEAM = 8  # worst pixel difference from WORKERS 1 1, in 1/255 (docs/parallel.md)
+
+
+class MpiServer(Server):
+    """A Server whose process is mpirun -np N over splatd --mpi."""
+
+    def __init__(self, np, args=None, **kw):
+        env = dict(MPI_ENV, **kw.pop("env", {}))
+        super().__init__(args=args, env=env, **kw)
+        self.np = np
+
+    def command_line(self):
+        return ["mpirun", "--oversubscribe", "-np", str(self.np)] + super().command_line() + \
+            ["--mpi"]
+
+    def ranks(self):
+        """{rank: pid} of mpirun's splatd children (OMPI_COMM_WORLD_RANK)."""
+        out = {}
+        try:
+            kids = open("/proc/%d/task/%d/children" % (self.proc.pid, self.proc.pid)).read()
+        except OSError:
+            return out
+        for pid in map(int, kids.split()):
+            try:
+                env = open("/proc/%d/environ" % pid, "rb").read().split(b"\0")
+            except OSError:
+                continue
+            for e in env:
+                if e.startswith(b"OMPI_COMM_WORLD_RANK="):
+                    out[int(e.split(b"=")[1])] = pid
+        return out
+
+    def stop(self):
+        """The daemon's own shutdown: SIGTERM to rank 0, which tells the
+        other ranks to stop; mpirun then exits 0."""
+        for c in self.clients:
+            c.close()
+        if self.proc is None or self.proc.poll() is not None:
+            return self.proc.returncode if self.proc else 0
+        r0 = self.ranks().get(0)
+        assert r0, "no rank 0 under mpirun"
+        os.kill(r0, signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise AssertionError("mpirun did not exit after SIGTERM to rank 0: " + self.log()[-3000:])
+        self.logf.close()
+        return self.proc.returncode
+
+
+def _need_mpirun():
+    assert shutil.which("mpirun"), "mpirun missing: tools/deps.sh installs openmpi-bin"
+
+
+def _render(c, setup, workers, kernel, view):
+    for line in setup:
+        c.ok(line)
+    c.ok("SIZE 160 128")
+    c.ok("WORKERS %s" % workers)
+    c.ok("KERNEL %s" % kernel)
+    c.ok("VIEW %s" % view)
+    return c.render()[1]
+
+
+CASES = [  # (dataset commands, WORKERS, KERNEL, VIEW)
+    ([NEGHIP], "2 1", "GAUSS", "30 20"),
+    ([NEGHIP], "4 2", "TENT", "200 -40"),
+    ([NEGHIP], "3 2", "GAUSS", "110 60"),
+    ([GEOCAT, "VAR T"], "2 1", "TENT", "40 25"),
+    ([GEOCAT, "VAR T"], "4 2", "GAUSS", "250 -15"),
+]
+
+
+def _threaded(cases):
+    """Pixels from the plain daemon: each case, and its WORKERS 1 1 image."""
+    with Server(args=["--threads", "2"]) as s:
+        c = s.client()
+        return [(_render(c, d, w, k, v), _render(c, d, "1 1", k, v)) for d, w, k, v in cases]
+
+
+def _worst(a, b):
+    return max(abs(x - y) for x, y in zip(a, b))
+
+
+def _check_equal(np, threads, cases):
+    ref = _threaded(cases)
+    with MpiServer(np, args=["--threads", str(threads)]) as s:
+        assert len(s.ranks()) == np, s.ranks()
+        c = s.client()
+        for (d, w, k, v), (want, one) in zip(cases, ref):
+            got = _render(c, d, w, k, v)
+            again = _render(c, d, w, k, v)
+            tag = (np, threads, d, w, k, v)
+            assert got == again, ("not repeatable", tag)
+            assert len(got) == len(want), tag
+            assert got == want, ("differs from the threaded daemon's image", tag,
+                                 hashlib.sha256(got).hexdigest()[:12],
+                                 hashlib.sha256(want).hexdigest()[:12], _worst(got, want))
+            assert _worst(got, one) <= SEAM, ("over the seam bound", tag, _worst(got, one))
+        assert "MPI: rank 0 of %d" % np in s.log(), s.log()[-2000:]
+
+
+def test_mpi_two_ranks_render_the_threaded_images():
+    _need_mpirun()
+    _check_equal(2, 1, CASES)
+
+
+def test_mpi_three_ranks_two_threads_each():
+    _need_mpirun()
+    _check_equal(3, 2, [CASES[1], CASES[4]])
+
+
+def _stats(c):
+    data, status = c.cmd("STATS")
+    assert status.startswith("OK"), status
+    out = {}
+    for line in data:
+        if isinstance(line, str) and line.startswith("STAT "):
+            parts = line.split()
+            out[parts[1]] = parts[2]
+    return out
+
+
+def test_mpi_table1_counts_every_rank():
+    """Splat counts are per worker, each worker on one rank: under MPI the
+    STATS equal the threaded daemon's (summed over the ranks), and the
+    transport moved bytes between the processes."""
+    _need_mpirun()
+    setup = [NEGHIP]
+    with Server(args=["--threads", "1"]) as s:
+        c = s.client()
+        _render(c, setup, "4 1", "GAUSS", "30 20")
+        want = _stats(c)
+    with MpiServer(2, args=["--threads", "1"]) as s:
+        c = s.client()
+        _render(c, setup, "4 1", "GAUSS", "30 20")
+        got = _stats(c)
+    for k in ["splats", "workers", "blocks", "splat_count_imbalance_pct"] + \
+            ["worker_splats_%d" % w for w in range(4)]:
+        assert got[k] == want[k], (k, got[k], want[k])
+    assert sum(int(got["worker_splats_%d" % w]) for w in range(4)) == int(got["splats"])
+    assert int(got["communication_bytes"]) > 0, got
+
+
+def test_mpi_sigterm_ends_every_rank():
+    _need_mpirun()
+    # SIGTERM to rank 0: the daemon's shutdown tells the others (MpiServer.stop)
+    s = MpiServer(2, args=["--threads", "1"]).start()
+    c = s.client()
+    _render(c, [NEGHIP], "2 1", "GAUSS", "30 20")
+    pids = list(s.ranks().values())
+    t0 = time.time()
+    rc = s.stop()
+    assert rc == 0, (rc, s.log()[-3000:])
+    assert time.time() - t0 < 10
+    assert all(not os.path.exists("/proc/%d/stat" % p) or
+               open("/proc/%d/stat" % p).read().split()[2] == "Z" for p in pids), pids
+    assert "stopped" in s.log()
+    shutil.rmtree(s.tmp, ignore_errors=True)
+    # SIGTERM to mpirun: Open MPI ends the job (every rank), no hang
+    s = MpiServer(2, args=["--threads", "1"]).start()
+    c = s.client()
+    _render(c, [NEGHIP], "2 1", "GAUSS", "30 20")
+    t0 = time.time()
+    s.proc.send_signal(signal.SIGTERM)
+    s.proc.wait(timeout=20)
+    assert time.time() - t0 < 15
+    for c in s.clients:
+        c.close()
+    time.sleep(0.5)
+    out = subprocess.run(["pgrep", "-f", "--port %d " % s.port], capture_output=True, text=True)
+    assert out.stdout.strip() == "", out.stdout
+    s.logf.close()
+    shutil.rmtree(s.tmp, ignore_errors=True)
+
+
+def test_mpi_without_mpirun_is_one_rank():
+    """`splatd --mpi` started directly: MPI's singleton start, one rank, the
+    threaded frame driver; the same image as without --mpi."""
+    _need_mpirun()
+    case = CASES[0]
+    with Server(args=["--threads", "1"]) as s:
+        want = _render(s.client(), *case)
+    with Server(args=["--threads", "1", "--mpi"], env=MPI_ENV) as s:
+        got = _render(s.client(), *case)
+    assert got == want
