@@ -212,3 +212,39 @@ def test_mpi_without_mpirun_is_one_rank():
     with Server(args=["--threads", "1", "--mpi"], env=MPI_ENV) as s:
         got = _render(s.client(), *case)
     assert got == want
+
+
+def test_mpi_cancelled_and_concurrent_frames():
+    """Clients that leave mid-frame do not leave a rank hanging; frames of
+    several clients at once take turns (one MPI frame at a time) and each
+    is the threaded daemon's image."""
+    _need_mpirun()
+    import threading
+    cases = [([NEGHIP], "%d 1" % (2 + i), "GAUSS", "%d 20" % (40 * i)) for i in range(3)]
+    ref = [w for w, _ in _threaded(cases)]
+    with MpiServer(2, args=["--threads", "2"]) as s:
+        for k in range(4):
+            c = s.client()
+            for line in (NEGHIP, "SIZE 512 512", "WORKERS 4 2", "VIEW %d 10" % (30 * k)):
+                c.ok(line)
+            c.send("RENDER\n")
+            time.sleep(0.005 * k)
+            c.close()
+        got, errors = {}, []
+
+        def client(i):
+            try:
+                c = Client(s.port, timeout=60)
+                got[i] = [_render(c, *cases[i]) for _ in range(2)]
+                c.close()
+            except Exception as e:  # reported below, on the test's thread
+                errors.append(repr(e))
+
+        threads = [threading.Thread(target=client, args=(i,)) for i in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(120)
+        assert not errors, errors
+        for i in range(3):
+            assert got[i][0] == ref[i] and got[i][1] == ref[i], i
