@@ -135,7 +135,8 @@ def test_mpi_two_ranks_render_the_threaded_images():
 
 def test_mpi_three_ranks_two_threads_each():
     _need_mpirun()
-    _check_equal(3, 2, [CASES[1], CASES[4]])
+    # WORKERS 1 1: ranks 1 and 2 have no worker, and still take part
+    _check_equal(3, 2, [CASES[1], CASES[4], ([NEGHIP], "1 1", "GAUSS", "70 30")])
 
 
 def _stats(c):
