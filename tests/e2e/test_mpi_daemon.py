@@ -249,3 +249,22 @@ def test_mpi_cancelled_and_concurrent_frames():
         assert not errors, errors
         for i in range(3):
             assert got[i][0] == ref[i] and got[i][1] == ref[i], i
+
+
+def test_mpi_rank0_failing_at_start_ends_the_job():
+    """Rank 0 cannot listen (the port is taken): it exits 1 and mpirun ends
+    the other ranks, which were waiting for orders, instead of hanging."""
+    _need_mpirun()
+    import socket
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        s = MpiServer(2, args=["--threads", "1"])
+        s.port = taken.getsockname()[1]
+        t0 = time.time()
+        p = subprocess.run(s.command_line(), capture_output=True, text=True, timeout=60,
+                           env=s.env)
+        shutil.rmtree(s.tmp, ignore_errors=True)
+    assert p.returncode != 0, p.stderr[-2000:]
+    assert time.time() - t0 < 30
+    assert "cannot" in p.stderr.lower() or "address" in p.stderr.lower(), p.stderr[-2000:]
