@@ -164,7 +164,7 @@ def test_mpi_table1_counts_every_rank():
         c = s.client()
         _render(c, setup, "4 1", "GAUSS", "30 20")
         got = _stats(c)
-    for k in ["splats", "workers", "blocks", "splat_count_imbalance_pct"] + \
+    for k in ["splats", "culled", "workers", "blocks", "splat_count_imbalance_pct"] + \
             ["worker_splats_%d" % w for w in range(4)]:
         assert got[k] == want[k], (k, got[k], want[k])
     assert sum(int(got["worker_splats_%d" % w]) for w in range(4)) == int(got["splats"])
