@@ -5,6 +5,8 @@
 #include <turbojpeg.h>
 #include <zlib.h>
 
+#include "shared/growbuf.h"
+
 void framedec_init(framedec *f)
 {
     memset(f, 0, sizeof *f);
@@ -23,18 +25,6 @@ void framedec_reset(framedec *f)
 {
     f->have_ref = false;
     f->last_tiles = -1;
-}
-
-static int grow(uint8_t **buf, size_t *cap, size_t need)
-{
-    if (need <= *cap)
-        return 0;
-    uint8_t *p = realloc(*buf, need);
-    if (!p)
-        return -1;
-    *buf = p;
-    *cap = need;
-    return 0;
 }
 
 int framedec_jpeg(void **tj, const uint8_t *jpeg, size_t n, int w, int h, int pixfmt,
@@ -112,7 +102,7 @@ int framedec_decode(framedec *f, const frame_header_info *h, const uint8_t *payl
             return -1;
         }
         /* Every lossless full frame is the new reference. */
-        if (grow(&f->ref, &f->ref_cap, raw) != 0) {
+        if (growbuf_fit(&f->ref, &f->ref_cap, raw) != 0) {
             f->have_ref = false;
             *why = "out of memory for the reference frame";
             return -1;

@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include "proto/tokenize.h"
+#include "shared/growbuf.h"
 
 #define NET_READ_CHUNK 65536
 
@@ -24,21 +25,6 @@ void net_init(net_conn *c, const net_callbacks *cb, void *ctx)
     c->cb = *cb;
     c->ctx = ctx;
     framedec_init(&c->dec);
-}
-
-static int grow(void *pbuf, size_t *cap, size_t need)
-{
-    if (need <= *cap)
-        return 0;
-    size_t ncap = *cap ? *cap : 4096;
-    while (ncap < need)
-        ncap *= 2;
-    void *p = realloc(*(void **)pbuf, ncap);
-    if (!p)
-        return -1;
-    *(void **)pbuf = p;
-    *cap = ncap;
-    return 0;
 }
 
 static void set_options(int fd)
@@ -154,7 +140,7 @@ int net_send_line(net_conn *c, const char *line)
     if (c->state == NET_DOWN)
         return -1;
     size_t n = strlen(line);
-    if (grow(&c->out, &c->out_cap, c->out_len + n + 1) != 0)
+    if (growbuf_reserve(&c->out, &c->out_cap, c->out_len + n + 1, 4096) != 0)
         return -1;
     memcpy(c->out + c->out_len, line, n);
     c->out[c->out_len + n] = '\n';
@@ -171,7 +157,7 @@ static void finish_frame(net_conn *c)
     size_t raw = (size_t)c->frame.width * (size_t)c->frame.height *
                  (size_t)frame_pixfmt_channels(c->frame.pixfmt);
     c->in_payload = false;
-    if (grow(&c->pixels, &c->pixels_cap, raw) != 0) {
+    if (growbuf_reserve(&c->pixels, &c->pixels_cap, raw, 4096) != 0) {
         net_close(c, "out of memory for a frame");
         return;
     }
@@ -190,7 +176,8 @@ static void start_frame(net_conn *c, const char *line)
         net_close(c, "malformed FRAME header from server");
         return;
     }
-    if (grow(&c->payload, &c->payload_cap, c->frame.nbytes ? c->frame.nbytes : 1) != 0) {
+    if (growbuf_reserve(&c->payload, &c->payload_cap, c->frame.nbytes ? c->frame.nbytes : 1,
+                        4096) != 0) {
         net_close(c, "out of memory for a frame");
         return;
     }
@@ -258,7 +245,7 @@ static void read_in(net_conn *c)
                 continue;
             }
         } else {
-            if (grow(&c->in, &c->in_cap, c->in_len + NET_READ_CHUNK) != 0) {
+            if (growbuf_reserve(&c->in, &c->in_cap, c->in_len + NET_READ_CHUNK, 4096) != 0) {
                 net_close(c, "out of memory");
                 return;
             }

@@ -17,6 +17,7 @@
 #include "client/trace.h"
 #include "proto/tokenize.h"
 #include "proto/vocab.h"
+#include "shared/growbuf.h"
 #include "shared/timing.h"
 
 void app_message(app *a, bool error, const char *fmt, ...)
@@ -1300,14 +1301,9 @@ static void on_frame(void *ctx, const frame_header_info *h, const uint8_t *pixel
           frame_pixfmt_name(h->pixfmt), frame_encoding_name(h->encoding), h->nbytes);
     if (h->encoding == ENC_DELTA)
         trace("delta %d tile(s)", a->net.dec.last_tiles);
-    if (n > a->frame_cap) {
-        uint8_t *p = realloc(a->frame, n);
-        if (!p) {
-            app_message(a, true, "out of memory for a %dx%d frame", h->width, h->height);
-            return;
-        }
-        a->frame = p;
-        a->frame_cap = n;
+    if (growbuf_fit(&a->frame, &a->frame_cap, n) != 0) {
+        app_message(a, true, "out of memory for a %dx%d frame", h->width, h->height);
+        return;
     }
     memcpy(a->frame, pixels, n);
     a->fw = h->width;

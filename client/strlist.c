@@ -3,16 +3,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "shared/growbuf.h"
+
 int strlist_add(strlist *l, const char *text)
 {
-    if (l->n == l->cap) {
-        int ncap = l->cap ? l->cap * 2 : 32;
-        char **p = realloc(l->s, sizeof(char *) * (size_t)ncap);
-        if (!p)
-            return -1;
-        l->s = p;
-        l->cap = ncap;
-    }
+    if (growbuf_reserve(&l->s, &l->cap, (size_t)l->n + 1, 32) != 0)
+        return -1;
     char *copy = strdup(text);
     if (!copy)
         return -1;

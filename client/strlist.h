@@ -2,9 +2,12 @@
 #ifndef SPLATVIEW_STRLIST_H
 #define SPLATVIEW_STRLIST_H
 
+#include <stddef.h>
+
 typedef struct strlist {
     char **s;
-    int n, cap;
+    int n;
+    size_t cap;
 } strlist;
 
 int strlist_add(strlist *l, const char *text);   /* 0 or -1 (out of memory) */

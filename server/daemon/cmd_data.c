@@ -22,6 +22,7 @@
 #include "server/daemon/paths.h"
 #include "server/daemon/prefetch.h"
 #include "server/data/vcache.h"
+#include "shared/growbuf.h"
 #include "shared/log.h"
 #include "shared/timing.h"
 
@@ -72,14 +73,8 @@ typedef struct list_job {
 
 static bool list_add(list_job *lj, const char *rel, long long bytes)
 {
-    if (lj->n == lj->cap) {
-        size_t cap = lj->cap ? lj->cap * 2 : 64;
-        list_entry *nv = realloc(lj->v, cap * sizeof *nv);
-        if (!nv)
-            return false;
-        lj->v = nv;
-        lj->cap = cap;
-    }
+    if (growbuf_reserve(&lj->v, &lj->cap, lj->n + 1, 64) != 0)
+        return false;
     lj->v[lj->n].rel = strdup(rel);
     lj->v[lj->n].bytes = bytes;
     if (!lj->v[lj->n].rel)
