@@ -5,7 +5,16 @@
 #include <string.h>
 #include <time.h>
 
-int log_threshold = LOG_INFO;
+/* A process-wide global, on purpose: the log is the process's stderr, and
+ * its level is set once by main before any thread starts and only read after
+ * (so no lock).  Passing it down instead would add a parameter to every
+ * function in every module that may log, for a value that never changes. */
+static int log_threshold = LOG_INFO;
+
+void log_set_level(enum log_level level)
+{
+    log_threshold = (int)level;
+}
 
 static const char *const level_names[] = {"error", "warn", "info", "debug"};
 

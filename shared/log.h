@@ -5,7 +5,9 @@
 
 enum log_level { LOG_ERROR = 0, LOG_WARN = 1, LOG_INFO = 2, LOG_DEBUG = 3 };
 
-extern int log_threshold; /* messages above this level are dropped */
+/* Messages above level are dropped from then on (default LOG_INFO).  Set
+ * once, before any thread starts (main's --log-level, a fuzz harness). */
+void log_set_level(enum log_level level);
 
 /* Parses "error", "warn", "info", "debug"; returns -1 if unknown. */
 int log_level_parse(const char *name);

@@ -97,6 +97,11 @@ typedef struct pz_stream {
     int level;
 } pz_stream;
 
+/* Process-wide on purpose: a pthread key names one slot in every thread, so
+ * it exists once per process, made on first use (pthread_once) by whichever
+ * encoding thread comes first; what it holds is per thread.  No struct could
+ * own it: the threads that encode are the frame's render threads and the job
+ * threads, which outlive any one encoder. */
 static pthread_key_t pz_key;
 static pthread_once_t pz_once = PTHREAD_ONCE_INIT;
 static int pz_key_ok;
@@ -312,7 +317,8 @@ void frame_encoder_destroy(frame_encoder *e)
 
 /* ---- JPEG ------------------------------------------------------------------ */
 
-/* A TurboJPEG compressor per thread, kept like the deflate states. */
+/* A TurboJPEG compressor per thread, kept like the deflate states (and its
+ * key process-wide for the same reason as pz_key). */
 static pthread_key_t tj_key;
 static pthread_once_t tj_once = PTHREAD_ONCE_INIT;
 static int tj_key_ok;

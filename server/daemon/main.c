@@ -249,12 +249,15 @@ int main(int argc, char **argv)
                 return 2;
             cfg->line_timeout_s = (int)v;
             break;
-        case OPT_LOG:
-            if ((log_threshold = log_level_parse(optarg)) < 0) {
+        case OPT_LOG: {
+            int level = log_level_parse(optarg);
+            if (level < 0) {
                 fprintf(stderr, "splatd: --log-level must be error, warn, info or debug\n");
                 return 2;
             }
+            log_set_level((enum log_level)level);
             break;
+        }
         case OPT_INSECURE: cfg->insecure = true; break;
         case OPT_HTTP:
             if (parse_int("--http-port", optarg, 0, 65535, &v))

@@ -83,7 +83,7 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
 {
     (void)argc;
     (void)argv;
-    log_threshold = getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR;
+    log_set_level(getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR);
     setenv("SPLATD_READER_TIMEOUT", "10", 0);
     signal(SIGPIPE, SIG_IGN);
     fuzz_mkdtemp(root_dir, sizeof root_dir, "root");

@@ -41,7 +41,7 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
 {
     (void)argc;
     (void)argv;
-    log_threshold = getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR;
+    log_set_level(getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR);
     /* The reader's bound (nc_reader.h): a file that makes libnetcdf loop
      * costs this much per input. */
     setenv("SPLATD_READER_TIMEOUT", "3", 0);
