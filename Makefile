@@ -1,7 +1,8 @@
 # splatd: remote parallel volume rendering.
 #   make          build bin/splatd, bin/splatview and the demo dataset
 #   make run      install deps, build, serve the demo data on 127.0.0.1:7528
-#   make test     install deps, build, run every test (also under ASan+UBSan)
+#   make test     install deps, build, run every test (ASan+UBSan; see the test rule)
+#   make test-unit / test-e2e / test-asan   parts of make test (below)
 #   make bench    benchmarks (medians, side-by-side with VolPack)
 #   make fuzz     libFuzzer harnesses, FUZZ_SECONDS (default 60) each
 #   make install PREFIX=/usr/local
@@ -62,7 +63,8 @@ FUZZ_SRC   := $(wildcard tests/fuzz/fuzz_*.c)
 FUZZ_BIN   := $(FUZZ_SRC:tests/fuzz/%.c=$(BUILD)/fuzz/%)
 FUZZ_ENGINE ?=
 FUZZ_SECONDS ?= 60
-FUZZ_SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+ASAN_FLAGS := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+FUZZ_SAN := $(ASAN_FLAGS)
 
 DEMO := $(BUILD)/demo/atmos_demo.nc
 
@@ -132,13 +134,47 @@ run: deps
 	@mkdir -p out
 	$(BIN)/splatd --data-root $(BUILD)/demo --out-dir out
 
-# make test: every test, normal build and ASan+UBSan build, one summary line.
+# make test: two builds, each once, with -j$(JOBS): the normal one (gcc) and
+# an ASan+UBSan one (clang, in build-asan/: splatd, splatview, the unit tests
+# and the fuzz replay harnesses).  Then tests/run_all.py in $(TEST_JOBS)
+# processes, ending with one line "N passed, M failed":
+#  - the unit tests against both builds (seconds; the compilers differ);
+#  - every end-to-end test once, against the sanitized splatd and splatview:
+#    the same assertions as against the normal build, plus memory errors,
+#    leaks and undefined behaviour, so a second pass against the normal
+#    build would only add minutes.  The few tests ASan defeats (a memory-
+#    growth bound: its quarantine holds freed memory) are marked
+#    skip_sanitized and run against the normal build instead;
+#  - the fuzz corpus and crashes through the sanitized harnesses.
+# Timing-sensitive modules run alone, after the rest (run_all.py, SERIAL).
+JOBS ?= 2
+TEST_JOBS ?= 2
+ASAN_MAKE = $(MAKE) --no-print-directory BUILD=build-asan BIN=build-asan/bin CC=clang \
+            EXTRA_CFLAGS="$(ASAN_FLAGS)"
+ASAN_BINS := build-asan/bin/splatd $(if $(CLIENT_SRC),build-asan/bin/splatview)
+
 test: deps-test
-	@$(MAKE) --no-print-directory all tools-bin units
-	@$(MAKE) --no-print-directory BUILD=build-asan BIN=build-asan/bin \
-	   EXTRA_CFLAGS="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
-	   CC=clang build-asan/bin/splatd tools-bin fuzz-bin
-	@python3 tests/run_all.py
+	@$(MAKE) --no-print-directory -j$(JOBS) all tools-bin units
+	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS) units fuzz-bin
+	@python3 tests/run_all.py --jobs $(TEST_JOBS)
+
+# The unit tests alone, against both builds.
+test-unit: deps-test
+	@$(MAKE) --no-print-directory -j$(JOBS) units $(DEMO)
+	@$(ASAN_MAKE) -j$(JOBS) units
+	@python3 tests/run_all.py --only unit --jobs $(TEST_JOBS)
+
+# The end-to-end tests alone (sanitized; the skip_sanitized ones normal).
+test-e2e: deps-test
+	@$(MAKE) --no-print-directory -j$(JOBS) all tools-bin
+	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS)
+	@python3 tests/run_all.py --only e2e --jobs $(TEST_JOBS)
+
+# Everything that runs sanitized, and nothing else: unit, e2e, fuzz replay.
+test-asan: deps-test
+	@$(MAKE) --no-print-directory -j$(JOBS) tools-bin $(DEMO)
+	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS) units fuzz-bin
+	@python3 tests/run_all.py --asan-only --jobs $(TEST_JOBS)
 
 # make fuzz: each harness for FUZZ_SECONDS under libFuzzer+ASan+UBSan; new
 # crashes are copied to tests/fuzz/crashes/<harness>/ (commit them: make

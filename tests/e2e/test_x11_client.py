@@ -112,7 +112,6 @@ def test_x11_24bit_truecolor_matches_server_frame():
             x.run("xdotool", "key", "--window", str(v.layout()["window"]), "q", check=False)
             v.proc.wait(timeout=10)
             assert v.proc.returncode == 0, v.log_text()[-2000:]
-test_x11_24bit_truecolor_matches_server_frame.skip_sanitized = True
 
 
 def test_x11_8bit_pseudocolor_matches_server_frame():
@@ -128,7 +127,6 @@ def test_x11_8bit_pseudocolor_matches_server_frame():
             block = xharness.mae_per_channel(xharness.box_mean(got), xharness.box_mean(want))
             assert max(block) < 3.0, "8x8 block means differ: %s (pixel MAE %s)" % (block, mae)
             check_panels_drawn(v, shot)
-test_x11_8bit_pseudocolor_matches_server_frame.skip_sanitized = True
 
 
 def test_x11_16bit_truecolor_and_8bit_grayscale():
@@ -143,7 +141,6 @@ def test_x11_16bit_truecolor_and_8bit_grayscale():
                 if want == "GrayScale":
                     assert count(e, lambda m: m.startswith("> FORMAT gray8")), "grey display asks gray8"
                 check_matches_server(v, s.port, limit, e)
-test_x11_16bit_truecolor_and_8bit_grayscale.skip_sanitized = True
 
 
 def test_x11_without_e_opens_first_dataset():
@@ -158,7 +155,6 @@ def test_x11_without_e_opens_first_dataset():
             files = [l.split()[1] for l in c.ok("LIST")[0]]
             assert opens and opens[0].split()[1] == files[0], (opens, files)
             check_matches_server(v, s.port, 2.0, e)
-test_x11_without_e_opens_first_dataset.skip_sanitized = True
 
 
 def test_x11_drag_coalesces_low_quality_then_one_full_render():
@@ -199,7 +195,6 @@ def test_x11_drag_coalesces_low_quality_then_one_full_render():
             shot, got, _ = check_matches_server(v, s.port, 2.0, e)
             diff = xharness.mae_per_channel(got, before)
             assert max(diff) > 1.0, "image did not change after the drag: %s" % diff
-test_x11_drag_coalesces_low_quality_then_one_full_render.skip_sanitized = True
 
 
 def test_x11_alpha_point_drag_changes_image():
@@ -228,7 +223,6 @@ def test_x11_alpha_point_drag_changes_image():
             ops = v.wait(lambda e: [m for _, m in e[n0:] if m.startswith("> OPACITY")],
                          what="OPACITY after deleting a point")
             assert len(ops[-1].split()) == 6, ops   # "> OPACITY" and two points
-test_x11_alpha_point_drag_changes_image.skip_sanitized = True
 
 
 def test_x11_time_slider_sends_time():
@@ -257,7 +251,6 @@ def test_x11_time_slider_sends_time():
             shot, got, _ = check_matches_server(v, s.port, 2.0, e)
             diff = xharness.mae_per_channel(got, before)
             assert max(diff) > 0.2, "time step 3 looks like step 0: %s" % diff
-test_x11_time_slider_sends_time.skip_sanitized = True
 
 
 def _kill(server):
@@ -318,7 +311,6 @@ def test_x11_server_killed_client_stays_and_reconnects():
         finally:
             if s1.proc.poll() is None:
                 _kill(s1)
-test_x11_server_killed_client_stays_and_reconnects.skip_sanitized = True
 
 
 def test_x11_token_auth_and_server_errors_in_words():
@@ -345,7 +337,6 @@ def test_x11_token_auth_and_server_errors_in_words():
             v.wait(lambda e: [m for _, m in e if m.startswith("message error: OPEN: ERR 401")],
                    what="401 in words")
             assert v.alive()
-test_x11_token_auth_and_server_errors_in_words.skip_sanitized = True
 
 
 def test_x11_resize_sends_size_and_rerenders():
@@ -363,7 +354,6 @@ def test_x11_resize_sends_size_and_rerenders():
             sizes = [m for _, m in e[n0:] if m.startswith("> SIZE")]
             assert sizes[-1] == "> SIZE 452 472", sizes
             check_matches_server(v, s.port, 2.0, v.wait_idle(since=n0))
-test_x11_resize_sends_size_and_rerenders.skip_sanitized = True
 
 
 def test_x11_lists_and_opens_a_name_with_spaces():
@@ -388,7 +378,6 @@ def test_x11_lists_and_opens_a_name_with_spaces():
                 check_matches_server(v, s.port, 2.0, e)
     finally:
         shutil.rmtree(root)
-test_x11_lists_and_opens_a_name_with_spaces.skip_sanitized = True
 
 
 def test_x11_all_missing_step_and_save_without_replacing():
@@ -424,4 +413,3 @@ def test_x11_all_missing_step_and_save_without_replacing():
                 assert w >= 16 and h >= 16 and set(px) == {0}   # all missing: black background
     finally:
         shutil.rmtree(root)
-test_x11_all_missing_step_and_save_without_replacing.skip_sanitized = True

@@ -112,7 +112,6 @@ def test_x11_colour_bar_matches_colour_map_and_saves_with_it():
             e = v.wait(lambda e: [m for _, m in e[n0:] if m.startswith("saved locally ")] and e,
                        what="the second local save")
             assert last(e, "saved locally ").split()[2] != path
-test_x11_colour_bar_matches_colour_map_and_saves_with_it.skip_sanitized = True
 
 
 def test_x11_colour_bar_custom_band_and_units():
@@ -131,7 +130,6 @@ def test_x11_colour_bar_custom_band_and_units():
             # The custom points in data units, over the bar's range.
             pts = [((150 - lo) / (hi - lo), 0, 0, 1), ((350 - lo) / (hi - lo), 1, 0.5, 0)]
             check_strip(v.capture()[0], sx, sy, sh, lo, hi, pts)
-test_x11_colour_bar_custom_band_and_units.skip_sanitized = True
 
 
 def test_x11_triad_north_up_at_view_0_90():
@@ -157,7 +155,6 @@ def test_x11_triad_north_up_at_view_0_90():
                 e = v.wait_idle(since=n0)
                 name, x0, y0, x1, y1 = triad(e)["y"]
                 assert abs(x1 - x0) >= 10 and abs(y1 - y0) <= 2, (x0, y0, x1, y1)
-test_x11_triad_north_up_at_view_0_90.skip_sanitized = True
 
 
 def make_extra_root():
@@ -192,7 +189,6 @@ def test_x11_extra_dimension_selector_sends_index():
                 assert max(diff) > 1.0, "member 1 looks like member 0: %s" % diff
     finally:
         shutil.rmtree(root, ignore_errors=True)
-test_x11_extra_dimension_selector_sends_index.skip_sanitized = True
 
 
 def test_x11_exaggeration_flip_and_tent():
@@ -235,7 +231,6 @@ def test_x11_exaggeration_flip_and_tent():
             new = [m for _, m in e[n0:]]
             assert "> KERNEL TENT" in new and "< OK TENT" in new, new
             check_matches_server(v, s.port, 2.0, e)
-test_x11_exaggeration_flip_and_tent.skip_sanitized = True
 
 
 def rects_overlap(a, b):
@@ -283,4 +278,3 @@ def test_x11_800x600_every_control_inside_the_window():
             ok = True
         finally:
             v.stop(check=ok)
-test_x11_800x600_every_control_inside_the_window.skip_sanitized = True

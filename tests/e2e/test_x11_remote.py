@@ -86,7 +86,6 @@ def test_x11_delta_frames_rebuild_the_servers_frames():
             allmsgs = [m for _, m in e]
             assert sum(1 for enc, _ in frames(allmsgs) if enc == "delta") >= 5, frames(allmsgs)
             assert not [m for m in allmsgs if m.startswith("< ERR")], allmsgs
-test_x11_delta_frames_rebuild_the_servers_frames.skip_sanitized = True
 
 
 def drag_path(v, n=20):
@@ -151,7 +150,6 @@ def test_x11_jpeg_while_dragging_two_in_flight_lossless_on_release():
             assert float(w[1]) > 0 and w[2] == "fps" and w[5] == "KB/frame" and w[7] == "link"
             assert float(w[8]) > 0, st[-1]
             assert not [m for m in msgs if m.startswith("< ERR") or m.startswith("message error")], msgs
-test_x11_jpeg_while_dragging_two_in_flight_lossless_on_release.skip_sanitized = True
 
 
 def test_x11_render_latest_skipped_counts_dropped_and_shows_the_next_frame():
@@ -206,7 +204,6 @@ def test_x11_render_latest_skipped_counts_dropped_and_shows_the_next_frame():
             views = [m for m in msgs if m.startswith("> VIEW ")]
             assert views[-1] == final_view(path, 30, 20), views
             exact(v, s.port, e)
-test_x11_render_latest_skipped_counts_dropped_and_shows_the_next_frame.skip_sanitized = True
 
 
 def test_x11_falls_back_on_a_server_without_jpeg_delta_latest():
@@ -235,4 +232,3 @@ def test_x11_falls_back_on_a_server_without_jpeg_delta_latest():
             assert not [m for m in drag if "jpeg" in m or m == "> RENDER LATEST" or "delta" in m], drag
             exact(v, s.port, e)
             assert p.refused == {"FORMAT delta": 1, "FORMAT jpeg": 1, "RENDER LATEST": 1}, p.refused
-test_x11_falls_back_on_a_server_without_jpeg_delta_latest.skip_sanitized = True

@@ -159,7 +159,6 @@ def test_x11_play_loop_pause_step_equal_the_servers_frames():
                 check_matches_server(v, s.port, 2.0, e)
     finally:
         shutil.rmtree(root, ignore_errors=True)
-test_x11_play_loop_pause_step_equal_the_servers_frames.skip_sanitized = True
 
 
 def reference_step_crc(port, setup):
@@ -193,7 +192,6 @@ def test_x11_play_button_and_fps_slider():
                 assert [f[2] for f in play_frames(e, n0)] == list(range(1, 8))
     finally:
         shutil.rmtree(root, ignore_errors=True)
-test_x11_play_button_and_fps_slider.skip_sanitized = True
 
 
 def test_x11_range_all_progress_bar_and_colour_bar_range():
@@ -252,7 +250,6 @@ def test_x11_range_all_progress_bar_and_colour_bar_range():
                 assert "> COLORMAP hot" in msgs(e, n1)
     finally:
         shutil.rmtree(root, ignore_errors=True)
-test_x11_range_all_progress_bar_and_colour_bar_range.skip_sanitized = True
 
 
 def test_x11_auto_button_sets_the_servers_band_in_the_editor():
@@ -292,7 +289,6 @@ def test_x11_auto_button_sets_the_servers_band_in_the_editor():
                 assert not [m for m in msgs(e, n0) if m.startswith("> OPACITY ") and
                             m != "> OPACITY AUTO"], msgs(e, n0)
                 check_matches_server(v, s.port, 2.0, e)
-test_x11_auto_button_sets_the_servers_band_in_the_editor.skip_sanitized = True
 
 
 def test_x11_clip_widget_sends_clip_and_ramp():
@@ -340,7 +336,6 @@ def test_x11_clip_widget_sends_clip_and_ramp():
                                 if got.rgb[i] == got.rgb[i + 1] == got.rgb[i + 2] and got.rgb[i] > 20))
             # The cut face is a grey ramp (r = g = b) where the plain cut was hot's colours.
             assert grey[1] > grey[0] + 500, grey
-test_x11_clip_widget_sends_clip_and_ramp.skip_sanitized = True
 
 
 def test_x11_stereo_toggle_shows_the_anaglyph():
@@ -376,7 +371,6 @@ def test_x11_stereo_toggle_shows_the_anaglyph():
             assert [m for m in msgs(e, n1) if m.startswith("> STEREO")] == ["> STEREO OFF"]
             _, got, _ = check_matches_server(v, s.port, 2.0, e)
             assert max(xharness.mae_per_channel(got, mono)) < 1.0
-test_x11_stereo_toggle_shows_the_anaglyph.skip_sanitized = True
 
 
 def test_x11_a_change_while_playing_stops_sends_it_and_plays_on():
@@ -423,4 +417,3 @@ def test_x11_a_change_while_playing_stops_sends_it_and_plays_on():
                 assert [(f[2], f[3]) for f in shown] == [(w[0], w[2]) for w in want[:len(shown)]]
     finally:
         shutil.rmtree(root, ignore_errors=True)
-test_x11_a_change_while_playing_stops_sends_it_and_plays_on.skip_sanitized = True

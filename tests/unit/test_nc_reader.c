@@ -168,6 +168,20 @@ static int children(int *zombies)
     return n;
 }
 
+/* Built with AddressSanitizer: a bad access the sanitizer's interceptors
+ * catch first (a memcpy out of bounds inside the library) ends the reader
+ * with the sanitizer's exit status 1 instead of the signal. */
+#if defined(__SANITIZE_ADDRESS__)
+#define SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define SANITIZED 1
+#endif
+#endif
+#ifndef SANITIZED
+#define SANITIZED 0
+#endif
+
 /* ---------------------------------------------------------------- tests */
 
 static void test_headers_that_crash_the_library(void **state)
@@ -185,7 +199,9 @@ static void test_headers_that_crash_the_library(void **state)
         int rc = dataset_open_netcdf(path, "hostile.nc", &ds, &err);
         assert_int_equal(rc, SP_BAD_REQUEST);
         assert_null(ds);
-        if (strstr(err.text, "hostile.nc: damaged netCDF file (the reader crashed: signal "))
+        if (strstr(err.text, "hostile.nc: damaged netCDF file (the reader crashed: signal ") ||
+            (SANITIZED && strstr(err.text, "hostile.nc: damaged netCDF file (the reader crashed: "
+                                           "exit status 1)")))
             crashed++;
     }
     /* libnetcdf 4.9.0 / HDF5 1.10.8 abort or segfault on every one. */

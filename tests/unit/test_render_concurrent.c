@@ -178,7 +178,9 @@ static void test_work_limit(void **state)
     /* pixels x samples along the diagonal: 4096^2 x (31 sqrt 3 / 0.5 + 1) */
     double expect = 4096.0 * 4096.0 * (31.0 * sqrt(3.0) / 0.5 + 1.0);
     assert_true(fabs(work - expect) < 1e-6 * expect);
-    render_context_set_budget(ctx, vcache_new(64u << 20), work * 0.99);
+    vcache *cache = vcache_new(64u << 20);
+    assert_non_null(cache);
+    render_context_set_budget(ctx, cache, work * 0.99);
     uint8_t *img = test_image(16, 16);
     sp_err err;
     assert_int_equal(render_frame(ctx, vol, &p, img, NULL, &err), SP_TOO_LARGE);
@@ -187,6 +189,7 @@ static void test_work_limit(void **state)
     assert_int_equal(render_frame(ctx, vol, &p, img, NULL, &err), 0);
     free(img);
     render_context_free(ctx);
+    vcache_free(cache);
     volume_free(vol);
 }
 
