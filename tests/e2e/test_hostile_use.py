@@ -20,10 +20,12 @@ import time
 from harness import Client, Server, shared
 
 BIG = (600, 600, 160)
-# 400 HISTOGRAMs take ~45 s here (two shared cores); under ASan+UBSan each
-# is several times slower, so that run pipelines fewer (still seconds of work).
+# A HISTOGRAM of BIG takes ~0.15 s (~0.5 s under ASan+UBSan): the pipeline
+# keeps the server busy for ~10 s, thousands of PINGs at 2 ms intervals, so
+# one PING held behind a HISTOGRAM shows in p99 and in the maximum.  (400
+# took a minute and measured nothing more.)
 SANITIZED = os.environ.get("SPLATD_SANITIZED") == "1"
-NHIST = 100 if SANITIZED else 400
+NHIST = 20 if SANITIZED else 60
 PING_P99_MS = 50.0
 PING_MAX_MS = 1000.0  # one stall; a command on the loop holds PING for seconds
 
