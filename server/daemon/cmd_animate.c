@@ -117,7 +117,7 @@ static void anim_free(animation *a)
 static void anim_finish(animation *a, int code, const char *text)
 {
     conn *c = a->c;
-    if (!c->gone) {
+    if (!conn_gone(c)) {
         if (code)
             conn_err(c, code, "%s", text);
         else
@@ -156,7 +156,7 @@ static void anim_done(job *j)
     conn *c = a->c;
     session *s = &c->sess;
     c->job = NULL;
-    if (c->gone || atomic_load(&j->cancelled) || aj->rc == RENDER_CANCELLED) {
+    if (conn_gone(c) || atomic_load(&j->cancelled) || aj->rc == RENDER_CANCELLED) {
         vcache_release(c->srv->cache, aj->vol);
         free(aj->payload);
         free(aj);
@@ -244,7 +244,7 @@ static void anim_start_frame(animation *a)
 static void anim_next(animation *a)
 {
     conn *c = a->c;
-    if (c->gone || conn_line_waiting(c)) {
+    if (conn_gone(c) || conn_line_waiting(c)) {
         anim_finish(a, 0, NULL);
         return;
     }
@@ -317,7 +317,7 @@ int cmd_animate(conn *c, int argc, char **argv, sp_err *err)
     a->next_t = a->t0;
     a->start_ms = now_ms();
     s->anim = a;
-    c->busy = true;
+    conn_hold(c);
     c->drain_hook = anim_drained;
     anim_start_frame(a);
     return CMD_ASYNC;
@@ -327,7 +327,7 @@ void animate_abort(conn *c)
 {
     if (c->sess.anim && !c->job) {
         anim_free(c->sess.anim);
-        c->busy = false;
+        conn_release(c);
     }
 }
 

@@ -40,7 +40,7 @@ static void boundary_done(job *j)
 {
     boundary_job *bj = (boundary_job *)j;
     conn *c = bj->c;
-    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+    if (!conn_gone(c) && !atomic_load(&j->cancelled) && j->ran) {
         if (bj->rc) {
             conn_err(c, bj->rc, "%s", bj->err.text);
         } else {

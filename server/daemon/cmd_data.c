@@ -163,7 +163,7 @@ static void list_done(job *j)
 {
     list_job *lj = (list_job *)j;
     conn *c = lj->c;
-    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+    if (!conn_gone(c) && !atomic_load(&j->cancelled) && j->ran) {
         if (lj->rc) {
             conn_err(c, lj->rc, "%s", lj->err.text);
         } else {
@@ -310,8 +310,8 @@ static void load_done(job *j)
     load_job *lj = (load_job *)j;
     conn *c = lj->c;
     server *srv = c->srv;
-    if (c->gone || atomic_load(&j->cancelled) || lj->rc) {
-        if (lj->rc && !c->gone)
+    if (conn_gone(c) || atomic_load(&j->cancelled) || lj->rc) {
+        if (lj->rc && !conn_gone(c))
             conn_err(c, lj->rc, "%s", lj->err.text);
         if (lj->vol)
             vcache_release(srv->cache, lj->vol);
@@ -836,7 +836,7 @@ static void hist_done(job *j)
 {
     hist_job *hj = (hist_job *)j;
     conn *c = hj->c;
-    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+    if (!conn_gone(c) && !atomic_load(&j->cancelled) && j->ran) {
         reply_bins(c, hj->vol->min, hj->vol->max, hj->bins, hj->count);
     }
     free(hj->count);

@@ -355,7 +355,7 @@ static void render_done(job *j)
     render_job *rj = (render_job *)j;
     conn *c = rj->c;
     session *s = &c->sess;
-    if (c->gone || atomic_load(&j->cancelled) || rj->rc == RENDER_CANCELLED) {
+    if (conn_gone(c) || atomic_load(&j->cancelled) || rj->rc == RENDER_CANCELLED) {
         /* The client left (the render may have stopped early): nothing to send. */
     } else if (rj->rc) {
         conn_err(c, rj->rc, "%s", rj->err.text);

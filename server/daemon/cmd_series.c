@@ -117,7 +117,7 @@ static void series_run(job *j)
 static void series_progress(job *j)
 {
     series_job *sj = (series_job *)j;
-    if (!sj->c->gone)
+    if (!conn_gone(sj->c))
         conn_line(sj->c, "PROGRESS %zu %zu %s", atomic_load(&sj->steps_done), sj->steps_total,
                   sj->what);
 }
@@ -145,7 +145,7 @@ static void series_done(job *j)
 {
     series_job *sj = (series_job *)j;
     conn *c = sj->c;
-    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+    if (!conn_gone(c) && !atomic_load(&j->cancelled) && j->ran) {
         if (sj->rc > 0)
             conn_err(c, sj->rc, "%s", sj->err.text);
         else if (sj->rc == 0 && !sj->bins)

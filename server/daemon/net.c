@@ -4,6 +4,7 @@
 #include "server/daemon/net.h"
 
 #include <arpa/inet.h>
+#include <assert.h>
 #include <event2/buffer.h>
 #include <event2/bufferevent.h>
 #include <event2/event.h>
@@ -37,8 +38,104 @@
 #define ACCEPT_PAUSE_MS 200
 
 static void conn_free(conn *c);
+static void conn_destroy(conn *c);
 static void process_input(conn *c);
 static void on_delay(evutil_socket_t fd, short what, void *arg);
+
+/* ---- the state machine (net.h, conn_state) ------------------------------- */
+
+#define TO(s) (1u << (s))
+/* The moves each state may make (staying put is always legal: closing
+ * twice, a second EOF, a shutdown of a connection already gone). */
+static const unsigned legal_moves[CONN_NSTATES] = {
+    [CONN_READING] = TO(CONN_BUSY) | TO(CONN_DRAINING) | TO(CONN_CLOSING),
+    [CONN_DRAINING] = TO(CONN_BUSY_DRAINING) | TO(CONN_CLOSING),
+    [CONN_BUSY] = TO(CONN_READING) | TO(CONN_BUSY_DRAINING) | TO(CONN_BUSY_CLOSING) |
+                  TO(CONN_GONE),
+    [CONN_BUSY_DRAINING] = TO(CONN_DRAINING) | TO(CONN_BUSY_CLOSING) | TO(CONN_GONE),
+    [CONN_CLOSING] = TO(CONN_BUSY_CLOSING),
+    [CONN_BUSY_CLOSING] = TO(CONN_CLOSING) | TO(CONN_GONE),
+    [CONN_GONE] = 0,
+};
+#undef TO
+
+static void set_state(conn *c, conn_state to)
+{
+    assert(to == c->state || (legal_moves[c->state] & (1u << to)));
+    c->state = to;
+}
+
+bool conn_busy(const conn *c)
+{
+    return c->state == CONN_BUSY || c->state == CONN_BUSY_DRAINING ||
+           c->state == CONN_BUSY_CLOSING || c->state == CONN_GONE;
+}
+
+bool conn_closing(const conn *c)
+{
+    return c->state == CONN_CLOSING || c->state == CONN_BUSY_CLOSING || c->state == CONN_GONE;
+}
+
+bool conn_gone(const conn *c)
+{
+    return c->state == CONN_GONE;
+}
+
+/* Work starts: the busy twin of the state. */
+static void work_begins(conn *c)
+{
+    switch (c->state) {
+    case CONN_READING: set_state(c, CONN_BUSY); break;
+    case CONN_DRAINING: set_state(c, CONN_BUSY_DRAINING); break;
+    case CONN_CLOSING: set_state(c, CONN_BUSY_CLOSING); break;
+    default: break; /* already busy */
+    }
+}
+
+/* Work ends: the state without it (GONE stays: the caller frees it). */
+static void work_ends(conn *c)
+{
+    switch (c->state) {
+    case CONN_BUSY: set_state(c, CONN_READING); break;
+    case CONN_BUSY_DRAINING: set_state(c, CONN_DRAINING); break;
+    case CONN_BUSY_CLOSING: set_state(c, CONN_CLOSING); break;
+    default: break;
+    }
+}
+
+/* Close after flush: nothing more is read or queued. */
+static void closing_begins(conn *c)
+{
+    switch (c->state) {
+    case CONN_READING:
+    case CONN_DRAINING: set_state(c, CONN_CLOSING); break;
+    case CONN_BUSY:
+    case CONN_BUSY_DRAINING: set_state(c, CONN_BUSY_CLOSING); break;
+    default: break; /* closing already */
+    }
+}
+
+/* The peer half-closed: what it sent is answered, then it closes. */
+static void peer_half_closed(conn *c)
+{
+    switch (c->state) {
+    case CONN_READING: set_state(c, CONN_DRAINING); break;
+    case CONN_BUSY: set_state(c, CONN_BUSY_DRAINING); break;
+    default: break; /* draining or closing already */
+    }
+}
+
+void conn_hold(conn *c)
+{
+    work_begins(c);
+}
+
+void conn_release(conn *c)
+{
+    work_ends(c);
+}
+
+/* ---- output ---------------------------------------------------------------- */
 
 /* Appends text to out with every control byte (below 0x20, and 0x7f)
  * written as \xNN: a reply line can never be split or forged by what it
@@ -61,7 +158,7 @@ static void add_escaped(struct evbuffer *out, const char *text, size_t len)
 
 static void conn_vprintf(conn *c, const char *prefix, const char *fmt, va_list ap)
 {
-    if (!c->bev || c->closing)
+    if (!c->bev || conn_closing(c))
         return;
     char small[1024], *text = small;
     va_list ap2;
@@ -121,7 +218,7 @@ void conn_err(conn *c, int code, const char *fmt, ...)
         if ((unsigned char)*p < 0x20 || *p == 0x7f)
             *p = ' '; /* the log line stays one line too */
     log_limited(&c->log_errors, LOG_INFO, "conn %lu: ERR %d %s", c->id, code, text);
-    if (!c->bev || c->closing)
+    if (!c->bev || conn_closing(c))
         return;
     evbuffer_add_printf(bufferevent_get_output(c->bev), "ERR %d %s\n", code, text);
 }
@@ -131,7 +228,7 @@ static void on_delay(evutil_socket_t fd, short what, void *arg)
     conn *c = arg;
     event_free(c->delay_ev);
     c->delay_ev = NULL;
-    c->busy = false;
+    work_ends(c);
     conn_err(c, c->delay_code, "%s", c->delay_text);
     if (c->delay_close) {
         conn_close_after_flush(c);
@@ -149,7 +246,7 @@ void conn_err_later(conn *c, double ms, int code, const char *text, bool close_a
             conn_close_after_flush(c);
         return;
     }
-    c->busy = true; /* no further command until the reply is out */
+    work_begins(c); /* no further command until the reply is out */
     c->delay_code = code;
     c->delay_close = close_after;
     snprintf(c->delay_text, sizeof c->delay_text, "%s", text);
@@ -159,7 +256,7 @@ void conn_err_later(conn *c, double ms, int code, const char *text, bool close_a
 
 void conn_write(conn *c, const void *data, size_t len)
 {
-    if (!c->bev || c->closing)
+    if (!c->bev || conn_closing(c))
         return;
     evbuffer_add(bufferevent_get_output(c->bev), data, len);
 }
@@ -171,7 +268,7 @@ static void free_owned(const void *data, size_t len, void *arg)
 
 void conn_write_owned(conn *c, void *data, size_t len)
 {
-    if (!c->bev || c->closing ||
+    if (!c->bev || conn_closing(c) ||
         evbuffer_add_reference(bufferevent_get_output(c->bev), data, len, free_owned, NULL) != 0)
         free(data);
 }
@@ -219,36 +316,35 @@ size_t conn_output_pending(conn *c)
 
 void conn_close_after_flush(conn *c)
 {
-    if (!c->bev) {
-        c->closing = true;
+    closing_begins(c);
+    if (!c->bev)
         return;
-    }
-    c->closing = true;
     bufferevent_disable(c->bev, EV_READ);
     /* Freed from on_write, on the loop, never here: the caller (a command
      * handler inside process_input) still holds c.  A socket's output is
      * rarely empty at this point, a bufferevent pair's always is (its bytes
      * move to the partner at once), so on_write is triggered, deferred. */
-    if (evbuffer_get_length(bufferevent_get_output(c->bev)) == 0 && !c->busy)
+    if (evbuffer_get_length(bufferevent_get_output(c->bev)) == 0 && !conn_busy(c))
         bufferevent_trigger(c->bev, EV_WRITE, BEV_TRIG_IGNORE_WATERMARKS | BEV_TRIG_DEFER_CALLBACKS);
 }
 
 void conn_begin_job(conn *c, struct job *j)
 {
-    c->busy = true;
+    work_begins(c);
     c->job = j;
     jobq_submit(c->srv->jobs, j);
 }
 
 bool conn_end_job(conn *c)
 {
-    c->busy = false;
     c->job = NULL;
-    if (c->gone) {
-        conn_free(c);
+    if (c->state == CONN_GONE) {
+        animate_abort(c); /* an animation that has not ended itself */
+        conn_destroy(c);
         return false;
     }
-    if (c->closing) {
+    work_ends(c);
+    if (c->state == CONN_CLOSING) {
         if (evbuffer_get_length(bufferevent_get_output(c->bev)) == 0) {
             conn_free(c);
             return false;
@@ -267,6 +363,8 @@ static void conn_bev_free(struct bufferevent *bev)
     bufferevent_free(bev);
 }
 
+/* Closes the socket now: frees the connection, or, while a job still reads
+ * its session, leaves it GONE for the job's done() to free. */
 static void conn_free(conn *c)
 {
     server *srv = c->srv;
@@ -274,12 +372,12 @@ static void conn_free(conn *c)
         /* A held-back reply: nobody is left to read it. */
         event_free(c->delay_ev);
         c->delay_ev = NULL;
-        c->busy = false;
+        work_ends(c);
     }
     animate_abort(c); /* between two ANIMATE frames: nothing runs for it */
-    if (c->busy) {
+    if (conn_busy(c)) {
         /* A job still reads the session: free when its done() runs. */
-        c->gone = true;
+        set_state(c, CONN_GONE);
         if (c->job) {
             atomic_store(&c->job->cancelled, true);
             render_wake_waiters(srv->render); /* if its frame waits, it stops waiting */
@@ -290,6 +388,13 @@ static void conn_free(conn *c)
         }
         return;
     }
+    conn_destroy(c);
+}
+
+/* Unlinks and frees a connection nothing runs for any more. */
+static void conn_destroy(conn *c)
+{
+    server *srv = c->srv;
     if (c->prev)
         c->prev->next = c->next;
     else
@@ -314,7 +419,7 @@ static void process_input(conn *c)
         return;
     struct evbuffer *in = bufferevent_get_input(c->bev);
     struct evbuffer *out = bufferevent_get_output(c->bev);
-    while (!c->busy && !c->closing && c->bev) {
+    while ((c->state == CONN_READING || c->state == CONN_DRAINING) && c->bev) {
         if (evbuffer_get_length(out) > c->srv->cfg.output_limit)
             break;
         size_t len;
@@ -326,7 +431,7 @@ static void process_input(conn *c)
                 conn_close_after_flush(c);
                 return;
             }
-            if (c->eof) {
+            if (c->state == CONN_DRAINING) {
                 /* The peer finished sending; a partial last line is dropped. */
                 conn_close_after_flush(c);
                 return;
@@ -348,7 +453,7 @@ static void process_input(conn *c)
     }
     /* An unfinished line starts the half-line clock (the sweep closes a
      * connection that stays mid-line for --line-timeout). */
-    if (c->bev && !c->closing) {
+    if (c->bev && !conn_closing(c)) {
         bool partial = evbuffer_get_length(in) > 0 && evbuffer_search(in, "\n", 1, NULL).pos < 0;
         if (!partial)
             c->partial_ms = 0;
@@ -358,10 +463,10 @@ static void process_input(conn *c)
     /* Backpressure on input: read more only while little is queued.  Reads
      * go on while a job runs, so that a client that resets its connection
      * is noticed (and its frame cancelled) at once. */
-    if (c->bev && !c->closing) {
+    if (c->bev && !conn_closing(c)) {
         if (evbuffer_get_length(in) > INPUT_HIGH_WATER)
             bufferevent_disable(c->bev, EV_READ);
-        else if (!c->eof)
+        else if (c->state != CONN_DRAINING && c->state != CONN_BUSY_DRAINING)
             bufferevent_enable(c->bev, EV_READ);
     }
 }
@@ -389,8 +494,8 @@ static void on_write(struct bufferevent *bev, void *arg)
 {
     conn *c = arg;
     /* Called when the output buffer has drained completely. */
-    if (c->closing) {
-        if (!c->busy)
+    if (conn_closing(c)) {
+        if (!conn_busy(c))
             conn_free(c);
         return;
     }
@@ -402,8 +507,8 @@ static void on_event(struct bufferevent *bev, short what, void *arg)
     conn *c = arg;
     if (what & BEV_EVENT_EOF) {
         /* Half-close (e.g. `printf ... | nc`): answer what was sent, then close. */
-        c->eof = true;
-        if (evbuffer_get_length(bufferevent_get_input(bev)) == 0 && !c->busy) {
+        peer_half_closed(c);
+        if (evbuffer_get_length(bufferevent_get_input(bev)) == 0 && !conn_busy(c)) {
             conn_free(c);
             return;
         }
@@ -412,7 +517,7 @@ static void on_event(struct bufferevent *bev, short what, void *arg)
     }
     if (what & BEV_EVENT_ERROR) {
         log_msg(LOG_DEBUG, "conn %lu: socket error", c->id);
-        c->closing = true;
+        closing_begins(c);
         conn_free(c);
     }
 }
@@ -430,7 +535,7 @@ static bool evict_idle(server *srv, conn *newc)
     if (srv->cfg.idle_timeout_s > 0 && srv->cfg.idle_timeout_s * 500.0 < min_idle_ms)
         min_idle_ms = srv->cfg.idle_timeout_s * 500.0; /* half the idle timeout */
     for (conn *c = srv->conns; c; c = c->next) {
-        if (c == newc || c->busy || c->closing || !c->bev)
+        if (c == newc || (c->state != CONN_READING && c->state != CONN_DRAINING) || !c->bev)
             continue;
         if (evbuffer_get_length(bufferevent_get_output(c->bev)) > 0)
             continue;
@@ -499,7 +604,7 @@ static void on_sweep(evutil_socket_t fd, short what, void *arg)
     conn *c = srv->conns;
     while (c) {
         conn *next = c->next;
-        if (!c->busy && !c->closing && c->bev) {
+        if ((c->state == CONN_READING || c->state == CONN_DRAINING) && c->bev) {
             bool queued = evbuffer_get_length(bufferevent_get_output(c->bev)) > 0;
             if (c->partial_ms > 0 && now - c->partial_ms > srv->cfg.line_timeout_s * 1000.0) {
                 srv->timeouts_line++;
@@ -518,7 +623,7 @@ static void on_sweep(evutil_socket_t fd, short what, void *arg)
                             c->id, c->peer, srv->cfg.idle_timeout_s);
                 if (queued) {
                     /* A reader that stopped reading: drop what it never took. */
-                    c->closing = true;
+                    closing_begins(c);
                     conn_free(c);
                 } else {
                     conn_err(c, SP_BUSY, "idle for %d s; closing", srv->cfg.idle_timeout_s);
@@ -697,7 +802,7 @@ void net_shutdown(server *srv)
     conn *c = srv->conns;
     while (c) {
         conn *next = c->next;
-        c->closing = true;
+        closing_begins(c);
         conn_free(c);
         c = next;
     }

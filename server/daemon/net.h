@@ -15,6 +15,36 @@
 
 struct bufferevent;
 
+/* A connection's state: one value, moved only through net.c's set_state,
+ * which checks that the move is legal (memcached's conn_states and
+ * drive_machine; docs/daemon.md, "Connections (net.c)").  "Busy" means work is in flight for the
+ * connection: a job, a held-back reply (AUTH) or an animation between two
+ * frames; no command line is read meanwhile.
+ *
+ *   READING --work starts--> BUSY --work ends--> READING (reads the next line)
+ *     |  \                    |  \
+ *     |   peer half-closes   |   peer half-closes
+ *     |     v                |     v
+ *     |   DRAINING <--ends-- BUSY_DRAINING   (answers the lines sent, then closes)
+ *     v     v                v     v
+ *   CLOSING <--work ends-- BUSY_CLOSING --socket dropped--> GONE --work ends--> freed
+ *     |
+ *     +--output written--> freed
+ *
+ * (close after flush: READING, DRAINING -> CLOSING; BUSY, BUSY_DRAINING ->
+ * BUSY_CLOSING; a DRAINING connection with nothing left to answer, and a
+ * socket error or shutdown in a state that is not busy, free it at once.) */
+typedef enum conn_state {
+    CONN_READING,       /* reads and dispatches command lines */
+    CONN_DRAINING,      /* the peer half-closed: dispatches the lines it sent, then closes */
+    CONN_BUSY,          /* work in flight: no line is read */
+    CONN_BUSY_DRAINING, /* work in flight, and the peer has half-closed */
+    CONN_CLOSING,       /* writes what is queued, then is freed; queues and reads nothing */
+    CONN_BUSY_CLOSING,  /* closing with work in flight: freed once both are done */
+    CONN_GONE,          /* socket closed with work in flight: freed when the work ends */
+    CONN_NSTATES
+} conn_state;
+
 typedef struct conn {
     server *srv;
     struct bufferevent *bev;
@@ -23,10 +53,7 @@ typedef struct conn {
     char peer[64];            /* host:port */
     char host[64];            /* the address alone (AUTH throttling) */
     session sess;
-    bool busy;                /* a job is in flight: no further command is read */
-    bool closing;             /* close once the output is flushed */
-    bool gone;                /* the peer went away while busy: free when the job is done */
-    bool eof;                 /* the peer half-closed: answer what is queued, then close */
+    conn_state state;         /* moved only by net.c's set_state */
     struct job *job;          /* the job in flight, if busy */
     int auth_failures;
     double opened_ms;
@@ -75,6 +102,19 @@ size_t conn_output_pending(conn *c);
 
 /* Close after the pending output has been written. */
 void conn_close_after_flush(conn *c);
+
+/* Work in flight: a job, a held-back reply or an animation (conn_state). */
+bool conn_busy(const conn *c);
+/* Closing (CLOSING, BUSY_CLOSING or GONE): nothing more is read or queued. */
+bool conn_closing(const conn *c);
+/* The socket is gone while work was in flight: the work's done() writes
+ * nothing, and its conn_end_job frees the connection. */
+bool conn_gone(const conn *c);
+/* Holds the connection busy without a job (an animation between frames):
+ * no command is read until conn_end_job or conn_release. */
+void conn_hold(conn *c);
+/* Ends a hold without reading commands (the connection is being freed). */
+void conn_release(conn *c);
 
 /* A command handler that submitted a job calls conn_begin_job; the job's
  * done() (on the loop) writes the reply and calls conn_end_job, which

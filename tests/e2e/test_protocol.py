@@ -173,6 +173,29 @@ def test_disconnect_mid_line_and_half_close():
         assert s.client().cmd("PING")[1] == "OK PONG"
 
 
+def test_half_close_while_a_job_runs_answers_everything_then_closes():
+    """The peer half-closes while its RENDER job runs (net.c: BUSY ->
+    BUSY_DRAINING): the frame, then the pipelined lines after it (each a job
+    again: DRAINING -> BUSY_DRAINING -> DRAINING) are answered in order, a
+    partial last line is dropped, and only then the server closes."""
+    with Server() as s:
+        c = s.client()
+        c.send("OPEN neghip_64x64x64_uint8.raw 64 64 64 uint8\nSIZE 128 128\nRENDER\n"
+               "RENDER\nPING\nPIN")
+        c.sock.shutdown(socket.SHUT_WR)
+        assert c.reply()[1].startswith("OK")
+        assert c.reply()[1].startswith("OK")
+        for _ in range(2):
+            data, st = c.reply()
+            assert st.startswith("OK"), st
+            frames = [d for d in data if isinstance(d, tuple)]
+            assert len(frames) == 1 and frames[0][1]["width"] == 128, data
+        assert c.reply() == ([], "OK PONG")
+        assert c.closed_by_server(10)
+        assert c.buf == b"", c.buf
+        assert s.client().cmd("PING")[1] == "OK PONG"
+
+
 def test_quit():
     with Server() as s:
         c = s.client()

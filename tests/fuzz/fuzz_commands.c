@@ -311,14 +311,14 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             freed = true;
             break;
         }
-        while (c->busy)
+        while (conn_busy(c))
             event_base_loop(srv.base, EVLOOP_ONCE);
         pump(pair[1]);
-        if (c->closing)
+        if (conn_closing(c))
             break;
         p = next;
     }
-    while (!freed && c->busy)
+    while (!freed && conn_busy(c))
         event_base_loop(srv.base, EVLOOP_ONCE);
     if (!freed)
         pump(pair[1]);
