@@ -173,7 +173,7 @@ class Server:
         self.args = list(args or [])
         self.data_root = data_root or SHARED_DATA
         self.token = token
-        self.port = free_port()
+        self.port = self.picked_port = free_port()
         self.tmp = tempfile.mkdtemp(prefix="splatd-e2e-")
         self.out_dir = out_dir or os.path.join(self.tmp, "out")
         os.makedirs(self.out_dir, exist_ok=True)
@@ -197,12 +197,27 @@ class Server:
         return cmd + self.args
 
     def start(self):
-        self.logf = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(self.command_line(), stdout=self.logf, stderr=self.logf,
-                                     env=self.env)
+        # The free port can be taken between free_port() and splatd's bind
+        # (tests run in parallel processes, run_all.py --jobs): then another,
+        # unless the test chose the port itself.
+        for attempt in range(5):
+            self.logf = open(self.log_path, "wb")
+            self.proc = subprocess.Popen(self.command_line(), stdout=self.logf, stderr=self.logf,
+                                         env=self.env)
+            last = attempt == 4 or self.port != self.picked_port
+            if not self._wait_listening(last):
+                self.logf.close()
+                self.port = self.picked_port = free_port()
+                continue
+            return self
+        raise AssertionError("unreachable")
+
+    def _wait_listening(self, last):
         deadline = time.time() + 30
         while time.time() < deadline:
             if self.proc.poll() is not None:
+                if not last and "cannot listen on" in self.log():
+                    return False
                 raise AssertionError("splatd exited early (%d): %s" % (self.proc.returncode,
                                                                       self.log()))
             try:
@@ -214,7 +229,7 @@ class Server:
                 probe.reply()
                 probe.closed_by_server(10)
                 probe.close()
-                return self
+                return True
             except (OSError, ProtocolError):
                 time.sleep(0.05)
         raise AssertionError("splatd did not start listening: " + self.log())
