@@ -292,6 +292,21 @@ def save_times(times):
         pass
 
 
+def guess_seconds(piece):
+    """Without a last run (a fresh clone): the larger the test source, the
+    longer it runs, roughly (the X client modules are the largest)."""
+    if piece["kind"] == "e2e":
+        src = os.path.join(REPO, "tests", "e2e", piece["module"] + ".py")
+    elif piece["kind"] == "unit":
+        src = os.path.join(REPO, "tests", "unit", piece["name"] + ".c")
+    else:
+        src = os.path.join(REPO, "tests", "fuzz", piece["harness"] + ".c")
+    try:
+        return os.path.getsize(src) / 1000.0
+    except OSError:
+        return 1.0
+
+
 RESULT = "@@run_all-result "
 
 
@@ -303,7 +318,7 @@ def run_parallel(pieces, jobs, kfilter):
     times = load_times()
     par = [p for p in pieces if p["name"] not in SERIAL]
     ser = [p for p in pieces if p["name"] in SERIAL]
-    par.sort(key=lambda p: -times.get(p["key"], 1.0))
+    par.sort(key=lambda p: -times.get(p["key"], guess_seconds(p)))
     stage_t = {}
 
     def launch(p):
