@@ -45,9 +45,12 @@ import unittest
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, "tests", "e2e"))
 
-# Timing-sensitive modules: each runs with nothing else running.
+# Timing-sensitive modules: each runs with nothing else running.  (Frame
+# latency and fairness, pacing, PING round trips under load, the reader's
+# 2 s timeout on a crashing file, an X client playing at 5 fps.)
 SERIAL = {"test_parallel_server", "test_hostile_clients", "test_remote_path", "test_animate",
-          "test_prefetch", "test_hostile_use", "test_render_concurrent", "test_fair_gate"}
+          "test_prefetch", "test_hostile_use", "test_hostile_files", "test_x11_trex",
+          "test_x11_remote", "test_render_concurrent", "test_fair_gate"}
 
 NORMAL_SPLATD = os.path.join(REPO, "bin", "splatd")
 NORMAL_SPLATVIEW = os.path.join(REPO, "bin", "splatview")
