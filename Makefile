@@ -135,8 +135,8 @@ run: deps
 	$(BIN)/splatd --data-root $(BUILD)/demo --out-dir out
 
 # make test: two builds, each once, with -j$(JOBS): the normal one (gcc) and
-# an ASan+UBSan one (clang, in build-asan/: splatd, splatview, the unit tests
-# and the fuzz replay harnesses).  Then tests/run_all.py in $(TEST_JOBS)
+# an ASan+UBSan one (clang, in build-asan/: splatd, splatview, the tools, the
+# unit tests and the fuzz replay harnesses).  Then tests/run_all.py in $(TEST_JOBS)
 # processes, ending with one line "N passed, M failed":
 #  - the unit tests against both builds (seconds; the compilers differ);
 #  - every end-to-end test once, against the sanitized splatd and splatview:
@@ -155,7 +155,7 @@ ASAN_BINS := build-asan/bin/splatd $(if $(CLIENT_SRC),build-asan/bin/splatview)
 
 test: deps-test
 	@$(MAKE) --no-print-directory -j$(JOBS) all tools-bin units
-	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS) units fuzz-bin
+	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS) tools-bin units fuzz-bin
 	@python3 tests/run_all.py --jobs $(TEST_JOBS)
 
 # The unit tests alone, against both builds.
@@ -167,13 +167,13 @@ test-unit: deps-test
 # The end-to-end tests alone (sanitized; the skip_sanitized ones normal).
 test-e2e: deps-test
 	@$(MAKE) --no-print-directory -j$(JOBS) all tools-bin
-	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS)
+	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS) tools-bin
 	@python3 tests/run_all.py --only e2e --jobs $(TEST_JOBS)
 
 # Everything that runs sanitized, and nothing else: unit, e2e, fuzz replay.
 test-asan: deps-test
 	@$(MAKE) --no-print-directory -j$(JOBS) tools-bin $(DEMO)
-	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS) units fuzz-bin
+	@$(ASAN_MAKE) -j$(JOBS) $(ASAN_BINS) tools-bin units fuzz-bin
 	@python3 tests/run_all.py --asan-only --jobs $(TEST_JOBS)
 
 # make fuzz: each harness for FUZZ_SECONDS under libFuzzer+ASan+UBSan; new
