@@ -22,6 +22,7 @@
 #include "server/daemon/paths.h"
 #include "server/daemon/prefetch.h"
 #include "server/data/vcache.h"
+#include "shared/growbuf.h"
 #include "shared/log.h"
 #include "shared/timing.h"
 
@@ -72,14 +73,8 @@ typedef struct list_job {
 
 static bool list_add(list_job *lj, const char *rel, long long bytes)
 {
-    if (lj->n == lj->cap) {
-        size_t cap = lj->cap ? lj->cap * 2 : 64;
-        list_entry *nv = realloc(lj->v, cap * sizeof *nv);
-        if (!nv)
-            return false;
-        lj->v = nv;
-        lj->cap = cap;
-    }
+    if (growbuf_reserve(&lj->v, &lj->cap, lj->n + 1, 64) != 0)
+        return false;
     lj->v[lj->n].rel = strdup(rel);
     lj->v[lj->n].bytes = bytes;
     if (!lj->v[lj->n].rel)
@@ -168,7 +163,7 @@ static void list_done(job *j)
 {
     list_job *lj = (list_job *)j;
     conn *c = lj->c;
-    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+    if (!conn_gone(c) && !atomic_load(&j->cancelled) && j->ran) {
         if (lj->rc) {
             conn_err(c, lj->rc, "%s", lj->err.text);
         } else {
@@ -315,8 +310,8 @@ static void load_done(job *j)
     load_job *lj = (load_job *)j;
     conn *c = lj->c;
     server *srv = c->srv;
-    if (c->gone || atomic_load(&j->cancelled) || lj->rc) {
-        if (lj->rc && !c->gone)
+    if (conn_gone(c) || atomic_load(&j->cancelled) || lj->rc) {
+        if (lj->rc && !conn_gone(c))
             conn_err(c, lj->rc, "%s", lj->err.text);
         if (lj->vol)
             vcache_release(srv->cache, lj->vol);
@@ -841,7 +836,7 @@ static void hist_done(job *j)
 {
     hist_job *hj = (hist_job *)j;
     conn *c = hj->c;
-    if (!c->gone && !atomic_load(&j->cancelled) && j->ran) {
+    if (!conn_gone(c) && !atomic_load(&j->cancelled) && j->ran) {
         reply_bins(c, hj->vol->min, hj->vol->max, hj->bins, hj->count);
     }
     free(hj->count);

@@ -84,7 +84,7 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     /* A reader process started by the harness (nc_reader.h): libFuzzer
      * calls this before it reads the arguments. */
     nc_reader_entry(*argc, *argv);
-    log_threshold = getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR;
+    log_set_level(getenv("FUZZ_VERBOSE") ? LOG_INFO : LOG_ERROR);
     setenv("SPLATD_READER_TIMEOUT", "10", 0);
     signal(SIGPIPE, SIG_IGN);
     fuzz_mkdtemp(root_dir, sizeof root_dir, "root");
@@ -312,14 +312,14 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             freed = true;
             break;
         }
-        while (c->busy)
+        while (conn_busy(c))
             event_base_loop(srv.base, EVLOOP_ONCE);
         pump(pair[1]);
-        if (c->closing)
+        if (conn_closing(c))
             break;
         p = next;
     }
-    while (!freed && c->busy)
+    while (!freed && conn_busy(c))
         event_base_loop(srv.base, EVLOOP_ONCE);
     if (!freed)
         pump(pair[1]);
