@@ -76,6 +76,36 @@ int cmd_quit(conn *c, int argc, char **argv, sp_err *err)
     return 0;
 }
 
+/* Under --mpi, the T3D paper's Table 1 per rank and over the ranks: the
+ * slowest and the mean rank for splatting and final compositing, and the
+ * imbalance max/mean - 1 (docs/protocol.md, STATS). */
+static void stats_ranks(conn *c, const render_stats *r)
+{
+    if (r->ranks <= 0)
+        return;
+    double smax = 0, ssum = 0, fmax = 0, fsum = 0;
+    conn_line(c, "STAT ranks %d", r->ranks);
+    for (int i = 0; i < r->ranks && i < RENDER_MAX_RANKS; i++) {
+        conn_line(c, "STAT rank%d_splat_ms %.3f", i, r->rank_splat_ms[i]);
+        conn_line(c, "STAT rank%d_splats %llu", i, (unsigned long long)r->rank_splats[i]);
+        conn_line(c, "STAT rank%d_final_composite_ms %.3f", i, r->rank_final_ms[i]);
+        conn_line(c, "STAT rank%d_communication_ms %.3f", i, r->rank_comm_ms[i]);
+        conn_line(c, "STAT rank%d_communication_bytes %llu", i,
+                  (unsigned long long)r->rank_comm_bytes[i]);
+        smax = r->rank_splat_ms[i] > smax ? r->rank_splat_ms[i] : smax;
+        fmax = r->rank_final_ms[i] > fmax ? r->rank_final_ms[i] : fmax;
+        ssum += r->rank_splat_ms[i];
+        fsum += r->rank_final_ms[i];
+    }
+    double smean = ssum / r->ranks, fmean = fsum / r->ranks;
+    conn_line(c, "STAT ranks_splat_ms_max %.3f", smax);
+    conn_line(c, "STAT ranks_splat_ms_mean %.3f", smean);
+    conn_line(c, "STAT ranks_splat_imbalance_pct %.2f", smean > 0 ? 100.0 * (smax / smean - 1) : 0.0);
+    conn_line(c, "STAT ranks_final_composite_ms_max %.3f", fmax);
+    conn_line(c, "STAT ranks_final_composite_ms_mean %.3f", fmean);
+    conn_line(c, "STAT ranks_final_imbalance_pct %.2f", fmean > 0 ? 100.0 * (fmax / fmean - 1) : 0.0);
+}
+
 int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
 {
     const session *s = &c->sess;
@@ -110,6 +140,7 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "STAT blocks %d", r->blocks);
     for (int i = 0; i < r->workers && i < RENDER_MAX_WORKERS; i++)
         conn_line(c, "STAT worker_splats_%d %llu", i, (unsigned long long)r->worker_splats[i]);
+    stats_ranks(c, r);
     conn_line(c, "STAT frame_raw_bytes %zu", s->last_frame_raw);
     conn_line(c, "STAT frame_bytes %zu", s->last_frame_bytes);
     conn_line(c, "STAT compression_ratio %.2f",

@@ -50,6 +50,9 @@ int mpi_frame_start(int rank, int nranks, sp_err *err)
     g.nranks = nranks;
     if (nranks < 2)
         return 0;
+    if (nranks > RENDER_MAX_RANKS)
+        return sp_fail(err, SP_BUSY, "--mpi: %d ranks; Table 1 is kept for at most %d",
+                       nranks, RENDER_MAX_RANKS);
     g.tp = transport_mpi_new(RENDER_MAX_WORKERS, err);
     return g.tp ? 0 : (err->code ? err->code : SP_BUSY);
 }

@@ -74,6 +74,8 @@ struct par_state {
     /* Across MPI processes (par_set_mpi): this process runs the logical
      * workers w with w % nproc == proc, and its threads share those. */
     int mpi, nproc, proc;
+    int rank_rows;            /* the last MPI frame's Table 1 rows, 5 figures a rank */
+    double rank_row[5 * RENDER_MAX_RANKS];
     int local[RENDER_MAX_WORKERS]; /* the workers this process runs, in order */
     int nlocal;
     int (*local_rects)[4];    /* their tiles' rectangles, for the gather */
@@ -956,7 +958,28 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
             s->splats += b->splats;
             s->culled += b->culled;
         }
-        double sum[RENDER_MAX_WORKERS * 5 + 1];
+        /* This process's own Table 1 row, in its slot (summed: every rank
+         * gets every row; docs/parallel.md, "Transport over MPI"). */
+        const int R = ps->nproc, me = ps->proc;
+        double sum[RENDER_MAX_WORKERS * 5 + 1 + 5 * RENDER_MAX_RANKS];
+        double *row = sum + 5 * P + 1;
+        memset(row, 0, (size_t)5 * R * sizeof *row);
+        transport_get_stats(ps->tp, 0, &tps);
+        double own_splat = 0, own_final = 0, own_splats = 0;
+        for (int t = 0; t < T; t++)
+            own_splat = ps->th[t].splat_ms > own_splat ? ps->th[t].splat_ms : own_splat;
+        double late[RENDER_MAX_WORKERS] = {0};
+        for (int w = me; w < P; w += R) {
+            late[(w / R) % T] += ps->ws[w].comp_late_ms;
+            own_splats += (double)ps->ws[w].splats;
+        }
+        for (int t = 0; t < T; t++)
+            own_final = late[t] > own_final ? late[t] : own_final;
+        row[5 * me] = own_splat;
+        row[5 * me + 1] = own_final;
+        row[5 * me + 2] = tps.ms;
+        row[5 * me + 3] = own_splats;
+        row[5 * me + 4] = (double)tps.bytes;
         for (int w = 0; w < P; w++) {
             const worker_stats *s = &ps->ws[w];
             sum[5 * w] = s->splat_ms;
@@ -965,9 +988,10 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
             sum[5 * w + 3] = (double)s->splats;
             sum[5 * w + 4] = (double)s->culled;
         }
-        transport_get_stats(ps->tp, 0, &tps);
         sum[5 * P] = (double)tps.bytes;
-        mpi_frame_sum(sum, 5 * P + 1);
+        mpi_frame_sum(sum, 5 * P + 1 + 5 * R);
+        ps->rank_rows = R;
+        memcpy(ps->rank_row, row, (size_t)5 * R * sizeof *row);
         for (int w = 0; w < P; w++) {
             worker_stats *s = &ps->ws[w];
             s->splat_ms = sum[5 * w];
@@ -1046,6 +1070,14 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         st->workers = P;
         st->threads = T;
         st->blocks = nb;
+        st->ranks = ps->mpi ? ps->rank_rows : 0;
+        for (int r = 0; r < st->ranks; r++) {
+            st->rank_splat_ms[r] = ps->rank_row[5 * r];
+            st->rank_final_ms[r] = ps->rank_row[5 * r + 1];
+            st->rank_comm_ms[r] = ps->rank_row[5 * r + 2];
+            st->rank_splats[r] = (uint64_t)ps->rank_row[5 * r + 3];
+            st->rank_comm_bytes[r] = (uint64_t)ps->rank_row[5 * r + 4];
+        }
     }
     return 0;
 }

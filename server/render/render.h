@@ -77,6 +77,9 @@ typedef struct render_params {
 } render_params;
 
 /* Timings and counts of the last frame, named as in the T3D paper's Table 1. */
+/* Ranks whose Table 1 figures a frame reports (mpi_frame_start refuses more). */
+#define RENDER_MAX_RANKS 64
+
 typedef struct render_stats {
     double queue_ms;                  /* waiting for turns (other clients' frames) */
     double total_ms, setup_ms, classify_ms, splat_ms, splat_imbalance_pct;
@@ -89,6 +92,13 @@ typedef struct render_stats {
     uint64_t worker_splats[RENDER_MAX_WORKERS];
     double splat_count_imbalance_pct; /* max/mean - 1 of worker_splats, % */
     int threads;                      /* OS threads that ran the workers */
+    /* Under --mpi, the T3D paper's Table 1 per rank (process): its
+     * threads' splatting and final compositing (the slowest thread), its
+     * voxels splatted, its transport's time and bytes.  ranks 0: not MPI. */
+    int ranks;
+    double rank_splat_ms[RENDER_MAX_RANKS], rank_final_ms[RENDER_MAX_RANKS];
+    double rank_comm_ms[RENDER_MAX_RANKS];
+    uint64_t rank_splats[RENDER_MAX_RANKS], rank_comm_bytes[RENDER_MAX_RANKS];
 } render_stats;
 
 typedef struct render_context render_context;

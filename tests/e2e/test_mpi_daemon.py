@@ -169,6 +169,25 @@ def test_mpi_table1_counts_every_rank():
         assert got[k] == want[k], (k, got[k], want[k])
     assert sum(int(got["worker_splats_%d" % w]) for w in range(4)) == int(got["splats"])
     assert int(got["communication_bytes"]) > 0, got
+    # Table 1 per rank: rank r ran workers r, r + 2 (w % 2 == r), so its
+    # splats are theirs; the bytes add up to the frame's; the figures over
+    # ranks are the max and mean of the rows, computed here again.
+    assert "ranks" not in want, "no rank rows without --mpi"
+    assert got["ranks"] == "2", got.get("ranks")
+    for r in range(2):
+        assert int(got["rank%d_splats" % r]) == sum(
+            int(want["worker_splats_%d" % w]) for w in range(r, 4, 2)), r
+        assert float(got["rank%d_splat_ms" % r]) > 0, r
+    assert (int(got["rank0_communication_bytes"]) + int(got["rank1_communication_bytes"]) ==
+            int(got["communication_bytes"]))
+    for fig, name in (("splat_ms", "splat"), ("final_composite_ms", "final")):
+        rows = [float(got["rank%d_%s" % (r, fig)]) for r in range(2)]
+        assert abs(float(got["ranks_%s_max" % fig]) - max(rows)) < 0.002, fig
+        mean = sum(rows) / 2
+        assert abs(float(got["ranks_%s_mean" % fig]) - mean) < 0.002, fig
+        if mean >= 0.05:   # the rows are printed to 0.001 ms: tiny ones say nothing of %
+            pct = 100 * (max(rows) / mean - 1)
+            assert abs(float(got["ranks_%s_imbalance_pct" % name]) - pct) < 1.0, (fig, pct)
 
 
 def test_mpi_sigterm_ends_every_rank():
