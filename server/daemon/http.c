@@ -20,6 +20,7 @@
 #include "proto/frame.h"
 #include "proto/tokenize.h"
 #include "server/daemon/net.h"
+#include "shared/growbuf.h"
 #include "shared/image.h"
 #include "shared/log.h"
 
@@ -62,6 +63,7 @@ typedef struct http_session {
     /* The FRAME unit being read. */
     frame_header_info fh;
     size_t frame_left;
+    bool frame_skip;                  /* no room to keep it: its bytes are dropped */
     unsigned char *payload;
     size_t payload_len, payload_cap;
     /* The last frame, decoded (zlib, raw, delta) or as sent (jpeg). */
@@ -84,19 +86,6 @@ typedef struct http_front {
     http_session *sessions;
     unsigned long next_n;
 } http_front;
-
-static int grow_bytes(unsigned char **p, size_t *cap, size_t need)
-{
-    if (need <= *cap)
-        return 0;
-    size_t n = need + need / 4 + 256;
-    unsigned char *q = realloc(*p, n);
-    if (!q)
-        return -1;
-    *p = q;
-    *cap = n;
-    return 0;
-}
 
 static void security_headers(struct evhttp_request *req)
 {
@@ -172,7 +161,7 @@ static void frame_done(http_session *s)
 {
     frame_header_info *h = &s->fh;
     if (h->encoding == ENC_JPEG) {
-        if (grow_bytes(&s->jpeg, &s->jpeg_cap, s->payload_len) == 0) {
+        if (growbuf_fit(&s->jpeg, &s->jpeg_cap, s->payload_len) == 0) {
             memcpy(s->jpeg, s->payload, s->payload_len);
             s->jpeg_len = s->payload_len;
             s->last_jpeg = true;
@@ -187,7 +176,7 @@ static void frame_done(http_session *s)
                     s->shown.height == h->height && s->shown.pixfmt == h->pixfmt;
         s->have_pixels = same && frame_apply_delta(h, s->payload, s->pixels) == 0;
     } else {
-        s->have_pixels = grow_bytes(&s->pixels, &s->pixels_cap, bytes) == 0 &&
+        s->have_pixels = growbuf_fit(&s->pixels, &s->pixels_cap, bytes) == 0 &&
                          frame_decode(h, s->payload, s->pixels) == 0;
     }
     s->last_jpeg = false;
@@ -210,10 +199,14 @@ static void on_session_read(struct bufferevent *bev, void *arg)
                 return;
             if (n > s->frame_left)
                 n = s->frame_left;
-            evbuffer_remove(in, s->payload + s->payload_len, n);
-            s->payload_len += n;
+            if (s->frame_skip) {
+                evbuffer_drain(in, n);
+            } else {
+                evbuffer_remove(in, s->payload + s->payload_len, n);
+                s->payload_len += n;
+            }
             s->frame_left -= n;
-            if (s->frame_left == 0)
+            if (s->frame_left == 0 && !s->frame_skip)
                 frame_done(s);
             continue;
         }
@@ -225,16 +218,13 @@ static void on_session_read(struct bufferevent *bev, void *arg)
         if (p)
             evbuffer_add_printf(p->out, "%s\n", line);
         if (strncmp(line, "FRAME ", 6) == 0 && frame_parse_header(line, &s->fh) == 0) {
-            size_t bound = s->fh.nbytes;
-            if (grow_bytes(&s->payload, &s->payload_cap, bound ? bound : 1) == 0) {
-                s->payload_len = 0;
-                s->frame_left = s->fh.nbytes;
-                if (s->frame_left == 0)
-                    frame_done(s);
-            } else {
-                /* No room to keep it: skip the payload's bytes. */
-                evbuffer_drain(in, s->fh.nbytes);
-            }
+            /* No room to keep it: its bytes are skipped as they come (the
+             * whole payload need not have arrived yet). */
+            s->frame_skip = growbuf_fit(&s->payload, &s->payload_cap, s->fh.nbytes ? s->fh.nbytes : 1) != 0;
+            s->payload_len = 0;
+            s->frame_left = s->fh.nbytes;
+            if (s->frame_left == 0 && !s->frame_skip)
+                frame_done(s);
         } else if (is_status(line) && p && --p->statuses_left == 0) {
             s->head = p->next;
             if (!s->head)

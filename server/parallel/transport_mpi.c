@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "shared/growbuf.h"
 #include "shared/timing.h"
 
 #define SEQ_EMPTY UINT64_MAX /* published: a piece with nothing in it */
@@ -49,19 +50,6 @@ typedef struct mpi_transport {
 static MPI_Aint align_up(MPI_Aint v)
 {
     return (v + WIN_ALIGN - 1) / WIN_ALIGN * WIN_ALIGN;
-}
-
-static int grow(void **p, size_t *cap, size_t need)
-{
-    if (need <= *cap)
-        return 0;
-    size_t n = need + need / 2 + 4096;
-    void *q = realloc(*p, n);
-    if (!q)
-        return -1;
-    *p = q;
-    *cap = n;
-    return 0;
 }
 
 /* (Re)creates the window with win_bytes[me] bytes here: collective. */
@@ -179,7 +167,7 @@ static void mt_put(transport *t, int from, int owner, int seq, size_t offset,
         return;
     }
     size_t bytes = transport_piece_bytes(hdr->w, hdr->h);
-    if (offset + bytes > mt->cap[owner] || grow((void **)&mt->pack, &mt->pack_cap, bytes)) {
+    if (offset + bytes > mt->cap[owner] || growbuf_reserve(&mt->pack, &mt->pack_cap, bytes, 4096)) {
         /* Beyond the bound the frame's setup gave: the driver's bug; the
          * piece is published empty rather than written past the inbox. */
         publish(mt, target, owner, seq, SEQ_EMPTY);
@@ -249,7 +237,7 @@ static void mt_gather(transport *t, int rank, const int (*rects)[4], int n)
                  (size_t)(rects[i][2] - rects[i][0]) * (size_t)(rects[i][3] - rects[i][1]) * 16;
     if (mt->me == 0)
         bytes = 0;
-    if (grow((void **)&mt->pack, &mt->pack_cap, bytes + sizeof(int)))
+    if (growbuf_reserve(&mt->pack, &mt->pack_cap, bytes + sizeof(int), 4096))
         bytes = 0; /* nothing sent: the frame lacks these tiles, and says nothing */
     if (bytes) {
         unsigned char *p = mt->pack;
