@@ -16,12 +16,14 @@
  * frame in the same run, and the CPU ratios to VolPack; the share of voxels culled; the worst pixel of the culled
  * frame against the unculled one (render_context_set_culling off: every
  * voxel splatted) over the first views; and the PSNR of WORKERS 2 1
- * against the SLICE reference.
+ * against the SLICE reference.  First, what two threads give this loop on
+ * this machine against one (core_capacity).
  *
  *     build/bench/bench_cull [--frames N] [--only name]
  *
  * Data folder: $SPLATD_SHARED_DATA, else ../shared/data. */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -182,6 +184,48 @@ static int culled_vs_unculled(render_context *ctx, const bench_volume *bv, int o
     return worst;
 }
 
+/* What the machine's two cores give this loop: WORKERS 1 1 frames of one
+ * volume on one thread alone, then on two threads at once (each its own
+ * context).  Two independent cores render two frames in the time of one
+ * (2.00x); two hardware threads of one core, which a VM may present as
+ * two cores, share its units and caches and give less.  The WORKERS 2 1
+ * columns can do no better than this factor allows. */
+typedef struct pair_job {
+    const bench_volume *bv;
+    int frames;
+    double ms; /* median wall ms per frame */
+} pair_job;
+
+static void *pair_run(void *arg)
+{
+    pair_job *j = arg;
+    splat_cfg g;
+    cfg_open(&g, j->bv, 0, 1, ASSIGN_BALANCED, j->frames);
+    uint8_t *img = malloc((size_t)IMG * IMG * 4);
+    cfg_frame(&g, j->bv, -1, img);
+    for (int k = 0; k < j->frames; k++)
+        cfg_frame(&g, j->bv, k, img);
+    j->ms = median(g.t, j->frames);
+    free(img);
+    cfg_close(&g);
+    return NULL;
+}
+
+static void core_capacity(const bench_volume *bv, int frames)
+{
+    pair_job alone = {bv, frames, 0}, two[2] = {{bv, frames, 0}, {bv, frames, 0}};
+    pair_run(&alone);
+    pthread_t th[2];
+    for (int i = 0; i < 2; i++)
+        pthread_create(&th[i], NULL, pair_run, &two[i]);
+    for (int i = 0; i < 2; i++)
+        pthread_join(th[i], NULL);
+    double both = (two[0].ms + two[1].ms) / 2;
+    printf("cores: a WORKERS 1 1 frame of %s takes %.2f ms alone, %.2f ms with another on the "
+           "other thread: two threads give %.2fx one\n",
+           bv->name, alone.ms, both, 2 * alone.ms / both);
+}
+
 int main(int argc, char **argv)
 {
     int frames = 20;
@@ -222,6 +266,8 @@ int main(int argc, char **argv)
     printf("%-11s %7s %7s %7s %7s %7s %7s %7s %7s %7s %7s %6s %6s %7s %7s %8s %7s\n", "volume",
            "nonempty", "w2", "w2_cpu", "w2s", "w2s_cpu", "w1", "w1_cpu", "w1_off", "vp", "vp_cpu",
            "cpu/vp", "s_c/vp", "culled", "culled_s", "worst", "psnr_dB");
+    if (nv > 0)
+        core_capacity(&vols[0], frames);
     uint8_t *img = malloc((size_t)IMG * IMG * 4);
     for (int opaque = 0; opaque < 2; opaque++)
     for (int k = 0; k < nv; k++) {
