@@ -18,6 +18,7 @@
 #include "server/data/time_axis.h"
 #include "server/daemon/commands.h"
 #include "server/daemon/encode.h"
+#include "server/parallel/render_frame.h"
 #include "server/daemon/jobs.h"
 #include "server/daemon/paths.h"
 #include "shared/image.h"

@@ -4,6 +4,7 @@
 
 #include "server/daemon/commands.h"
 #include "server/daemon/prefetch.h"
+#include "server/parallel/render_frame.h"
 #include "server/data/vcache.h"
 #include "shared/log.h"
 #include "shared/timing.h"

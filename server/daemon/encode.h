@@ -25,6 +25,7 @@
 #include <stdint.h>
 
 #include "server/render/render.h"
+#include "server/parallel/render_frame.h"
 #include "server/parallel/workers.h"
 #include "shared/error.h"
 

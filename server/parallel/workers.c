@@ -266,3 +266,13 @@ void pool_barrier_wait(pool_barrier *b, int n)
         pthread_cond_wait(&b->wake, &b->lock);
     pthread_mutex_unlock(&b->lock);
 }
+
+static void barrier_wait_any(void *b, int n)
+{
+    pool_barrier_wait(b, n);
+}
+
+render_barrier pool_barrier_for_render(pool_barrier *b)
+{
+    return (render_barrier){barrier_wait_any, b};
+}

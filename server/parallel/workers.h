@@ -14,6 +14,8 @@
 #include <pthread.h>
 #include <stdatomic.h>
 
+#include "server/render/frame_threads.h"
+
 typedef struct worker_pool worker_pool;
 
 /* A frame's task: called once on each of the n threads, thread = 0..n-1. */
@@ -61,5 +63,8 @@ int pool_barrier_init(pool_barrier *b);
 void pool_barrier_destroy(pool_barrier *b);
 /* Returns when all n threads have called it (for this generation). */
 void pool_barrier_wait(pool_barrier *b, int n);
+/* b as the barrier the renderer's work on a frame's threads meets at
+ * (frame_threads.h). */
+render_barrier pool_barrier_for_render(pool_barrier *b);
 
 #endif

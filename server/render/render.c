@@ -1,8 +1,10 @@
-/* The renderer: parameters, the classification cache, per-frame tables and
- * the dispatch to the splatter (per block, server/render/splat.c) or the SLICE
- * reference (server/render/slice_ref.c), then the final image (server/render/resample.c).
- * See docs/render.md, "The renderer". */
-#include "server/render/render.h"
+/* The renderer: parameters, the classification cache, frame workspaces,
+ * per-frame tables and the steps of a frame for the splatter (per block,
+ * server/render/splat.c) or the SLICE reference (server/render/slice_ref.c),
+ * then the final image (server/render/resample.c); the frame driver
+ * (server/parallel/render_frame.c) puts them together.  See docs/render.md, "The
+ * renderer". */
+#include "server/render/renderer.h"
 
 #include <math.h>
 #include <pthread.h>
@@ -16,11 +18,8 @@
 #include "server/render/classify.h"
 #include "server/render/clip_face.h"
 #include "server/render/colormap.h"
-#include "server/parallel/fair_gate.h"
-#include "server/parallel/mpi_frame.h"
 #include "server/render/footprint.h"
 #include "server/render/lod.h"
-#include "server/parallel/parallel.h"
 #include "server/render/resample.h"
 #include "server/render/shade.h"
 #include "server/render/slice_ref.h"
@@ -106,8 +105,9 @@ typedef struct slot_waiter {
 
 /* One frame's workspace: the per-frame tables and buffers.  A frame takes
  * a slot for its duration, so frames of different clients run at once
- * (fair_gate.h interleaves them); slots are made on demand and kept. */
-typedef struct render_slot {
+ * (the driver's fair gate interleaves them); slots are made on demand and
+ * kept. */
+struct render_slot {
     struct render_slot *next_free;
     size_t frame_bytes;             /* the workspace estimate of its last frame */
     /* per-frame tables */
@@ -120,7 +120,24 @@ typedef struct render_slot {
     float *slice_img;
     size_t slice_cap;
     resample_buffers resample;
-    par_state *par;                 /* the frame driver (parallel.h), its pool */
+    void *driver;                   /* the frame driver's state (render_driver) */
+    /* what the frame holds, let go by render_slot_release */
+    cls_entry *e;                   /* pinned classification, or NULL */
+    volume *lod;                    /* a held coarse copy, or NULL */
+    /* a SPLAT frame between its steps */
+    struct {
+        int level;
+        double lk, shift;           /* 2^level; coarse voxel G at fine k G + shift */
+        const volume *lv;           /* v or its coarse copy */
+        double spacing[3];          /* the spacing and the clip plane on the level's grid */
+        clip_params clip;
+        int nfull[3];               /* the whole volume's grid */
+        int axis;                   /* the sheet axis */
+        double slice_dist;
+        double sample_units;        /* the sheets' distance, in units */
+        double r;                   /* splat pixels per output pixel */
+        splat_frame f;
+    } splat;
     /* what the frame's threads fill besides splatting (the stages) */
     struct {
         const cls_entry *e;
@@ -132,10 +149,9 @@ typedef struct render_slot {
         render_post *post;          /* run after the final image (render_frame_post) */
         bool post_ran;
     } job;
-    pool_barrier stage_sync;        /* within a stage */
-} render_slot;
+};
 
-struct render_context {
+struct renderer {
     pthread_mutex_t lock;           /* the classification cache and the free slots */
     pthread_cond_t built;           /* an entry or its codes finished building */
     int max_threads;
@@ -153,18 +169,17 @@ struct render_context {
     /* frame workspaces: what frames in flight may hold at once */
     pthread_cond_t mem_freed;
     size_t frame_mem_cap, frame_mem_used;
-    fair_gate gate;
-    atomic_int frames_running;      /* frames inside render_frame (STATS) */
+    render_driver driver;
     double max_work;               /* pixels x samples a frame may cost */
-    atomic_bool no_cull;            /* render_context_set_culling(ctx, false) */
+    atomic_bool no_cull;            /* renderer_set_culling(ctx, false) */
 };
 
 /* Accounts bytes of classification in the memory budget (vcache.h; when
  * they do not fit, the budget's reclaim drops unused entries first).
  * *acct grows by what was charged. */
-static void cls_drop_unused(render_context *ctx, int keep);
+static void cls_drop_unused(renderer *ctx, int keep);
 
-static int cls_charge(render_context *ctx, size_t bytes, size_t *acct, sp_err *err)
+static int cls_charge(renderer *ctx, size_t bytes, size_t *acct, sp_err *err)
 {
     if (!ctx->budget || bytes == 0)
         return 0;
@@ -175,14 +190,14 @@ static int cls_charge(render_context *ctx, size_t bytes, size_t *acct, sp_err *e
     return 0;
 }
 
-static void cls_uncharge(render_context *ctx, size_t *acct)
+static void cls_uncharge(renderer *ctx, size_t *acct)
 {
     if (ctx->budget && *acct)
         vcache_uncharge(ctx->budget, *acct);
     *acct = 0;
 }
 
-static void opacity_free(render_context *ctx, cls_entry *e)
+static void opacity_free(renderer *ctx, cls_entry *e)
 {
     for (int a = 0; a < 3; a++) {
         splat_list_free(&e->list[a]);
@@ -198,7 +213,7 @@ static void opacity_free(render_context *ctx, cls_entry *e)
 }
 
 /* Lock held. */
-static void codes_unref(render_context *ctx, cls_codes *c)
+static void codes_unref(renderer *ctx, cls_codes *c)
 {
     if (!c || --c->refs > 0)
         return;
@@ -209,7 +224,7 @@ static void codes_unref(render_context *ctx, cls_codes *c)
 }
 
 /* Lock held; e is unpinned and out of the cache. */
-static void entry_free(render_context *ctx, cls_entry *e)
+static void entry_free(renderer *ctx, cls_entry *e)
 {
     opacity_free(ctx, e);
     codes_unref(ctx, e->codes);
@@ -218,7 +233,7 @@ static void entry_free(render_context *ctx, cls_entry *e)
     free(e);
 }
 
-static void cls_remove(render_context *ctx, int k)
+static void cls_remove(renderer *ctx, int k)
 {
     cls_entry *e = ctx->cls[k];
     ctx->cls[k] = ctx->cls[--ctx->ncls];
@@ -227,7 +242,7 @@ static void cls_remove(render_context *ctx, int k)
 
 /* Lock held.  Drops unpinned entries, least recently used first, until at
  * most `keep` of them are left. */
-static void cls_drop_unused(render_context *ctx, int keep)
+static void cls_drop_unused(renderer *ctx, int keep)
 {
     for (;;) {
         int unused = 0, lru = -1;
@@ -245,7 +260,7 @@ static void cls_drop_unused(render_context *ctx, int keep)
     }
 }
 
-static int build_voxel_codes(render_context *ctx, cls_codes *c, const volume *v,
+static int build_voxel_codes(renderer *ctx, cls_codes *c, const volume *v,
                              const double spacing[3], const cls_range *range, sp_err *err)
 {
     size_t n = (size_t)v->nx * v->ny * v->nz;
@@ -264,7 +279,7 @@ static int build_voxel_codes(render_context *ctx, cls_codes *c, const volume *v,
 }
 
 /* Level 2 from the entry's key (its opacity setting). */
-static int build_opacity(render_context *ctx, cls_entry *e, const volume *v, double unit,
+static int build_opacity(renderer *ctx, cls_entry *e, const volume *v, double unit,
                          sp_err *err)
 {
     const struct cls_opacity_key *o = &e->key.opacity;
@@ -319,7 +334,7 @@ static int *slice_map(const volume *v)
 }
 
 /* Lock held: waits until e is no longer being built by another frame. */
-static void wait_built(render_context *ctx, const cls_entry *e)
+static void wait_built(renderer *ctx, const cls_entry *e)
 {
     while (e->state == CLS_BUILDING)
         pthread_cond_wait(&ctx->built, &ctx->lock);
@@ -331,7 +346,7 @@ static void wait_built(render_context *ctx, const cls_entry *e)
  * entry another frame uses is never changed under it (a different opacity
  * gets an entry of its own that shares the level-1 codes).  The heavy
  * builds run outside the lock. */
-static int classification(render_context *ctx, const volume *v, const double spacing[3],
+static int classification(renderer *ctx, const volume *v, const double spacing[3],
                           const tf_params *tf, double unit, cls_entry **out, sp_err *err)
 {
     cls_key key;
@@ -459,7 +474,7 @@ static int classification(render_context *ctx, const volume *v, const double spa
     return 0;
 }
 
-static void cls_unpin(render_context *ctx, cls_entry *e)
+static void cls_unpin(renderer *ctx, cls_entry *e)
 {
     pthread_mutex_lock(&ctx->lock);
     e->pins--;
@@ -475,7 +490,7 @@ static size_t list_bytes(const splat_list *l)
 
 /* The voxel list for sheets along axis, built by the first frame that
  * needs it (the entry is pinned: nobody frees it meanwhile). */
-static int entry_list(render_context *ctx, cls_entry *e, int axis, sp_err *err)
+static int entry_list(renderer *ctx, cls_entry *e, int axis, sp_err *err)
 {
     if (atomic_load_explicit(&e->list_ready[axis], memory_order_acquire))
         return 0;
@@ -498,7 +513,7 @@ static int entry_list(render_context *ctx, cls_entry *e, int axis, sp_err *err)
     return rc;
 }
 
-static int entry_cells(render_context *ctx, cls_entry *e, sp_err *err)
+static int entry_cells(renderer *ctx, cls_entry *e, sp_err *err)
 {
     if (atomic_load_explicit(&e->cells_ready, memory_order_acquire))
         return 0;
@@ -524,7 +539,7 @@ static int entry_cells(render_context *ctx, cls_entry *e, sp_err *err)
 
 /* ---- context and slots ------------------------------------------------------ */
 
-static void slot_free(render_slot *rs)
+static void slot_free(renderer *ctx, render_slot *rs)
 {
     if (!rs)
         return;
@@ -532,27 +547,26 @@ static void slot_free(render_slot *rs)
     free(rs->shade);
     free(rs->slice_img);
     resample_free(&rs->resample);
-    par_free(rs->par);
-    pool_barrier_destroy(&rs->stage_sync);
+    if (rs->driver)
+        ctx->driver.workspace_free(rs->driver);
     free(rs);
 }
 
-static render_slot *slot_new(int max_threads)
+static render_slot *slot_new(renderer *ctx)
 {
     render_slot *rs = calloc(1, sizeof *rs);
     if (!rs)
         return NULL;
     rs->shade = malloc(sizeof *rs->shade);
-    if (!rs->shade || pool_barrier_init(&rs->stage_sync) != 0) {
-        free(rs->shade);
+    if (!rs->shade) {
         free(rs);
         return NULL;
     }
     shade_table_init(rs->shade);
     footprint_init(&rs->fp);
-    rs->par = par_new(max_threads);
-    if (!rs->par) {
-        slot_free(rs);
+    rs->driver = ctx->driver.workspace_new(ctx->max_threads);
+    if (!rs->driver) {
+        slot_free(ctx, rs);
         return NULL;
     }
     return rs;
@@ -582,13 +596,13 @@ static void timed_wait(pthread_cond_t *cv, pthread_mutex_t *m, double ms)
     pthread_cond_timedwait(cv, m, &ts);
 }
 
-static int slot_base(const render_context *ctx)
+static int slot_base(const renderer *ctx)
 {
     return 2 * ctx->max_threads + 2;
 }
 
 /* Lock held: takes w out of the slot queue. */
-static void slot_unqueue(render_context *ctx, slot_waiter *w)
+static void slot_unqueue(renderer *ctx, slot_waiter *w)
 {
     slot_waiter **p = &ctx->slot_head, *prev = NULL;
     while (*p && *p != w) {
@@ -605,7 +619,7 @@ static void slot_unqueue(render_context *ctx, slot_waiter *w)
 /* Workspaces are handed out in arrival order: a waiter queues and the slot
  * given back goes straight to the first in the queue (nobody arriving later
  * takes it first). */
-static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, double *waited_ms)
+static render_slot *slot_take(renderer *ctx, const atomic_bool *cancel, double *waited_ms)
 {
     double t0 = now_ms();
     pthread_mutex_lock(&ctx->lock);
@@ -657,7 +671,7 @@ static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, do
     if (ctx->slot_head)
         pthread_cond_signal(&ctx->slot_head->wake);
     pthread_mutex_unlock(&ctx->lock);
-    if (make && !(rs = slot_new(ctx->max_threads))) {
+    if (make && !(rs = slot_new(ctx))) {
         pthread_mutex_lock(&ctx->lock);
         ctx->nslots--;
         pthread_mutex_unlock(&ctx->lock);
@@ -673,7 +687,7 @@ static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, do
  * at most SLOT_BASE x SLOT_KEEP_BYTES. */
 #define SLOT_KEEP_BYTES (32u << 20)
 
-static void slot_give_back(render_context *ctx, render_slot *rs)
+static void slot_give_back(renderer *ctx, render_slot *rs)
 {
     pthread_mutex_lock(&ctx->lock);
     bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES;
@@ -699,14 +713,14 @@ static void slot_give_back(render_context *ctx, render_slot *rs)
     }
     pthread_mutex_unlock(&ctx->lock);
     if (!keep)
-        slot_free(rs);
+        slot_free(ctx, rs);
 }
 
 /* Waits until `bytes` of frame workspace fit beside the frames in flight
  * (any frame that fits goes: a small frame does not wait behind a large
  * one that does not).  0, RENDER_CANCELLED, or 413 if it never could. */
-static int frame_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel,
-                             double *waited_ms, sp_err *err)
+int renderer_mem_reserve(renderer *ctx, size_t bytes, const atomic_bool *cancel,
+                         double *waited_ms, sp_err *err)
 {
     if (bytes > ctx->frame_mem_cap)
         return sp_fail(err, SP_TOO_LARGE,
@@ -730,7 +744,7 @@ static int frame_mem_reserve(render_context *ctx, size_t bytes, const atomic_boo
     return rc;
 }
 
-static void frame_mem_release(render_context *ctx, size_t bytes)
+void renderer_mem_release(renderer *ctx, size_t bytes)
 {
     pthread_mutex_lock(&ctx->lock);
     ctx->frame_mem_used -= bytes;
@@ -738,11 +752,12 @@ static void frame_mem_release(render_context *ctx, size_t bytes)
     pthread_mutex_unlock(&ctx->lock);
 }
 
-render_context *render_context_new(int max_threads)
+renderer *renderer_new(int max_threads, const render_driver *driver)
 {
-    render_context *ctx = calloc(1, sizeof *ctx);
+    renderer *ctx = calloc(1, sizeof *ctx);
     if (!ctx)
         return NULL;
+    ctx->driver = *driver;
     ctx->max_threads = max_threads < 1 ? 1 : max_threads;
     ctx->max_work = RENDER_DEFAULT_MAX_WORK;
     if (pthread_mutex_init(&ctx->lock, NULL) != 0) {
@@ -761,21 +776,14 @@ render_context *render_context_new(int max_threads)
         free(ctx);
         return NULL;
     }
-
-    if (fair_gate_init(&ctx->gate, ctx->max_threads) != 0) {
-        pthread_cond_destroy(&ctx->built);
-        pthread_mutex_destroy(&ctx->lock);
-        free(ctx);
-        return NULL;
-    }
-    /* Until render_context_set_budget: a private, unbounded one (tests,
+    /* Until renderer_set_budget: a private, unbounded one (tests,
      * benchmarks). */
     ctx->budget = vcache_new((size_t)-1);
     ctx->own_budget = 1;
-    render_slot *rs = slot_new(ctx->max_threads);
+    render_slot *rs = slot_new(ctx);
     if (!ctx->budget || !rs) {
-        slot_free(rs);
-        render_context_free(ctx);
+        slot_free(ctx, rs);
+        renderer_free(ctx);
         return NULL;
     }
     ctx->nslots = 1;
@@ -786,23 +794,23 @@ render_context *render_context_new(int max_threads)
 /* The budget's reclaim: unused classification entries go. */
 static void reclaim_unused(void *arg)
 {
-    render_context *ctx = arg;
+    renderer *ctx = arg;
     pthread_mutex_lock(&ctx->lock);
     cls_drop_unused(ctx, 0);
     pthread_mutex_unlock(&ctx->lock);
 }
 
-void render_context_set_culling(render_context *ctx, bool on)
+void renderer_set_culling(renderer *ctx, bool on)
 {
     atomic_store(&ctx->no_cull, !on);
 }
 
-void render_context_set_frame_mb(render_context *ctx, size_t mb)
+void renderer_set_frame_mb(renderer *ctx, size_t mb)
 {
     ctx->frame_mem_cap = mb << 20;
 }
 
-void render_context_set_budget(render_context *ctx, vcache *budget, double max_work)
+void renderer_set_budget(renderer *ctx, vcache *budget, double max_work)
 {
     if (ctx->own_budget)
         vcache_free(ctx->budget);
@@ -813,7 +821,7 @@ void render_context_set_budget(render_context *ctx, vcache *budget, double max_w
         ctx->max_work = max_work;
 }
 
-void render_context_free(render_context *ctx)
+void renderer_free(renderer *ctx)
 {
     if (!ctx)
         return;
@@ -825,11 +833,10 @@ void render_context_free(render_context *ctx)
     while (ctx->free_slots) {
         render_slot *rs = ctx->free_slots;
         ctx->free_slots = rs->next_free;
-        slot_free(rs);
+        slot_free(ctx, rs);
     }
     if (ctx->own_budget)
         vcache_free(ctx->budget);
-    fair_gate_destroy(&ctx->gate);
     pthread_cond_destroy(&ctx->mem_freed);
     pthread_cond_destroy(&ctx->built);
     pthread_mutex_destroy(&ctx->lock);
@@ -884,7 +891,7 @@ void render_params_default(render_params *p, const volume *v)
     p->decomp.blocks_per_worker = 1;
 }
 
-static int check_params(const volume *v, const render_params *p, sp_err *err)
+int render_check_params(const volume *v, const render_params *p, sp_err *err)
 {
     const view_params *vw = &p->view;
     const method_params *m = &p->method;
@@ -953,7 +960,7 @@ static void frame_tables(render_slot *rs, const cls_entry *e, const render_param
     tables_range(rs, e, &p->tf, sample_units, 0, TABLE_ENTRIES(shading));
 }
 
-/* The stages on the frame's threads (parallel.h): the tables and
+/* The stages on the frame's threads (renderer.h, render_splat_stages): the tables and
  * footprint stamps, then the final image.  The work is cut into chunks that
  * the threads take in turn from shared counters (a slower core does less):
  * the tables and both footprint profiles, then, once all are filled, the
@@ -971,9 +978,8 @@ static void wait_chunks(atomic_int *done, int n)
             sched_yield();
 }
 
-static void stage_tables(void *arg, int t, int T)
+void render_stage_tables(render_slot *rs, int t, int T)
 {
-    render_slot *rs = arg;
     const int ntab = TABLE_ENTRIES(rs->job.shading), nprof = 2 * FP_PROFILE_ENTRIES;
     const int nchunk = (ntab + nprof + TABLE_CHUNK - 1) / TABLE_CHUNK;
     const int nstamp = (FP_STAMPS + STAMP_CHUNK - 1) / STAMP_CHUNK;
@@ -1005,15 +1011,14 @@ static void stage_tables(void *arg, int t, int T)
     (void)T;
 }
 
-static void stage_final_image(void *arg, int t, int T)
+void render_stage_final_image(render_slot *rs, int t, int T, const render_barrier *sync)
 {
-    render_slot *rs = arg;
-    resample_run(&rs->resample, t, T, &rs->stage_sync);
+    resample_run(&rs->resample, t, T, sync);
     render_post *post = rs->job.post;
     if (!post)
         return;
     /* the image is complete once every thread is past this */
-    pool_barrier_wait(&rs->stage_sync, T);
+    render_barrier_wait(sync, T);
     double t0 = now_ms();
     post->fn(post->arg, t, T);
     if (t == 0) {
@@ -1022,82 +1027,43 @@ static void stage_final_image(void *arg, int t, int T)
     }
 }
 
-/* ---- a frame's turns and what it holds ------------------------------------------ */
+/* ---- what a frame holds ---------------------------------------------------------- */
 
-/* What a frame holds while it runs, released by render_frame: its turn at
- * the gate (fair_gate.h), its pinned classification, its coarse copy. */
-typedef struct frame_turn {
-    render_context *ctx;
-    const atomic_bool *cancel;
-    pthread_t owner;          /* the job thread: only it takes and gives turns */
-    int have_turn;
-    int weight;               /* threads it computes on (fair_gate.h) */
-    double queue_ms;          /* time spent waiting for turns */
-    double first_wait_ms;     /* of which for the first turn */
-    double turn_start_ms;     /* when the turn held began (the quantum) */
-    cls_entry *e;             /* pinned classification, or NULL */
-    volume *lod;              /* a held coarse copy, or NULL */
-    int mpi;                  /* runs across the MPI processes (mpi_frame.h) */
-} frame_turn;
-
-static int frame_cancelled(const frame_turn *ft)
+void render_slot_release(renderer *ctx, render_slot *rs)
 {
-    return ft->cancel && atomic_load_explicit(ft->cancel, memory_order_relaxed);
+    if (rs->e)
+        cls_unpin(ctx, rs->e);
+    rs->e = NULL;
+    vcache_release(ctx->budget, rs->lod);
+    rs->lod = NULL;
 }
 
-/* Takes the frame's first turn: after classification (which other frames
- * may share) and before the splatting or resampling. */
-static int frame_take_turn(frame_turn *ft, sp_err *err)
+void *render_slot_driver(render_slot *rs)
 {
-    if (!fair_gate_enter(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
-                         &ft->turn_start_ms))
-        return sp_fail(err, RENDER_CANCELLED, "render cancelled");
-    ft->have_turn = 1;
-    ft->first_wait_ms = ft->queue_ms;
-    return 0;
+    return rs->driver;
 }
 
-/* A unit boundary (splat_frame.unit): stop if the client left; on the job
- * thread, let a waiting frame have a turn. */
-static int frame_unit(void *arg)
+void render_slot_set_post(render_slot *rs, render_post *post)
 {
-    frame_turn *ft = arg;
-    if (frame_cancelled(ft))
-        return 1;
-    /* A frame across MPI processes holds the MPI frame lock throughout:
-     * the fair-turn quantum applies between the frames of one process
-     * only, never midway through a frame the other ranks take part in. */
-    if (ft->mpi || !ft->have_turn || !pthread_equal(pthread_self(), ft->owner))
-        return 0;
-    if (!fair_gate_yield(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
-                         &ft->turn_start_ms)) {
-        ft->have_turn = 0;
-        return 1;
-    }
-    return 0;
+    rs->job.post = post;
+    rs->job.post_ran = false;
 }
 
-static void frame_release(frame_turn *ft)
+bool render_slot_post_ran(const render_slot *rs)
 {
-    if (ft->have_turn)
-        fair_gate_leave(&ft->ctx->gate, ft->weight);
-    ft->have_turn = 0;
-    if (ft->e)
-        cls_unpin(ft->ctx, ft->e);
-    ft->e = NULL;
-    vcache_release(ft->ctx->budget, ft->lod);
-    ft->lod = NULL;
+    return rs->job.post_ran;
 }
 
 /* ---- SPLAT ----------------------------------------------------------------------- */
 
 /* The coarse copy of v at a level of detail: shared by every frame through
- * the volume cache (so it counts in the memory budget), held by ft. */
-static int lod_volume(frame_turn *ft, const volume *v, int level, const volume **out, sp_err *err)
+ * the volume cache (so it counts in the memory budget), held by the slot. */
+static int lod_volume(renderer *ctx, render_slot *rs, const volume *v, int level,
+                      render_lod_range sub_range, const volume **out, sp_err *err)
 {
     char key[64];
     snprintf(key, sizeof key, "lod|%llu|%d", (unsigned long long)v->id, level);
-    vcache *vc = ft->ctx->budget;
+    vcache *vc = ctx->budget;
     volume *l = vcache_get(vc, key);
     if (!l) {
         int rc = vcache_admit(vc, v->bytes >> (3 * level), err);
@@ -1108,14 +1074,14 @@ static int lod_volume(frame_turn *ft, const volume *v, int level, const volume *
             return sp_fail(err, SP_TOO_LARGE, "not enough memory for a coarse copy of the volume");
         /* A rank's slab: the whole coarse copy's range, as rank 0 has it
          * (its classification's colour and opacity scale). */
-        if (l->sub && !mpi_frame_lod_range(level, &l->min, &l->max)) {
+        if (l->sub && !(sub_range && sub_range(level, &l->min, &l->max))) {
             volume_free(l);
             return sp_fail(err, SP_INTERNAL, "no range of the coarse copy from rank 0");
         }
         if ((rc = vcache_put(vc, key, &l, err)))
             return rc;
     }
-    ft->lod = l;
+    rs->lod = l;
     *out = l;
     return 0;
 }
@@ -1123,9 +1089,9 @@ static int lod_volume(frame_turn *ft, const volume *v, int level, const volume *
 /* Splats v, or its coarse copy at QUALITY's level of detail.  The camera
  * vx is always that of the full volume; coarse voxel G sits at fine grid
  * position k G + (k - 1) / 2, k = 2^level. */
-static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const render_params *p,
-                        const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
-                        sp_err *err)
+int render_splat_level(renderer *ctx, render_slot *rs, const volume *v, const render_params *p,
+                       render_lod_range sub_range, int *level_out, const volume **lv_out,
+                       sp_err *err)
 {
     int level = lod_level(p->method.quality, v), rc;
     const double lk = (double)(1 << level), shift = 0.5 * (lk - 1);
@@ -1134,7 +1100,7 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
     double spacing[3] = {p->view.spacing[0], p->view.spacing[1], p->view.spacing[2]};
     clip_params clip = p->clip;
     if (level > 0) {
-        if ((rc = lod_volume(ft, v, level, &lv, err)))
+        if ((rc = lod_volume(ctx, rs, v, level, sub_range, &lv, err)))
             return rc;
         for (int a = 0; a < 3; a++)
             spacing[a] = p->view.spacing[a] * lk;
@@ -1143,33 +1109,53 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         for (int a = 0; a < 3; a++)
             clip.n[a] = p->clip.n[a] * lk;
     }
-    /* Rank 0 sends the coarse copy's range with the frame's plan (a rank
-     * holding a slab cannot compute it). */
-    if (ft->mpi && mpi_frame_rank() == 0)
-        mpi_frame_note_lod(level, lv->min, lv->max);
+    rs->splat.level = level;
+    rs->splat.lk = lk;
+    rs->splat.shift = shift;
+    rs->splat.lv = lv;
+    memcpy(rs->splat.spacing, spacing, sizeof spacing);
+    rs->splat.clip = clip;
+    /* In the whole volume's grid (a sub-volume is a slab of it: volume.h),
+     * as every slice the frame names. */
+    rs->splat.nfull[0] = v->sub ? v->full[0] : v->nx;
+    rs->splat.nfull[1] = v->sub ? v->full[1] : v->ny;
+    rs->splat.nfull[2] = v->sub ? v->full[2] : v->nz;
+    *level_out = level;
+    *lv_out = lv;
+    return 0;
+}
+
+int render_splat_classify(renderer *ctx, render_slot *rs, const render_params *p,
+                          const view_xform *vx, render_stats *st, sp_err *err)
+{
     cls_entry *e;
     double t_cls = now_ms();
-    if ((rc = classification(ft->ctx, lv, spacing, &p->tf, vx->unit, &e, err)))
+    int rc = classification(ctx, rs->splat.lv, rs->splat.spacing, &p->tf, vx->unit, &e, err);
+    if (rc)
         return rc;
-    ft->e = e;
-    double slice_dist;
-    int axis = view_major_axis(vx, &slice_dist);
-    if ((rc = entry_list(ft->ctx, e, axis, err)))
+    rs->e = e;
+    int axis = view_major_axis(vx, &rs->splat.slice_dist);
+    rs->splat.axis = axis;
+    if ((rc = entry_list(ctx, e, axis, err)))
         return rc;
     if (st) {
         st->classify_ms += now_ms() - t_cls;
         st->sheet_axis = axis;
     }
-    if ((rc = frame_take_turn(ft, err)))
-        return rc;
-    /* The pool threads start spinning for this frame now that it computes
-     * (not while it waited for its turn), overlapping their wake-up with
-     * the set-up below. */
-    if (p->decomp.workers > 1)
-        par_prewake(rs->par);
-    par_set_mpi(rs->par, ft->mpi);
-    const double sample_units = lk * slice_dist / vx->unit;
-    /* the tables are filled on the frame's threads (stage_tables) */
+    return 0;
+}
+
+int render_splat_frame(renderer *ctx, render_slot *rs, const render_params *p,
+                       const view_xform *vx, int (*unit)(void *), void *unit_arg,
+                       const splat_frame **f_out, const int **n, sp_err *err)
+{
+    const cls_entry *e = rs->e;
+    const int axis = rs->splat.axis, level = rs->splat.level;
+    const double lk = rs->splat.lk, shift = rs->splat.shift;
+    const clip_params clip = rs->splat.clip;
+    int rc;
+    rs->splat.sample_units = lk * rs->splat.slice_dist / vx->unit;
+    /* the tables are filled on the frame's threads (render_stage_tables) */
     if (p->shade.on)
         shade_prepare(rs->shade, &p->shade, vx);
 
@@ -1218,8 +1204,7 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
     f.alpha_end = rs->alpha_half;
     /* In the whole volume's grid at the level (a sub-volume is a slab of
      * it: volume.h), as every slice the frame names. */
-    const int nfull[3] = {v->sub ? v->full[0] : v->nx, v->sub ? v->full[1] : v->ny,
-                          v->sub ? v->full[2] : v->nz};
+    const int *nfull = rs->splat.nfull;
     f.end_lo = 0;
     f.end_hi = (nfull[axis] + (1 << level) - 1) / (1 << level) - 1;
     f.lit = p->shade.on ? (const float(*)[2])rs->shade->lit : NULL;
@@ -1236,36 +1221,38 @@ static int render_splat(render_slot *rs, frame_turn *ft, const volume *v, const 
         f.dom_lo[a] = (0 - shift) / lk;
         f.dom_hi[a] = (nfull[a] - 1 - shift) / lk;
     }
-    f.ert_alpha = atomic_load_explicit(&ft->ctx->no_cull, memory_order_relaxed) ? NO_ERT_ALPHA
+    f.ert_alpha = atomic_load_explicit(&ctx->no_cull, memory_order_relaxed) ? NO_ERT_ALPHA
                                                                                  : ERT_ALPHA;
-    f.unit = frame_unit;
-    f.unit_arg = ft;
+    f.unit = unit;
+    f.unit_arg = unit_arg;
+    rs->splat.r = r;
+    rs->splat.f = f;
+    *f_out = &rs->splat.f;
+    *n = e->key.grid.n;
+    return 0;
+}
 
-    /* One frame driver for every P (server/parallel/parallel.c): the
-     * blocks of the plan (assign.h), splatted front to back on the frame's
-     * threads, P = 1 on this thread alone, and composited in visibility
-     * order into the window. */
-    double t_par = now_ms();
-    par_window pw;
-    if ((rc = par_begin(rs->par, &f, e->key.grid.n, &p->decomp, p->cancel, &pw, err)) ||
-        (rc = resample_prepare(&rs->resample, pw.px, pw.x0, pw.y0, pw.w, pw.h, r, p->view.width,
-                               p->view.height, p->method.background, out, pw.threads, err)))
+int render_splat_stages(render_slot *rs, const float *win, int x0, int y0, int w, int h,
+                        int threads, const render_params *p, uint8_t *out, sp_err *err)
+{
+    int rc = resample_prepare(&rs->resample, win, x0, y0, w, h, rs->splat.r, p->view.width,
+                              p->view.height, p->method.background, out, threads, err);
+    if (rc)
         return rc;
-    rs->job.e = e;
+    rs->job.e = rs->e;
     rs->job.tf = &p->tf;
-    rs->job.sample_units = sample_units;
+    rs->job.sample_units = rs->splat.sample_units;
     rs->job.shading = p->shade.on;
     atomic_store_explicit(&rs->job.next_chunk[0], 0, memory_order_relaxed);
     atomic_store_explicit(&rs->job.next_chunk[1], 0, memory_order_relaxed);
     atomic_store_explicit(&rs->job.done_chunk[0], 0, memory_order_relaxed);
     atomic_store_explicit(&rs->job.done_chunk[1], 0, memory_order_relaxed);
-    const par_stages stages = {stage_tables, stage_final_image, rs};
-    if ((rc = par_run(rs->par, &stages, st, err)))
-        return rc;
-    footprint_finish(&rs->fp);
-    if (st)
-        st->setup_ms += t_par - t_start;
     return 0;
+}
+
+void render_splat_finish(render_slot *rs)
+{
+    footprint_finish(&rs->fp);
 }
 
 /* ---- SLICE ----------------------------------------------------------------------- */
@@ -1309,24 +1296,24 @@ static double slice_samples_per_ray(const view_xform *vx, const int n[3], const 
     return sqrt(d2) / (step > 0 ? step : 1) + 1;
 }
 
-static int render_slice(render_slot *rs, frame_turn *ft, const volume *v, const render_params *p,
-                        const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
-                        sp_err *err)
+int render_slice_classify(renderer *ctx, render_slot *rs, const volume *v, const render_params *p,
+                          const view_xform *vx, sp_err *err)
 {
     cls_entry *e;
-    int rc = classification(ft->ctx, v, p->view.spacing, &p->tf, vx->unit, &e, err);
+    int rc = classification(ctx, v, p->view.spacing, &p->tf, vx->unit, &e, err);
     if (rc)
         return rc;
-    ft->e = e;
-    if ((rc = entry_cells(ft->ctx, e, err)))
-        return rc;
-    double t_cls = now_ms();
-    if (st)
-        st->classify_ms = t_cls - t_start;
-    if ((rc = frame_take_turn(ft, err)))
-        return rc;
+    rs->e = e;
+    return entry_cells(ctx, e, err);
+}
+
+int render_slice_run(render_slot *rs, const volume *v, const render_params *p,
+                     const view_xform *vx, int (*unit_fn)(void *), void *unit_arg,
+                     uint8_t *out, render_stats *st, double t_cls, sp_err *err)
+{
+    int rc;
     slice_input in;
-    slice_setup(rs, e, p, vx, 1, &in);
+    slice_setup(rs, rs->e, p, vx, 1, &in);
     size_t npx = (size_t)p->view.width * p->view.height;
     if (growbuf_fit(&rs->slice_img, &rs->slice_cap, npx * 4))
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a %dx%d frame", p->view.width,
@@ -1337,7 +1324,7 @@ static int render_slice(render_slot *rs, frame_turn *ft, const volume *v, const 
     size_t unit = (size_t)(SLICE_UNIT_SAMPLES / per_ray);
     unit = unit < 16 ? 16 : unit;
     for (size_t i = 0; i < npx; i += unit) {
-        if (frame_unit(ft))
+        if (unit_fn(unit_arg))
             return sp_fail(err, RENDER_CANCELLED, "render cancelled");
         slice_render_pixels(&in, rs->slice_img, i, i + unit < npx ? i + unit : npx);
     }
@@ -1403,109 +1390,6 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
     return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float));
 }
 
-int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,
-                 render_stats *st, sp_err *err)
-{
-    return render_frame_post(ctx, v, p, out, NULL, st, err);
-}
-
-int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
-                      uint8_t *out, render_post *post, render_stats *st, sp_err *err)
-{
-    int rc = check_params(v, p, err);
-    if (rc)
-        return rc;
-    if (!ctx || !out)
-        return sp_fail(err, SP_INTERNAL, "render: no context or output");
-    double work = render_frame_work(v, p);
-    if (work > ctx->max_work)
-        return sp_fail(err, SP_TOO_LARGE,
-                       "frame would cost %.3g pixel samples, over the limit of %.3g "
-                       "(--max-frame-work); lower SIZE or QUALITY",
-                       work, ctx->max_work);
-    /* Frames in flight hold their workspaces at once, waiting for turns
-     * included: their sum is bounded (--frame-mb). */
-    size_t mem = render_frame_bytes(v, p);
-    double mem_wait_ms = 0;
-    if ((rc = frame_mem_reserve(ctx, mem, p->cancel, &mem_wait_ms, err)))
-        return rc;
-    render_slot *rs = slot_take(ctx, p->cancel, &mem_wait_ms);
-    if (!rs) {
-        frame_mem_release(ctx, mem);
-        if (p->cancel && atomic_load(p->cancel))
-            return sp_fail(err, RENDER_CANCELLED, "render cancelled");
-        return sp_fail(err, SP_TOO_LARGE, "out of memory for a frame");
-    }
-    rs->frame_bytes = mem;
-    atomic_fetch_add(&ctx->frames_running, 1);
-    render_stats local;
-    memset(&local, 0, sizeof local);
-    local.sheet_axis = -1;
-    frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self(),
-                     .weight = p->method.renderer == RENDERER_SPLAT ? p->decomp.workers : 1};
-    double t0 = now_ms();
-    /* SPLAT frames run on every MPI process: rank 0 sends the order, the
-     * others are here because they received it (mpi_frame_serve). */
-    if (p->method.renderer == RENDERER_SPLAT && mpi_frame_on()) {
-        ft.mpi = 1;
-        if (mpi_frame_rank() == 0)
-            rc = mpi_frame_order(v, p, err);
-    }
-    view_xform vx;
-    int nfull[3];
-    volume_full_dims(v, nfull); /* the camera is the whole volume's */
-    view_setup(&vx, &p->view, nfull[0], nfull[1], nfull[2]);
-    /* The clip face is drawn on the finished frame (clip_face.h), so then
-     * the frame is encoded after it, not in the parallel stage. */
-    rs->job.post = p->clip.on && p->clip.ramp_on ? NULL : post;
-    rs->job.post_ran = false;
-    if (post)
-        post->ms = 0;
-    if (rc) {
-        /* the order did not go out: nothing was rendered */
-    } else if (p->method.renderer == RENDERER_SLICE) {
-        rc = render_slice(rs, &ft, v, p, &vx, out, &local, t0, err);
-    } else {
-        rc = render_splat(rs, &ft, v, p, &vx, out, &local, t0, err);
-        local.setup_ms -= local.classify_ms;
-    }
-    /* CLIP ... RAMP: the grey cut face (on the image rank 0 sends; another
-     * rank's output is not used, and it may hold only a slab) */
-    if (!rc && !(ft.mpi && mpi_frame_rank() != 0))
-        clip_face_apply(&vx, v, &p->clip, p->method.background, out);
-    /* SLICE, or a clip face drawn on the finished frame: the post work
-     * runs here, on the job thread, still holding
-     * the frame's turn. */
-    if (rc == 0 && post && !rs->job.post_ran) {
-        double tp = now_ms();
-        post->fn(post->arg, 0, 1);
-        post->ms = now_ms() - tp;
-    } else if (post && rs->job.post_ran) {
-        /* par_run counted the `after` stage, the post work included */
-        local.final_composite_ms -= post->ms;
-        if (local.final_composite_ms < 0)
-            local.final_composite_ms = 0;
-    }
-    rs->job.post = NULL;
-    if (ft.mpi)
-        mpi_frame_end();
-    frame_release(&ft);
-    slot_give_back(ctx, rs);
-    frame_mem_release(ctx, mem);
-    atomic_fetch_sub(&ctx->frames_running, 1);
-    /* The work only: turns waited for are queue time (the first turn is
-     * taken at the end of the set-up, the others during the splatting). */
-    local.queue_ms = ft.queue_ms + mem_wait_ms;
-    local.total_ms = now_ms() - t0 - ft.queue_ms - (post ? post->ms : 0);
-    local.setup_ms -= ft.first_wait_ms;
-    local.splat_ms -= ft.queue_ms - ft.first_wait_ms;
-    if (local.splat_ms < 0)
-        local.splat_ms = 0;
-    if (st)
-        *st = local;
-    return rc;
-}
-
 /* Trilinear interpolation of the valid values around grid point g. */
 static float probe_value(const volume *v, const double g[3])
 {
@@ -1554,10 +1438,10 @@ static float probe_value(const volume *v, const double g[3])
     return NAN;
 }
 
-int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
+int renderer_probe(renderer *ctx, const volume *v, const render_params *p, int px, int py,
                  probe_result *out, sp_err *err)
 {
-    int rc = check_params(v, p, err);
+    int rc = render_check_params(v, p, err);
     if (rc)
         return rc;
     if (px < 0 || py < 0 || px >= p->view.width || py >= p->view.height)
@@ -1614,7 +1498,7 @@ int render_probe(render_context *ctx, const volume *v, const render_params *p, i
     return 0;
 }
 
-void render_context_forget_volume(render_context *ctx, uint64_t vol_id)
+void renderer_forget_volume(renderer *ctx, uint64_t vol_id)
 {
     pthread_mutex_lock(&ctx->lock);
     for (int k = ctx->ncls - 1; k >= 0; k--) {
@@ -1625,25 +1509,38 @@ void render_context_forget_volume(render_context *ctx, uint64_t vol_id)
     pthread_mutex_unlock(&ctx->lock);
 }
 
-int render_frames_running(render_context *ctx)
-{
-    return atomic_load(&ctx->frames_running);
-}
-
-void render_wake_waiters(render_context *ctx)
+void renderer_wake_waiters(renderer *ctx)
 {
     pthread_mutex_lock(&ctx->lock);
     for (slot_waiter *w = ctx->slot_head; w; w = w->next)
         pthread_cond_signal(&w->wake);
     pthread_cond_broadcast(&ctx->mem_freed);
     pthread_mutex_unlock(&ctx->lock);
-    fair_gate_wake_all(&ctx->gate);
 }
 
-int render_workspaces(render_context *ctx)
+int renderer_workspaces(renderer *ctx)
 {
     pthread_mutex_lock(&ctx->lock);
     int n = ctx->nslots;
     pthread_mutex_unlock(&ctx->lock);
     return n;
+}
+
+double renderer_max_work(const renderer *ctx)
+{
+    return ctx->max_work;
+}
+
+render_slot *renderer_slot_take(renderer *ctx, const atomic_bool *cancel, size_t frame_bytes,
+                                double *waited_ms)
+{
+    render_slot *rs = slot_take(ctx, cancel, waited_ms);
+    if (rs)
+        rs->frame_bytes = frame_bytes;
+    return rs;
+}
+
+void renderer_slot_give_back(renderer *ctx, render_slot *rs)
+{
+    slot_give_back(ctx, rs);
 }

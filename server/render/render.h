@@ -1,6 +1,8 @@
 /* The renderer's public face: render parameters (a copy of a session's view
- * and classification state), the long-lived render context (classification
- * cache, worker pool), and the calls RENDER, SAVE and PROBE use.
+ * and classification state), what a frame costs, and PROBE's result.  The
+ * render context and the frame entry (render_frame) are the frame
+ * driver's, server/parallel/render_frame.h; the renderer's pieces it puts
+ * together are in renderer.h.
  *
  * Conventions (docs/protocol.md): orthographic camera aimed at the
  * volume centre; VIEW 0 0 looks along +y with +x right and +z up; azimuth
@@ -19,7 +21,7 @@
 #include "server/data/volume.h"
 #include "server/render/params.h"
 #include "server/render/stats.h"
-#include "server/parallel/workers.h"
+#include "server/render/frame_threads.h"
 #include "shared/error.h"
 
 /* A frame's parameters: one struct per concern (params.h), so that a
@@ -35,28 +37,12 @@ typedef struct render_params {
                                          NULL = never */
 } render_params;
 
-typedef struct render_context render_context;
-struct vcache;
-
 /* The default per-frame work limit (render_frame_work): about 20 s of one
  * core on the SLICE reference, under a second of splatting. */
 #define RENDER_DEFAULT_MAX_WORK 1e9
 /* The default bound on the workspaces of all frames in flight, MiB. */
 #define RENDER_DEFAULT_FRAME_MB 1024
 
-/* max_threads: the pool size cap (--threads); also how many frames compute
- * at once (fair_gate.h).  Frames from several threads run concurrently,
- * each in a workspace of its own, sharing the classification cache. */
-render_context *render_context_new(int max_threads);
-void render_context_free(render_context *ctx);
-/* Counts the classification arrays and coarse copies in budget's memory
- * budget (vcache_charge), and sets the per-frame work limit (<= 0: keep).
- * Without it a context uses a private unbounded budget. */
-void render_context_set_budget(render_context *ctx, struct vcache *budget, double max_work);
-
-/* Bounds the workspaces (render_frame_bytes) of all frames in flight:
- * a frame waits until its own fits beside the others (--frame-mb). */
-void render_context_set_frame_mb(render_context *ctx, size_t mb);
 /* The memory a frame works in, estimated from its parameters: its output
  * buffers and the renderer's (SLICE's float image; the splatter's
  * accumulation, sub-images and sheets at the splat image's size). */
@@ -68,60 +54,26 @@ size_t render_frame_bytes(const volume *v, const render_params *p);
  * over the limit. */
 double render_frame_work(const volume *v, const render_params *p);
 
-/* Occlusion culling and early ray termination of the splatter (splat.h,
- * splat_block), on by default.  Off, no pixel is ever closed and every
- * voxel is splatted: the reference the culled images are measured
- * against (tests, benchmarks; no protocol command sets it). */
-void render_context_set_culling(render_context *ctx, bool on);
-
-/* Frames being rendered now, waiting for turns included (STATS). */
-/* Drops the unused classification entries of volume vol_id, which its
- * holder has freed (an MPI rank's replaced slabs: mpi_data.h); the cache
- * would otherwise keep a few such entries until newer ones push them out. */
-void render_context_forget_volume(render_context *ctx, uint64_t vol_id);
-int render_frames_running(render_context *ctx);
-/* A frame was cancelled: frames waiting for a turn, a workspace or its
- * memory look at their cancel flags now. */
-void render_wake_waiters(render_context *ctx);
-
-/* Frame workspaces that exist now (in use or kept idle). */
-int render_workspaces(render_context *ctx);
-
 /* Fills p with the defaults for volume v (VIEW 0 0, ZOOM 1, 512x512, gray
  * colour band and a ramp alpha band over [v->min, v->max], shading on with
  * two lights on opposite sides, SPLAT, GAUSS, quality 1, spacing from v). */
 void render_params_default(render_params *p, const volume *v);
 
-/* Renders v into out (width*height*4 bytes, rows top first: r g b a, with
- * the background already composited into r g b and a = accumulated
- * opacity).  Thread-safe: frames on different threads run at once and
- * take turns at unit boundaries (fair_gate.h).  Errors: 400 bad params,
- * 413 too large (image, work limit, memory budget), 500, RENDER_CANCELLED. */
-int render_frame(render_context *ctx, const volume *v, const render_params *p,
-                 uint8_t *out, render_stats *st, sp_err *err);
-
 /* Work on the finished image that runs on the frame's own threads while
- * the frame still holds its turn (fair_gate.h): the frame encoding
+ * the frame still holds its turn (server/parallel/fair_gate.h): the frame encoding
  * (server/daemon/encode.h; docs/daemon.md, "The remote path").  fn(arg, thread,
  * nthreads) is called on each of the frame's threads (one for WORKERS 1 or
  * SLICE) once `out` is complete, only when the frame succeeded; its time is
- * ms (thread 0's), not part of the frame's render time. */
+ * ms (thread 0's), not part of the frame's render time (render_frame_post,
+ * server/parallel/render_frame.h). */
 typedef struct render_post {
-    worker_task fn;
+    render_task fn;
     void *arg;
     double ms;                /* out */
 } render_post;
 
-/* render_frame, then post (may be NULL) on the frame's threads. */
-int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
-                      uint8_t *out, render_post *post, render_stats *st, sp_err *err);
-
+/* PROBE's answer (render_probe, server/parallel/render_frame.h): grid coordinates
+ * and the data value there. */
 typedef struct probe_result { double x, y, z; float value; } probe_result;
-
-/* The data value where pixel (px, py)'s ray first passes 0.5 accumulated
- * opacity, with its grid coordinates.  404 if it never does; 400 if the
- * pixel is outside the image. */
-int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
-                 probe_result *out, sp_err *err);
 
 #endif

@@ -348,7 +348,7 @@ static int next_band(resample_buffers *b, int pass, int n, int nthreads, int *y0
     return 1;
 }
 
-void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *sync)
+void resample_run(resample_buffers *b, int thread, int nthreads, const render_barrier *sync)
 {
     const resample_job *j = &b->job;
     int y0, y1;
@@ -364,7 +364,7 @@ void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *s
         while (next_band(b, 0, j->wh + 3, nthreads, &y0, &y1))
             upsample_display_rows(b, y0, y1, row);
         if (nthreads > 1)
-            pool_barrier_wait(sync, nthreads);
+            render_barrier_wait(sync, nthreads);
         while (next_band(b, 1, j->H, nthreads, &y0, &y1))
             upsample_output_rows(b, y0, y1);
     }

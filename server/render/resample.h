@@ -14,7 +14,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "server/parallel/workers.h"
+#include "server/render/frame_threads.h"
 #include "shared/error.h"
 
 /* The image being resampled (set by resample_prepare). */
@@ -56,8 +56,8 @@ int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, 
                        double r, int W, int H, const double background[3], uint8_t *out,
                        sp_err *err);
 
-/* The same on several threads (the render pool, docs/design.md, "One frame", step
- * 4): resample_prepare (one thread: memory and filter taps), then
+/* The same on several threads (the frame's threads, docs/design.md, "One
+ * frame", step 4): resample_prepare (one thread: memory and filter taps), then
  * resample_run on each of nthreads threads, which take bands of
  * RESAMPLE_BAND_ROWS rows in turn (a slower core takes fewer).
  * Upsampling has two passes (the window's rows interpolated horizontally,
@@ -68,6 +68,6 @@ int resample_to_output(resample_buffers *b, const float *win, int wx0, int wy0, 
 int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
                      double r, int W, int H, const double background[3], uint8_t *out,
                      int nthreads, sp_err *err);
-void resample_run(resample_buffers *b, int thread, int nthreads, pool_barrier *sync);
+void resample_run(resample_buffers *b, int thread, int nthreads, const render_barrier *sync);
 
 #endif

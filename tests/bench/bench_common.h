@@ -19,6 +19,7 @@
 #include <string.h>
 #include <volpack.h>
 
+#include "server/parallel/render_frame.h"
 #include "server/render/render.h"
 #include "shared/timing.h"
 

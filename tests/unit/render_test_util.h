@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "server/parallel/render_frame.h"
 #include "server/render/render.h"
 
 /* Parameters for tests: image size, white colour band and a two-point

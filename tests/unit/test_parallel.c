@@ -33,6 +33,7 @@
 #include "server/render/resample.h"
 #include "server/parallel/tiles.h"
 #include "server/parallel/transport.h"
+#include "server/parallel/workers.h"
 #include "server/data/vcache.h"
 #include "shared/timing.h"
 
@@ -832,13 +833,13 @@ static void test_repeat_bit_for_bit(void **state)
 
 typedef struct resample_task_arg {
     resample_buffers *b;
-    pool_barrier *sync;
+    render_barrier sync;
 } resample_task_arg;
 
 static void resample_task(void *arg, int thread, int nthreads)
 {
     resample_task_arg *a = arg;
-    resample_run(a->b, thread, nthreads, a->sync);
+    resample_run(a->b, thread, nthreads, &a->sync);
 }
 
 /* Upsampling (r < 1), the same grid (r = 1) and box downsampling (r > 1)
@@ -883,7 +884,7 @@ static void test_resample_threads(void **state)
                 assert_int_equal(resample_prepare(&many, win, org[oi][0], org[oi][1], WW, WH,
                                                   rs[ri], OW, OH, bg, par, n, &err),
                                  0);
-                resample_task_arg a = {&many, &sync};
+                resample_task_arg a = {&many, pool_barrier_for_render(&sync)};
                 worker_pool_run(pool, n, resample_task, &a);
                 assert_memory_equal(ref, par, (size_t)OW * OH * 4);
                 compared++;
