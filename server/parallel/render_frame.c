@@ -1,7 +1,7 @@
 /* The frame entry: a frame put together from the renderer's pieces
  * (server/render/renderer.h) and the parallel wing's, the fair turns
  * (fair_gate.c), the parallel driver (parallel.c) and the MPI frame order
- * (mpi_frame.c).  See docs/parallel.md, "The frame driver". */
+ * (mpi_frame.c).  See docs/parallel.md, "The frame entry". */
 #include "server/parallel/render_frame.h"
 
 #include <pthread.h>

@@ -1,5 +1,5 @@
 /* The frame entry (docs/design.md, "One frame", step 4; docs/parallel.md,
- * "The frame driver"): the long-lived render context and render_frame,
+ * "The frame entry"): the long-lived render context and render_frame,
  * which puts a frame together from the renderer's pieces
  * (server/render/renderer.h) and the parallel wing's: a fair turn
  * (fair_gate.h), SLICE on the job thread or the splatting on the frame's

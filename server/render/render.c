@@ -1439,7 +1439,7 @@ static float probe_value(const volume *v, const double g[3])
 }
 
 int renderer_probe(renderer *ctx, const volume *v, const render_params *p, int px, int py,
-                 probe_result *out, sp_err *err)
+                   probe_result *out, sp_err *err)
 {
     int rc = render_check_params(v, p, err);
     if (rc)
