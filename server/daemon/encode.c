@@ -10,6 +10,7 @@
 
 #include "proto/frame.h"
 #include "server/data/vcache.h"
+#include "server/parallel/render_frame.h"
 #include "shared/timing.h"
 
 /* ---- parallel zlib ------------------------------------------------------- */

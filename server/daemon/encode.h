@@ -25,7 +25,6 @@
 #include <stdint.h>
 
 #include "server/render/render.h"
-#include "server/parallel/render_frame.h"
 #include "server/parallel/workers.h"
 #include "shared/error.h"
 

@@ -22,6 +22,7 @@
 #include "server/daemon/net.h"
 #include "server/daemon/prefetch.h"
 #include "server/parallel/render_frame.h"
+#include "server/render/render.h"
 #include "server/daemon/server.h"
 #include "server/parallel/mpi_frame.h"
 #include "server/parallel/transport_mpi.h"

@@ -12,6 +12,7 @@
 #include "server/daemon/jobs.h"
 #include "server/daemon/prefetch.h"
 #include "server/parallel/render_frame.h"
+#include "server/render/render.h"
 #include "server/data/series.h"
 #include "server/data/vcache.h"
 #include "shared/timing.h"

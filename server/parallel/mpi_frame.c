@@ -6,6 +6,7 @@
 
 #include "server/parallel/mpi_data.h"
 #include "server/parallel/mpi_watch.h"
+#include "server/parallel/render_frame.h"
 #include "server/parallel/transport_mpi.h"
 
 #ifdef SPLATD_HAVE_MPI

@@ -34,7 +34,6 @@
 #include "server/data/volume.h"
 #include "server/parallel/mpi_watch.h"
 #include "server/parallel/transport.h"
-#include "server/parallel/render_frame.h"
 #include "server/render/render.h"
 #include "shared/error.h"
 

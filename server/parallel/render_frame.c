@@ -18,13 +18,37 @@
 #include "server/render/view.h"
 #include "shared/timing.h"
 
-struct render_context {
-    renderer *r;              /* classification cache, workspaces, their memory */
+/* ---- the driver's part of a context and of a workspace -------------------------- */
+
+/* Made with each render context (render_driver). */
+typedef struct frame_context {
     fair_gate gate;           /* turns among the frames in flight */
     atomic_int frames_running; /* frames inside render_frame (STATS) */
-};
+} frame_context;
 
-/* ---- the driver's part of a workspace ------------------------------------------ */
+static void *context_new(int max_threads)
+{
+    frame_context *fc = calloc(1, sizeof *fc);
+    if (fc && fair_gate_init(&fc->gate, max_threads) != 0) {
+        free(fc);
+        return NULL;
+    }
+    return fc;
+}
+
+static void context_free(void *state)
+{
+    frame_context *fc = state;
+    if (!fc)
+        return;
+    fair_gate_destroy(&fc->gate);
+    free(fc);
+}
+
+static frame_context *frame_context_of(render_context *ctx)
+{
+    return render_context_driver(ctx);
+}
 
 /* Made with each of the renderer's workspaces (render_driver): the
  * parallel driver and its pool, and the barrier the renderer's stages
@@ -83,6 +107,7 @@ static void stage_after(void *arg, int t, int T)
  * workspace (render_slot_release). */
 typedef struct frame_turn {
     render_context *ctx;
+    frame_context *fc;        /* its gate */
     const atomic_bool *cancel;
     pthread_t owner;          /* the job thread: only it takes and gives turns */
     int have_turn;
@@ -102,7 +127,7 @@ static int frame_cancelled(const frame_turn *ft)
  * may share) and before the splatting or resampling. */
 static int frame_take_turn(frame_turn *ft, sp_err *err)
 {
-    if (!fair_gate_enter(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
+    if (!fair_gate_enter(&ft->fc->gate, ft->weight, ft->cancel, &ft->queue_ms,
                          &ft->turn_start_ms))
         return sp_fail(err, RENDER_CANCELLED, "render cancelled");
     ft->have_turn = 1;
@@ -122,7 +147,7 @@ static int frame_unit(void *arg)
      * only, never midway through a frame the other ranks take part in. */
     if (ft->mpi || !ft->have_turn || !pthread_equal(pthread_self(), ft->owner))
         return 0;
-    if (!fair_gate_yield(&ft->ctx->gate, ft->weight, ft->cancel, &ft->queue_ms,
+    if (!fair_gate_yield(&ft->fc->gate, ft->weight, ft->cancel, &ft->queue_ms,
                          &ft->turn_start_ms)) {
         ft->have_turn = 0;
         return 1;
@@ -133,7 +158,7 @@ static int frame_unit(void *arg)
 static void frame_release(frame_turn *ft)
 {
     if (ft->have_turn)
-        fair_gate_leave(&ft->ctx->gate, ft->weight);
+        fair_gate_leave(&ft->fc->gate, ft->weight);
     ft->have_turn = 0;
 }
 
@@ -145,7 +170,7 @@ static int frame_splat(render_slot *rs, frame_turn *ft, const volume *v, const r
                        const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
                        sp_err *err)
 {
-    renderer *r = ft->ctx->r;
+    render_context *r = ft->ctx;
     frame_workspace *ws = render_slot_driver(rs);
     int level, rc;
     const volume *lv;
@@ -195,7 +220,7 @@ static int frame_slice(render_slot *rs, frame_turn *ft, const volume *v, const r
                        const view_xform *vx, uint8_t *out, render_stats *st, double t_start,
                        sp_err *err)
 {
-    int rc = render_slice_classify(ft->ctx->r, rs, v, p, vx, err);
+    int rc = render_slice_classify(ft->ctx, rs, v, p, vx, err);
     if (rc)
         return rc;
     double t_cls = now_ms();
@@ -210,72 +235,20 @@ static int frame_slice(render_slot *rs, frame_turn *ft, const volume *v, const r
 
 render_context *render_context_new(int max_threads)
 {
-    render_context *ctx = calloc(1, sizeof *ctx);
-    if (!ctx)
-        return NULL;
-    static const render_driver driver = {workspace_new, workspace_free};
-    ctx->r = renderer_new(max_threads, &driver);
-    if (!ctx->r) {
-        free(ctx);
-        return NULL;
-    }
-    if (fair_gate_init(&ctx->gate, max_threads < 1 ? 1 : max_threads) != 0) {
-        renderer_free(ctx->r);
-        free(ctx);
-        return NULL;
-    }
-    return ctx;
-}
-
-void render_context_free(render_context *ctx)
-{
-    if (!ctx)
-        return;
-    renderer_free(ctx->r);
-    fair_gate_destroy(&ctx->gate);
-    free(ctx);
-}
-
-void render_context_set_budget(render_context *ctx, struct vcache *budget, double max_work)
-{
-    renderer_set_budget(ctx->r, budget, max_work);
-}
-
-void render_context_set_frame_mb(render_context *ctx, size_t mb)
-{
-    renderer_set_frame_mb(ctx->r, mb);
-}
-
-void render_context_set_culling(render_context *ctx, bool on)
-{
-    renderer_set_culling(ctx->r, on);
-}
-
-void render_context_forget_volume(render_context *ctx, uint64_t vol_id)
-{
-    renderer_forget_volume(ctx->r, vol_id);
+    static const render_driver driver = {context_new, context_free, workspace_new,
+                                         workspace_free};
+    return render_context_make(max_threads, &driver);
 }
 
 int render_frames_running(render_context *ctx)
 {
-    return atomic_load(&ctx->frames_running);
+    return atomic_load(&frame_context_of(ctx)->frames_running);
 }
 
 void render_wake_waiters(render_context *ctx)
 {
-    renderer_wake_waiters(ctx->r);
-    fair_gate_wake_all(&ctx->gate);
-}
-
-int render_workspaces(render_context *ctx)
-{
-    return renderer_workspaces(ctx->r);
-}
-
-int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
-                 probe_result *out, sp_err *err)
-{
-    return renderer_probe(ctx->r, v, p, px, py, out, err);
+    render_wake_workspace_waiters(ctx);
+    fair_gate_wake_all(&frame_context_of(ctx)->gate);
 }
 
 int render_frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *out,
@@ -293,7 +266,7 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     if (!ctx || !out)
         return sp_fail(err, SP_INTERNAL, "render: no context or output");
     double work = render_frame_work(v, p);
-    double max_work = renderer_max_work(ctx->r);
+    double max_work = render_max_work(ctx);
     if (work > max_work)
         return sp_fail(err, SP_TOO_LARGE,
                        "frame would cost %.3g pixel samples, over the limit of %.3g "
@@ -303,20 +276,21 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
      * included: their sum is bounded (--frame-mb). */
     size_t mem = render_frame_bytes(v, p);
     double mem_wait_ms = 0;
-    if ((rc = renderer_mem_reserve(ctx->r, mem, p->cancel, &mem_wait_ms, err)))
+    if ((rc = render_mem_reserve(ctx, mem, p->cancel, &mem_wait_ms, err)))
         return rc;
-    render_slot *rs = renderer_slot_take(ctx->r, p->cancel, mem, &mem_wait_ms);
+    render_slot *rs = render_slot_take(ctx, p->cancel, mem, &mem_wait_ms);
     if (!rs) {
-        renderer_mem_release(ctx->r, mem);
+        render_mem_release(ctx, mem);
         if (p->cancel && atomic_load(p->cancel))
             return sp_fail(err, RENDER_CANCELLED, "render cancelled");
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a frame");
     }
-    atomic_fetch_add(&ctx->frames_running, 1);
+    frame_context *fc = frame_context_of(ctx);
+    atomic_fetch_add(&fc->frames_running, 1);
     render_stats local;
     memset(&local, 0, sizeof local);
     local.sheet_axis = -1;
-    frame_turn ft = {.ctx = ctx, .cancel = p->cancel, .owner = pthread_self(),
+    frame_turn ft = {.ctx = ctx, .fc = fc, .cancel = p->cancel, .owner = pthread_self(),
                      .weight = p->method.renderer == RENDERER_SPLAT ? p->decomp.workers : 1};
     double t0 = now_ms();
     /* SPLAT frames run on every MPI process: rank 0 sends the order, the
@@ -364,10 +338,10 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     if (ft.mpi)
         mpi_frame_end();
     frame_release(&ft);
-    render_slot_release(ctx->r, rs);
-    renderer_slot_give_back(ctx->r, rs);
-    renderer_mem_release(ctx->r, mem);
-    atomic_fetch_sub(&ctx->frames_running, 1);
+    render_slot_release(ctx, rs);
+    render_slot_give_back(ctx, rs);
+    render_mem_release(ctx, mem);
+    atomic_fetch_sub(&fc->frames_running, 1);
     /* The work only: turns waited for are queue time (the first turn is
      * taken at the end of the set-up, the others during the splatting). */
     local.queue_ms = ft.queue_ms + mem_wait_ms;

@@ -1,7 +1,7 @@
 /* The renderer: parameters, the classification cache, frame workspaces,
  * per-frame tables and the steps of a frame for the splatter (per block,
  * server/render/splat.c) or the SLICE reference (server/render/slice_ref.c),
- * then the final image (server/render/resample.c); the frame driver
+ * then the final image (server/render/resample.c); the frame entry
  * (server/parallel/render_frame.c) puts them together.  See docs/render.md, "The
  * renderer". */
 #include "server/render/renderer.h"
@@ -151,7 +151,7 @@ struct render_slot {
     } job;
 };
 
-struct renderer {
+struct render_context {
     pthread_mutex_t lock;           /* the classification cache and the free slots */
     pthread_cond_t built;           /* an entry or its codes finished building */
     int max_threads;
@@ -170,16 +170,17 @@ struct renderer {
     pthread_cond_t mem_freed;
     size_t frame_mem_cap, frame_mem_used;
     render_driver driver;
+    void *driver_state;             /* the driver's per-context state */
     double max_work;               /* pixels x samples a frame may cost */
-    atomic_bool no_cull;            /* renderer_set_culling(ctx, false) */
+    atomic_bool no_cull;            /* render_context_set_culling(ctx, false) */
 };
 
 /* Accounts bytes of classification in the memory budget (vcache.h; when
  * they do not fit, the budget's reclaim drops unused entries first).
  * *acct grows by what was charged. */
-static void cls_drop_unused(renderer *ctx, int keep);
+static void cls_drop_unused(render_context *ctx, int keep);
 
-static int cls_charge(renderer *ctx, size_t bytes, size_t *acct, sp_err *err)
+static int cls_charge(render_context *ctx, size_t bytes, size_t *acct, sp_err *err)
 {
     if (!ctx->budget || bytes == 0)
         return 0;
@@ -190,14 +191,14 @@ static int cls_charge(renderer *ctx, size_t bytes, size_t *acct, sp_err *err)
     return 0;
 }
 
-static void cls_uncharge(renderer *ctx, size_t *acct)
+static void cls_uncharge(render_context *ctx, size_t *acct)
 {
     if (ctx->budget && *acct)
         vcache_uncharge(ctx->budget, *acct);
     *acct = 0;
 }
 
-static void opacity_free(renderer *ctx, cls_entry *e)
+static void opacity_free(render_context *ctx, cls_entry *e)
 {
     for (int a = 0; a < 3; a++) {
         splat_list_free(&e->list[a]);
@@ -213,7 +214,7 @@ static void opacity_free(renderer *ctx, cls_entry *e)
 }
 
 /* Lock held. */
-static void codes_unref(renderer *ctx, cls_codes *c)
+static void codes_unref(render_context *ctx, cls_codes *c)
 {
     if (!c || --c->refs > 0)
         return;
@@ -224,7 +225,7 @@ static void codes_unref(renderer *ctx, cls_codes *c)
 }
 
 /* Lock held; e is unpinned and out of the cache. */
-static void entry_free(renderer *ctx, cls_entry *e)
+static void entry_free(render_context *ctx, cls_entry *e)
 {
     opacity_free(ctx, e);
     codes_unref(ctx, e->codes);
@@ -233,7 +234,7 @@ static void entry_free(renderer *ctx, cls_entry *e)
     free(e);
 }
 
-static void cls_remove(renderer *ctx, int k)
+static void cls_remove(render_context *ctx, int k)
 {
     cls_entry *e = ctx->cls[k];
     ctx->cls[k] = ctx->cls[--ctx->ncls];
@@ -242,7 +243,7 @@ static void cls_remove(renderer *ctx, int k)
 
 /* Lock held.  Drops unpinned entries, least recently used first, until at
  * most `keep` of them are left. */
-static void cls_drop_unused(renderer *ctx, int keep)
+static void cls_drop_unused(render_context *ctx, int keep)
 {
     for (;;) {
         int unused = 0, lru = -1;
@@ -260,7 +261,7 @@ static void cls_drop_unused(renderer *ctx, int keep)
     }
 }
 
-static int build_voxel_codes(renderer *ctx, cls_codes *c, const volume *v,
+static int build_voxel_codes(render_context *ctx, cls_codes *c, const volume *v,
                              const double spacing[3], const cls_range *range, sp_err *err)
 {
     size_t n = (size_t)v->nx * v->ny * v->nz;
@@ -279,7 +280,7 @@ static int build_voxel_codes(renderer *ctx, cls_codes *c, const volume *v,
 }
 
 /* Level 2 from the entry's key (its opacity setting). */
-static int build_opacity(renderer *ctx, cls_entry *e, const volume *v, double unit,
+static int build_opacity(render_context *ctx, cls_entry *e, const volume *v, double unit,
                          sp_err *err)
 {
     const struct cls_opacity_key *o = &e->key.opacity;
@@ -334,7 +335,7 @@ static int *slice_map(const volume *v)
 }
 
 /* Lock held: waits until e is no longer being built by another frame. */
-static void wait_built(renderer *ctx, const cls_entry *e)
+static void wait_built(render_context *ctx, const cls_entry *e)
 {
     while (e->state == CLS_BUILDING)
         pthread_cond_wait(&ctx->built, &ctx->lock);
@@ -346,7 +347,7 @@ static void wait_built(renderer *ctx, const cls_entry *e)
  * entry another frame uses is never changed under it (a different opacity
  * gets an entry of its own that shares the level-1 codes).  The heavy
  * builds run outside the lock. */
-static int classification(renderer *ctx, const volume *v, const double spacing[3],
+static int classification(render_context *ctx, const volume *v, const double spacing[3],
                           const tf_params *tf, double unit, cls_entry **out, sp_err *err)
 {
     cls_key key;
@@ -474,7 +475,7 @@ static int classification(renderer *ctx, const volume *v, const double spacing[3
     return 0;
 }
 
-static void cls_unpin(renderer *ctx, cls_entry *e)
+static void cls_unpin(render_context *ctx, cls_entry *e)
 {
     pthread_mutex_lock(&ctx->lock);
     e->pins--;
@@ -490,7 +491,7 @@ static size_t list_bytes(const splat_list *l)
 
 /* The voxel list for sheets along axis, built by the first frame that
  * needs it (the entry is pinned: nobody frees it meanwhile). */
-static int entry_list(renderer *ctx, cls_entry *e, int axis, sp_err *err)
+static int entry_list(render_context *ctx, cls_entry *e, int axis, sp_err *err)
 {
     if (atomic_load_explicit(&e->list_ready[axis], memory_order_acquire))
         return 0;
@@ -513,7 +514,7 @@ static int entry_list(renderer *ctx, cls_entry *e, int axis, sp_err *err)
     return rc;
 }
 
-static int entry_cells(renderer *ctx, cls_entry *e, sp_err *err)
+static int entry_cells(render_context *ctx, cls_entry *e, sp_err *err)
 {
     if (atomic_load_explicit(&e->cells_ready, memory_order_acquire))
         return 0;
@@ -539,7 +540,7 @@ static int entry_cells(renderer *ctx, cls_entry *e, sp_err *err)
 
 /* ---- context and slots ------------------------------------------------------ */
 
-static void slot_free(renderer *ctx, render_slot *rs)
+static void slot_free(render_context *ctx, render_slot *rs)
 {
     if (!rs)
         return;
@@ -552,7 +553,7 @@ static void slot_free(renderer *ctx, render_slot *rs)
     free(rs);
 }
 
-static render_slot *slot_new(renderer *ctx)
+static render_slot *slot_new(render_context *ctx)
 {
     render_slot *rs = calloc(1, sizeof *rs);
     if (!rs)
@@ -596,13 +597,13 @@ static void timed_wait(pthread_cond_t *cv, pthread_mutex_t *m, double ms)
     pthread_cond_timedwait(cv, m, &ts);
 }
 
-static int slot_base(const renderer *ctx)
+static int slot_base(const render_context *ctx)
 {
     return 2 * ctx->max_threads + 2;
 }
 
 /* Lock held: takes w out of the slot queue. */
-static void slot_unqueue(renderer *ctx, slot_waiter *w)
+static void slot_unqueue(render_context *ctx, slot_waiter *w)
 {
     slot_waiter **p = &ctx->slot_head, *prev = NULL;
     while (*p && *p != w) {
@@ -619,7 +620,7 @@ static void slot_unqueue(renderer *ctx, slot_waiter *w)
 /* Workspaces are handed out in arrival order: a waiter queues and the slot
  * given back goes straight to the first in the queue (nobody arriving later
  * takes it first). */
-static render_slot *slot_take(renderer *ctx, const atomic_bool *cancel, double *waited_ms)
+static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, double *waited_ms)
 {
     double t0 = now_ms();
     pthread_mutex_lock(&ctx->lock);
@@ -687,7 +688,7 @@ static render_slot *slot_take(renderer *ctx, const atomic_bool *cancel, double *
  * at most SLOT_BASE x SLOT_KEEP_BYTES. */
 #define SLOT_KEEP_BYTES (32u << 20)
 
-static void slot_give_back(renderer *ctx, render_slot *rs)
+static void slot_give_back(render_context *ctx, render_slot *rs)
 {
     pthread_mutex_lock(&ctx->lock);
     bool keep = rs->frame_bytes <= SLOT_KEEP_BYTES;
@@ -719,7 +720,7 @@ static void slot_give_back(renderer *ctx, render_slot *rs)
 /* Waits until `bytes` of frame workspace fit beside the frames in flight
  * (any frame that fits goes: a small frame does not wait behind a large
  * one that does not).  0, RENDER_CANCELLED, or 413 if it never could. */
-int renderer_mem_reserve(renderer *ctx, size_t bytes, const atomic_bool *cancel,
+int render_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel,
                          double *waited_ms, sp_err *err)
 {
     if (bytes > ctx->frame_mem_cap)
@@ -744,7 +745,7 @@ int renderer_mem_reserve(renderer *ctx, size_t bytes, const atomic_bool *cancel,
     return rc;
 }
 
-void renderer_mem_release(renderer *ctx, size_t bytes)
+void render_mem_release(render_context *ctx, size_t bytes)
 {
     pthread_mutex_lock(&ctx->lock);
     ctx->frame_mem_used -= bytes;
@@ -752,38 +753,45 @@ void renderer_mem_release(renderer *ctx, size_t bytes)
     pthread_mutex_unlock(&ctx->lock);
 }
 
-renderer *renderer_new(int max_threads, const render_driver *driver)
+render_context *render_context_make(int max_threads, const render_driver *driver)
 {
-    renderer *ctx = calloc(1, sizeof *ctx);
+    render_context *ctx = calloc(1, sizeof *ctx);
     if (!ctx)
         return NULL;
     ctx->driver = *driver;
     ctx->max_threads = max_threads < 1 ? 1 : max_threads;
+    if (!(ctx->driver_state = driver->context_new(ctx->max_threads))) {
+        free(ctx);
+        return NULL;
+    }
     ctx->max_work = RENDER_DEFAULT_MAX_WORK;
     if (pthread_mutex_init(&ctx->lock, NULL) != 0) {
+        driver->context_free(ctx->driver_state);
         free(ctx);
         return NULL;
     }
     ctx->frame_mem_cap = (size_t)RENDER_DEFAULT_FRAME_MB << 20;
     if (pthread_cond_init(&ctx->built, NULL) != 0) {
         pthread_mutex_destroy(&ctx->lock);
+        driver->context_free(ctx->driver_state);
         free(ctx);
         return NULL;
     }
     if (pthread_cond_init(&ctx->mem_freed, NULL) != 0) {
         pthread_cond_destroy(&ctx->built);
         pthread_mutex_destroy(&ctx->lock);
+        driver->context_free(ctx->driver_state);
         free(ctx);
         return NULL;
     }
-    /* Until renderer_set_budget: a private, unbounded one (tests,
+    /* Until render_context_set_budget: a private, unbounded one (tests,
      * benchmarks). */
     ctx->budget = vcache_new((size_t)-1);
     ctx->own_budget = 1;
     render_slot *rs = slot_new(ctx);
     if (!ctx->budget || !rs) {
         slot_free(ctx, rs);
-        renderer_free(ctx);
+        render_context_free(ctx);
         return NULL;
     }
     ctx->nslots = 1;
@@ -794,23 +802,23 @@ renderer *renderer_new(int max_threads, const render_driver *driver)
 /* The budget's reclaim: unused classification entries go. */
 static void reclaim_unused(void *arg)
 {
-    renderer *ctx = arg;
+    render_context *ctx = arg;
     pthread_mutex_lock(&ctx->lock);
     cls_drop_unused(ctx, 0);
     pthread_mutex_unlock(&ctx->lock);
 }
 
-void renderer_set_culling(renderer *ctx, bool on)
+void render_context_set_culling(render_context *ctx, bool on)
 {
     atomic_store(&ctx->no_cull, !on);
 }
 
-void renderer_set_frame_mb(renderer *ctx, size_t mb)
+void render_context_set_frame_mb(render_context *ctx, size_t mb)
 {
     ctx->frame_mem_cap = mb << 20;
 }
 
-void renderer_set_budget(renderer *ctx, vcache *budget, double max_work)
+void render_context_set_budget(render_context *ctx, vcache *budget, double max_work)
 {
     if (ctx->own_budget)
         vcache_free(ctx->budget);
@@ -821,7 +829,7 @@ void renderer_set_budget(renderer *ctx, vcache *budget, double max_work)
         ctx->max_work = max_work;
 }
 
-void renderer_free(renderer *ctx)
+void render_context_free(render_context *ctx)
 {
     if (!ctx)
         return;
@@ -840,7 +848,13 @@ void renderer_free(renderer *ctx)
     pthread_cond_destroy(&ctx->mem_freed);
     pthread_cond_destroy(&ctx->built);
     pthread_mutex_destroy(&ctx->lock);
+    ctx->driver.context_free(ctx->driver_state);
     free(ctx);
+}
+
+void *render_context_driver(render_context *ctx)
+{
+    return ctx->driver_state;
 }
 
 /* ---- defaults ------------------------------------------------------------------ */
@@ -1029,7 +1043,7 @@ void render_stage_final_image(render_slot *rs, int t, int T, const render_barrie
 
 /* ---- what a frame holds ---------------------------------------------------------- */
 
-void render_slot_release(renderer *ctx, render_slot *rs)
+void render_slot_release(render_context *ctx, render_slot *rs)
 {
     if (rs->e)
         cls_unpin(ctx, rs->e);
@@ -1058,7 +1072,7 @@ bool render_slot_post_ran(const render_slot *rs)
 
 /* The coarse copy of v at a level of detail: shared by every frame through
  * the volume cache (so it counts in the memory budget), held by the slot. */
-static int lod_volume(renderer *ctx, render_slot *rs, const volume *v, int level,
+static int lod_volume(render_context *ctx, render_slot *rs, const volume *v, int level,
                       render_lod_range sub_range, const volume **out, sp_err *err)
 {
     char key[64];
@@ -1089,7 +1103,7 @@ static int lod_volume(renderer *ctx, render_slot *rs, const volume *v, int level
 /* Splats v, or its coarse copy at QUALITY's level of detail.  The camera
  * vx is always that of the full volume; coarse voxel G sits at fine grid
  * position k G + (k - 1) / 2, k = 2^level. */
-int render_splat_level(renderer *ctx, render_slot *rs, const volume *v, const render_params *p,
+int render_splat_level(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
                        render_lod_range sub_range, int *level_out, const volume **lv_out,
                        sp_err *err)
 {
@@ -1125,7 +1139,7 @@ int render_splat_level(renderer *ctx, render_slot *rs, const volume *v, const re
     return 0;
 }
 
-int render_splat_classify(renderer *ctx, render_slot *rs, const render_params *p,
+int render_splat_classify(render_context *ctx, render_slot *rs, const render_params *p,
                           const view_xform *vx, render_stats *st, sp_err *err)
 {
     cls_entry *e;
@@ -1145,7 +1159,7 @@ int render_splat_classify(renderer *ctx, render_slot *rs, const render_params *p
     return 0;
 }
 
-int render_splat_frame(renderer *ctx, render_slot *rs, const render_params *p,
+int render_splat_frame(render_context *ctx, render_slot *rs, const render_params *p,
                        const view_xform *vx, int (*unit)(void *), void *unit_arg,
                        const splat_frame **f_out, const int **n, sp_err *err)
 {
@@ -1296,7 +1310,7 @@ static double slice_samples_per_ray(const view_xform *vx, const int n[3], const 
     return sqrt(d2) / (step > 0 ? step : 1) + 1;
 }
 
-int render_slice_classify(renderer *ctx, render_slot *rs, const volume *v, const render_params *p,
+int render_slice_classify(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
                           const view_xform *vx, sp_err *err)
 {
     cls_entry *e;
@@ -1438,7 +1452,7 @@ static float probe_value(const volume *v, const double g[3])
     return NAN;
 }
 
-int renderer_probe(renderer *ctx, const volume *v, const render_params *p, int px, int py,
+int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
                    probe_result *out, sp_err *err)
 {
     int rc = render_check_params(v, p, err);
@@ -1498,7 +1512,7 @@ int renderer_probe(renderer *ctx, const volume *v, const render_params *p, int p
     return 0;
 }
 
-void renderer_forget_volume(renderer *ctx, uint64_t vol_id)
+void render_context_forget_volume(render_context *ctx, uint64_t vol_id)
 {
     pthread_mutex_lock(&ctx->lock);
     for (int k = ctx->ncls - 1; k >= 0; k--) {
@@ -1509,7 +1523,7 @@ void renderer_forget_volume(renderer *ctx, uint64_t vol_id)
     pthread_mutex_unlock(&ctx->lock);
 }
 
-void renderer_wake_waiters(renderer *ctx)
+void render_wake_workspace_waiters(render_context *ctx)
 {
     pthread_mutex_lock(&ctx->lock);
     for (slot_waiter *w = ctx->slot_head; w; w = w->next)
@@ -1518,7 +1532,7 @@ void renderer_wake_waiters(renderer *ctx)
     pthread_mutex_unlock(&ctx->lock);
 }
 
-int renderer_workspaces(renderer *ctx)
+int render_workspaces(render_context *ctx)
 {
     pthread_mutex_lock(&ctx->lock);
     int n = ctx->nslots;
@@ -1526,12 +1540,12 @@ int renderer_workspaces(renderer *ctx)
     return n;
 }
 
-double renderer_max_work(const renderer *ctx)
+double render_max_work(const render_context *ctx)
 {
     return ctx->max_work;
 }
 
-render_slot *renderer_slot_take(renderer *ctx, const atomic_bool *cancel, size_t frame_bytes,
+render_slot *render_slot_take(render_context *ctx, const atomic_bool *cancel, size_t frame_bytes,
                                 double *waited_ms)
 {
     render_slot *rs = slot_take(ctx, cancel, waited_ms);
@@ -1540,7 +1554,7 @@ render_slot *renderer_slot_take(renderer *ctx, const atomic_bool *cancel, size_t
     return rs;
 }
 
-void renderer_slot_give_back(renderer *ctx, render_slot *rs)
+void render_slot_give_back(render_context *ctx, render_slot *rs)
 {
     slot_give_back(ctx, rs);
 }

@@ -16,6 +16,7 @@
 
 #include <stdatomic.h>
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #include "server/data/volume.h"
@@ -42,6 +43,37 @@ typedef struct render_params {
 #define RENDER_DEFAULT_MAX_WORK 1e9
 /* The default bound on the workspaces of all frames in flight, MiB. */
 #define RENDER_DEFAULT_FRAME_MB 1024
+
+/* The long-lived render context: the classification cache and the frame
+ * workspaces (render.c), with the frame driver's state beside them.  It
+ * is made by render_context_new, in the frame entry that renders with it
+ * (render_frame: server/parallel/render_frame.h). */
+typedef struct render_context render_context;
+struct vcache;
+
+void render_context_free(render_context *ctx);
+/* Counts the classification arrays and coarse copies in budget's memory
+ * budget (vcache_charge), and sets the per-frame work limit (<= 0: keep).
+ * Without it a context uses a private unbounded budget. */
+void render_context_set_budget(render_context *ctx, struct vcache *budget, double max_work);
+
+/* Bounds the workspaces (render_frame_bytes) of all frames in flight:
+ * a frame waits until its own fits beside the others (--frame-mb). */
+void render_context_set_frame_mb(render_context *ctx, size_t mb);
+
+/* Occlusion culling and early ray termination of the splatter (splat.h,
+ * splat_block), on by default.  Off, no pixel is ever closed and every
+ * voxel is splatted: the reference the culled images are measured
+ * against (tests, benchmarks; no protocol command sets it). */
+void render_context_set_culling(render_context *ctx, bool on);
+
+/* Drops the unused classification entries of volume vol_id, which its
+ * holder has freed (an MPI rank's replaced slabs: mpi_data.h); the cache
+ * would otherwise keep a few such entries until newer ones push them out. */
+void render_context_forget_volume(render_context *ctx, uint64_t vol_id);
+
+/* Frame workspaces that exist now (in use or kept idle). */
+int render_workspaces(render_context *ctx);
 
 /* The memory a frame works in, estimated from its parameters: its output
  * buffers and the renderer's (SLICE's float image; the splatter's
@@ -72,8 +104,12 @@ typedef struct render_post {
     double ms;                /* out */
 } render_post;
 
-/* PROBE's answer (render_probe, server/parallel/render_frame.h): grid coordinates
- * and the data value there. */
 typedef struct probe_result { double x, y, z; float value; } probe_result;
+
+/* The data value where pixel (px, py)'s ray first passes 0.5 accumulated
+ * opacity, with its grid coordinates.  404 if it never does; 400 if the
+ * pixel is outside the image. */
+int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
+                 probe_result *out, sp_err *err);
 
 #endif

@@ -1,10 +1,11 @@
-/* The renderer's pieces a frame is put together from, for the frame
- * driver (server/parallel/render_frame.c; docs/render.md, "The renderer"): the
- * long-lived renderer (classification cache, frame workspaces, the bound
- * on their memory), a frame's workspace (a slot), and the steps of a SLICE
- * and of a SPLAT frame between which the driver takes its fair turn, runs
- * the splatting on its threads and composites.  Nothing here starts a
- * thread or waits for a turn: the driver does (server/parallel/). */
+/* The renderer's pieces a frame is put together from, for the frame entry
+ * (server/parallel/render_frame.c; docs/render.md, "The renderer"): the
+ * render context's making (classification cache, frame workspaces, the
+ * bound on their memory, and the driver's state beside them), a frame's
+ * workspace (a slot), and the steps of a SLICE and of a SPLAT frame
+ * between which the driver takes its fair turn and runs the splatting on
+ * its threads.  Nothing here starts a thread or waits for a turn: the
+ * driver does (server/parallel/). */
 #ifndef SPLATD_RENDERER_H
 #define SPLATD_RENDERER_H
 
@@ -21,54 +22,52 @@
 #include "server/render/view.h"
 #include "shared/error.h"
 
-typedef struct renderer renderer;
 /* One frame's workspace: the per-frame tables and buffers, what the frame
  * holds (its pinned classification, its coarse copy) and the driver's
- * state for it.  Slots are made on demand and kept (renderer_slot_take). */
+ * state for it.  Slots are made on demand and kept (render_slot_take). */
 typedef struct render_slot render_slot;
-struct vcache;
 
-/* The driver's part of every workspace (the parallel driver's state and
- * its threads), made with the slot and freed with it: the renderer only
- * holds it (render_slot_driver). */
+/* The frame driver's state, which the renderer holds without looking into
+ * it: one per context (context_new(max_threads); the fair gate) and one
+ * per workspace, made with the slot and freed with it (workspace_new; the
+ * parallel driver and its threads).  The news return NULL when out of
+ * memory. */
 typedef struct render_driver {
-    void *(*workspace_new)(int max_threads); /* NULL: out of memory */
+    void *(*context_new)(int max_threads);
+    void (*context_free)(void *state);
+    void *(*workspace_new)(int max_threads);
     void (*workspace_free)(void *state);
 } render_driver;
 
-/* max_threads: --threads (the workspaces' count follows it).  Without
- * renderer_set_budget a renderer uses a private unbounded budget. */
-renderer *renderer_new(int max_threads, const render_driver *driver);
-void renderer_free(renderer *r);
-void renderer_set_budget(renderer *r, struct vcache *budget, double max_work);
-void renderer_set_frame_mb(renderer *r, size_t mb);
-void renderer_set_culling(renderer *r, bool on);
-void renderer_forget_volume(renderer *r, uint64_t vol_id);
-int renderer_workspaces(renderer *r);
-/* Frames waiting for a workspace or its memory look at their cancel flags. */
-void renderer_wake_waiters(renderer *r);
-int renderer_probe(renderer *r, const volume *v, const render_params *p, int px, int py,
-                   probe_result *out, sp_err *err);
+/* What render_context_new (server/parallel/render_frame.h) makes: a
+ * context whose workspaces carry the driver's state.  max_threads:
+ * --threads (the workspaces' count follows it). */
+render_context *render_context_make(int max_threads, const render_driver *driver);
+/* The driver's per-context state (render_driver.context_new). */
+void *render_context_driver(render_context *ctx);
+/* Frames waiting for a workspace or its memory look at their cancel flags
+ * (render_wake_waiters wakes these and the turns' waiters). */
+void render_wake_workspace_waiters(render_context *ctx);
 
 /* ---- a frame's steps, in order ---- */
 
 /* 0, or 400/409/413 naming what is wrong with v or p. */
 int render_check_params(const volume *v, const render_params *p, sp_err *err);
 /* The per-frame work limit (render_frame_work). */
-double renderer_max_work(const renderer *r);
+double render_max_work(const render_context *ctx);
 /* Waits until `bytes` of frame workspace (render_frame_bytes) fit beside
  * the frames in flight (any frame that fits goes).  0, RENDER_CANCELLED,
  * or 413 if it never could.  *waited_ms grows by the wait. */
-int renderer_mem_reserve(renderer *r, size_t bytes, const atomic_bool *cancel, double *waited_ms,
+int render_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel, double *waited_ms,
                          sp_err *err);
-void renderer_mem_release(renderer *r, size_t bytes);
+void render_mem_release(render_context *ctx, size_t bytes);
 /* A workspace, in arrival order; NULL when cancelled or out of memory.
  * frame_bytes: the frame's estimate (a slot of a large frame is not kept). */
-render_slot *renderer_slot_take(renderer *r, const atomic_bool *cancel, size_t frame_bytes,
+render_slot *render_slot_take(render_context *ctx, const atomic_bool *cancel, size_t frame_bytes,
                                 double *waited_ms);
 /* Lets go of what the frame held (its classification, its coarse copy). */
-void render_slot_release(renderer *r, render_slot *rs);
-void renderer_slot_give_back(renderer *r, render_slot *rs);
+void render_slot_release(render_context *ctx, render_slot *rs);
+void render_slot_give_back(render_context *ctx, render_slot *rs);
 /* The driver's state of this workspace (render_driver). */
 void *render_slot_driver(render_slot *rs);
 
@@ -81,7 +80,7 @@ bool render_slot_post_ran(const render_slot *rs);
  * rays, unit_fn(unit_arg) called every SLICE unit (non-zero: stop, cancelled),
  * and the final image.  t_cls: when the classification was done (st's
  * set-up time counts from it). */
-int render_slice_classify(renderer *r, render_slot *rs, const volume *v, const render_params *p,
+int render_slice_classify(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
                           const view_xform *vx, sp_err *err);
 int render_slice_run(render_slot *rs, const volume *v, const render_params *p,
                      const view_xform *vx, int (*unit_fn)(void *), void *unit_arg,
@@ -92,16 +91,16 @@ int render_slice_run(render_slot *rs, const volume *v, const render_params *p,
  * copy of a sub-volume (volume.h) takes the whole coarse copy's range
  * from sub_range (false: unknown, 500). */
 typedef bool (*render_lod_range)(int level, float *min, float *max);
-int render_splat_level(renderer *r, render_slot *rs, const volume *v, const render_params *p,
+int render_splat_level(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
                        render_lod_range sub_range, int *level, const volume **lv, sp_err *err);
 /* Then the classification of *lv and its voxel list for the sheet axis
  * (st: classify_ms grows, sheet_axis). */
-int render_splat_classify(renderer *r, render_slot *rs, const render_params *p,
+int render_splat_classify(render_context *ctx, render_slot *rs, const render_params *p,
                           const view_xform *vx, render_stats *st, sp_err *err);
 /* After the turn: the splat frame (splat.h) the blocks are splatted with,
  * valid until the slot is given back, unit(unit_arg) at every unit; n:
  * the classified grid. */
-int render_splat_frame(renderer *r, render_slot *rs, const render_params *p,
+int render_splat_frame(render_context *ctx, render_slot *rs, const render_params *p,
                        const view_xform *vx, int (*unit)(void *), void *unit_arg,
                        const splat_frame **f, const int **n, sp_err *err);
 /* The composited window (premultiplied RGBA, w x h at (x0, y0) of the
