@@ -721,7 +721,7 @@ static void slot_give_back(render_context *ctx, render_slot *rs)
  * (any frame that fits goes: a small frame does not wait behind a large
  * one that does not).  0, RENDER_CANCELLED, or 413 if it never could. */
 int render_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel,
-                         double *waited_ms, sp_err *err)
+                       double *waited_ms, sp_err *err)
 {
     if (bytes > ctx->frame_mem_cap)
         return sp_fail(err, SP_TOO_LARGE,
@@ -1103,9 +1103,9 @@ static int lod_volume(render_context *ctx, render_slot *rs, const volume *v, int
 /* Splats v, or its coarse copy at QUALITY's level of detail.  The camera
  * vx is always that of the full volume; coarse voxel G sits at fine grid
  * position k G + (k - 1) / 2, k = 2^level. */
-int render_splat_level(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
-                       render_lod_range sub_range, int *level_out, const volume **lv_out,
-                       sp_err *err)
+int render_splat_level(render_context *ctx, render_slot *rs, const volume *v,
+                       const render_params *p, render_lod_range sub_range, int *level_out,
+                       const volume **lv_out, sp_err *err)
 {
     int level = lod_level(p->method.quality, v), rc;
     const double lk = (double)(1 << level), shift = 0.5 * (lk - 1);
@@ -1310,8 +1310,8 @@ static double slice_samples_per_ray(const view_xform *vx, const int n[3], const 
     return sqrt(d2) / (step > 0 ? step : 1) + 1;
 }
 
-int render_slice_classify(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
-                          const view_xform *vx, sp_err *err)
+int render_slice_classify(render_context *ctx, render_slot *rs, const volume *v,
+                          const render_params *p, const view_xform *vx, sp_err *err)
 {
     cls_entry *e;
     int rc = classification(ctx, v, p->view.spacing, &p->tf, vx->unit, &e, err);
@@ -1546,7 +1546,7 @@ double render_max_work(const render_context *ctx)
 }
 
 render_slot *render_slot_take(render_context *ctx, const atomic_bool *cancel, size_t frame_bytes,
-                                double *waited_ms)
+                              double *waited_ms)
 {
     render_slot *rs = slot_take(ctx, cancel, waited_ms);
     if (rs)

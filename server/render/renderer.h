@@ -58,13 +58,13 @@ double render_max_work(const render_context *ctx);
 /* Waits until `bytes` of frame workspace (render_frame_bytes) fit beside
  * the frames in flight (any frame that fits goes).  0, RENDER_CANCELLED,
  * or 413 if it never could.  *waited_ms grows by the wait. */
-int render_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel, double *waited_ms,
-                         sp_err *err);
+int render_mem_reserve(render_context *ctx, size_t bytes, const atomic_bool *cancel,
+                       double *waited_ms, sp_err *err);
 void render_mem_release(render_context *ctx, size_t bytes);
 /* A workspace, in arrival order; NULL when cancelled or out of memory.
  * frame_bytes: the frame's estimate (a slot of a large frame is not kept). */
 render_slot *render_slot_take(render_context *ctx, const atomic_bool *cancel, size_t frame_bytes,
-                                double *waited_ms);
+                              double *waited_ms);
 /* Lets go of what the frame held (its classification, its coarse copy). */
 void render_slot_release(render_context *ctx, render_slot *rs);
 void render_slot_give_back(render_context *ctx, render_slot *rs);
@@ -80,8 +80,8 @@ bool render_slot_post_ran(const render_slot *rs);
  * rays, unit_fn(unit_arg) called every SLICE unit (non-zero: stop, cancelled),
  * and the final image.  t_cls: when the classification was done (st's
  * set-up time counts from it). */
-int render_slice_classify(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
-                          const view_xform *vx, sp_err *err);
+int render_slice_classify(render_context *ctx, render_slot *rs, const volume *v,
+                          const render_params *p, const view_xform *vx, sp_err *err);
 int render_slice_run(render_slot *rs, const volume *v, const render_params *p,
                      const view_xform *vx, int (*unit_fn)(void *), void *unit_arg,
                      uint8_t *out, render_stats *st, double t_cls, sp_err *err);
@@ -91,8 +91,9 @@ int render_slice_run(render_slot *rs, const volume *v, const render_params *p,
  * copy of a sub-volume (volume.h) takes the whole coarse copy's range
  * from sub_range (false: unknown, 500). */
 typedef bool (*render_lod_range)(int level, float *min, float *max);
-int render_splat_level(render_context *ctx, render_slot *rs, const volume *v, const render_params *p,
-                       render_lod_range sub_range, int *level, const volume **lv, sp_err *err);
+int render_splat_level(render_context *ctx, render_slot *rs, const volume *v,
+                       const render_params *p, render_lod_range sub_range, int *level,
+                       const volume **lv, sp_err *err);
 /* Then the classification of *lv and its voxel list for the sheet axis
  * (st: classify_ms grows, sheet_axis). */
 int render_splat_classify(render_context *ctx, render_slot *rs, const render_params *p,
