@@ -185,16 +185,9 @@ static void anim_done(job *j)
     s->last_frame_raw = aj->raw_len;
     s->last_wait_for_data_ms = aj->wait_ms;
     step_line(c, aj->t);
-    unsigned long id = ++s->frame_id;
-    char hdr[160];
-    int n = frame_header(hdr, sizeof hdr, id, aj->rp.view.width, aj->rp.view.height, aj->pixfmt,
-                         aj->enc_out, aj->payload_len);
-    conn_write(c, hdr, (size_t)n);
-    conn_write_owned(c, aj->payload, aj->payload_len);
+    send_frame(c, aj->rp.view.width, aj->rp.view.height, aj->pixfmt, aj->enc_out, aj->payload,
+               aj->payload_len, &a->last_frame_bytes);
     s->last_frame_bytes = aj->payload_len;
-    s->bytes_sent += (uint64_t)n + aj->payload_len;
-    c->srv->total_bytes_sent += (uint64_t)n + aj->payload_len;
-    a->last_frame_bytes = (size_t)n + aj->payload_len;
     a->frames++;
     free(aj);
     a->next_t = a->dir > 0 ? a->next_t + a->step

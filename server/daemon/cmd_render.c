@@ -350,6 +350,24 @@ static void probe_coords(conn *c, const probe_result *pr)
     }
 }
 
+unsigned long send_frame(conn *c, int w, int h, int pixfmt, int enc, uint8_t *payload,
+                         size_t len, size_t *sent)
+{
+    session *s = &c->sess;
+    unsigned long id = ++s->frame_id;
+    char hdr[160];
+    int n = frame_header(hdr, sizeof hdr, id, w, h, pixfmt, enc, len);
+    conn_write(c, hdr, (size_t)n);
+    /* The payload is handed over, not copied: a frame queued for a slow
+     * reader exists once. */
+    conn_write_owned(c, payload, len);
+    s->bytes_sent += (uint64_t)n + len;
+    c->srv->total_bytes_sent += (uint64_t)n + len;
+    if (sent)
+        *sent = (size_t)n + len;
+    return id;
+}
+
 static void render_done(job *j)
 {
     render_job *rj = (render_job *)j;
@@ -383,18 +401,10 @@ static void render_done(job *j)
             for (int k = 0; k < (rj->payload2 ? 2 : 1); k++) {
                 uint8_t **payload = k ? &rj->payload2 : &rj->payload;
                 size_t len = k ? rj->payload2_len : rj->payload_len;
-                id = ++s->frame_id;
-                char hdr[160];
-                int n = frame_header(hdr, sizeof hdr, id, rj->out_w, rj->rp.view.height,
-                                     rj->pixfmt, k ? rj->enc_out2 : rj->enc_out, len);
-                conn_write(c, hdr, (size_t)n);
-                /* The payload is handed over, not copied: a frame queued
-                 * for a slow reader exists once. */
-                conn_write_owned(c, *payload, len);
+                id = send_frame(c, rj->out_w, rj->rp.view.height, rj->pixfmt,
+                                k ? rj->enc_out2 : rj->enc_out, *payload, len, NULL);
                 *payload = NULL;
                 s->last_frame_bytes += len;
-                s->bytes_sent += (uint64_t)n + len;
-                c->srv->total_bytes_sent += (uint64_t)n + len;
             }
             conn_ok(c, "%lu %.3f %.3f", id, rj->render_ms, rj->encode_ms);
         }

@@ -74,6 +74,12 @@ int cmd_renderer(conn *, int, char **, sp_err *);
 int cmd_workers(conn *, int, char **, sp_err *);
 int cmd_format(conn *, int, char **, sp_err *);
 int cmd_render(conn *, int, char **, sp_err *);
+/* The frame hand-over of RENDER and ANIMATE (cmd_render.c): the next frame
+ * id's FRAME line, then the malloc'ed payload, handed over (freed once
+ * written), both counted in the session's and the server's bytes sent.
+ * Returns the id; *sent, if not NULL, the bytes queued (header included). */
+unsigned long send_frame(conn *c, int w, int h, int pixfmt, int enc, uint8_t *payload,
+                         size_t len, size_t *sent);
 int cmd_save(conn *, int, char **, sp_err *);
 int cmd_probe(conn *, int, char **, sp_err *);
 
