@@ -26,6 +26,7 @@
 
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "shared/error.h"
 
@@ -41,6 +42,37 @@ typedef struct transport_piece {
 static inline size_t transport_piece_bytes(int w, int h)
 {
     return sizeof(transport_piece) + (size_t)w * (size_t)h * 4 * sizeof(float);
+}
+
+/* The piece's transport_piece_bytes(hdr->w, hdr->h) bytes at dst, as every
+ * transport's put sends them: the header, then its rows packed (hdr->h rows
+ * of hdr->w pixels read from px with a row stride of `stride` floats). */
+static inline void transport_piece_pack(unsigned char *dst, const transport_piece *hdr,
+                                        const float *px, size_t stride)
+{
+    memcpy(dst, hdr, sizeof *hdr);
+    float *d = (float *)(void *)(dst + sizeof *hdr);
+    const size_t row = (size_t)hdr->w * 4;
+    for (int y = 0; y < hdr->h; y++)
+        memcpy(d + (size_t)y * row, px + (size_t)y * stride, row * sizeof(float));
+}
+
+/* A sequence word, the one per piece put publishes and poll reads: 0 until
+ * the piece arrives, TRANSPORT_SEQ_EMPTY for an empty piece, else the
+ * piece's offset in its owner's inbox + 1 (0 stays free for "not yet"). */
+#define TRANSPORT_SEQ_EMPTY UINT64_MAX
+
+/* poll's answer for the sequence word `word` of an inbox that starts at
+ * inbox: NULL (not arrived), an empty piece, or the piece in the inbox. */
+static inline const transport_piece *transport_piece_published(const unsigned char *inbox,
+                                                               uint64_t word)
+{
+    static const transport_piece empty = {-1, 0, 0, 0, 0, {0, 0, 0}};
+    if (word == 0)
+        return NULL;
+    if (word == TRANSPORT_SEQ_EMPTY)
+        return &empty;
+    return (const transport_piece *)(const void *)(inbox + (word - 1));
 }
 
 /* The rank that runs worker w: ranks first_rank..nranks-1 in turn.

@@ -14,10 +14,7 @@
 #include "shared/growbuf.h"
 #include "shared/timing.h"
 
-#define SEQ_EMPTY UINT64_MAX /* published: a piece with nothing in it */
 #define WIN_ALIGN 64         /* inboxes start on cache lines; pieces are 16-byte multiples */
-
-static const transport_piece empty_piece = {-1, 0, 0, 0, 0, {0, 0, 0}};
 
 typedef struct mpi_transport {
     transport base;
@@ -213,7 +210,7 @@ static void mt_put(transport *t, int from, int owner, int seq, size_t offset,
     pthread_mutex_lock(&mt->lock);
     mt->st.pieces++;
     if (hdr->w <= 0 || hdr->h <= 0) {
-        publish(mt, target, owner, seq, SEQ_EMPTY);
+        publish(mt, target, owner, seq, TRANSPORT_SEQ_EMPTY);
         mt->st.ms += now_ms() - t0;
         pthread_mutex_unlock(&mt->lock);
         return;
@@ -222,15 +219,11 @@ static void mt_put(transport *t, int from, int owner, int seq, size_t offset,
     if (offset + bytes > mt->cap[owner] || growbuf_reserve(&mt->pack, &mt->pack_cap, bytes, 4096)) {
         /* Beyond the bound the frame's setup gave: the driver's bug; the
          * piece is published empty rather than written past the inbox. */
-        publish(mt, target, owner, seq, SEQ_EMPTY);
+        publish(mt, target, owner, seq, TRANSPORT_SEQ_EMPTY);
         pthread_mutex_unlock(&mt->lock);
         return;
     }
-    memcpy(mt->pack, hdr, sizeof *hdr);
-    float *dst = (float *)(void *)(mt->pack + sizeof *hdr);
-    const size_t row = (size_t)hdr->w * 4;
-    for (int y = 0; y < hdr->h; y++)
-        memcpy(dst + (size_t)y * row, px + (size_t)y * stride, row * sizeof(float));
+    transport_piece_pack(mt->pack, hdr, px, stride);
     MPI_Put(mt->pack, (int)bytes, MPI_BYTE, target, mt->data[owner] + (MPI_Aint)offset,
             (int)bytes, MPI_BYTE, mt->win);
     /* The bytes are in the owner's memory before their offset is. */
@@ -257,11 +250,7 @@ static const transport_piece *mt_poll(transport *t, int owner, int seq)
     if (v)
         MPI_Win_sync(mt->win); /* the piece's bytes, put before v, are visible to loads */
     pthread_mutex_unlock(&mt->lock);
-    if (v == 0)
-        return NULL;
-    if (v == SEQ_EMPTY)
-        return &empty_piece;
-    return (const transport_piece *)(const void *)(mt->win_base + mt->data[owner] + (MPI_Aint)(v - 1));
+    return transport_piece_published(mt->win_base + mt->data[owner], v);
 }
 
 static void mt_barrier(transport *t, int rank)

@@ -15,14 +15,12 @@
 #include "shared/growbuf.h"
 #include "shared/timing.h"
 
-#define SEQ_EMPTY SIZE_MAX /* published: a piece with nothing in it */
-
 /* One owner's inbox, on its own cache lines: senders hammer `offset`. */
 typedef struct inbox {
     alignas(64) atomic_size_t offset;
     unsigned char *buf;
     size_t cap;
-    atomic_size_t *seq;        /* offset + 1 of piece k; 0 = not yet; SEQ_EMPTY */
+    _Atomic uint64_t *seq;     /* piece k's sequence word (transport.h) */
     size_t seq_cap;
     int npieces;
 } inbox;
@@ -41,8 +39,6 @@ typedef struct threads_transport {
     pool_barrier barrier;
     float *frame;
 } threads_transport;
-
-static const transport_piece empty_piece = {-1, 0, 0, 0, 0, {0, 0, 0}};
 
 static int tt_begin_frame(transport *t, const transport_frame_desc *d, sp_err *err)
 {
@@ -96,18 +92,13 @@ static void tt_put(transport *t, int from, int owner, int seq, size_t offset,
     double t0 = now_ms();
     st->pieces++;
     if (hdr->w <= 0 || hdr->h <= 0) {
-        atomic_store_explicit(&ib->seq[seq], SEQ_EMPTY, memory_order_release);
+        atomic_store_explicit(&ib->seq[seq], TRANSPORT_SEQ_EMPTY, memory_order_release);
         st->ms += now_ms() - t0;
         return;
     }
     size_t bytes = transport_piece_bytes(hdr->w, hdr->h);
-    unsigned char *dst = ib->buf + offset;
-    memcpy(dst, hdr, sizeof *hdr);
-    float *d = (float *)(void *)(dst + sizeof *hdr);
-    const size_t row = (size_t)hdr->w * 4;
-    for (int y = 0; y < hdr->h; y++)
-        memcpy(d + (size_t)y * row, px + (size_t)y * stride, row * sizeof(float));
-    atomic_store_explicit(&ib->seq[seq], offset + 1, memory_order_release);
+    transport_piece_pack(ib->buf + offset, hdr, px, stride);
+    atomic_store_explicit(&ib->seq[seq], (uint64_t)offset + 1, memory_order_release);
     if (from != transport_worker_rank(owner, tt->nranks, tt->first))
         st->bytes += bytes;
     st->ms += now_ms() - t0;
@@ -116,12 +107,8 @@ static void tt_put(transport *t, int from, int owner, int seq, size_t offset,
 static const transport_piece *tt_poll(transport *t, int owner, int seq)
 {
     threads_transport *tt = (threads_transport *)t;
-    size_t v = atomic_load_explicit(&tt->in[owner].seq[seq], memory_order_acquire);
-    if (v == 0)
-        return NULL;
-    if (v == SEQ_EMPTY)
-        return &empty_piece;
-    return (const transport_piece *)(const void *)(tt->in[owner].buf + (v - 1));
+    uint64_t v = atomic_load_explicit(&tt->in[owner].seq[seq], memory_order_acquire);
+    return transport_piece_published(tt->in[owner].buf, v);
 }
 
 static void tt_barrier(transport *t, int rank)
