@@ -411,28 +411,29 @@ void vcache_release(vcache *c, volume *v)
         volume_free(v);
 }
 
-size_t vcache_live_bytes(vcache *c)
+/* One of the cache's byte counts, read under its lock (the counts change
+ * under it, on any thread). */
+static size_t count_locked(vcache *c, const size_t *count)
 {
     pthread_mutex_lock(&c->lock);
-    size_t b = c->live;
+    size_t b = *count;
     pthread_mutex_unlock(&c->lock);
     return b;
+}
+
+size_t vcache_live_bytes(vcache *c)
+{
+    return count_locked(c, &c->live);
 }
 
 size_t vcache_charged_bytes(vcache *c)
 {
-    pthread_mutex_lock(&c->lock);
-    size_t b = c->charged;
-    pthread_mutex_unlock(&c->lock);
-    return b;
+    return count_locked(c, &c->charged);
 }
 
 size_t vcache_bytes(vcache *c)
 {
-    pthread_mutex_lock(&c->lock);
-    size_t b = c->bytes;
-    pthread_mutex_unlock(&c->lock);
-    return b;
+    return count_locked(c, &c->bytes);
 }
 
 size_t vcache_evictable_bytes(vcache *c)
