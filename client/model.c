@@ -381,10 +381,9 @@ static long long apply_view(model *m, int argc, char **argv)
 
 static long long apply_zoom(model *m, int argc, char **argv)
 {
-    double z;
-    if (!num_in(argv[1], VOCAB_ZOOM_MIN, VOCAB_ZOOM_MAX, &z))
+    /* num_in stores only a number in range: a refused ZOOM changes nothing */
+    if (!num_in(argv[1], VOCAB_ZOOM_MIN, VOCAB_ZOOM_MAX, &m->zoom))
         return -1;
-    m->zoom = z;
     return CHBIT(CH_ZOOM);
 }
 
@@ -536,10 +535,8 @@ static long long apply_workers(model *m, int argc, char **argv)
 
 static long long apply_quality(model *m, int argc, char **argv)
 {
-    double q;
-    if (!num_in(argv[1], VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, &q))
+    if (!num_in(argv[1], VOCAB_QUALITY_MIN, VOCAB_QUALITY_MAX, &m->quality))
         return -1;
-    m->quality = q;
     return CHBIT(CH_QUALITY);
 }
 
