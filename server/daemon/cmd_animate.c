@@ -54,9 +54,7 @@ typedef struct anim_job {
     animation *a;
     size_t t;
     render_params rp;
-    int pixfmt, encoding, level, quality;
-    bool delta;
-    frame_ref *ref;
+    frame_format fmt;
     /* results */
     volume *vol;
     double wait_ms;            /* reading the step (0: it was read ahead) */
@@ -91,8 +89,7 @@ static void anim_run(job *j)
         return;
     }
     encoded_frame ef;
-    aj->rc = frame_render_encoded(srv->render, aj->vol, &aj->rp, rgba, aj->pixfmt, aj->encoding,
-                                  aj->level, aj->quality, aj->delta, aj->ref, &aj->st, &ef,
+    aj->rc = frame_render_encoded(srv->render, aj->vol, &aj->rp, rgba, &aj->fmt, &aj->st, &ef,
                                   &aj->err);
     aj->render_ms = aj->st.total_ms;
     aj->encode_ms = ef.encode_ms;
@@ -185,7 +182,7 @@ static void anim_done(job *j)
     s->last_frame_raw = aj->raw_len;
     s->last_wait_for_data_ms = aj->wait_ms;
     step_line(c, aj->t);
-    send_frame(c, aj->rp.view.width, aj->rp.view.height, aj->pixfmt, aj->enc_out, aj->payload,
+    send_frame(c, aj->rp.view.width, aj->rp.view.height, aj->fmt.pixfmt, aj->enc_out, aj->payload,
                aj->payload_len, &a->last_frame_bytes);
     s->last_frame_bytes = aj->payload_len;
     a->frames++;
@@ -215,12 +212,7 @@ static void anim_start_frame(animation *a)
     aj->t = a->next_t;
     aj->rp = a->rp;
     aj->rp.cancel = &aj->base.cancelled;
-    aj->pixfmt = s->pixfmt;
-    aj->encoding = s->encoding;
-    aj->level = s->level;
-    aj->quality = s->quality;
-    aj->delta = s->delta;
-    aj->ref = &s->ref;
+    aj->fmt = session_frame_format(s);
     /* Read ahead of this frame while it renders. */
     if (!s->prefetch)
         s->prefetch = prefetch_new();

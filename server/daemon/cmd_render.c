@@ -32,9 +32,7 @@ typedef struct render_job {
     enum render_kind kind;
     render_params rp;
     const volume *vol;
-    int pixfmt, encoding, level, quality;
-    bool delta;
-    frame_ref *ref;           /* the session's delta reference (one job at a time) */
+    frame_format fmt;         /* its ref: the session's (one job at a time) */
     int enc_out;              /* the encoding sent (a delta may fall back to full) */
     int stereo;               /* STEREO mode (session.h), RENDER only */
     double stereo_deg;
@@ -161,8 +159,7 @@ static int encode_one(render_job *rj, const uint8_t *rgba, int w, int h, uint8_t
                       size_t *len, int *enc_out, double *ms)
 {
     encoded_frame ef;
-    int rc = frame_encode_now(rgba, w, h, rj->pixfmt, rj->encoding, rj->level, rj->quality,
-                              rj->delta, rj->ref, &ef, &rj->err);
+    int rc = frame_encode_now(rgba, w, h, &rj->fmt, &ef, &rj->err);
     *ms += ef.encode_ms;
     if (rc == 0) {
         *payload = ef.payload;
@@ -266,7 +263,7 @@ static void render_run(job *j)
     int w = rj->rp.view.width, h = rj->rp.view.height;
     size_t npx = (size_t)w * (size_t)h;
     uint8_t *rgba = malloc(npx * 4);
-    int channels = frame_pixfmt_channels(rj->pixfmt);
+    int channels = frame_pixfmt_channels(rj->fmt.pixfmt);
     /* SAVE's converted image (RENDER's encoder has its own) */
     uint8_t *pixels = rj->kind == JOB_SAVE ? malloc(npx * (size_t)channels) : NULL;
     if (!rgba || (rj->kind == JOB_SAVE && !pixels)) {
@@ -282,9 +279,8 @@ static void render_run(job *j)
         /* RENDER: the frame is encoded on the frame's own threads, in its
          * turn (server/daemon/encode.h; docs/daemon.md, "The remote path"). */
         encoded_frame ef;
-        rj->rc = frame_render_encoded(srv->render, rj->vol, &rj->rp, rgba, rj->pixfmt,
-                                      rj->encoding, rj->level, rj->quality, rj->delta, rj->ref,
-                                      &rj->st, &ef, &rj->err);
+        rj->rc = frame_render_encoded(srv->render, rj->vol, &rj->rp, rgba, &rj->fmt, &rj->st, &ef,
+                                      &rj->err);
         rj->render_ms = rj->st.total_ms;
         rj->encode_ms = ef.encode_ms;
         rj->payload = ef.payload;
@@ -299,7 +295,7 @@ static void render_run(job *j)
     if (rj->rc)
         goto out;
     double t1 = now_ms();
-    frame_convert(rgba, w, h, rj->pixfmt, pixels);
+    frame_convert(rgba, w, h, rj->fmt.pixfmt, pixels);
     rj->raw_len = npx * (size_t)channels;
     rj->rc = save_atomically(srv->cfg.out_dir, srv->cfg.file_mode, rj->name, rj->replace, pixels,
                              w, h, channels, rj->saved_path, &rj->saved_bytes, &rj->err);
@@ -401,7 +397,7 @@ static void render_done(job *j)
             for (int k = 0; k < (rj->payload2 ? 2 : 1); k++) {
                 uint8_t **payload = k ? &rj->payload2 : &rj->payload;
                 size_t len = k ? rj->payload2_len : rj->payload_len;
-                id = send_frame(c, rj->out_w, rj->rp.view.height, rj->pixfmt,
+                id = send_frame(c, rj->out_w, rj->rp.view.height, rj->fmt.pixfmt,
                                 k ? rj->enc_out2 : rj->enc_out, *payload, len, NULL);
                 *payload = NULL;
                 s->last_frame_bytes += len;
@@ -436,12 +432,7 @@ static int start_render_job(conn *c, enum render_kind kind, render_job *proto_jo
     /* A client that goes away cancels its frame at the next block. */
     rj->rp.cancel = &rj->base.cancelled;
     rj->vol = s->vol;
-    rj->pixfmt = s->pixfmt;
-    rj->encoding = s->encoding;
-    rj->level = s->level;
-    rj->quality = s->quality;
-    rj->delta = s->delta;
-    rj->ref = &s->ref;
+    rj->fmt = session_frame_format(s);
     if (kind == JOB_RENDER) {
         if (s->stereo == STEREO_SIDE && 2 * s->rp.view.width > VOCAB_IMAGE_MAX) {
             free(rj);

@@ -761,14 +761,13 @@ static int take_encoded(frame_encoder *fe, encoded_frame *out, sp_err *err)
 }
 
 int frame_render_encoded(render_context *ctx, const volume *v, const render_params *p,
-                         uint8_t *rgba, int pixfmt, int encoding, int level, int quality,
-                         bool delta, frame_ref *ref, render_stats *st, encoded_frame *out,
-                         sp_err *err)
+                         uint8_t *rgba, const frame_format *f, render_stats *st,
+                         encoded_frame *out, sp_err *err)
 {
     memset(out, 0, sizeof *out);
     frame_encoder fe;
-    if (frame_encoder_init(&fe, rgba, p->view.width, p->view.height, pixfmt, encoding, level,
-                           quality, delta, ref) != 0)
+    if (frame_encoder_init(&fe, rgba, p->view.width, p->view.height, f->pixfmt, f->encoding,
+                           f->level, f->quality, f->delta, f->ref) != 0)
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a %dx%d image", p->view.width,
                        p->view.height);
     render_post post = {frame_encode_task, &fe, 0};
@@ -781,12 +780,13 @@ int frame_render_encoded(render_context *ctx, const volume *v, const render_para
     return take_encoded(&fe, out, err);
 }
 
-int frame_encode_now(const uint8_t *rgba, int w, int h, int pixfmt, int encoding, int level,
-                     int quality, bool delta, frame_ref *ref, encoded_frame *out, sp_err *err)
+int frame_encode_now(const uint8_t *rgba, int w, int h, const frame_format *f, encoded_frame *out,
+                     sp_err *err)
 {
     memset(out, 0, sizeof *out);
     frame_encoder fe;
-    if (frame_encoder_init(&fe, rgba, w, h, pixfmt, encoding, level, quality, delta, ref) != 0)
+    if (frame_encoder_init(&fe, rgba, w, h, f->pixfmt, f->encoding, f->level, f->quality, f->delta,
+                           f->ref) != 0)
         return sp_fail(err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
     double t0 = now_ms();
     frame_encode_task(&fe, 0, 1);

@@ -87,19 +87,28 @@ typedef struct encoded_frame {
     double encode_ms;
 } encoded_frame;
 
+/* The format a frame goes out in (FORMAT, docs/protocol.md): pixel format,
+ * encoding, zlib level, JPEG quality, deltas on, and the connection's
+ * delta reference they are taken against.  A RENDER or ANIMATE job takes
+ * its session's (session_frame_format) when it starts. */
+typedef struct frame_format {
+    int pixfmt, encoding, level, quality;
+    bool delta;
+    frame_ref *ref;
+} frame_format;
+
 /* Renders v into rgba (p->width * p->height * 4 bytes, the caller's) and
  * encodes it on the frame's own threads within its turn
- * (render_frame_post), in the given format against ref (delta).  The
- * one path of RENDER and ANIMATE frames.  Errors: render_frame's; 413 no
- * memory for the encoder; 500 the encoding failed. */
+ * (render_frame_post), in format f.  The one path of RENDER and ANIMATE
+ * frames.  Errors: render_frame's; 413 no memory for the encoder; 500 the
+ * encoding failed. */
 int frame_render_encoded(render_context *ctx, const volume *v, const render_params *p,
-                         uint8_t *rgba, int pixfmt, int encoding, int level, int quality,
-                         bool delta, frame_ref *ref, render_stats *st, encoded_frame *out,
-                         sp_err *err);
+                         uint8_t *rgba, const frame_format *f, render_stats *st,
+                         encoded_frame *out, sp_err *err);
 /* Encodes a finished w x h RGBA frame on the calling thread (composed
  * frames: STEREO's side by side and anaglyph).  Errors as above. */
-int frame_encode_now(const uint8_t *rgba, int w, int h, int pixfmt, int encoding, int level,
-                     int quality, bool delta, frame_ref *ref, encoded_frame *out, sp_err *err);
+int frame_encode_now(const uint8_t *rgba, int w, int h, const frame_format *f, encoded_frame *out,
+                     sp_err *err);
 
 /* Parallel zlib on one thread, for tests and benchmarks: data compressed as
  * nbands bands joined into one RFC 1950 stream, exactly as the threads do. */

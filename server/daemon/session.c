@@ -45,6 +45,16 @@ void session_selection(const session *s, ds_selection *sel)
     sel->stride = s->vol && s->vol->stride > 1 ? s->vol->stride : 1;
 }
 
+frame_format session_frame_format(session *s)
+{
+    return (frame_format){.pixfmt = s->pixfmt,
+                          .encoding = s->encoding,
+                          .level = s->level,
+                          .quality = s->quality,
+                          .delta = s->delta,
+                          .ref = &s->ref};
+}
+
 void session_stop_prefetch(session *s)
 {
     prefetch_free(s->prefetch);

@@ -64,6 +64,9 @@ void session_init(session *s, struct server *srv);
  * indices by position of the variable, the preview's stride): what a load
  * of another step of the same variable uses. */
 void session_selection(const session *s, ds_selection *sel);
+/* The format the session's frames go out in (FORMAT), with its delta
+ * reference: what a RENDER or ANIMATE job encodes with. */
+frame_format session_frame_format(session *s);
 /* Stops reading ahead (a new file, variable or selection). */
 void session_stop_prefetch(session *s);
 void session_clear(session *s, struct server *srv);
