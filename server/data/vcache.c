@@ -411,8 +411,8 @@ void vcache_release(vcache *c, volume *v)
         volume_free(v);
 }
 
-/* One of the cache's byte counts, read under its lock (the counts change
- * under it, on any thread). */
+/* One of the cache's counts (bytes, entries), read under its lock: they
+ * change under it, on any thread. */
 static size_t count_locked(vcache *c, const size_t *count)
 {
     pthread_mutex_lock(&c->lock);
@@ -449,10 +449,7 @@ size_t vcache_evictable_bytes(vcache *c)
 
 size_t vcache_count(vcache *c)
 {
-    pthread_mutex_lock(&c->lock);
-    size_t n = c->count;
-    pthread_mutex_unlock(&c->lock);
-    return n;
+    return count_locked(c, &c->count);
 }
 
 size_t vcache_budget(const vcache *c)
