@@ -542,6 +542,19 @@ void nc_reader_prestart(void)
     pthread_mutex_unlock(&readers.spawn_lock);
 }
 
+/* Waits for fd to be ready for events (POLLIN or POLLOUT), at most until
+ * deadline and at most a second (the caller tries its call again either
+ * way): 0, or -2 once the deadline has passed. */
+static int wait_ready(int fd, short events, double deadline)
+{
+    double left = deadline - now_ms();
+    if (left <= 0)
+        return -2;
+    struct pollfd pfd = {.fd = fd, .events = events};
+    poll(&pfd, 1, left > 1000 ? 1000 : (int)left + 1);
+    return 0;
+}
+
 /* 0 done, -1 the reader closed the socket (died), -2 deadline passed. */
 static int io_with_deadline(int fd, void *buf, size_t len, bool sending, double deadline)
 {
@@ -557,11 +570,8 @@ static int io_with_deadline(int fd, void *buf, size_t len, bool sending, double 
             return -1;
         if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
             return -1;
-        double left = deadline - now_ms();
-        if (left <= 0)
+        if (wait_ready(fd, sending ? POLLOUT : POLLIN, deadline))
             return -2;
-        struct pollfd pfd = {.fd = fd, .events = sending ? POLLOUT : POLLIN};
-        poll(&pfd, 1, left > 1000 ? 1000 : (int)left + 1);
     }
     return 0;
 }
@@ -589,11 +599,8 @@ static int send_with_fd(int fd, const void *buf, size_t len, int pass_fd, double
             return io_with_deadline(fd, (char *)buf + n, len - (size_t)n, true, deadline);
         if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
             return -1;
-        double left = deadline - now_ms();
-        if (left <= 0)
+        if (wait_ready(fd, POLLOUT, deadline))
             return -2;
-        struct pollfd pfd = {.fd = fd, .events = POLLOUT};
-        poll(&pfd, 1, left > 1000 ? 1000 : (int)left + 1);
     }
 }
 
