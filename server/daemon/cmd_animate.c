@@ -173,13 +173,7 @@ static void anim_done(job *j)
     vcache_release(c->srv->cache, s->vol);
     s->vol = aj->vol;
     s->t = aj->t;
-    s->frames++;
-    c->srv->total_frames++;
-    s->last = aj->st;
-    s->last_render_ms = aj->render_ms;
-    s->last_encode_ms = aj->encode_ms;
-    s->last_queue_ms = (j->started_ms - j->submitted_ms) + aj->st.queue_ms;
-    s->last_frame_raw = aj->raw_len;
+    count_frame(c, j, &aj->st, aj->render_ms, aj->encode_ms, aj->raw_len);
     s->last_wait_for_data_ms = aj->wait_ms;
     step_line(c, aj->t);
     send_frame(c, aj->rp.view.width, aj->rp.view.height, aj->fmt.pixfmt, aj->enc_out, aj->payload,

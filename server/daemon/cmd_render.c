@@ -346,6 +346,20 @@ static void probe_coords(conn *c, const probe_result *pr)
     }
 }
 
+void count_frame(conn *c, const job *j, const render_stats *st, double render_ms,
+                 double encode_ms, size_t raw_len)
+{
+    session *s = &c->sess;
+    s->frames++;
+    c->srv->total_frames++;
+    s->last = *st;
+    s->last_render_ms = render_ms;
+    s->last_encode_ms = encode_ms;
+    /* waiting for a job thread, then for turns at the fair gate */
+    s->last_queue_ms = (j->started_ms - j->submitted_ms) + st->queue_ms;
+    s->last_frame_raw = raw_len;
+}
+
 unsigned long send_frame(conn *c, int w, int h, int pixfmt, int enc, uint8_t *payload,
                          size_t len, size_t *sent)
 {
@@ -378,13 +392,7 @@ static void render_done(job *j)
         conn_ok(c, "%.3f %.3f %.3f %.9g", rj->probe.x, rj->probe.y, rj->probe.z,
                 (double)rj->probe.value);
     } else {
-        s->frames++;
-        c->srv->total_frames++;
-        s->last = rj->st;
-        s->last_render_ms = rj->render_ms;
-        s->last_encode_ms = rj->encode_ms;
-        s->last_queue_ms = (j->started_ms - j->submitted_ms) + rj->st.queue_ms;
-        s->last_frame_raw = rj->raw_len;
+        count_frame(c, j, &rj->st, rj->render_ms, rj->encode_ms, rj->raw_len);
         if (rj->kind == JOB_SAVE) {
             s->last_frame_bytes = (size_t)rj->saved_bytes;
             log_msg(LOG_INFO, "conn %lu: saved %s (%lld bytes)", c->id, rj->saved_path,

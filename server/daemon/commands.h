@@ -5,6 +5,7 @@
 #define SPLATD_COMMANDS_H
 
 #include "proto/vocab.h"
+#include "server/daemon/jobs.h"
 #include "server/daemon/net.h"
 
 /* A handler either replies (data lines, then exactly one OK or ERR) and
@@ -74,6 +75,11 @@ int cmd_renderer(conn *, int, char **, sp_err *);
 int cmd_workers(conn *, int, char **, sp_err *);
 int cmd_format(conn *, int, char **, sp_err *);
 int cmd_render(conn *, int, char **, sp_err *);
+/* A finished frame of RENDER, SAVE or ANIMATE (cmd_render.c), in STATS:
+ * counted in the session and the server, its job's stats, render and
+ * encode times, time queued (for a thread, then for turns) and raw size. */
+void count_frame(conn *c, const job *j, const render_stats *st, double render_ms,
+                 double encode_ms, size_t raw_len);
 /* The frame hand-over of RENDER and ANIMATE (cmd_render.c): the next frame
  * id's FRAME line, then the malloc'ed payload, handed over (freed once
  * written), both counted in the session's and the server's bytes sent.
