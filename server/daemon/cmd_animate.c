@@ -61,10 +61,8 @@ typedef struct anim_job {
     int rc;
     sp_err err;
     render_stats st;
-    double render_ms, encode_ms;
-    uint8_t *payload;
-    size_t payload_len, raw_len;
-    int enc_out;
+    double render_ms;
+    encoded_frame ef;          /* frame_render_encoded's, as it gave it */
 } anim_job;
 
 static void anim_next(animation *a);
@@ -88,15 +86,9 @@ static void anim_run(job *j)
         aj->rc = sp_fail(&aj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
         return;
     }
-    encoded_frame ef;
-    aj->rc = frame_render_encoded(srv->render, aj->vol, &aj->rp, rgba, &aj->fmt, &aj->st, &ef,
+    aj->rc = frame_render_encoded(srv->render, aj->vol, &aj->rp, rgba, &aj->fmt, &aj->st, &aj->ef,
                                   &aj->err);
     aj->render_ms = aj->st.total_ms;
-    aj->encode_ms = ef.encode_ms;
-    aj->payload = ef.payload;
-    aj->payload_len = ef.len;
-    aj->raw_len = ef.raw_len;
-    aj->enc_out = ef.enc_out;
     free(rgba);
 }
 
@@ -155,7 +147,7 @@ static void anim_done(job *j)
     c->job = NULL;
     if (conn_gone(c) || atomic_load(&j->cancelled) || aj->rc == RENDER_CANCELLED) {
         vcache_release(c->srv->cache, aj->vol);
-        free(aj->payload);
+        free(aj->ef.payload);
         free(aj);
         anim_finish(a, 0, NULL);
         return;
@@ -164,7 +156,7 @@ static void anim_done(job *j)
         vcache_release(c->srv->cache, aj->vol);
         int rc = aj->rc;
         sp_err err = aj->err;
-        free(aj->payload);
+        free(aj->ef.payload);
         free(aj);
         anim_finish(a, rc, err.text);
         return;
@@ -173,12 +165,12 @@ static void anim_done(job *j)
     vcache_release(c->srv->cache, s->vol);
     s->vol = aj->vol;
     s->t = aj->t;
-    count_frame(c, j, &aj->st, aj->render_ms, aj->encode_ms, aj->raw_len);
+    count_frame(c, j, &aj->st, aj->render_ms, aj->ef.encode_ms, aj->ef.raw_len);
     s->last_wait_for_data_ms = aj->wait_ms;
     step_line(c, aj->t);
-    send_frame(c, aj->rp.view.width, aj->rp.view.height, aj->fmt.pixfmt, aj->enc_out, aj->payload,
-               aj->payload_len, &a->last_frame_bytes);
-    s->last_frame_bytes = aj->payload_len;
+    send_frame(c, aj->rp.view.width, aj->rp.view.height, aj->fmt.pixfmt, aj->ef.enc_out,
+               aj->ef.payload, aj->ef.len, &a->last_frame_bytes);
+    s->last_frame_bytes = aj->ef.len;
     a->frames++;
     free(aj);
     a->next_t = a->dir > 0 ? a->next_t + a->step
