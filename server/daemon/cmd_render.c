@@ -32,7 +32,7 @@ typedef struct render_job {
     enum render_kind kind;
     render_params rp;
     const volume *vol;
-    frame_format fmt;         /* its ref: the session's (one job at a time) */
+    frame_format fmt;         /* FORMAT; its ref is the session's (one job at a time) */
     int enc_out;              /* the encoding sent (a delta may fall back to full) */
     int stereo;               /* STEREO mode (session.h), RENDER only */
     double stereo_deg;
