@@ -54,19 +54,15 @@ typedef struct anim_job {
     animation *a;
     size_t t;
     render_params rp;
-    int pixfmt, encoding, level, quality;
-    bool delta;
-    frame_ref *ref;
+    frame_format fmt;
     /* results */
     volume *vol;
     double wait_ms;            /* reading the step (0: it was read ahead) */
     int rc;
     sp_err err;
     render_stats st;
-    double render_ms, encode_ms;
-    uint8_t *payload;
-    size_t payload_len, raw_len;
-    int enc_out;
+    double render_ms;
+    encoded_frame ef;          /* frame_render_encoded's, as it gave it */
 } anim_job;
 
 static void anim_next(animation *a);
@@ -90,16 +86,9 @@ static void anim_run(job *j)
         aj->rc = sp_fail(&aj->err, SP_TOO_LARGE, "out of memory for a %dx%d image", w, h);
         return;
     }
-    encoded_frame ef;
-    aj->rc = frame_render_encoded(srv->render, aj->vol, &aj->rp, rgba, aj->pixfmt, aj->encoding,
-                                  aj->level, aj->quality, aj->delta, aj->ref, &aj->st, &ef,
+    aj->rc = frame_render_encoded(srv->render, aj->vol, &aj->rp, rgba, &aj->fmt, &aj->st, &aj->ef,
                                   &aj->err);
     aj->render_ms = aj->st.total_ms;
-    aj->encode_ms = ef.encode_ms;
-    aj->payload = ef.payload;
-    aj->payload_len = ef.len;
-    aj->raw_len = ef.raw_len;
-    aj->enc_out = ef.enc_out;
     free(rgba);
 }
 
@@ -158,7 +147,7 @@ static void anim_done(job *j)
     c->job = NULL;
     if (conn_gone(c) || atomic_load(&j->cancelled) || aj->rc == RENDER_CANCELLED) {
         vcache_release(c->srv->cache, aj->vol);
-        free(aj->payload);
+        free(aj->ef.payload);
         free(aj);
         anim_finish(a, 0, NULL);
         return;
@@ -167,7 +156,7 @@ static void anim_done(job *j)
         vcache_release(c->srv->cache, aj->vol);
         int rc = aj->rc;
         sp_err err = aj->err;
-        free(aj->payload);
+        free(aj->ef.payload);
         free(aj);
         anim_finish(a, rc, err.text);
         return;
@@ -176,25 +165,12 @@ static void anim_done(job *j)
     vcache_release(c->srv->cache, s->vol);
     s->vol = aj->vol;
     s->t = aj->t;
-    s->frames++;
-    c->srv->total_frames++;
-    s->last = aj->st;
-    s->last_render_ms = aj->render_ms;
-    s->last_encode_ms = aj->encode_ms;
-    s->last_queue_ms = (j->started_ms - j->submitted_ms) + aj->st.queue_ms;
-    s->last_frame_raw = aj->raw_len;
+    count_frame(c, j, &aj->st, aj->render_ms, aj->ef.encode_ms, aj->ef.raw_len);
     s->last_wait_for_data_ms = aj->wait_ms;
     step_line(c, aj->t);
-    unsigned long id = ++s->frame_id;
-    char hdr[160];
-    int n = frame_header(hdr, sizeof hdr, id, aj->rp.view.width, aj->rp.view.height, aj->pixfmt,
-                         aj->enc_out, aj->payload_len);
-    conn_write(c, hdr, (size_t)n);
-    conn_write_owned(c, aj->payload, aj->payload_len);
-    s->last_frame_bytes = aj->payload_len;
-    s->bytes_sent += (uint64_t)n + aj->payload_len;
-    c->srv->total_bytes_sent += (uint64_t)n + aj->payload_len;
-    a->last_frame_bytes = (size_t)n + aj->payload_len;
+    send_frame(c, aj->rp.view.width, aj->rp.view.height, aj->fmt.pixfmt, aj->ef.enc_out,
+               aj->ef.payload, aj->ef.len, &a->last_frame_bytes);
+    s->last_frame_bytes = aj->ef.len;
     a->frames++;
     free(aj);
     a->next_t = a->dir > 0 ? a->next_t + a->step
@@ -222,12 +198,7 @@ static void anim_start_frame(animation *a)
     aj->t = a->next_t;
     aj->rp = a->rp;
     aj->rp.cancel = &aj->base.cancelled;
-    aj->pixfmt = s->pixfmt;
-    aj->encoding = s->encoding;
-    aj->level = s->level;
-    aj->quality = s->quality;
-    aj->delta = s->delta;
-    aj->ref = &s->ref;
+    aj->fmt = session_frame_format(s);
     /* Read ahead of this frame while it renders. */
     if (!s->prefetch)
         s->prefetch = prefetch_new();

@@ -33,9 +33,7 @@ typedef struct render_job {
     enum render_kind kind;
     render_params rp;
     const volume *vol;
-    int pixfmt, encoding, level, quality;
-    bool delta;
-    frame_ref *ref;           /* the session's delta reference (one job at a time) */
+    frame_format fmt;         /* FORMAT; its ref is the session's (one job at a time) */
     int enc_out;              /* the encoding sent (a delta may fall back to full) */
     int stereo;               /* STEREO mode (session.h), RENDER only */
     double stereo_deg;
@@ -162,8 +160,7 @@ static int encode_one(render_job *rj, const uint8_t *rgba, int w, int h, uint8_t
                       size_t *len, int *enc_out, double *ms)
 {
     encoded_frame ef;
-    int rc = frame_encode_now(rgba, w, h, rj->pixfmt, rj->encoding, rj->level, rj->quality,
-                              rj->delta, rj->ref, &ef, &rj->err);
+    int rc = frame_encode_now(rgba, w, h, &rj->fmt, &ef, &rj->err);
     *ms += ef.encode_ms;
     if (rc == 0) {
         *payload = ef.payload;
@@ -267,7 +264,7 @@ static void render_run(job *j)
     int w = rj->rp.view.width, h = rj->rp.view.height;
     size_t npx = (size_t)w * (size_t)h;
     uint8_t *rgba = malloc(npx * 4);
-    int channels = frame_pixfmt_channels(rj->pixfmt);
+    int channels = frame_pixfmt_channels(rj->fmt.pixfmt);
     /* SAVE's converted image (RENDER's encoder has its own) */
     uint8_t *pixels = rj->kind == JOB_SAVE ? malloc(npx * (size_t)channels) : NULL;
     if (!rgba || (rj->kind == JOB_SAVE && !pixels)) {
@@ -283,9 +280,8 @@ static void render_run(job *j)
         /* RENDER: the frame is encoded on the frame's own threads, in its
          * turn (server/daemon/encode.h; docs/daemon.md, "The remote path"). */
         encoded_frame ef;
-        rj->rc = frame_render_encoded(srv->render, rj->vol, &rj->rp, rgba, rj->pixfmt,
-                                      rj->encoding, rj->level, rj->quality, rj->delta, rj->ref,
-                                      &rj->st, &ef, &rj->err);
+        rj->rc = frame_render_encoded(srv->render, rj->vol, &rj->rp, rgba, &rj->fmt, &rj->st, &ef,
+                                      &rj->err);
         rj->render_ms = rj->st.total_ms;
         rj->encode_ms = ef.encode_ms;
         rj->payload = ef.payload;
@@ -300,7 +296,7 @@ static void render_run(job *j)
     if (rj->rc)
         goto out;
     double t1 = now_ms();
-    frame_convert(rgba, w, h, rj->pixfmt, pixels);
+    frame_convert(rgba, w, h, rj->fmt.pixfmt, pixels);
     rj->raw_len = npx * (size_t)channels;
     rj->rc = save_atomically(srv->cfg.out_dir, srv->cfg.file_mode, rj->name, rj->replace, pixels,
                              w, h, channels, rj->saved_path, &rj->saved_bytes, &rj->err);
@@ -351,6 +347,38 @@ static void probe_coords(conn *c, const probe_result *pr)
     }
 }
 
+void count_frame(conn *c, const job *j, const render_stats *st, double render_ms,
+                 double encode_ms, size_t raw_len)
+{
+    session *s = &c->sess;
+    s->frames++;
+    c->srv->total_frames++;
+    s->last = *st;
+    s->last_render_ms = render_ms;
+    s->last_encode_ms = encode_ms;
+    /* waiting for a job thread, then for turns at the fair gate */
+    s->last_queue_ms = (j->started_ms - j->submitted_ms) + st->queue_ms;
+    s->last_frame_raw = raw_len;
+}
+
+unsigned long send_frame(conn *c, int w, int h, int pixfmt, int enc, uint8_t *payload,
+                         size_t len, size_t *sent)
+{
+    session *s = &c->sess;
+    unsigned long id = ++s->frame_id;
+    char hdr[160];
+    int n = frame_header(hdr, sizeof hdr, id, w, h, pixfmt, enc, len);
+    conn_write(c, hdr, (size_t)n);
+    /* The payload is handed over, not copied: a frame queued for a slow
+     * reader exists once. */
+    conn_write_owned(c, payload, len);
+    s->bytes_sent += (uint64_t)n + len;
+    c->srv->total_bytes_sent += (uint64_t)n + len;
+    if (sent)
+        *sent = (size_t)n + len;
+    return id;
+}
+
 static void render_done(job *j)
 {
     render_job *rj = (render_job *)j;
@@ -365,13 +393,7 @@ static void render_done(job *j)
         conn_ok(c, "%.3f %.3f %.3f %.9g", rj->probe.x, rj->probe.y, rj->probe.z,
                 (double)rj->probe.value);
     } else {
-        s->frames++;
-        c->srv->total_frames++;
-        s->last = rj->st;
-        s->last_render_ms = rj->render_ms;
-        s->last_encode_ms = rj->encode_ms;
-        s->last_queue_ms = (j->started_ms - j->submitted_ms) + rj->st.queue_ms;
-        s->last_frame_raw = rj->raw_len;
+        count_frame(c, j, &rj->st, rj->render_ms, rj->encode_ms, rj->raw_len);
         if (rj->kind == JOB_SAVE) {
             s->last_frame_bytes = (size_t)rj->saved_bytes;
             log_msg(LOG_INFO, "conn %lu: saved %s (%lld bytes)", c->id, rj->saved_path,
@@ -384,18 +406,10 @@ static void render_done(job *j)
             for (int k = 0; k < (rj->payload2 ? 2 : 1); k++) {
                 uint8_t **payload = k ? &rj->payload2 : &rj->payload;
                 size_t len = k ? rj->payload2_len : rj->payload_len;
-                id = ++s->frame_id;
-                char hdr[160];
-                int n = frame_header(hdr, sizeof hdr, id, rj->out_w, rj->rp.view.height,
-                                     rj->pixfmt, k ? rj->enc_out2 : rj->enc_out, len);
-                conn_write(c, hdr, (size_t)n);
-                /* The payload is handed over, not copied: a frame queued
-                 * for a slow reader exists once. */
-                conn_write_owned(c, *payload, len);
+                id = send_frame(c, rj->out_w, rj->rp.view.height, rj->fmt.pixfmt,
+                                k ? rj->enc_out2 : rj->enc_out, *payload, len, NULL);
                 *payload = NULL;
                 s->last_frame_bytes += len;
-                s->bytes_sent += (uint64_t)n + len;
-                c->srv->total_bytes_sent += (uint64_t)n + len;
             }
             conn_ok(c, "%lu %.3f %.3f", id, rj->render_ms, rj->encode_ms);
         }
@@ -427,12 +441,7 @@ static int start_render_job(conn *c, enum render_kind kind, render_job *proto_jo
     /* A client that goes away cancels its frame at the next block. */
     rj->rp.cancel = &rj->base.cancelled;
     rj->vol = s->vol;
-    rj->pixfmt = s->pixfmt;
-    rj->encoding = s->encoding;
-    rj->level = s->level;
-    rj->quality = s->quality;
-    rj->delta = s->delta;
-    rj->ref = &s->ref;
+    rj->fmt = session_frame_format(s);
     if (kind == JOB_RENDER) {
         if (s->stereo == STEREO_SIDE && 2 * s->rp.view.width > VOCAB_IMAGE_MAX) {
             free(rj);
