@@ -85,6 +85,7 @@ typedef struct splat_cfg {
     int P, mode;
     render_params p;
     double *t, *c;           /* wall and CPU ms per frame */
+    double *setup, *imb, *cimb; /* setup_ms, splat time and count imbalance % per frame */
     uint64_t splats, culled;
 } splat_cfg;
 
@@ -102,6 +103,9 @@ static void cfg_open(splat_cfg *g, const bench_volume *bv, int opaque, int P, in
     g->p.decomp.assign = mode;
     g->t = malloc((size_t)frames * sizeof *g->t);
     g->c = malloc((size_t)frames * sizeof *g->c);
+    g->setup = malloc((size_t)frames * sizeof *g->setup);
+    g->imb = malloc((size_t)frames * sizeof *g->imb);
+    g->cimb = malloc((size_t)frames * sizeof *g->cimb);
 }
 
 static void cfg_close(splat_cfg *g)
@@ -109,6 +113,9 @@ static void cfg_close(splat_cfg *g)
     render_context_free(g->ctx);
     free(g->t);
     free(g->c);
+    free(g->setup);
+    free(g->imb);
+    free(g->cimb);
 }
 
 /* Frame k of g (k < 0: the untimed warm-up that classifies). */
@@ -126,6 +133,9 @@ static void cfg_frame(splat_cfg *g, const bench_volume *bv, int k, uint8_t *img)
         return;
     g->t[k] = now_ms() - t0;
     g->c[k] = process_cpu_ms() - c0;
+    g->setup[k] = st.setup_ms;
+    g->imb[k] = st.splat_imbalance_pct;
+    g->cimb[k] = st.splat_count_imbalance_pct;
     g->splats += st.splats;
     g->culled += st.culled;
 }
@@ -294,6 +304,8 @@ int main(int argc, char **argv)
                 }
             }
         double w[3], cpu[3], cul[3];
+        double s_setup = median(g[1].setup, frames), s_imb = median(g[1].imb, frames);
+        double s_cimb = median(g[1].cimb, frames);
         for (int i = 0; i < 3; i++) {
             w[i] = median(g[i].t, frames);
             cpu[i] = median(g[i].c, frames);
@@ -316,6 +328,9 @@ int main(int argc, char **argv)
                "%6.1f%% %6.1f%% %4d %3d %7.2f\n",
                name, nonempty_pct(bv->v), w[0], cpu[0], w[1], cpu[1], w[2], cpu[2], w0, vpm, cpuv,
                cpu[0] / cpuv, cpu[1] / cpuv, cul[0], cul[1], d2, d1, q);
+        printf("%-11s w2s medians: setup %.2f ms, splat time imbalance %.1f%%, splat count "
+               "imbalance %.1f%%\n",
+               "", s_setup, s_imb, s_cimb);
         fflush(stdout);
     }
     free(img);
