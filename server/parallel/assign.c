@@ -43,7 +43,8 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
     vc->nslice = l->nslice;
     vc->nrow = l->nrow;
     size_t nrows = (size_t)l->nslice * (size_t)l->nrow + 1;
-    if (growbuf_fit(&vc->row_prefix, &vc->row_cap, nrows))
+    if (growbuf_fit(&vc->row_prefix, &vc->row_cap, nrows) ||
+        growbuf_fit(&vc->row_cols, &vc->cols_cap, nrows))
         return sp_fail(err, SP_INTERNAL, "out of memory for voxel counts");
     /* Cell counts at sat[c + 1], from the list (slice, row, column order). */
     int p[3];
@@ -52,11 +53,14 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
         for (int r = 0; r < l->nrow; r++) {
             size_t base = ((size_t)s * l->nrow + r) * l->nchunk;
             size_t v0 = l->chunk_start[base], v1 = l->chunk_start[base + l->nchunk];
+            uint16_t *cols = vc->row_cols[(size_t)s * l->nrow + r];
             vc->row_prefix[(size_t)s * l->nrow + r] = total;
+            cols[0] = cols[1] = 0;
             if (v0 == v1)
                 continue;
             p[l->axis] = s;
             p[l->ax_row] = r;
+            uint64_t before = total;
             for (size_t i = v0; i < v1; i++) {
                 p[l->ax_col] = l->vox[i].col;
                 /* a little inclusive: counts bound the splats from above */
@@ -65,7 +69,9 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
                     continue;
                 int cx = (p[0] >> shift) + 1, cy = (p[1] >> shift) + 1, cz = (p[2] >> shift) + 1;
                 vc->sat[sat_at(vc, cx, cy, cz)]++;
-                total++;
+                if (total++ == before)
+                    cols[0] = l->vox[i].col;
+                cols[1] = l->vox[i].col; /* columns increase along a row */
             }
         }
     vc->total = total;
@@ -97,6 +103,7 @@ void voxel_counts_free(voxel_counts *vc)
 {
     free(vc->sat);
     free(vc->row_prefix);
+    free(vc->row_cols);
     memset(vc, 0, sizeof *vc);
 }
 
@@ -366,21 +373,28 @@ int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers
 
 /* ---- bands of image rows --------------------------------------------------------- */
 
-void assign_screen_bands(const splat_list *l, const double org[2], const double step[3][2],
-                         int y0, int y1, int nb, double *hist, int *cut)
+void assign_screen_bands(const voxel_counts *vc, const double org[2], const double step[3][2],
+                         int y0, int y1, int nb, const double *weight, double *hist, int *cut)
 {
     const int H = y1 - y0 > 0 ? y1 - y0 : 0;
     memset(hist, 0, ((size_t)H + 1) * sizeof *hist);
-    const int a = l->axis, ar = l->ax_row, ac = l->ax_col;
-    /* a difference array: row rows [ya, yb] get c / (yb - ya + 1) each */
-    for (int s = 0; s < l->nslice && H > 0; s++)
-        for (int r = 0; r < l->nrow; r++) {
-            size_t base = ((size_t)s * l->nrow + r) * l->nchunk;
-            size_t v0 = l->chunk_start[base], v1 = l->chunk_start[base + l->nchunk];
-            if (v0 == v1)
+    const int a = vc->axis;
+    int ar, ac;
+    splat_list_axes(a, &ar, &ac);
+    /* a difference array: rows [ia, ib] get the row's count / (ib - ia + 1)
+     * each.  The row prefix counts and column ends are read in order
+     * (12 bytes a row), not the list (two random reads a row: 1.4 ms of
+     * set-up for walnut, 3-7.5 ms at 256^3; docs/measurements.md). */
+    const uint64_t *prefix = vc->row_prefix;
+    for (int s = 0; s < vc->nslice && H > 0; s++) {
+        const double ys = org[1] + s * step[a][1] - y0;
+        for (int r = 0; r < vc->nrow; r++) {
+            size_t u = (size_t)s * vc->nrow + r;
+            uint64_t c = prefix[u + 1] - prefix[u];
+            if (!c)
                 continue;
-            double y = org[1] + s * step[a][1] + r * step[ar][1] - y0;
-            double ya = y + l->vox[v0].col * step[ac][1], yb = y + l->vox[v1 - 1].col * step[ac][1];
+            double y = ys + r * step[ar][1];
+            double ya = y + vc->row_cols[u][0] * step[ac][1], yb = y + vc->row_cols[u][1] * step[ac][1];
             if (ya > yb) {
                 double t = ya;
                 ya = yb;
@@ -389,26 +403,31 @@ void assign_screen_bands(const splat_list *l, const double org[2], const double 
             if (!(yb >= 0 && ya < H)) /* off the box (also NaN) */
                 continue;
             int ia = ya > 0 ? (int)ya : 0, ib = yb < H - 1 ? (int)yb : H - 1;
-            double share = (double)(v1 - v0) / (ib - ia + 1);
+            double share = (double)c / (ib - ia + 1);
             hist[ia] += share;
             hist[ib + 1] -= share;
         }
+    }
     double total = 0;
     for (int i = 0; i < H; i++) {
         if (i > 0)
             hist[i] += hist[i - 1];
-        total += hist[i] > 0 ? hist[i] : 0;
+    }
+    for (int i = 0; i < H; i++) {
+        if (hist[i] < 0) /* rounding */
+            hist[i] = 0;
+        total += weight ? hist[i] * weight[i] : hist[i];
     }
     /* cut k: the first row at which the rows before it hold k / nb of the
-     * work (an empty estimate: equal bands) */
+     * (weighted) work (an empty estimate: equal bands) */
     cut[0] = y0;
     double sum = 0;
     int i = 0;
     for (int k = 1; k < nb; k++) {
         if (total > 0) {
             double want = total * k / nb;
-            while (i < H && sum + (hist[i] > 0 ? hist[i] : 0) <= want) {
-                sum += hist[i] > 0 ? hist[i] : 0;
+            while (i < H && sum + (weight ? hist[i] * weight[i] : hist[i]) <= want) {
+                sum += weight ? hist[i] * weight[i] : hist[i];
                 i++;
             }
             cut[k] = y0 + i;

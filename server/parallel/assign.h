@@ -59,6 +59,11 @@ typedef struct voxel_counts {
     int axis, ax_row, nslice, nrow;
     uint64_t *row_prefix;
     size_t row_cap;
+    /* and each row's first and last counted column (0 and 0 when it has
+     * none): SCREEN's estimate spreads the row's count between them
+     * without reading the list (assign_screen_bands) */
+    uint16_t (*row_cols)[2];
+    size_t cols_cap;
 } voxel_counts;
 
 /* Counts the voxels of list l (an n[0] x n[1] x n[2] volume), keeping only
@@ -101,12 +106,16 @@ int assign_plan_reserve(block_plan *plan, int nblocks, int nworkers, sp_err *err
 /* SCREEN's bands for a view: the rows [y0, y1) of the whole volume's
  * box cut into nb consecutive bands [cut[k], cut[k + 1]) (some may be
  * empty) of about equal estimated work.  The estimate: each list row's
- * non-empty voxels (clip ignored) spread evenly over the image rows its
- * voxel centres cover, from org (column 0 of row 0 of slice 0) and steps
- * per voxel (steps[grid axis][image x, y]) as splat_frame gives them.
- * hist: room for y1 - y0 + 1 doubles.  Deterministic. */
-void assign_screen_bands(const splat_list *l, const double org[2], const double step[3][2],
-                         int y0, int y1, int nb, double *hist, int *cut);
+ * counted voxels (vc: the clip's, when on) spread evenly over the image
+ * rows between its first and last counted voxel centres (vc->row_cols:
+ * the list itself is not read), from org (column 0 of row 0 of slice 0)
+ * and steps per voxel (steps[grid axis][image x, y]) as splat_frame gives
+ * them; hist[i] gets image row y0 + i's estimate.  weight: NULL, or a
+ * factor per image row y0 + i (a screen_memory's, below) applied to the
+ * estimate before the cut.  hist: room for y1 - y0 + 1 doubles.
+ * Deterministic. */
+void assign_screen_bands(const voxel_counts *vc, const double org[2], const double step[3][2],
+                         int y0, int y1, int nb, const double *weight, double *hist, int *cut);
 
 /* The plan's blocks front to back (nearest first) for a view whose depth
  * (growing toward the eye) changes by depth_step[a] per voxel along grid

@@ -231,7 +231,7 @@ static int same_key(const count_entry *c, const splat_frame *f, const int n[3])
 }
 
 static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mode, int nworkers,
-                    int nblocks, const block_plan **out, sp_err *err)
+                    int nblocks, const block_plan **out, const voxel_counts **vc, sp_err *err)
 {
     count_entry *e = NULL, *lru = &ps->counts[0];
     for (int k = 0; k < PAR_COUNT_ENTRIES; k++) {
@@ -275,6 +275,7 @@ static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mod
         e->plan_axis = f->axis;
     }
     *out = &e->plan;
+    *vc = &e->vc;
     return 0;
 }
 
@@ -767,6 +768,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
                      : dp->assign == ASSIGN_SCREEN    ? ASSIGN_SCREEN
                                                       : ASSIGN_BALANCED;
     const block_plan *plan = NULL;
+    const voxel_counts *vc = NULL;
     int rc;
     /* A band needs the whole volume; an MPI rank may hold only its slabs
      * (the daemon refuses WORKERS ... SCREEN there: cmd_workers). */
@@ -779,7 +781,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
         if ((rc = mpi_frame_plan(&plan, err)))
             return rc;
     } else {
-        if ((rc = plan_for(ps, f, n, mode, P, (int)want, &plan, err)))
+        if ((rc = plan_for(ps, f, n, mode, P, (int)want, &plan, &vc, err)))
             return rc;
         if (ps->mpi && (rc = mpi_frame_plan(&plan, err)))
             return rc;
@@ -819,8 +821,8 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
                 growbuf_fit(&ps->band_cut, &ps->band_cut_cap, (size_t)nb + 1))
                 return sp_fail(err, SP_INTERNAL, "out of memory for bands");
             /* column 0 of row 0 of slice 0 is the origin of the frame */
-            assign_screen_bands(f->list, f->org, (const double(*)[2])f->step, whole.y0, whole.y1,
-                                nb, ps->band_hist, ps->band_cut);
+            assign_screen_bands(vc, f->org, (const double(*)[2])f->step, whole.y0, whole.y1, nb,
+                                NULL, ps->band_hist, ps->band_cut);
             ux0 = whole.x0;
             ux1 = whole.x1;
             uy0 = whole.y0;

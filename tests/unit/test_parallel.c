@@ -680,10 +680,36 @@ static void test_no_seams(void **state)
 
 /* ---- bands of image rows (SCREEN) -------------------------------------------- */
 
-/* assign_screen_bands partitions the rows and balances its estimate: the
- * estimate recomputed here row by row (each list row's voxels over the
- * image rows between its first and last voxel centres) puts every band
- * within one image row's weight of total / nb. */
+/* The estimate recomputed here from the list itself, row by row: each
+ * list row's voxels over the image rows between its first and last voxel
+ * centres (assign_screen_bands reads the counts' row prefix and column
+ * ends instead). */
+static void screen_reference(const splat_list *l, const double org[2], const double step[3][2],
+                             int y0, int H, double *ref)
+{
+    memset(ref, 0, (size_t)H * sizeof *ref);
+    for (int s = 0; s < l->nslice; s++)
+        for (int r = 0; r < l->nrow; r++) {
+            size_t v1, v0 = splat_list_find(l, s, r, 0, &v1);
+            if (v0 == v1)
+                continue;
+            /* in assign_screen_bands' order of operations, so that a
+             * centre on a row boundary rounds alike */
+            double yr = org[1] + s * step[l->axis][1] - y0 + r * step[l->ax_row][1];
+            double ya = yr + l->vox[v0].col * step[l->ax_col][1];
+            double yb = yr + l->vox[v1 - 1].col * step[l->ax_col][1];
+            double lo = fmin(ya, yb), hi = fmax(ya, yb);
+            if (hi < 0 || lo >= H)
+                continue;
+            int a = lo > 0 ? (int)lo : 0, b = hi < H - 1 ? (int)hi : H - 1;
+            for (int y = a; y <= b; y++)
+                ref[y] += (double)(v1 - v0) / (b - a + 1);
+        }
+}
+
+/* assign_screen_bands partitions the rows and balances its estimate: its
+ * per-row estimate is the reference's, and every band is within one image
+ * row's weight of total / nb, with and without factors per row. */
 static void test_screen_bands(void **state)
 {
     list_fixture lf;
@@ -693,45 +719,48 @@ static void test_screen_bands(void **state)
     const double step[3][2] = {{0.9, 0.35}, {-0.2, 1.1}, {0.4, 0.6}};
     const int y0 = 2, y1 = 70, H = y1 - y0;
     double *hist = malloc((size_t)(H + 1) * sizeof *hist), *ref = calloc((size_t)H, sizeof *ref);
-    for (int s = 0; s < l->nslice; s++)
-        for (int r = 0; r < l->nrow; r++) {
-            size_t v1, v0 = splat_list_find(l, s, r, 0, &v1);
-            if (v0 == v1)
-                continue;
-            double ya = org[1] + s * step[l->axis][1] + r * step[l->ax_row][1] - y0 +
-                        l->vox[v0].col * step[l->ax_col][1];
-            double yb = ya + (l->vox[v1 - 1].col - l->vox[v0].col) * step[l->ax_col][1];
-            double lo = fmin(ya, yb), hi = fmax(ya, yb);
-            if (hi < 0 || lo >= H)
-                continue;
-            int a = lo > 0 ? (int)lo : 0, b = hi < H - 1 ? (int)hi : H - 1;
-            for (int y = a; y <= b; y++)
-                ref[y] += (double)(v1 - v0) / (b - a + 1);
-        }
-    double total = 0, row_max = 0;
-    for (int y = 0; y < H; y++) {
+    double *wt = malloc((size_t)H * sizeof *wt), *wref = malloc((size_t)H * sizeof *wref);
+    screen_reference(l, org, step, y0, H, ref);
+    double total = 0;
+    for (int y = 0; y < H; y++)
         total += ref[y];
-        row_max = fmax(row_max, ref[y]);
-    }
     assert_true(total > 0);
-    for (int nb = 1; nb <= 16; nb++) {
-        int cut[17];
-        assign_screen_bands(l, org, step, y0, y1, nb, hist, cut);
-        assert_int_equal(cut[0], y0);
-        assert_int_equal(cut[nb], y1);
-        for (int k = 0; k < nb; k++) {
-            assert_true(cut[k] <= cut[k + 1]);
-            double w = 0;
-            for (int y = cut[k]; y < cut[k + 1]; y++)
-                w += ref[y - y0];
-            if (fabs(w - total / nb) > row_max + 1e-6 * total)
-                print_error("nb %d band %d: %.1f of %.1f (row max %.1f)\n", nb, k, w, total / nb,
-                            row_max);
-            assert_true(fabs(w - total / nb) <= row_max + 1e-6 * total);
+    voxel_counts vc;
+    memset(&vc, 0, sizeof vc);
+    sp_err err;
+    assert_int_equal(voxel_counts_build(&vc, l, lf.n, 0, (const double[3]){0, 0, 0}, 0, &err), 0);
+    for (int weighted = 0; weighted < 2; weighted++) {
+        double wtotal = 0, row_max = 0;
+        for (int y = 0; y < H; y++) {
+            wt[y] = weighted ? 0.25 + (y % 7) * 0.5 : 1.0;
+            wref[y] = ref[y] * wt[y];
+            wtotal += wref[y];
+            row_max = fmax(row_max, wref[y]);
+        }
+        for (int nb = 1; nb <= 16; nb++) {
+            int cut[17];
+            assign_screen_bands(&vc, org, step, y0, y1, nb, weighted ? wt : NULL, hist, cut);
+            for (int y = 0; y < H; y++)
+                assert_true(fabs(hist[y] - ref[y]) <= 1e-9 * total);
+            assert_int_equal(cut[0], y0);
+            assert_int_equal(cut[nb], y1);
+            for (int k = 0; k < nb; k++) {
+                assert_true(cut[k] <= cut[k + 1]);
+                double w = 0;
+                for (int y = cut[k]; y < cut[k + 1]; y++)
+                    w += wref[y - y0];
+                if (fabs(w - wtotal / nb) > row_max + 1e-6 * wtotal)
+                    print_error("%s nb %d band %d: %.1f of %.1f (row max %.1f)\n",
+                                weighted ? "weighted" : "plain", nb, k, w, wtotal / nb, row_max);
+                assert_true(fabs(w - wtotal / nb) <= row_max + 1e-6 * wtotal);
+            }
         }
     }
+    voxel_counts_free(&vc);
     free(hist);
     free(ref);
+    free(wt);
+    free(wref);
     list_fixture_free(&lf);
 }
 
