@@ -440,6 +440,79 @@ void assign_screen_bands(const voxel_counts *vc, const double org[2], const doub
     cut[nb] = y0 + H;
 }
 
+/* ---- what the last bands measured ---------------------------------------------- */
+
+/* A factor moves at most this much a frame and stays within its bounds:
+ * one frame's measurement (another client's turn in a band's time, a
+ * view that changed much) cannot throw the next cut far off. */
+#define SCREEN_STEP_MAX 2.0
+#define SCREEN_W_MIN 0.125
+#define SCREEN_W_MAX 8.0
+
+void screen_memory_free(screen_memory *m)
+{
+    free(m->w);
+    memset(m, 0, sizeof *m);
+}
+
+static int same_screen_key(const screen_key *a, const screen_key *b)
+{
+    return a->list == b->list && a->vox == b->vox && a->count == b->count && a->axis == b->axis &&
+           a->nworkers == b->nworkers && a->nbands == b->nbands && a->buf_w == b->buf_w &&
+           a->buf_h == b->buf_h;
+}
+
+int screen_memory_weights(const screen_memory *m, const screen_key *key, int y0, int y1,
+                          double *weight)
+{
+    int any = 0;
+    const int ok = m->valid && same_screen_key(&m->key, key);
+    for (int y = y0; y < y1; y++) {
+        int in = ok && y >= m->y0 && y < m->y1;
+        weight[y - y0] = in ? m->w[y - m->y0] : 1.0;
+        any |= in;
+    }
+    return any;
+}
+
+int screen_memory_learn(screen_memory *m, const screen_key *key, int y0, int y1,
+                        const double *hist, const double *weight, const int *cut, int nb,
+                        const double *work)
+{
+    const int H = y1 - y0;
+    m->valid = 0;
+    if (H <= 0 || nb < 2)
+        return 0;
+    if (growbuf_fit(&m->w, &m->w_cap, (size_t)H))
+        return -1;
+    double est_all = 0, work_all = 0;
+    for (int k = 0; k < nb; k++) {
+        work_all += work[k] > 0 ? work[k] : 0;
+        for (int y = cut[k]; y < cut[k + 1]; y++)
+            est_all += hist[y - y0] * weight[y - y0];
+    }
+    for (int k = 0; k < nb; k++) {
+        double est = 0;
+        for (int y = cut[k]; y < cut[k + 1]; y++)
+            est += hist[y - y0] * weight[y - y0];
+        /* measured share over estimated share; a band without an
+         * estimate (or no measurement at all) keeps its factors */
+        double f = est > 0 && est_all > 0 && work_all > 0
+                       ? ((work[k] > 0 ? work[k] : 0) / work_all) / (est / est_all)
+                       : 1.0;
+        f = f > SCREEN_STEP_MAX ? SCREEN_STEP_MAX : f < 1 / SCREEN_STEP_MAX ? 1 / SCREEN_STEP_MAX : f;
+        for (int y = cut[k]; y < cut[k + 1]; y++) {
+            double w = weight[y - y0] * f;
+            m->w[y - y0] = w > SCREEN_W_MAX ? SCREEN_W_MAX : w < SCREEN_W_MIN ? SCREEN_W_MIN : w;
+        }
+    }
+    m->key = *key;
+    m->y0 = y0;
+    m->y1 = y1;
+    m->valid = 1;
+    return 0;
+}
+
 /* ---- visibility ---------------------------------------------------------------- */
 
 void assign_visibility_order(const block_plan *plan, const double depth_step[3], int *order)

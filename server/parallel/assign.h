@@ -28,8 +28,9 @@
  * one whole-volume block that P = 1 renders, each block of the plan the
  * whole volume, band k dealt to worker k mod P.  The bands' rows depend
  * on the view, so they are cut per frame (assign_screen_bands), into
- * equal parts of the non-empty voxel rows projected onto the image
- * (docs/parallel.md, "Bands of image rows").
+ * equal parts of the non-empty voxel rows projected onto the image,
+ * re-weighted by what the context's last bands measured (screen_memory;
+ * docs/parallel.md, "Bands of image rows").
  *
  * Counts come from a summed-volume table over cells of 1, 2, 4... voxels,
  * built from the voxel list once per classification (any box's count is
@@ -116,6 +117,44 @@ int assign_plan_reserve(block_plan *plan, int nblocks, int nworkers, sp_err *err
  * Deterministic. */
 void assign_screen_bands(const voxel_counts *vc, const double org[2], const double step[3][2],
                          int y0, int y1, int nb, const double *weight, double *hist, int *cut);
+
+/* What the last SCREEN frame of a context measured, for the next one's
+ * cuts (docs/parallel.md, "Bands of image rows"): a factor per image row
+ * by which the estimate erred there, valid for frames of the same key
+ * (the voxel list: volume, classification and sheet axis; P x R; the
+ * image buffer).  The bands never change the image: a stale or wrong
+ * memory costs balance only. */
+typedef struct screen_key {
+    const void *list, *vox;
+    size_t count;
+    int axis, nworkers, nbands, buf_w, buf_h;
+} screen_key;
+
+typedef struct screen_memory {
+    int valid;
+    screen_key key;
+    int y0, y1;               /* the image rows w covers */
+    double *w;                /* factor per row y0 + i (1: as estimated) */
+    size_t w_cap;
+} screen_memory;
+
+void screen_memory_free(screen_memory *m);
+
+/* The factors for rows [y0, y1) into weight (y1 - y0 doubles): m's where
+ * its key is `key` and it covers the row, else 1.  Returns whether any
+ * came from m. */
+int screen_memory_weights(const screen_memory *m, const screen_key *key, int y0, int y1,
+                          double *weight);
+
+/* Learns from a frame cut with weights `weight` (screen_memory_weights')
+ * into bands cut[0..nb] over the estimate hist (assign_screen_bands'),
+ * whose bands measured work[k]: each row's factor becomes its weight
+ * times its band's measured share over its weighted estimated share
+ * (clamped), so that the next cut gives a band that took more than its
+ * share fewer of these rows.  Errors: 500 no memory (m left invalid). */
+int screen_memory_learn(screen_memory *m, const screen_key *key, int y0, int y1,
+                        const double *hist, const double *weight, const int *cut, int nb,
+                        const double *work);
 
 /* The plan's blocks front to back (nearest first) for a view whose depth
  * (growing toward the eye) changes by depth_step[a] per voxel along grid

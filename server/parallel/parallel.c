@@ -116,6 +116,13 @@ struct par_state {
     size_t band_hist_cap;
     int *band_cut;            /* and the bands' first rows */
     size_t band_cut_cap;
+    double *band_w;           /* the memory's factor per row (screen_memory_weights) */
+    size_t band_w_cap;
+    int band_learn;           /* this frame's bands are learnt from (par_run) */
+    int band_y0, band_y1;     /* the rows band_hist and band_w cover */
+    screen_key band_key;
+    screen_memory *band_mem;  /* the context's (par_set_screen_memory), under band_lock */
+    pthread_mutex_t *band_lock;
     float *frame;
     size_t frame_cap;
     float *acc;               /* shared slices' partial sheets summed, per tile (frame's window) */
@@ -188,6 +195,7 @@ void par_free(par_state *ps)
     free(ps->acc);
     free(ps->band_hist);
     free(ps->band_cut);
+    free(ps->band_w);
     free(ps->piece_img);
     free(ps->seq_sheet);
     free(ps->tile_n);
@@ -642,7 +650,7 @@ static void block_from_plan(render_block *blk, const block_plan *plan, int b)
     memcpy(blk->hi, plan->hi[b], sizeof blk->hi);
     blk->row0 = plan->row0[b];
     blk->row1 = plan->row1[b];
-    blk->splats = blk->culled = 0;
+    blk->splats = blk->culled = blk->culled_tested = 0;
 }
 
 static int block_outputs(const par_state *ps, const render_block *b, int img[3], int sheet[3])
@@ -806,6 +814,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
     assign_visibility_order(plan, f->depth_step, ps->order);
     int ux0 = f->buf_w, uy0 = f->buf_h, ux1 = 0, uy1 = 0;
     ps->nvis = 0;
+    ps->band_learn = 0;
     if (mode == ASSIGN_SCREEN && nb > 0 && plan->count[0] > 0) {
         /* Bands of the whole-volume block's rows (docs/parallel.md, "Bands
          * of image rows"): disjoint, so in any order; each is splatted
@@ -818,11 +827,27 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
         const int H = whole.y1 - whole.y0;
         if (whole.x1 > whole.x0 && H > 0) {
             if (growbuf_fit(&ps->band_hist, &ps->band_hist_cap, (size_t)H + 1) ||
+                growbuf_fit(&ps->band_w, &ps->band_w_cap, (size_t)H) ||
                 growbuf_fit(&ps->band_cut, &ps->band_cut_cap, (size_t)nb + 1))
                 return sp_fail(err, SP_INTERNAL, "out of memory for bands");
+            /* The estimate re-weighted by what the context's last bands
+             * of the same list, P x R and buffer measured (assign.h). */
+            ps->band_key = (screen_key){f->list, f->list->vox, f->list->count, f->axis, P, nb,
+                                        f->buf_w, f->buf_h};
+            ps->band_y0 = whole.y0;
+            ps->band_y1 = whole.y1;
+            for (int i = 0; i < H; i++)
+                ps->band_w[i] = 1.0;
+            if (ps->band_mem) {
+                pthread_mutex_lock(ps->band_lock);
+                screen_memory_weights(ps->band_mem, &ps->band_key, whole.y0, whole.y1,
+                                      ps->band_w);
+                pthread_mutex_unlock(ps->band_lock);
+                ps->band_learn = nb > 1;
+            }
             /* column 0 of row 0 of slice 0 is the origin of the frame */
             assign_screen_bands(vc, f->org, (const double(*)[2])f->step, whole.y0, whole.y1, nb,
-                                NULL, ps->band_hist, ps->band_cut);
+                                ps->band_w, ps->band_hist, ps->band_cut);
             ux0 = whole.x0;
             ux1 = whole.x1;
             uy0 = whole.y0;
@@ -941,6 +966,35 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
     return 0;
 }
 
+/* SCREEN's measure of a band's work: its splats plus this much per voxel
+ * culled by its own stamp's test (a whole run culled at once costs about
+ * nothing).  Counts, not the band's splat_ms: on two threads the times
+ * steered the cuts worse than no memory at all (walnut-op, bench_cull:
+ * splat time imbalance 15.7% against 5.8%; another client's turn inside
+ * a band, fair_gate.h, inflates its time too), the counts better (3.0-3.4%
+ * for a cost of 0.5-1; 0.3-1 alike on one thread); docs/measurements.md,
+ * "SCREEN's cuts". */
+#define SCREEN_CULL_COST 0.5
+
+/* SCREEN: what each band did, into the context's memory for its next
+ * frames' cuts (assign.h, screen_memory_learn). */
+static void band_learn(par_state *ps)
+{
+    const int nb = ps->plan->nblocks;
+    double work[ASSIGN_MAX_BLOCKS];
+    for (int b = 0; b < nb; b++) {
+        const render_block *blk = &ps->blocks[b];
+        work[b] = blk->y1 > blk->y0
+                      ? (double)blk->splats + SCREEN_CULL_COST * (double)blk->culled_tested
+                      : 0;
+    }
+    pthread_mutex_lock(ps->band_lock);
+    if (screen_memory_learn(ps->band_mem, &ps->band_key, ps->band_y0, ps->band_y1, ps->band_hist,
+                            ps->band_w, ps->band_cut, nb, work))
+        screen_memory_free(ps->band_mem); /* no memory: estimates alone */
+    pthread_mutex_unlock(ps->band_lock);
+}
+
 int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *err)
 {
     if (!ps->begun)
@@ -1042,6 +1096,8 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         if (ps->th[t].stopped == 1)
             return sp_fail(err, RENDER_CANCELLED, "render cancelled");
 
+    if (ps->band_learn)
+        band_learn(ps);
     /* each block's work to its worker in the plan */
     for (int k = 0; k < ps->nvis && !ps->mpi; k++) {
         const render_block *b = &ps->blocks[ps->vis[k]];
@@ -1117,6 +1173,12 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         }
     }
     return 0;
+}
+
+void par_set_screen_memory(par_state *ps, struct screen_memory *m, pthread_mutex_t *lock)
+{
+    ps->band_mem = m && lock ? m : NULL;
+    ps->band_lock = lock;
 }
 
 void par_set_mpi(par_state *ps, int on)

@@ -20,6 +20,7 @@
 #ifndef SPLATD_PARALLEL_H
 #define SPLATD_PARALLEL_H
 
+#include <pthread.h>
 #include <stdatomic.h>
 
 #include "server/render/params.h"
@@ -79,6 +80,12 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
  * (splats, culled, imbalances, communication bytes summed over the
  * processes); the times are this process's threads'. */
 void par_set_mpi(par_state *ps, int on);
+
+/* SCREEN's memory of the last frame's bands (assign.h, screen_memory),
+ * the render context's, shared by its frames under *lock: ps's next
+ * SCREEN frames cut with its factors and learn into it.  NULL: none. */
+struct screen_memory;
+void par_set_screen_memory(par_state *ps, struct screen_memory *m, pthread_mutex_t *lock);
 
 /* Called when a frame starts, before its serial set-up: the pool threads
  * start spinning for it (worker_pool_prewake). */

@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "server/parallel/assign.h"
 #include "server/parallel/fair_gate.h"
 #include "server/parallel/mpi_frame.h"
 #include "server/parallel/parallel.h"
@@ -24,12 +25,23 @@
 typedef struct frame_context {
     fair_gate gate;           /* turns among the frames in flight */
     atomic_int frames_running; /* frames inside render_frame (STATS) */
+    /* SCREEN: the last bands' measured work, for the next frames' cuts,
+     * whichever workspace they run in (parallel.h) */
+    pthread_mutex_t screen_lock;
+    screen_memory screen;
 } frame_context;
 
 static void *context_new(int max_threads)
 {
     frame_context *fc = calloc(1, sizeof *fc);
-    if (fc && fair_gate_init(&fc->gate, max_threads) != 0) {
+    if (!fc)
+        return NULL;
+    if (pthread_mutex_init(&fc->screen_lock, NULL) != 0) {
+        free(fc);
+        return NULL;
+    }
+    if (fair_gate_init(&fc->gate, max_threads) != 0) {
+        pthread_mutex_destroy(&fc->screen_lock);
         free(fc);
         return NULL;
     }
@@ -42,6 +54,8 @@ static void context_free(void *state)
     if (!fc)
         return;
     fair_gate_destroy(&fc->gate);
+    screen_memory_free(&fc->screen);
+    pthread_mutex_destroy(&fc->screen_lock);
     free(fc);
 }
 
@@ -190,6 +204,7 @@ static int frame_splat(render_slot *rs, frame_turn *ft, const volume *v, const r
     if (p->decomp.workers > 1)
         par_prewake(ws->par);
     par_set_mpi(ws->par, ft->mpi);
+    par_set_screen_memory(ws->par, &ft->fc->screen, &ft->fc->screen_lock);
     const splat_frame *f;
     const int *n;
     if ((rc = render_splat_frame(r, rs, p, vx, frame_unit, ft, &f, &n, err)))

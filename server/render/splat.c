@@ -681,7 +681,7 @@ static uint64_t voxels_from(const splat_frame *f, const render_block *b, int k, 
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err)
 {
     double t0 = now_ms();
-    b->splats = b->culled = 0;
+    b->splats = b->culled = b->culled_tested = 0;
     int iw = b->x1 - b->x0, ih = b->y1 - b->y0;
     if (iw <= 0 || ih <= 0) {
         b->splat_ms = 0;
@@ -759,7 +759,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     dom.hi[0] = f->dom_hi[ac];
     dom.hi[1] = f->dom_hi[ar];
     sheet_domain_finish(&dom);
-    uint64_t splats = 0, culled = 0;
+    uint64_t splats = 0, culled = 0, tested = 0;
 
     int nsl = b->hi[a] - b->lo[a];
     for (int k = 0; k < nsl; k++) {
@@ -879,7 +879,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                         &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
                     if (cl[cl_mid] && (t->cj0 >= 0 ? stamp_closed_word(cl, (size_t)sw, t)
                                                    : stamp_closed(cl, (size_t)sw, t->span, kh))) {
-                        culled++;
+                        tested++;
                         continue;
                     }
                 }
@@ -964,7 +964,8 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                    (size_t)(x1 - x0) * spp * sizeof(float));
     }
     b->splats = splats;
-    b->culled = culled;
+    b->culled = culled + tested;
+    b->culled_tested = tested;
     b->splat_ms = now_ms() - t0;
     return 0;
 }

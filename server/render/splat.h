@@ -157,6 +157,7 @@ typedef struct render_block {
     double depth;                /* depth of the box centre (larger = nearer) */
     uint64_t splats;             /* voxels splatted (the work count) */
     uint64_t culled;             /* voxels skipped behind closed pixels (occlusion culling) */
+    uint64_t culled_tested;      /* of which each by its own stamp's test (not a whole run's) */
     double splat_ms;             /* time spent in splat_block */
 } render_block;
 

@@ -707,28 +707,59 @@ static void screen_reference(const splat_list *l, const double org[2], const dou
         }
 }
 
+/* A view of a clustered list for the band tests: the list, its counts,
+ * the reference estimate of rows [y0, y1) and room for the code's. */
+typedef struct screen_fixture {
+    list_fixture lf;
+    voxel_counts vc;
+    double org[2], step[3][2];
+    int y0, y1, H;
+    double *hist, *ref;
+} screen_fixture;
+
+static void screen_fixture_make(screen_fixture *sf)
+{
+    memset(sf, 0, sizeof *sf);
+    list_fixture_make(&sf->lf, 37, 29, 23, 2, 60);
+    const double org[2] = {3.25, 5.5};
+    const double step[3][2] = {{0.9, 0.35}, {-0.2, 1.1}, {0.4, 0.6}};
+    memcpy(sf->org, org, sizeof org);
+    memcpy(sf->step, step, sizeof step);
+    sf->y0 = 2;
+    sf->y1 = 70;
+    sf->H = sf->y1 - sf->y0;
+    sf->hist = malloc((size_t)(sf->H + 1) * sizeof *sf->hist);
+    sf->ref = calloc((size_t)sf->H, sizeof *sf->ref);
+    screen_reference(&sf->lf.list, sf->org, (const double(*)[2])sf->step, sf->y0, sf->H, sf->ref);
+    sp_err err;
+    assert_int_equal(voxel_counts_build(&sf->vc, &sf->lf.list, sf->lf.n, 0,
+                                        (const double[3]){0, 0, 0}, 0, &err),
+                     0);
+}
+
+static void screen_fixture_free(screen_fixture *sf)
+{
+    voxel_counts_free(&sf->vc);
+    free(sf->hist);
+    free(sf->ref);
+    list_fixture_free(&sf->lf);
+}
+
 /* assign_screen_bands partitions the rows and balances its estimate: its
  * per-row estimate is the reference's, and every band is within one image
  * row's weight of total / nb, with and without factors per row. */
 static void test_screen_bands(void **state)
 {
-    list_fixture lf;
-    list_fixture_make(&lf, 37, 29, 23, 2, 60);
-    const splat_list *l = &lf.list;
-    const double org[2] = {3.25, 5.5};
-    const double step[3][2] = {{0.9, 0.35}, {-0.2, 1.1}, {0.4, 0.6}};
-    const int y0 = 2, y1 = 70, H = y1 - y0;
-    double *hist = malloc((size_t)(H + 1) * sizeof *hist), *ref = calloc((size_t)H, sizeof *ref);
+    screen_fixture sf;
+    screen_fixture_make(&sf);
+    const int y0 = sf.y0, y1 = sf.y1, H = sf.H;
+    const double *ref = sf.ref;
+    double *hist = sf.hist;
     double *wt = malloc((size_t)H * sizeof *wt), *wref = malloc((size_t)H * sizeof *wref);
-    screen_reference(l, org, step, y0, H, ref);
     double total = 0;
     for (int y = 0; y < H; y++)
         total += ref[y];
     assert_true(total > 0);
-    voxel_counts vc;
-    memset(&vc, 0, sizeof vc);
-    sp_err err;
-    assert_int_equal(voxel_counts_build(&vc, l, lf.n, 0, (const double[3]){0, 0, 0}, 0, &err), 0);
     for (int weighted = 0; weighted < 2; weighted++) {
         double wtotal = 0, row_max = 0;
         for (int y = 0; y < H; y++) {
@@ -739,7 +770,8 @@ static void test_screen_bands(void **state)
         }
         for (int nb = 1; nb <= 16; nb++) {
             int cut[17];
-            assign_screen_bands(&vc, org, step, y0, y1, nb, weighted ? wt : NULL, hist, cut);
+            assign_screen_bands(&sf.vc, sf.org, (const double(*)[2])sf.step, y0, y1, nb,
+                                weighted ? wt : NULL, hist, cut);
             for (int y = 0; y < H; y++)
                 assert_true(fabs(hist[y] - ref[y]) <= 1e-9 * total);
             assert_int_equal(cut[0], y0);
@@ -756,12 +788,79 @@ static void test_screen_bands(void **state)
             }
         }
     }
-    voxel_counts_free(&vc);
-    free(hist);
-    free(ref);
     free(wt);
     free(wref);
-    list_fixture_free(&lf);
+    screen_fixture_free(&sf);
+}
+
+/* The feedback (screen_memory): a band that did more than its estimated
+ * share of the work gets its rows' factors raised by its measured share
+ * over its estimated share (and the other's lowered), so the next cut of
+ * the same key gives it fewer rows, balanced on the re-weighted estimate;
+ * another key (here P x R) gets no factors; a factor moves at most 2x a
+ * frame. */
+static void test_screen_feedback(void **state)
+{
+    screen_fixture sf;
+    screen_fixture_make(&sf);
+    const splat_list *l = &sf.lf.list;
+    const int y0 = sf.y0, y1 = sf.y1, H = sf.H;
+    const double *ref = sf.ref;
+    double *hist = sf.hist;
+    const voxel_counts *vc = &sf.vc;
+    const double *org = sf.org;
+    const double(*step)[2] = (const double(*)[2])sf.step;
+    double *w1 = malloc((size_t)H * sizeof *w1), *w2 = malloc((size_t)H * sizeof *w2);
+    screen_memory m;
+    memset(&m, 0, sizeof m);
+    const screen_key key = {l, l->vox, l->count, l->axis, 2, 2, 80, 90};
+    /* a first frame: no memory yet, so factors of 1 */
+    assert_int_equal(screen_memory_weights(&m, &key, y0, y1, w1), 0);
+    int cut[3], cut2[3];
+    assign_screen_bands(vc, org, step, y0, y1, 2, w1, hist, cut);
+    double e0 = 0, e1 = 0;
+    for (int y = cut[0]; y < cut[1]; y++)
+        e0 += ref[y - y0];
+    for (int y = cut[1]; y < cut[2]; y++)
+        e1 += ref[y - y0];
+    /* band 0 measured 1.5x the work of band 1 */
+    const double work[2] = {1.5, 1.0};
+    assert_int_equal(screen_memory_learn(&m, &key, y0, y1, hist, w1, cut, 2, work), 0);
+    assert_int_equal(screen_memory_weights(&m, &key, y0, y1, w2), 1);
+    const double f0 = (1.5 / 2.5) / (e0 / (e0 + e1)), f1 = (1.0 / 2.5) / (e1 / (e0 + e1));
+    for (int y = y0; y < y1; y++)
+        assert_true(fabs(w2[y - y0] - (y < cut[1] ? f0 : f1)) < 1e-9);
+    assign_screen_bands(vc, org, step, y0, y1, 2, w2, hist, cut2);
+    print_message("feedback: band 0 rows [%d, %d) -> [%d, %d), factors %.3f %.3f\n", cut[0],
+                  cut[1], cut2[0], cut2[1], f0, f1);
+    assert_true(cut2[1] < cut[1]); /* fewer rows for the band that took more */
+    double a = 0, b = 0, row_max = 0;
+    for (int y = y0; y < y1; y++) {
+        double v = ref[y - y0] * w2[y - y0];
+        row_max = fmax(row_max, v);
+        *(y < cut2[1] ? &a : &b) += v;
+    }
+    assert_true(fabs(a - b) <= 2 * row_max + 1e-6 * (a + b));
+    /* rows outside the remembered ones, and another key: factor 1 */
+    double *wide = malloc((size_t)(H + 20) * sizeof *wide);
+    screen_memory_weights(&m, &key, y0 - 10, y1 + 10, wide);
+    assert_true(wide[0] == 1.0 && wide[H + 19] == 1.0 && wide[10] == w2[0]);
+    free(wide);
+    screen_key other = key;
+    other.nbands = 4;
+    assert_int_equal(screen_memory_weights(&m, &other, y0, y1, w1), 0);
+    for (int y = 0; y < H; y++)
+        assert_true(w1[y] == 1.0);
+    /* a lopsided measurement moves the factors at most 2x */
+    const double lop[2] = {1000, 1};
+    assert_int_equal(screen_memory_learn(&m, &key, y0, y1, hist, w2, cut2, 2, lop), 0);
+    screen_memory_weights(&m, &key, y0, y1, w1);
+    for (int y = y0; y < y1; y++)
+        assert_true(fabs(w1[y - y0] - w2[y - y0] * (y < cut2[1] ? 2.0 : 0.5)) < 1e-9);
+    screen_memory_free(&m);
+    free(w1);
+    free(w2);
+    screen_fixture_free(&sf);
 }
 
 /* WORKERS p r SCREEN is WORKERS 1 1 byte for byte (docs/parallel.md,
@@ -804,6 +903,15 @@ static void check_screen_same_bytes(const volume *v, const char *name)
                         print_error("%s threads %d %s view %d WORKERS %d %d SCREEN: worst %d/255\n",
                                     name, threads, iso ? "iso" : "tf", vw, pr[k][0], pr[k][1],
                                     worst_pixel(ref, img, (size_t)IMG * IMG * 4));
+                    assert_memory_equal(ref, img, (size_t)IMG * IMG * 4);
+                    cases++;
+                }
+                /* the same view again: the context's memory of the last
+                 * bands (screen_memory) moves the cuts, not the bytes */
+                p.decomp.workers = 2;
+                p.decomp.blocks_per_worker = 2;
+                for (int again = 0; again < 3; again++) {
+                    assert_int_equal(render_frame(ctx, v, &p, img, NULL, &err), 0);
                     assert_memory_equal(ref, img, (size_t)IMG * IMG * 4);
                     cases++;
                 }
@@ -1169,6 +1277,7 @@ int main(int argc, char **argv)
         cmocka_unit_test(test_cancel),            cmocka_unit_test(test_table1_stats),
         cmocka_unit_test(test_resample_threads),  cmocka_unit_test(test_gray_sheet_same_bytes),
         cmocka_unit_test(test_no_seams),          cmocka_unit_test(test_screen_bands),
+        cmocka_unit_test(test_screen_feedback),
         cmocka_unit_test(test_screen_same_bytes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
