@@ -800,27 +800,26 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                 band_columns(py, cdy, ylo, yhi, &c0, &c1);
             if (c0 >= c1)
                 continue;
+            /* the row's voxels in columns [c0, c1): [v0, v1), each end
+             * found through the chunk index (a band's narrowed c1 is often
+             * far from the row's end, which a scan back would walk) */
             size_t v1, v0 = splat_list_find(l, sl, r, c0, &v1);
-            if (v0 == v1)
-                continue;
-            if (band) {
-                /* A row whose stamps all miss the band's buffer: every
-                 * voxel of it would fail the test below. */
-                size_t last = v1 - 1;
-                while (last > v0 && l->vox[last].col >= c1)
-                    last--;
-                if (l->vox[v0].col >= c1 ||
-                    row_misses(l->vox, v0, last, px, py, cdx, cdy, xlo, xhi, ylo, yhi))
-                    continue;
+            if (c1 < l->ncol) {
+                size_t row_end;
+                v1 = splat_list_find(l, sl, r, c1, &row_end);
             }
+            if (v0 >= v1)
+                continue;
+            /* A band's row whose stamps all miss its buffer: every voxel of
+             * it would fail the test below. */
+            if (band && row_misses(l->vox, v0, v1 - 1, px, py, cdx, cdy, xlo, xhi, ylo, yhi))
+                continue;
             int first_x = INT_MAX, first_y = 0, last_x = 0, last_y = 0;
             const uint32_t *chunk =
                 l->chunk_start + (splat_list_slice(l, sl) * l->nrow + r) * l->nchunk;
             size_t run_end = v0; /* the voxels of the current chunk end here */
             for (size_t vi = v0; vi < v1; vi++) {
                 const splat_voxel vx = l->vox[vi];
-                if (vx.col >= c1)
-                    break;
                 if (vi >= run_end && (any_closed || band)) {
                     /* A new run (the voxels of one chunk of the row): if
                      * the bounding box of its stamps misses a band's
@@ -828,9 +827,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                      * voxel of it would be skipped below. */
                     int kc = vx.col / SPLAT_CHUNK;
                     run_end = chunk[kc + 1];
-                    size_t last = run_end - 1;
-                    while (last > vi && l->vox[last].col >= c1)
-                        last--;
+                    size_t last = (run_end < v1 ? run_end : v1) - 1;
                     if (band && row_misses(l->vox, vi, last, px, py, cdx, cdy, xlo, xhi, ylo, yhi)) {
                         vi = last;
                         continue;
