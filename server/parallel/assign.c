@@ -373,6 +373,12 @@ int assign_plan(block_plan *plan, const voxel_counts *vc, int mode, int nworkers
 
 /* ---- bands of image rows --------------------------------------------------------- */
 
+/* Row i's estimate times its factor (weight NULL: 1). */
+static inline double weighted(const double *hist, const double *weight, int i)
+{
+    return weight ? hist[i] * weight[i] : hist[i];
+}
+
 void assign_screen_bands(const voxel_counts *vc, const double org[2], const double step[3][2],
                          int y0, int y1, int nb, const double *weight, double *hist, int *cut)
 {
@@ -416,7 +422,7 @@ void assign_screen_bands(const voxel_counts *vc, const double org[2], const doub
     for (int i = 0; i < H; i++) {
         if (hist[i] < 0) /* rounding */
             hist[i] = 0;
-        total += weight ? hist[i] * weight[i] : hist[i];
+        total += weighted(hist, weight, i);
     }
     /* cut k: the first row at which the rows before it hold k / nb of the
      * (weighted) work (an empty estimate: equal bands) */
@@ -426,8 +432,8 @@ void assign_screen_bands(const voxel_counts *vc, const double org[2], const doub
     for (int k = 1; k < nb; k++) {
         if (total > 0) {
             double want = total * k / nb;
-            while (i < H && sum + (weight ? hist[i] * weight[i] : hist[i]) <= want) {
-                sum += weight ? hist[i] * weight[i] : hist[i];
+            while (i < H && sum + weighted(hist, weight, i) <= want) {
+                sum += weighted(hist, weight, i);
                 i++;
             }
             cut[k] = y0 + i;
@@ -483,22 +489,23 @@ int screen_memory_learn(screen_memory *m, const screen_key *key, int y0, int y1,
     m->valid = 0;
     if (H <= 0 || nb < 2)
         return 0;
+    if (nb > ASSIGN_MAX_BLOCKS)
+        return -1;
     if (growbuf_fit(&m->w, &m->w_cap, (size_t)H))
         return -1;
-    double est_all = 0, work_all = 0;
+    double est[ASSIGN_MAX_BLOCKS], est_all = 0, work_all = 0;
     for (int k = 0; k < nb; k++) {
         work_all += work[k] > 0 ? work[k] : 0;
+        est[k] = 0;
         for (int y = cut[k]; y < cut[k + 1]; y++)
-            est_all += hist[y - y0] * weight[y - y0];
+            est[k] += weighted(hist, weight, y - y0);
+        est_all += est[k];
     }
     for (int k = 0; k < nb; k++) {
-        double est = 0;
-        for (int y = cut[k]; y < cut[k + 1]; y++)
-            est += hist[y - y0] * weight[y - y0];
         /* measured share over estimated share; a band without an
          * estimate (or no measurement at all) keeps its factors */
-        double f = est > 0 && est_all > 0 && work_all > 0
-                       ? ((work[k] > 0 ? work[k] : 0) / work_all) / (est / est_all)
+        double f = est[k] > 0 && est_all > 0 && work_all > 0
+                       ? ((work[k] > 0 ? work[k] : 0) / work_all) / (est[k] / est_all)
                        : 1.0;
         f = f > SCREEN_STEP_MAX ? SCREEN_STEP_MAX : f < 1 / SCREEN_STEP_MAX ? 1 / SCREEN_STEP_MAX : f;
         for (int y = cut[k]; y < cut[k + 1]; y++) {

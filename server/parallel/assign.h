@@ -151,7 +151,8 @@ int screen_memory_weights(const screen_memory *m, const screen_key *key, int y0,
  * whose bands measured work[k]: each row's factor becomes its weight
  * times its band's measured share over its weighted estimated share
  * (clamped), so that the next cut gives a band that took more than its
- * share fewer of these rows.  Errors: 500 no memory (m left invalid). */
+ * share fewer of these rows; nb <= ASSIGN_MAX_BLOCKS, as a plan's.
+ * Errors: -1, no memory or more bands than that (m left invalid). */
 int screen_memory_learn(screen_memory *m, const screen_key *key, int y0, int y1,
                         const double *hist, const double *weight, const int *cut, int nb,
                         const double *work);

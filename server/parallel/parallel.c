@@ -836,9 +836,8 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
                                         f->buf_w, f->buf_h};
             ps->band_y0 = whole.y0;
             ps->band_y1 = whole.y1;
-            for (int i = 0; i < H; i++)
-                ps->band_w[i] = 1.0;
             if (ps->band_mem) {
+                /* every row's factor: the memory's, else 1 */
                 pthread_mutex_lock(ps->band_lock);
                 screen_memory_weights(ps->band_mem, &ps->band_key, whole.y0, whole.y1,
                                       ps->band_w);
@@ -847,7 +846,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
             }
             /* column 0 of row 0 of slice 0 is the origin of the frame */
             assign_screen_bands(vc, f->org, (const double(*)[2])f->step, whole.y0, whole.y1, nb,
-                                ps->band_w, ps->band_hist, ps->band_cut);
+                                ps->band_mem ? ps->band_w : NULL, ps->band_hist, ps->band_cut);
             ux0 = whole.x0;
             ux1 = whole.x1;
             uy0 = whole.y0;

@@ -273,11 +273,11 @@ int main(int argc, char **argv)
            "worst = culled vs unculled, /255 (w2, w1); psnr: w2 vs SLICE; -op: the opaque alpha\n"
            "band (0.9 per unit from 5%% of the range), both renderers\n",
            IMG, IMG, frames);
+    if (nv > 0)
+        core_capacity(&vols[0], frames);
     printf("%-11s %7s %7s %7s %7s %7s %7s %7s %7s %7s %7s %6s %6s %7s %7s %8s %7s\n", "volume",
            "nonempty", "w2", "w2_cpu", "w2s", "w2s_cpu", "w1", "w1_cpu", "w1_off", "vp", "vp_cpu",
            "cpu/vp", "s_c/vp", "culled", "culled_s", "worst", "psnr_dB");
-    if (nv > 0)
-        core_capacity(&vols[0], frames);
     uint8_t *img = malloc((size_t)IMG * IMG * 4);
     for (int opaque = 0; opaque < 2; opaque++)
     for (int k = 0; k < nv; k++) {
