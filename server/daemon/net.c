@@ -24,7 +24,6 @@
 #include "server/daemon/commands.h"
 #include "server/daemon/jobs.h"
 #include "server/parallel/render_frame.h"
-#include "server/render/render.h"
 #include "shared/log.h"
 #include "shared/timing.h"
 
