@@ -17,8 +17,8 @@ static inline size_t sat_at(const voxel_counts *vc, int x, int y, int z)
     return ((size_t)z * (vc->nc[1] + 1) + (size_t)y) * (vc->nc[0] + 1) + (size_t)x;
 }
 
-int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], int clip_on,
-                       const double clip_n[3], double clip_d, sp_err *err)
+/* The cell side's shift of an n volume's table. */
+static int sat_shift(const int n[3])
 {
     int shift = 0;
     for (;; shift++) {
@@ -26,8 +26,40 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
         for (int a = 0; a < 3; a++)
             e *= (size_t)(((n[a] + (1 << shift) - 1) >> shift) + 1);
         if (e <= SAT_MAX_ENTRIES || shift >= 12)
-            break;
+            return shift;
     }
+}
+
+/* Prefix sums of the table along x, then y, then z (cell counts at
+ * sat[c + 1]). */
+static void sat_prefix(voxel_counts *vc)
+{
+    const int X = vc->nc[0] + 1, Y = vc->nc[1] + 1, Z = vc->nc[2] + 1;
+    for (int z = 1; z < Z; z++)
+        for (int y = 1; y < Y; y++) {
+            uint32_t *row = vc->sat + sat_at(vc, 0, y, z);
+            for (int x = 1; x < X; x++)
+                row[x] += row[x - 1];
+        }
+    for (int z = 1; z < Z; z++)
+        for (int y = 1; y < Y; y++) {
+            uint32_t *row = vc->sat + sat_at(vc, 0, y, z);
+            const uint32_t *prev = vc->sat + sat_at(vc, 0, y - 1, z);
+            for (int x = 1; x < X; x++)
+                row[x] += prev[x];
+        }
+    for (int z = 1; z < Z; z++) {
+        uint32_t *plane = vc->sat + sat_at(vc, 0, 0, z), *prev = vc->sat + sat_at(vc, 0, 0, z - 1);
+        for (size_t i = 0; i < (size_t)X * Y; i++)
+            plane[i] += prev[i];
+    }
+}
+
+/* The table's cells and the rows' room for an n volume whose rows run
+ * along sheet axis `axis` (row axis ax_row); the table zeroed. */
+static int counts_shape(voxel_counts *vc, const int n[3], int axis, int ax_row, sp_err *err)
+{
+    const int shift = sat_shift(n);
     vc->shift = shift;
     size_t entries = 1;
     for (int a = 0; a < 3; a++) {
@@ -38,14 +70,25 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
     if (growbuf_fit(&vc->sat, &vc->cap, entries))
         return sp_fail(err, SP_INTERNAL, "out of memory for voxel counts");
     memset(vc->sat, 0, entries * sizeof *vc->sat);
-    vc->axis = l->axis;
-    vc->ax_row = l->ax_row;
-    vc->nslice = l->nslice;
-    vc->nrow = l->nrow;
-    size_t nrows = (size_t)l->nslice * (size_t)l->nrow + 1;
+    vc->axis = axis;
+    vc->ax_row = ax_row;
+    vc->nslice = n[axis];
+    vc->nrow = n[ax_row];
+    size_t nrows = (size_t)vc->nslice * (size_t)vc->nrow + 1;
     if (growbuf_fit(&vc->row_prefix, &vc->row_cap, nrows) ||
         growbuf_fit(&vc->row_cols, &vc->cols_cap, nrows))
         return sp_fail(err, SP_INTERNAL, "out of memory for voxel counts");
+    return 0;
+}
+
+int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], int clip_on,
+                       const double clip_n[3], double clip_d, sp_err *err)
+{
+    int rc = counts_shape(vc, n, l->axis, l->ax_row, err);
+    if (rc)
+        return rc;
+    const int shift = vc->shift;
+    const size_t nrows = (size_t)l->nslice * (size_t)l->nrow + 1;
     /* Cell counts at sat[c + 1], from the list (slice, row, column order). */
     int p[3];
     uint64_t total = 0;
@@ -76,27 +119,95 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
         }
     vc->total = total;
     vc->row_prefix[nrows - 1] = total;
-    /* Prefix sums along x, then y, then z. */
-    const int X = vc->nc[0] + 1, Y = vc->nc[1] + 1, Z = vc->nc[2] + 1;
-    for (int z = 1; z < Z; z++)
-        for (int y = 1; y < Y; y++) {
-            uint32_t *row = vc->sat + sat_at(vc, 0, y, z);
-            for (int x = 1; x < X; x++)
-                row[x] += row[x - 1];
-        }
-    for (int z = 1; z < Z; z++)
-        for (int y = 1; y < Y; y++) {
-            uint32_t *row = vc->sat + sat_at(vc, 0, y, z);
-            const uint32_t *prev = vc->sat + sat_at(vc, 0, y - 1, z);
-            for (int x = 1; x < X; x++)
-                row[x] += prev[x];
-        }
-    for (int z = 1; z < Z; z++) {
-        uint32_t *plane = vc->sat + sat_at(vc, 0, 0, z), *prev = vc->sat + sat_at(vc, 0, 0, z - 1);
-        for (size_t i = 0; i < (size_t)X * Y; i++)
-            plane[i] += prev[i];
-    }
+    sat_prefix(vc);
     return 0;
+}
+
+/* ---- parts of the counts ------------------------------------------------------- */
+
+int voxel_parts_init(voxel_parts *vp, const int n[3], int axis, sp_err *err)
+{
+    memset(vp, 0, sizeof *vp);
+    vp->shift = sat_shift(n);
+    vp->ncells = 1;
+    for (int a = 0; a < 3; a++) {
+        vp->n[a] = n[a];
+        vp->nc[a] = (n[a] + (1 << vp->shift) - 1) >> vp->shift;
+        vp->ncells *= (size_t)vp->nc[a];
+    }
+    vp->axis = axis;
+    int col;
+    splat_list_axes(axis, &vp->ax_row, &col);
+    vp->nslice = n[axis];
+    vp->nrow = n[vp->ax_row];
+    vp->nrows = (size_t)vp->nslice * (size_t)vp->nrow;
+    /* one MPI count (an int) covers the whole message */
+    if (vp->ncells + vp->nrows > (size_t)INT32_MAX)
+        return sp_fail(err, SP_TOO_LARGE, "voxel counts of %zu entries: too many to gather",
+                       vp->ncells + vp->nrows);
+    vp->data = calloc(vp->ncells + vp->nrows + 1, sizeof *vp->data);
+    if (!vp->data)
+        return sp_fail(err, SP_INTERNAL, "out of memory for voxel counts");
+    return 0;
+}
+
+void voxel_parts_add_list(voxel_parts *vp, const splat_list *l, const int *whole_slice,
+                          int own_axis, int own_lo, int own_hi, int clip_on,
+                          const double clip_n[3], double clip_d)
+{
+    uint32_t *cells = vp->data, *rows = vp->data + vp->ncells;
+    const int shift = vp->shift;
+    int p[3];
+    for (int s = 0; s < l->nslice; s++) {
+        p[l->axis] = whole_slice ? whole_slice[s] : s;
+        for (int r = 0; r < l->nrow; r++) {
+            size_t base = ((size_t)s * l->nrow + r) * l->nchunk;
+            size_t v0 = l->chunk_start[base], v1 = l->chunk_start[base + l->nchunk];
+            p[l->ax_row] = r;
+            for (size_t i = v0; i < v1; i++) {
+                p[l->ax_col] = l->vox[i].col;
+                if (p[own_axis] < own_lo || p[own_axis] >= own_hi)
+                    continue;
+                /* the same test as voxel_counts_build's */
+                if (clip_on &&
+                    clip_n[0] * p[0] + clip_n[1] * p[1] + clip_n[2] * p[2] < clip_d - 1e-6)
+                    continue;
+                const size_t c = ((size_t)(p[2] >> shift) * vp->nc[1] + (size_t)(p[1] >> shift)) *
+                                     vp->nc[0] + (size_t)(p[0] >> shift);
+                cells[c]++;
+                rows[(size_t)p[vp->axis] * vp->nrow + p[vp->ax_row]]++;
+            }
+        }
+    }
+}
+
+int voxel_counts_from_parts(voxel_counts *vc, const voxel_parts *vp, sp_err *err)
+{
+    int rc = counts_shape(vc, vp->n, vp->axis, vp->ax_row, err);
+    if (rc)
+        return rc;
+    const uint32_t *cells = vp->data, *rows = vp->data + vp->ncells;
+    for (int z = 0; z < vp->nc[2]; z++)
+        for (int y = 0; y < vp->nc[1]; y++)
+            for (int x = 0; x < vp->nc[0]; x++)
+                vc->sat[sat_at(vc, x + 1, y + 1, z + 1)] =
+                    cells[((size_t)z * vp->nc[1] + y) * vp->nc[0] + x];
+    uint64_t total = 0;
+    for (size_t i = 0; i < vp->nrows; i++) {
+        vc->row_prefix[i] = total;
+        vc->row_cols[i][0] = vc->row_cols[i][1] = 0; /* not known from counts */
+        total += rows[i];
+    }
+    vc->row_prefix[vp->nrows] = total;
+    vc->total = total;
+    sat_prefix(vc);
+    return 0;
+}
+
+void voxel_parts_free(voxel_parts *vp)
+{
+    free(vp->data);
+    memset(vp, 0, sizeof *vp);
 }
 
 void voxel_counts_free(voxel_counts *vc)

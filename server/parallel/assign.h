@@ -73,6 +73,34 @@ int voxel_counts_build(voxel_counts *vc, const splat_list *l, const int n[3], in
                        const double clip_n[3], double clip_d, sp_err *err);
 void voxel_counts_free(voxel_counts *vc);
 
+/* A part of the counts (docs/parallel.md, "Plans from the ranks'
+ * counts"): what one MPI rank counts of the voxels it owns, in the same
+ * cells and rows as voxel_counts, unsummed, so that the parts of all
+ * ranks add up (MPI_Reduce, MPI_SUM over `data`) to the counts of the
+ * whole volume's list, exactly: voxel_counts_from_parts then gives the
+ * voxel_counts that voxel_counts_build gives from the whole list (not its
+ * row_cols: SCREEN, which reads them, is refused under --mpi). */
+typedef struct voxel_parts {
+    int n[3], shift, nc[3];    /* as voxel_counts for an n volume */
+    int axis, ax_row, nslice, nrow; /* the rows: of the frame's sheet axis */
+    uint32_t *data;            /* cells (nc[0] x nc[1] x nc[2]), then rows (nslice x nrow) */
+    size_t ncells, nrows;
+} voxel_parts;
+
+/* Zeroed parts of an n volume with rows along sheet axis `axis`.
+ * Errors: 500 no memory, 413 more than UINT32_MAX entries. */
+int voxel_parts_init(voxel_parts *vp, const int n[3], int axis, sp_err *err);
+/* Adds the voxels of list l (any sheet axis; its slice i is the volume's
+ * slice whole_slice[i] along l->axis, or i when whole_slice is NULL) whose
+ * coordinate along own_axis lies in [own_lo, own_hi), keeping only those
+ * with clip_n . p >= clip_d when clip_on (as voxel_counts_build). */
+void voxel_parts_add_list(voxel_parts *vp, const splat_list *l, const int *whole_slice,
+                          int own_axis, int own_lo, int own_hi, int clip_on,
+                          const double clip_n[3], double clip_d);
+/* The counts from the summed parts.  Errors: 500 no memory. */
+int voxel_counts_from_parts(voxel_counts *vc, const voxel_parts *vp, sp_err *err);
+void voxel_parts_free(voxel_parts *vp);
+
 /* Non-empty voxels in the box [lo, hi): exact when the box's faces lie on
  * cell boundaries or the volume's faces, otherwise an upper bound (never
  * 0 for a box that has voxels). */

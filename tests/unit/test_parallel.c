@@ -385,6 +385,86 @@ static void test_counts_exact(void **state)
         }
 }
 
+/* The parts of the counts (assign.h, voxel_parts) that MPI ranks make
+ * of their own z slabs add up to the counts of the whole list: each rank
+ * counts the list of its slab (with ghost slices around it, not counted)
+ * built from the slab's codes alone, along z, whatever the frame's axis;
+ * the sums give the same table, the same row prefix counts and the same
+ * plan as voxel_counts_build from the whole list along the frame's axis. */
+static void test_counts_from_parts(void **state)
+{
+    static const int dims[][3] = {{37, 29, 41}, {64, 48, 33}};
+    for (int d = 0; d < 2; d++)
+        for (int axis = 0; axis < 3; axis++)
+            for (int clip = 0; clip < 2; clip++) {
+                list_fixture lf;
+                list_fixture_make(&lf, dims[d][0], dims[d][1], dims[d][2], axis, 30);
+                const double cn[3] = {1, -0.5, 0.25};
+                const double cd = 5;
+                voxel_counts whole = {0}, sum = {0};
+                sp_err err;
+                assert_int_equal(
+                    voxel_counts_build(&whole, &lf.list, lf.n, clip, cn, cd, &err), 0);
+                /* ranks' z ranges: uneven cuts, one rank empty */
+                const int nz = lf.n[2];
+                const int cut[] = {0, 3, 3, nz / 2, nz - 1, nz};
+                const int nparts = 5;
+                voxel_parts total;
+                assert_int_equal(voxel_parts_init(&total, lf.n, axis, &err), 0);
+                for (int r = 0; r < nparts; r++) {
+                    const int lo = cut[r], hi = cut[r + 1];
+                    const int g0 = lo - 2 < 0 ? 0 : lo - 2, g1 = hi + 2 > nz ? nz : hi + 2;
+                    const size_t sheet = (size_t)lf.n[0] * lf.n[1];
+                    int sn[3] = {lf.n[0], lf.n[1], g1 - g0};
+                    int *whole_slice = malloc((size_t)(g1 - g0 + 1) * sizeof *whole_slice);
+                    for (int i = 0; i < g1 - g0; i++)
+                        whole_slice[i] = g0 + i;
+                    splat_list sl;
+                    assert_int_equal(splat_list_build(&sl, 2, sn, lf.tf + (size_t)g0 * sheet,
+                                                      lf.nrm + (size_t)g0 * sheet, NULL, lf.keep,
+                                                      &err),
+                                     0);
+                    voxel_parts part;
+                    assert_int_equal(voxel_parts_init(&part, lf.n, axis, &err), 0);
+                    voxel_parts_add_list(&part, &sl, whole_slice, 2, lo, hi, clip, cn, cd);
+                    for (size_t i = 0; i < part.ncells + part.nrows; i++)
+                        total.data[i] += part.data[i];
+                    voxel_parts_free(&part);
+                    splat_list_free(&sl);
+                    free(whole_slice);
+                }
+                assert_int_equal(voxel_counts_from_parts(&sum, &total, &err), 0);
+                assert_true(sum.total == whole.total);
+                assert_int_equal(sum.shift, whole.shift);
+                assert_int_equal(sum.axis, whole.axis);
+                assert_int_equal(sum.ax_row, whole.ax_row);
+                size_t entries = (size_t)(whole.nc[0] + 1) * (whole.nc[1] + 1) * (whole.nc[2] + 1);
+                assert_memory_equal(sum.sat, whole.sat, entries * sizeof *whole.sat);
+                size_t nrows = (size_t)whole.nslice * whole.nrow + 1;
+                assert_memory_equal(sum.row_prefix, whole.row_prefix,
+                                    nrows * sizeof *whole.row_prefix);
+                /* and so the same plan */
+                block_plan a = {0}, b = {0};
+                assert_int_equal(assign_plan(&a, &whole, ASSIGN_BALANCED, 3, 6, &err), 0);
+                assert_int_equal(assign_plan(&b, &sum, ASSIGN_BALANCED, 3, 6, &err), 0);
+                assert_int_equal(a.nblocks, b.nblocks);
+                for (int k = 0; k < a.nblocks; k++) {
+                    assert_memory_equal(a.lo[k], b.lo[k], sizeof a.lo[k]);
+                    assert_memory_equal(a.hi[k], b.hi[k], sizeof a.hi[k]);
+                    assert_int_equal(a.row0[k], b.row0[k]);
+                    assert_int_equal(a.row1[k], b.row1[k]);
+                    assert_int_equal(a.worker[k], b.worker[k]);
+                    assert_true(a.count[k] == b.count[k]);
+                }
+                assign_plan_free(&a);
+                assign_plan_free(&b);
+                voxel_parts_free(&total);
+                voxel_counts_free(&whole);
+                voxel_counts_free(&sum);
+                list_fixture_free(&lf);
+            }
+}
+
 /* Whether voxel p lies in block b of a slab plan: inside the box, and in
  * the first / last slice only in rows [row0, ...) / [..., row1). */
 static int in_block(const block_plan *plan, int b, const int p[3])
@@ -1270,7 +1350,7 @@ int main(int argc, char **argv)
     nc_reader_entry(argc, argv); /* a reader process started by the tests (nc_reader.h) */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_transport_threads), cmocka_unit_test(test_tiles_cut_and_composite),
-        cmocka_unit_test(test_counts_exact),      cmocka_unit_test(test_plans),
+        cmocka_unit_test(test_counts_exact),      cmocka_unit_test(test_counts_from_parts),      cmocka_unit_test(test_plans),
         cmocka_unit_test(test_agree_neghip),      cmocka_unit_test(test_agree_fuel),
         cmocka_unit_test(test_agree_synthetic),   cmocka_unit_test(test_repeat_bit_for_bit),
         cmocka_unit_test(test_balance_fuel),      cmocka_unit_test(test_balance_neghip),
