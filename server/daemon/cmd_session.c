@@ -100,6 +100,9 @@ static void stats_ranks(conn *c, const render_stats *r)
                   (unsigned long long)r->rank_volume_bytes[i]);
         conn_line(c, "STAT rank%d_slices %d", i, r->rank_slices[i]);
         conn_line(c, "STAT rank%d_slab_runs %d", i, r->rank_slab_runs[i]);
+        conn_line(c, "STAT rank%d_home_bytes %llu", i,
+                  (unsigned long long)r->rank_home_bytes[i]);
+        conn_line(c, "STAT rank%d_count_ms %.3f", i, r->rank_count_ms[i]);
         if (i < r->rank_first)
             continue;
         smax = r->rank_splat_ms[i] > smax ? r->rank_splat_ms[i] : smax;

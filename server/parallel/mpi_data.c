@@ -7,6 +7,7 @@
 
 #include "server/data/dataset.h"
 #include "server/parallel/transport.h"
+#include "server/render/lod.h"
 #include "shared/log.h"
 
 /* The variable's name and step from the first piece read (logs). */
@@ -151,6 +152,8 @@ struct mpi_rank_volume {
     volume *whole;          /* received from rank 0 instead */
     slab slabs[3];          /* per sheet axis used so far */
     volume *empty;          /* a rank without blocks: one missing slice, never read */
+    slab home;              /* its home z slab with ghosts (mpi_data_home_volume) */
+    uint64_t home_bytes;    /* read for it */
     uint64_t read_bytes;
     int last_slices, last_runs;
     int (*need)[2];         /* scratch: the runs a frame needs */
@@ -503,6 +506,66 @@ int mpi_data_frame_volume(mpi_rank_volume *rv, const block_plan *plan, int level
     return 0;
 }
 
+void mpi_data_home_range(int nz, int rank, int nranks, int *lo, int *hi)
+{
+    /* cut at multiples of 2^LOD_MAX_LEVEL: a coarse slice is then one
+     * rank's (lod.h) */
+    const long k = 1 << LOD_MAX_LEVEL;
+    long l = (long)nz * rank / nranks / k * k, h = (long)nz * (rank + 1) / nranks / k * k;
+    *lo = rank == 0 ? 0 : (int)l;
+    *hi = rank == nranks - 1 ? nz : (int)h;
+    if (*hi < *lo)
+        *hi = *lo;
+}
+
+int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, int *lo, int *hi,
+                         sp_err *err)
+{
+    const int nz = rv->hdr.nz;
+    mpi_data_home_range(nz, rv->rank, nranks, lo, hi);
+    *out = NULL;
+    if (rv->whole) {
+        *out = rv->whole;
+        return 0;
+    }
+    if (*hi <= *lo)
+        return 0; /* nothing of its own */
+    if (rv->home.v) {
+        *out = rv->home.v;
+        return 0;
+    }
+    if (!rv->ds)
+        return sp_fail(err, SP_INTERNAL, "MPI rank %d holds neither the volume nor its file",
+                       rv->rank);
+    /* one coarse slice of the coarsest level each side: the gradients of
+     * every level's copy (mpi_data_need's ghosts) */
+    const int g = 1 << LOD_MAX_LEVEL;
+    int(*runs)[2] = malloc(sizeof *runs);
+    if (!runs)
+        return sp_fail(err, SP_INTERNAL, "out of memory");
+    runs[0][0] = *lo - g < 0 ? 0 : *lo - g;
+    runs[0][1] = *hi + g > nz ? nz : *hi + g;
+    volume *v;
+    size_t bytes;
+    int rc = read_runs(rv, 2, (const int(*)[2])runs, 1, &v, &bytes, err);
+    if (rc) {
+        free(runs);
+        return rc;
+    }
+    rv->home = (slab){v, 1, runs};
+    rv->home_bytes = bytes;
+    log_msg(LOG_DEBUG, "MPI rank %d: %s: home slices [%d, %d) read (%zu bytes)", rv->rank, v->var,
+            runs[0][0], runs[0][1], bytes);
+    *out = v;
+    return 0;
+}
+
+void mpi_data_home_bytes(const mpi_rank_volume *rv, uint64_t *read, uint64_t *resident)
+{
+    *read = rv->home_bytes;
+    *resident = rv->home.v ? rv->home.v->bytes : 0;
+}
+
 void mpi_data_bytes(const mpi_rank_volume *rv, uint64_t *read, uint64_t *resident, int *slices,
                     int *runs)
 {
@@ -525,6 +588,8 @@ void mpi_data_free(mpi_rank_volume *rv)
     }
     free(rv->need);
     sub_free(rv->empty);
+    sub_free(rv->home.v);
+    free(rv->home.runs);
     volume_free(rv->whole);
     if (rv->ds)
         dataset_close(rv->ds);

@@ -76,6 +76,21 @@ void mpi_data_set_whole(mpi_rank_volume *rv, volume *whole);
  * mpi_data_free.  Errors: the read's (dataset_load_slab). */
 int mpi_data_frame_volume(mpi_rank_volume *rv, const block_plan *plan, int level, int rank,
                           int nranks, int first_rank, const volume **out, sp_err *err);
+/* The home slab (docs/parallel.md, "Plans from the ranks' counts"):
+ * the z slices [lo, hi) of the whole's nz that rank `rank` of nranks owns
+ * for the counts the plans are made from, uniform and cut at multiples of
+ * 2^LOD_MAX_LEVEL (the last rank's ends at nz; empty when nz is small). */
+void mpi_data_home_range(int nz, int rank, int nranks, int *lo, int *hi);
+/* The volume this rank counts its part from: the whole, when it holds
+ * it, else its home slab with 2^LOD_MAX_LEVEL ghost slices each side
+ * (one slice of the coarsest level, for the gradients), read the first
+ * time (one hyperslab: z is the file's slowest axis) and kept with the
+ * volume; NULL when it owns no slices.  *lo, *hi: the range it owns.
+ * Errors: the read's. */
+int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, int *lo, int *hi,
+                         sp_err *err);
+/* Bytes read for the home slab and held by it (not in mpi_data_bytes). */
+void mpi_data_home_bytes(const mpi_rank_volume *rv, uint64_t *read, uint64_t *resident);
 /* Bytes read from the file for this volume so far (all slabs), and held
  * now (the slabs' or the whole's values and masks); the last read's
  * slices and runs (0 0: none). */

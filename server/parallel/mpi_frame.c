@@ -16,6 +16,7 @@
 #include <time.h>
 
 #include "shared/log.h"
+#include "shared/timing.h"
 
 /* Volumes the ranks > 0 keep, by key (the volume's id on rank 0, which is
  * unique per decoded volume).  Rank 0 mirrors the same table (the same LRU
@@ -26,6 +27,9 @@
 #define TAG_ORDER 7001
 #define TAG_PLAN 7002
 #define TAG_WHOLE 7003
+#define TAG_COUNT 7004
+#define COUNT_MAGIC 0x636f756eu /* "coun" */
+#define COUNT_CHUNK ((size_t)1 << 20) /* entries per MPI_Ireduce of the counts */
 #define CHUNK_BYTES ((size_t)1 << 30) /* MPI counts are int */
 
 enum { ORDER_QUIT = 0, ORDER_FRAME = 1 };
@@ -35,6 +39,19 @@ typedef struct order {
     int32_t new_volume; /* the ranks do not hold it: its header and origin follow */
     uint64_t key;
 } order;
+
+/* Rank 0 asks every rank for its part of the counts a plan is made from
+ * (docs/parallel.md, "Plans from the ranks' counts"): for the frame's
+ * list, at its level of detail, on the level's grid n, rows along axis,
+ * with its clip; and the whole coarse copy's range (a rank's coarse copy
+ * of its home slab takes it, as its render slabs' do). */
+typedef struct count_request {
+    uint32_t magic;
+    int32_t level, axis, clip_on;
+    int32_t n[3];
+    float lod_min, lod_max;
+    double clip_n[3], clip_d;
+} count_request;
 
 typedef struct held {
     uint64_t key, last_use;
@@ -60,6 +77,8 @@ static struct {
     uint64_t read0, resident0; /* rank 0: the whole */
     int n0[3];
     int slices0, runs0;        /* rank 0: the slices (in runs) its own workers' blocks need */
+    double count_ms;           /* this frame's counting of this rank's part (0: none) */
+    count_request creq;        /* ranks > 0: the request being answered */
 } g = {.rank = 0, .nranks = 1, .lock = PTHREAD_MUTEX_INITIALIZER};
 
 int mpi_frame_start(int rank, int nranks, double timeout_s, bool rank0_serves, sp_err *err)
@@ -245,6 +264,7 @@ int mpi_frame_order(const volume *v, const render_params *p, sp_err *err)
     }
     g.pending = 1;
     g.plan_sent = 0;
+    g.count_ms = 0;
     g.level = 0;
     g.lod_min = v->min;
     g.lod_max = v->max;
@@ -314,6 +334,140 @@ int mpi_frame_plan(const block_plan **plan, sp_err *err)
     return 0;
 }
 
+/* The owned z slices [lo, hi) of the fine grid (mpi_data_home_range) on
+ * the grid of a level: coarse slice G is owned with fine slice 2^level G
+ * (the cuts are multiples of 2^LOD_MAX_LEVEL, the last one nz). */
+static void own_at_level(int lo, int hi, int level, int *l, int *h)
+{
+    const int k = 1 << level;
+    *l = (lo + k - 1) / k;
+    *h = (hi + k - 1) / k;
+}
+
+/* The counts summed on rank 0 (MPI_Reduce), in chunks: n entries, the
+ * last of them the number of ranks that failed.  A rank > 0 without its
+ * part (data NULL: no memory for it) sends zeros and its failure from a
+ * small buffer.  false when a rank was lost. */
+static bool reduce_counts(uint32_t *data, size_t n)
+{
+    static uint32_t none[4096]; /* ranks > 0: their one serving thread only */
+    const size_t none_n = sizeof none / sizeof *none;
+    for (size_t off = 0; off < n;) {
+        size_t k = n - off < COUNT_CHUNK ? n - off : COUNT_CHUNK;
+        MPI_Request rq;
+        if (g.rank == 0) {
+            MPI_Ireduce(MPI_IN_PLACE, data + off, (int)k, MPI_UINT32_T, MPI_SUM, 0,
+                        MPI_COMM_WORLD, &rq);
+        } else if (data) {
+            MPI_Ireduce(data + off, NULL, (int)k, MPI_UINT32_T, MPI_SUM, 0, MPI_COMM_WORLD, &rq);
+        } else {
+            k = k < none_n ? k : none_n;
+            memset(none, 0, sizeof none);
+            if (off + k == n)
+                none[k - 1] = 1; /* the failure, in the last entry */
+            MPI_Ireduce(none, NULL, (int)k, MPI_UINT32_T, MPI_SUM, 0, MPI_COMM_WORLD, &rq);
+        }
+        if (!mpi_watch_wait(&rq, "the ranks' counts"))
+            return false;
+        off += k;
+    }
+    return true;
+}
+
+int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_err *err)
+{
+    double t0 = now_ms();
+    if (f->list->slice_local)
+        return sp_fail(err, SP_INTERNAL, "rank 0 counts from the whole volume's list");
+    voxel_parts vp;
+    int rc = voxel_parts_init(&vp, n, f->axis, err);
+    if (rc)
+        return rc;
+    /* the request to every rank, then rank 0's own part meanwhile */
+    count_request rq = {COUNT_MAGIC, g.level, f->axis, f->clip_on != 0, {n[0], n[1], n[2]},
+                        g.lod_min, g.lod_max, {f->clip_n[0], f->clip_n[1], f->clip_n[2]},
+                        f->clip_d};
+    for (int r = 1; r < g.nranks; r++) {
+        MPI_Request q;
+        MPI_Isend(&rq, (int)sizeof rq, MPI_BYTE, r, TAG_COUNT, MPI_COMM_WORLD, &q);
+        if (!mpi_watch_wait(&q, "the request for counts")) {
+            voxel_parts_free(&vp);
+            mpi_watch_lost(err);
+            return err->code;
+        }
+    }
+    int lo, hi, l, h;
+    mpi_data_home_range(g.n0[2], 0, g.nranks, &lo, &hi);
+    own_at_level(lo, hi, g.level, &l, &h);
+    voxel_parts_add_list(&vp, f->list, NULL, 2, l, h, f->clip_on, f->clip_n, f->clip_d);
+    g.count_ms = now_ms() - t0;
+    const size_t entries = vp.ncells + vp.nrows + 1;
+    if (!reduce_counts(vp.data, entries)) {
+        voxel_parts_free(&vp);
+        mpi_watch_lost(err);
+        return err->code;
+    }
+    uint32_t failed = vp.data[entries - 1];
+    rc = failed ? sp_fail(err, SP_INTERNAL,
+                          "%u MPI rank(s) could not count their part of the volume (their logs "
+                          "say why)", (unsigned)failed)
+                : voxel_counts_from_parts(vc, &vp, err);
+    voxel_parts_free(&vp);
+    return rc;
+}
+
+/* Ranks > 0: the whole coarse copy's range, for the coarse copy of the
+ * home slab (the request's). */
+static bool count_range(int level, float *min, float *max)
+{
+    if (level != g.creq.level)
+        return false;
+    *min = g.creq.lod_min;
+    *max = g.creq.lod_max;
+    return true;
+}
+
+/* Ranks > 0: this rank's part of the counts for the request rank 0 sent
+ * (its home slab's voxels at the frame's level and under its transfer
+ * function), summed into rank 0's. */
+static void answer_counts(render_context *ctx, const render_params *p, mpi_rank_volume *rv)
+{
+    double t0 = now_ms();
+    count_request rq;
+    MPI_Recv(&rq, (int)sizeof rq, MPI_BYTE, 0, TAG_COUNT, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+    g.creq = rq;
+    sp_err err = {0};
+    voxel_parts vp;
+    memset(&vp, 0, sizeof vp);
+    int rc = rq.magic != COUNT_MAGIC ? sp_fail(&err, SP_BAD_REQUEST, "malformed count request")
+                                     : voxel_parts_init(&vp, rq.n, rq.axis, &err);
+    const volume *home = NULL;
+    int lo = 0, hi = 0, l, h;
+    if (!rc && !rv)
+        rc = sp_fail(&err, SP_INTERNAL, "the volume is not held here");
+    if (!rc)
+        rc = mpi_data_home_volume(rv, g.nranks, &home, &lo, &hi, &err);
+    own_at_level(lo, hi, rq.level, &l, &h);
+    if (!rc && home)
+        rc = render_count_part(ctx, home, p, count_range, rq.level, l, h, rq.clip_on, rq.clip_n,
+                               rq.clip_d, &vp, &err);
+    /* Every rank takes part in the sum, with zeros and a failure when it
+     * could not count; its entries are known from the request (the shape
+     * is set even when the memory for it was not had). */
+    size_t entries = rq.magic == COUNT_MAGIC ? vp.ncells + vp.nrows + 1 : 0;
+    if (rc) {
+        log_msg(LOG_INFO, "MPI rank %d: counting its part: %d %s", g.rank, rc, err.text);
+        if (vp.data) {
+            memset(vp.data, 0, entries * sizeof *vp.data);
+            vp.data[entries - 1] = 1;
+        }
+    }
+    g.count_ms = now_ms() - t0;
+    if (entries)
+        (void)reduce_counts(vp.data, entries); /* a lost rank 0 ends this process */
+    voxel_parts_free(&vp);
+}
+
 void mpi_frame_rank_bytes(uint64_t *read, uint64_t *resident, int *slices, int *runs)
 {
     *read = *resident = 0;
@@ -327,6 +481,15 @@ void mpi_frame_rank_bytes(uint64_t *read, uint64_t *resident, int *slices, int *
     }
     if (g.cur)
         mpi_data_bytes(g.cur, read, resident, slices, runs);
+}
+
+void mpi_frame_rank_home(uint64_t *home_bytes, double *count_ms)
+{
+    uint64_t read = 0;
+    *home_bytes = 0;
+    if (g.rank > 0 && g.cur)
+        mpi_data_home_bytes(g.cur, &read, home_bytes);
+    *count_ms = g.count_ms;
 }
 
 bool mpi_frame_agree(bool ok)
@@ -423,12 +586,19 @@ static void wait_order(order *o)
 
 /* Ranks > 0: the plan message of the frame, polled as the orders are
  * (rank 0 sends it once it has classified the volume). */
-static void wait_plan(void)
+static void wait_plan(render_context *ctx, const render_params *p, mpi_rank_volume *rv)
 {
     int len = 0;
     for (;;) {
         int ready = 0;
         MPI_Status st;
+        /* before the plan, rank 0 may ask for this rank's part of the
+         * counts it makes the plan from */
+        MPI_Iprobe(0, TAG_COUNT, MPI_COMM_WORLD, &ready, &st);
+        if (ready) {
+            answer_counts(ctx, p, rv);
+            continue;
+        }
         MPI_Iprobe(0, TAG_PLAN, MPI_COMM_WORLD, &ready, &st);
         if (ready) {
             MPI_Get_count(&st, MPI_BYTE, &len);
@@ -530,7 +700,8 @@ int mpi_frame_serve(render_context *ctx, const char *data_root)
         }
         g.cur = h->rv;
         g.pending = 1;
-        wait_plan();
+        g.count_ms = 0;
+        wait_plan(ctx, &p, h->rv);
         sp_err err = {0};
         size_t need = (size_t)p.view.width * (size_t)p.view.height * 4;
         if (need > out_cap) {
@@ -659,6 +830,20 @@ void mpi_frame_rank_bytes(uint64_t *read, uint64_t *resident, int *slices, int *
 {
     *read = *resident = 0;
     *slices = *runs = 0;
+}
+
+void mpi_frame_rank_home(uint64_t *home_bytes, double *count_ms)
+{
+    *home_bytes = 0;
+    *count_ms = 0;
+}
+
+int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_err *err)
+{
+    (void)f;
+    (void)n;
+    (void)vc;
+    return sp_fail(err, SP_INTERNAL, "MPI is not available");
 }
 
 #endif

@@ -32,6 +32,7 @@
 #include <stdint.h>
 
 #include "server/data/volume.h"
+#include "server/parallel/assign.h"
 #include "server/parallel/mpi_watch.h"
 #include "server/parallel/transport.h"
 #include "server/render/render.h"
@@ -89,6 +90,19 @@ bool mpi_frame_lod_range(int level, float *min, float *max);
  * the whole, once; others: their slabs so far), held now, and the slices
  * and runs of slices of its last read (rank 0: that its blocks need). */
 void mpi_frame_rank_bytes(uint64_t *read, uint64_t *resident, int *slices, int *runs);
+
+/* Rank 0, when the frame's plan needs counts it does not have (par_begin,
+ * once per list; docs/parallel.md, "Plans from the ranks' counts"): asks
+ * every rank for its part, the voxels of its home z slices
+ * (mpi_data_home_range) in the frame's list f at the frame's level of
+ * detail on the level's grid n, counts its own from f's list meanwhile,
+ * and sums them (MPI_Reduce) into vc: the counts voxel_counts_build gives
+ * from the whole list.  Errors: 500 (a rank could not count its part; its
+ * log says why), 503 a rank was lost. */
+int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_err *err);
+/* This rank's home slab bytes held (0 on rank 0, which holds the whole)
+ * and the time it spent counting its part in this frame (0: no counts). */
+void mpi_frame_rank_home(uint64_t *home_bytes, double *count_ms);
 
 /* Ranks > 0: renders the orders rank 0 sends with ctx until it says quit,
  * opening the volumes' files under data_root (mpi_data.h).  Returns 0, or

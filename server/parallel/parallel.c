@@ -22,7 +22,7 @@
 /* A rank's Table 1 row under MPI: splat ms, final compositing ms,
  * communication ms, splats, communication bytes, and its data: bytes read
  * for the volume, bytes held, the slices and runs of its last read. */
-#define RANK_FIGS 9
+#define RANK_FIGS 11
 
 typedef struct count_entry {
     int used;
@@ -255,7 +255,11 @@ static int plan_for(par_state *ps, const splat_frame *f, const int n[3], int mod
         e = lru;
         e->used = 0;
         e->plan_ok = 0;
-        int rc = voxel_counts_build(&e->vc, f->list, n, f->clip_on, f->clip_n, f->clip_d, err);
+        /* Across MPI processes, from every rank's part (mpi_frame.h): the
+         * same counts, which the ranks holding slabs could not make alone. */
+        int rc = ps->mpi ? mpi_frame_counts(f, n, &e->vc, err)
+                         : voxel_counts_build(&e->vc, f->list, n, f->clip_on, f->clip_n,
+                                              f->clip_d, err);
         if (rc)
             return rc;
         e->list = f->list;
@@ -1059,6 +1063,11 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
         mine[6] = (double)held;
         mine[7] = slices;
         mine[8] = runs;
+        uint64_t home;
+        double count_ms;
+        mpi_frame_rank_home(&home, &count_ms);
+        mine[9] = (double)home;
+        mine[10] = count_ms;
         for (int w = 0; w < P; w++) {
             const worker_stats *s = &ps->ws[w];
             sum[5 * w] = s->splat_ms;
@@ -1169,6 +1178,8 @@ int par_run(par_state *ps, const par_stages *stages, render_stats *st, sp_err *e
             st->rank_volume_bytes[r] = (uint64_t)row[6];
             st->rank_slices[r] = (int)row[7];
             st->rank_slab_runs[r] = (int)row[8];
+            st->rank_home_bytes[r] = (uint64_t)row[9];
+            st->rank_count_ms[r] = row[10];
         }
     }
     return 0;

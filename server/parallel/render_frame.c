@@ -370,3 +370,30 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     return rc;
 }
 
+int render_count_part(render_context *ctx, const volume *v, const render_params *p,
+                      render_lod_range sub_range, int level, int own_lo, int own_hi, int clip_on,
+                      const double clip_n[3], double clip_d, voxel_parts *vp, sp_err *err)
+{
+    double waited = 0;
+    render_slot *rs = render_slot_take(ctx, NULL, 0, &waited);
+    if (!rs)
+        return sp_fail(err, SP_INTERNAL, "out of memory for counting");
+    view_xform vx;
+    int nfull[3];
+    volume_full_dims(v, nfull);
+    view_setup(&vx, &p->view, nfull[0], nfull[1], nfull[2]);
+    int lvl, rc;
+    const volume *lv;
+    const splat_list *list;
+    const int *whole_slice;
+    if (!(rc = render_splat_level(ctx, rs, v, p, sub_range, &lvl, &lv, err))) {
+        if (lvl != level)
+            rc = sp_fail(err, SP_INTERNAL, "level of detail %d here, %d on rank 0", lvl, level);
+        else if (!(rc = render_splat_list(ctx, rs, p, &vx, &list, &whole_slice, err)))
+            voxel_parts_add_list(vp, list, whole_slice, 2, own_lo, own_hi, clip_on, clip_n,
+                                 clip_d);
+    }
+    render_slot_release(ctx, rs);
+    render_slot_give_back(ctx, rs);
+    return rc;
+}

@@ -16,6 +16,7 @@
 
 #include "server/data/volume.h"
 #include "server/render/render.h"
+#include "server/render/renderer.h"
 #include "server/render/stats.h"
 #include "shared/error.h"
 
@@ -43,5 +44,17 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p,
 /* render_frame, then post (may be NULL; render.h) on the frame's threads. */
 int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
                       uint8_t *out, render_post *post, render_stats *st, sp_err *err);
+
+/* An MPI rank's part of the counts a plan is made from (docs/parallel.md,
+ * "Plans from the ranks' counts"): the voxels of v (the whole, or a
+ * sub-volume) at QUALITY's level `level` of detail, classified under p's
+ * transfer function, whose z (in the level's grid) lies in [own_lo,
+ * own_hi), added to vp (with the clip at the level, clip_n . p >= clip_d
+ * when clip_on).  sub_range: the whole coarse copy's range (renderer.h).
+ * Errors: 500 (another level than p gives here), the classification's. */
+struct voxel_parts;
+int render_count_part(render_context *ctx, const volume *v, const render_params *p,
+                      render_lod_range sub_range, int level, int own_lo, int own_hi, int clip_on,
+                      const double clip_n[3], double clip_d, struct voxel_parts *vp, sp_err *err);
 
 #endif

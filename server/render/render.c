@@ -1159,6 +1159,25 @@ int render_splat_classify(render_context *ctx, render_slot *rs, const render_par
     return 0;
 }
 
+int render_splat_list(render_context *ctx, render_slot *rs, const render_params *p,
+                      const view_xform *vx, const splat_list **list, const int **whole_slice,
+                      sp_err *err)
+{
+    const volume *lv = rs->splat.lv;
+    cls_entry *e;
+    int rc = classification(ctx, lv, rs->splat.spacing, &p->tf, vx->unit, &e, err);
+    if (rc)
+        return rc;
+    rs->e = e;
+    /* a slab's sheets run along its own axis only (entry_list) */
+    const int axis = lv->sub ? lv->sub_axis : 2;
+    if ((rc = entry_list(ctx, e, axis, err)))
+        return rc;
+    *list = &e->list[axis];
+    *whole_slice = lv->sub ? lv->sub_slices : NULL;
+    return 0;
+}
+
 int render_splat_frame(render_context *ctx, render_slot *rs, const render_params *p,
                        const view_xform *vx, int (*unit)(void *), void *unit_arg,
                        const splat_frame **f_out, const int **n, sp_err *err)

@@ -45,6 +45,11 @@ typedef struct render_stats {
      * its last read (rank 0: that its workers' blocks need). */
     uint64_t rank_read_bytes[RENDER_MAX_RANKS], rank_volume_bytes[RENDER_MAX_RANKS];
     int rank_slices[RENDER_MAX_RANKS], rank_slab_runs[RENDER_MAX_RANKS];
+    /* its home slab (the part of the counts it makes the plans from:
+     * docs/parallel.md, "Plans from the ranks' counts") and the time it
+     * spent on its part in this frame (0: the counts were known) */
+    uint64_t rank_home_bytes[RENDER_MAX_RANKS];
+    double rank_count_ms[RENDER_MAX_RANKS];
 } render_stats;
 
 #endif

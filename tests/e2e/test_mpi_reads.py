@@ -260,3 +260,47 @@ def test_new_time_step_or_variable_is_read_again():
             # one read of this volume's slices: the step's or variable's own
             assert int(st["rank1_read_bytes"]) == slices * voxels // shape[axis] * 4, (sel, st)
             assert int(st["rank1_volume_bytes"]) == slices * voxels // shape[axis] * 5, (sel, st)
+
+
+def home_range(nz, r, nranks):
+    """The z slices rank r owns for the plans' counts (docs/parallel.md,
+    "Plans from the ranks' counts"): its even share, cut down to a
+    multiple of 4; the last rank's ends at nz."""
+    lo = 0 if r == 0 else nz * r // nranks // 4 * 4
+    hi = nz if r == nranks - 1 else nz * (r + 1) // nranks // 4 * 4
+    return lo, max(lo, hi)
+
+
+def test_ranks_count_their_home_slabs():
+    """Each rank > 0 reads its home z slab (its share, 4 ghost slices each
+    side) once per volume and counts its part of every new list's counts
+    there; rank 0 counts its share from the whole.  A repeated frame needs
+    no counts; a new sheet axis or a new transfer function does.  The
+    images stay the threaded daemon's (BALANCED plans from the summed
+    counts)."""
+    _need_mpirun()
+    frames = [(GEOCAT, [], "30 20"), (GEOCAT, [], "30 20"), (GEOCAT, [], "120 70"),
+              (GEOCAT, ["ISO 260 4 0.8"], "120 70"), (NEGHIP, [], "30 20"),
+              (NEGHIP, ["QUALITY 0.25"], "30 20")]
+    with Server(args=["--threads", "1"]) as s:
+        c = s.client()
+        want = [_image(c, d, extra, "4 2", view) for d, extra, view in frames]
+    for np in (2, 4):
+        with MpiServer(np, args=["--threads", "1"]) as s:
+            c = s.client()
+            for i, ((d, extra, view), w) in enumerate(zip(frames, want)):
+                assert _image(c, d, extra, "4 2", view) == w, (np, i)
+                st = _stats(c)
+                shape = GEOCAT_SHAPE if d is GEOCAT else NEGHIP_SHAPE
+                sheet = shape[0] * shape[1]
+                counted = [float(st["rank%d_count_ms" % r]) for r in range(np)]
+                for r in range(np):
+                    lo, hi = home_range(shape[2], r, np)
+                    held = 0 if r == 0 or hi <= lo else \
+                        (min(shape[2], hi + 4) - max(0, lo - 4)) * sheet * 5
+                    assert int(st["rank%d_home_bytes" % r]) == held, (np, i, r, st)
+                # the second frame repeats the first: its counts are known
+                if i == 1:
+                    assert counted == [0.0] * np, (np, counted)
+                else:
+                    assert all(ms > 0 for ms in counted), (np, i, counted)
