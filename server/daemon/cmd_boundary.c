@@ -19,6 +19,7 @@ typedef struct boundary_job {
     job base;
     conn *c;
     const volume *vol;
+    volume *held;              /* the voxels read for it (session_voxels), or NULL */
     double spacing[3];
     double sigma, width;
     int rc;
@@ -30,6 +31,10 @@ typedef struct boundary_job {
 static void boundary_run(job *j)
 {
     boundary_job *bj = (boundary_job *)j;
+    /* under --mpi rank 0 may hold the header only: the voxels, here */
+    if ((bj->rc = session_voxels(&bj->c->sess, bj->c->srv->cache, &bj->vol, &bj->held,
+                                 &bj->err)))
+        return;
     if (boundary_measure(bj->vol, bj->spacing, &j->cancelled, &bj->prof))
         return; /* the client left */
     bj->rc = boundary_opacity(&bj->prof, bj->sigma, bj->width, AUTO_PEAK_OPACITY, &bj->res,
@@ -52,6 +57,8 @@ static void boundary_done(job *j)
             conn_ok(c, "%d %.6g %.6g", bj->res.nboundaries, bj->res.sigma, bj->res.width);
         }
     }
+    if (bj->held)
+        vcache_release(c->srv->cache, bj->held);
     free(bj);
     conn_end_job(c);
 }

@@ -294,6 +294,8 @@ static void load_run(job *j)
                          : dataset_open_netcdf(lj->abspath, lj->relpath, &lj->ds, &lj->err);
         if (lj->rc)
             return;
+        if (lj->c->srv->remote)
+            dataset_set_remote(lj->ds, lj->c->srv->remote);
         lj->var = dataset_first_renderable(lj->ds);
         lj->t = 0;
         lj->flip[0] = lj->flip[1] = lj->flip[2] = false; /* a new file: its own orientation */
@@ -302,6 +304,7 @@ static void load_run(job *j)
     if (lj->var >= 0)
     {
         ds_selection sel;
+        memset(&sel, 0, sizeof sel);
         memcpy(sel.flip, lj->flip, sizeof sel.flip);
         memcpy(sel.extra, lj->extra, sizeof sel.extra);
         /* Larger than the budget: a strided preview that fits, unless the
@@ -312,9 +315,16 @@ static void load_run(job *j)
         size_t budget = vcache_budget(lj->c->srv->cache);
         const ds_var *dv = &lj->ds->vars[lj->var];
         double whole = (double)dv->nx * (double)dv->ny * (double)dv->nz * (sizeof(float) + 1);
-        sel.stride = lj->full || whole <= (double)budget
+        /* Under --mpi a rank holds its home slab and its slabs, rank 0
+         * included (docs/parallel.md, "Rank 0 holds only its slabs"):
+         * at most about 4/N of the variable, each in its own budget. */
+        const double share = lj->c->srv->remote && dataset_can_slab(lj->ds, lj->var)
+                                 ? fmin(1.0, 4.0 / lj->c->srv->ranks)
+                                 : 1.0;
+        sel.stride = lj->full || whole * share <= (double)budget
                          ? 1
-                         : dataset_preview_stride(lj->ds, lj->var, budget / 4);
+                         : dataset_preview_stride(lj->ds, lj->var,
+                                                  (size_t)((double)budget / 4 / share));
         ds_progress prog = {.fn = load_progress, .ctx = lj};
         lj->rc = dataset_load_progress(lj->ds, lj->var, lj->t, &sel, lj->c->srv->cache, &lj->vol,
                                        NULL, &prog, &lj->err);
@@ -840,6 +850,9 @@ typedef struct hist_job {
     job base;
     conn *c;
     const volume *vol;
+    volume *held;              /* the voxels read for it (session_voxels), or NULL */
+    int rc;
+    sp_err err;
     long bins;
     size_t *count;
 } hist_job;
@@ -867,6 +880,10 @@ void reply_bins(conn *c, double lo, double hi, long bins, const size_t *count)
 static void hist_run(job *j)
 {
     hist_job *hj = (hist_job *)j;
+    /* under --mpi rank 0 may hold the header only: the voxels, here */
+    if ((hj->rc = session_voxels(&hj->c->sess, hj->c->srv->cache, &hj->vol, &hj->held,
+                                 &hj->err)))
+        return;
     histogram_add(hj->vol, hj->vol->min, hj->vol->max, hj->bins, hj->count);
 }
 
@@ -875,8 +892,13 @@ static void hist_done(job *j)
     hist_job *hj = (hist_job *)j;
     conn *c = hj->c;
     if (!conn_gone(c) && !atomic_load(&j->cancelled) && j->ran) {
-        reply_bins(c, hj->vol->min, hj->vol->max, hj->bins, hj->count);
+        if (hj->rc)
+            conn_err(c, hj->rc, "%s", hj->err.text);
+        else
+            reply_bins(c, hj->vol->min, hj->vol->max, hj->bins, hj->count);
     }
+    if (hj->held)
+        vcache_release(c->srv->cache, hj->held);
     free(hj->count);
     free(hj);
     conn_end_job(c);

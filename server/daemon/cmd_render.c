@@ -33,6 +33,7 @@ typedef struct render_job {
     enum render_kind kind;
     render_params rp;
     const volume *vol;
+    volume *held;             /* the voxels read for this job (session_voxels), or NULL */
     frame_format fmt;         /* FORMAT; its ref is the session's (one job at a time) */
     int enc_out;              /* the encoding sent (a delta may fall back to full) */
     int stereo;               /* STEREO mode (session.h), RENDER only */
@@ -257,6 +258,11 @@ static void render_run(job *j)
 {
     render_job *rj = (render_job *)j;
     server *srv = rj->c->srv;
+    /* Under --mpi rank 0 may hold the header only: a PROBE, a SLICE frame
+     * or a cut face reads the voxels here (SPLAT frames, the ranks'). */
+    if ((rj->kind == JOB_PROBE || session_frame_needs_voxels(&rj->rp)) &&
+        (rj->rc = session_voxels(&rj->c->sess, srv->cache, &rj->vol, &rj->held, &rj->err)))
+        return;
     if (rj->kind == JOB_PROBE) {
         rj->rc = render_probe(srv->render, rj->vol, &rj->rp, rj->px, rj->py, &rj->probe, &rj->err);
         return;
@@ -416,6 +422,8 @@ static void render_done(job *j)
     }
     free(rj->payload);
     free(rj->payload2);
+    if (rj->held)
+        vcache_release(c->srv->cache, rj->held);
     free(rj);
     conn_end_job(c);
 }

@@ -256,6 +256,9 @@ int cmd_series(conn *c, const char *cmd, int bins, sp_err *err)
         return sp_fail(err, SP_INTERNAL, "out of memory");
     sj->nt = v->time_pos >= 0 ? s->ds->nt : 1;
     session_selection(s, &sj->sel);
+    /* every step's values (the value table, the bins) are read here, also
+     * under --mpi, where a step is otherwise a header (session_voxels) */
+    sj->sel.voxels_here = true;
     series_key(s, &sj->sel, sj->key, sizeof sj->key);
     sj->bins = bins;
     sj->have_range = series_get_range(c->srv->series, sj->key, &sj->range);

@@ -24,6 +24,7 @@
 #include "server/parallel/render_frame.h"
 #include "server/render/render.h"
 #include "server/daemon/server.h"
+#include "server/data/dataset.h"
 #include "server/parallel/mpi_frame.h"
 #include "server/parallel/transport_mpi.h"
 #include "server/data/vcache.h"
@@ -404,6 +405,14 @@ int main(int argc, char **argv)
     if (server_start(&srv) != 0) {
         fprintf(stderr, "splatd: out of memory at start-up\n");
         return 1;
+    }
+    /* Under --mpi the ranks hold the voxels; rank 0 loads headers and
+     * its own slabs (docs/parallel.md, "Rank 0 holds only its slabs"). */
+    static const ds_remote mpi_voxels = {mpi_frame_volume_stats, NULL};
+    srv.ranks = mpi_size;
+    if (mpi_size > 1) {
+        srv.remote = &mpi_voxels;
+        mpi_frame_rank0_setup(cfg->data_root, srv.render);
     }
     sp_err err = {0};
     if (net_listen(&srv, &err) || http_start(&srv, &err)) {

@@ -55,6 +55,11 @@ typedef struct server {
     struct series_cache *series;   /* RANGE ALL / HISTOGRAM ALL results (series.h) */
     struct jobq *jobs;
     struct http_front *http;  /* the web front end, NULL when off (http.h) */
+    /* under --mpi: the ranks hold the voxels of what this daemon opens
+     * (dataset_set_remote; docs/parallel.md, "Rank 0 holds only its
+     * slabs"); NULL: they are read here */
+    const struct ds_remote *remote;
+    int ranks;                /* the MPI processes (1 without --mpi) */
     int nclients;
     struct conn *conns;       /* doubly linked list of open connections */
     double start_ms;

@@ -45,6 +45,28 @@ void session_selection(const session *s, ds_selection *sel)
     sel->stride = s->vol && s->vol->stride > 1 ? s->vol->stride : 1;
 }
 
+int session_voxels(const session *s, vcache *cache, const volume **out, volume **held,
+                   sp_err *err)
+{
+    *held = NULL;
+    *out = s->vol;
+    if (!s->vol || volume_has_voxels(s->vol))
+        return 0;
+    ds_selection sel;
+    session_selection(s, &sel);
+    sel.voxels_here = true;
+    int rc = dataset_load_sel(s->ds, s->var, s->t, &sel, cache, held, err);
+    if (rc)
+        return rc;
+    *out = *held;
+    return 0;
+}
+
+bool session_frame_needs_voxels(const render_params *rp)
+{
+    return rp->method.renderer != RENDERER_SPLAT || (rp->clip.on && rp->clip.ramp_on);
+}
+
 frame_format session_frame_format(session *s)
 {
     return (frame_format){.pixfmt = s->pixfmt,

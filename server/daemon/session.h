@@ -64,6 +64,16 @@ void session_init(session *s, struct server *srv);
  * indices by position of the variable, the preview's stride): what a load
  * of another step of the same variable uses. */
 void session_selection(const session *s, ds_selection *sel);
+/* The session's volume with its voxels, for a job that reads them (on
+ * its thread): s->vol when it has them, else, when the MPI ranks hold
+ * them and rank 0 the header only (docs/parallel.md, "Rank 0 holds only
+ * its slabs"), the whole read here now through the cache.  *held: what
+ * to vcache_release afterwards (NULL: nothing).  Errors: the load's. */
+int session_voxels(const session *s, struct vcache *cache, const volume **out, volume **held,
+                   sp_err *err);
+/* A frame with these parameters reads the voxels on rank 0 (SLICE, the
+ * clip's cut face): it cannot be rendered from the ranks' slabs alone. */
+bool session_frame_needs_voxels(const render_params *rp);
 /* The format the session's frames go out in (FORMAT), with its delta
  * reference: what a RENDER or ANIMATE job encodes with. */
 frame_format session_frame_format(session *s);

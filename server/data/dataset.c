@@ -313,6 +313,17 @@ static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_select
                                 uint32_t k, const bool flip[3], const char *key, vcache *cache,
                                 const ds_progress *prog, volume **out, sp_err *err);
 
+void dataset_set_remote(dataset *ds, const ds_remote *remote)
+{
+    ds->remote = remote;
+}
+
+/* Whether a load of var with sel gives a header only (dataset_set_remote). */
+static bool loads_header(const dataset *ds, int var, const ds_selection *sel)
+{
+    return ds->remote && !sel->voxels_here && dataset_can_slab(ds, var);
+}
+
 int dataset_load_sel(dataset *ds, int var, size_t t, const ds_selection *sel, vcache *cache,
                      volume **out, sp_err *err)
 {
@@ -393,7 +404,10 @@ int dataset_load_progress(dataset *ds, int var, size_t t, const ds_selection *se
     }
     const uint32_t k = sel->stride > 1 ? sel->stride : 1;
     if (k > 1 && kn > 0 && (size_t)kn < sizeof key)
-        snprintf(key + kn, sizeof key - (size_t)kn, "|s%u", k);
+        kn += snprintf(key + kn, sizeof key - (size_t)kn, "|s%u", k);
+    /* a header whose voxels the MPI ranks hold: its own entry */
+    if (loads_header(ds, var, sel) && kn > 0 && (size_t)kn < sizeof key)
+        snprintf(key + kn, sizeof key - (size_t)kn, "|header");
     if (!cache)
         return load_uncached_or_put(ds, var, tv, sel, k, flip, key, NULL, prog, out, err);
     /* One decode per key at a time: a prefetch and the frame that wants the
@@ -573,6 +587,35 @@ static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_select
         __builtin_mul_overflow(n, sizeof(float) + 1, &bytes))
         return sp_fail(err, SP_TOO_LARGE, "variable %s is too large (%zu x %zu x %zu)", dv->name, dv->nx,
                        dv->ny, dv->nz);
+    if (loads_header(ds, var, sel)) {
+        /* The ranks read the voxels and sum the statistics (ds_remote);
+         * when they cannot, the voxels are read here after all. */
+        volume *h = volume_header((int)vnx, (int)vny, (int)vnz);
+        if (!h)
+            return sp_fail(err, SP_INTERNAL, "out of memory for %s's header", dv->name);
+        dataset_spacing(ds, var, h->spacing);
+        for (int a = 0; a < 3; a++)
+            h->spacing[a] *= (double)k;
+        h->stride = k;
+        ds_copy_text(h->var, sizeof h->var, dv->name);
+        h->t = tv;
+        set_origin(ds, var, tv, sel, k, flip, h);
+        int rc = h->origin ? ds->remote->stats(ds->remote->arg, h, err) : 1;
+        if (rc == 0) {
+            if (!cache) {
+                h->refs = 1;
+                *out = h;
+                return 0;
+            }
+            if ((rc = vcache_put(cache, key, &h, err)))
+                return rc;
+            *out = h;
+            return 0;
+        }
+        volume_free(h);
+        if (rc != 1)
+            return rc;
+    }
     if (cache) {
         int rc = vcache_admit(cache, bytes, err);
         if (rc)

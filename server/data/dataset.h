@@ -80,6 +80,7 @@ typedef struct dataset {
     struct nc_reader *reader;    /* netCDF: the reader process (nc_reader.h) */
     struct cf_axis *dim_axis;    /* ndims: what each dimension's coordinate says (cf_axes.h) */
     atomic_int extra_holders;    /* dataset_ref calls not yet closed (0: one holder) */
+    const struct ds_remote *remote; /* dataset_set_remote; NULL: voxels are read here */
 } dataset;
 
 /* Opens a netCDF file (read-only) and reads all its metadata: the file is
@@ -146,7 +147,28 @@ typedef struct ds_selection {
     bool flip[3];
     uint64_t extra[16];
     uint32_t stride;        /* a preview: every stride-th sample along each axis (0, 1: all) */
+    /* the voxels here even from a dataset whose voxels are remote
+     * (dataset_set_remote): what a command that reads them needs */
+    bool voxels_here;
 } ds_selection;
+
+/* Voxels held elsewhere (docs/parallel.md, "Rank 0 holds only its
+ * slabs"): under --mpi, rank 0 loads a variable's header only, and the
+ * ranks, which read their home slabs of it, sum its statistics.  stats
+ * fills hdr's min, max, nvalid and nmissing (hdr has its dimensions,
+ * spacing and origin) and returns 0; or 1: the voxels must be read here
+ * after all (a rank cannot read the file, a MINC image); or an error
+ * (sp_err).  Called on the loading thread. */
+typedef struct ds_remote {
+    int (*stats)(void *arg, volume *hdr, sp_err *err);
+    void *arg;
+} ds_remote;
+
+/* Loads of ds's slab-readable variables (dataset_can_slab) give headers
+ * whose statistics remote->stats sums, unless a selection asks for the
+ * voxels here (voxels_here); NULL: voxels are read here (the default).
+ * remote must outlive ds. */
+void dataset_set_remote(dataset *ds, const ds_remote *remote);
 
 /* The smallest stride k (1 = the whole variable) whose preview of var
  * (every k-th sample along each axis, read with nc_get_vars) fits in

@@ -36,6 +36,23 @@ volume *volume_alloc(int nx, int ny, int nz)
     return v;
 }
 
+volume *volume_header(int nx, int ny, int nz)
+{
+    if (nx <= 0 || ny <= 0 || nz <= 0)
+        return NULL;
+    volume *v = calloc(1, sizeof *v);
+    if (!v)
+        return NULL;
+    v->id = atomic_fetch_add(&next_volume_id, 1);
+    v->nx = nx;
+    v->ny = ny;
+    v->nz = nz;
+    v->spacing[0] = v->spacing[1] = v->spacing[2] = 1.0;
+    v->stride = 1;
+    v->nmissing = (size_t)nx * (size_t)ny * (size_t)nz;
+    return v;
+}
+
 void volume_finish_stats(volume *v)
 {
     size_t n = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;

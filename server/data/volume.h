@@ -58,6 +58,16 @@ typedef struct volume {
     char *key;
 } volume;
 
+/* A volume's header without its voxels (value and valid NULL, bytes 0):
+ * MPI rank 0's volume when the ranks hold the voxels (docs/parallel.md,
+ * "Rank 0 holds only its slabs"); min, max, nvalid, nmissing are the
+ * caller's to set.  NULL when out of memory or a side is < 1. */
+volume *volume_header(int nx, int ny, int nz);
+/* The volume holds its voxels (not a header only). */
+static inline bool volume_has_voxels(const volume *v)
+{
+    return v->value != NULL && v->valid != NULL;
+}
 /* Allocates a volume with nx*ny*nz voxels, all missing (value NAN, valid 0).
  * Returns NULL when out of memory. */
 volume *volume_alloc(int nx, int ny, int nz);

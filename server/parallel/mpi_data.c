@@ -1,6 +1,7 @@
 /* Each MPI rank reads only its blocks: see mpi_data.h. */
 #include "server/parallel/mpi_data.h"
 
+#include <math.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
@@ -558,6 +559,48 @@ int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, in
             runs[0][0], runs[0][1], bytes);
     *out = v;
     return 0;
+}
+
+int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, double *min, double *max,
+                        uint64_t *nvalid, uint64_t *nmissing, sp_err *err)
+{
+    const volume *h;
+    int lo, hi;
+    int rc = mpi_data_home_volume(rv, nranks, &h, &lo, &hi, err);
+    *min = INFINITY;
+    *max = -INFINITY;
+    *nvalid = *nmissing = 0;
+    if (rc || !h)
+        return rc;
+    /* the owned slices only: the ghosts are the neighbours' */
+    const int z0 = h->sub ? h->sub_slices[0] : 0;
+    const size_t sheet = (size_t)h->nx * (size_t)h->ny;
+    const size_t i0 = (size_t)(lo - z0) * sheet, i1 = (size_t)(hi - z0) * sheet;
+    for (size_t i = i0; i < i1; i++) {
+        if (!h->valid[i])
+            continue;
+        const double x = h->value[i];
+        *min = x < *min ? x : *min;
+        *max = x > *max ? x : *max;
+        (*nvalid)++;
+    }
+    *nmissing = (i1 - i0) - *nvalid;
+    return 0;
+}
+
+void mpi_data_set_range(mpi_rank_volume *rv, float min, float max)
+{
+    rv->hdr.min = min;
+    rv->hdr.max = max;
+    if (rv->home.v) {
+        rv->home.v->min = min;
+        rv->home.v->max = max;
+    }
+    for (int a = 0; a < 3; a++)
+        if (rv->slabs[a].v) {
+            rv->slabs[a].v->min = min;
+            rv->slabs[a].v->max = max;
+        }
 }
 
 void mpi_data_home_bytes(const mpi_rank_volume *rv, uint64_t *read, uint64_t *resident)

@@ -1,10 +1,11 @@
 /* Each MPI rank reads only its blocks (docs/parallel.md, "Each rank reads
- * its blocks").  Rank 0 holds the whole volume, as the daemon does without
- * MPI (RANGE, PROBE, SLICE need it), and decides every frame's plan
- * (assign.h: the slabs across the frame's sheet axis and their workers);
- * the plan travels to the other ranks with the frame, so that ranks that
- * hold only part of the volume compute the same pieces.  A rank r > 0
- * opens the volume's file itself (the same path under --data-root on
+ * its blocks", "Rank 0 holds only its slabs").  Rank 0 decides every
+ * frame's plan (assign.h: the slabs across the frame's sheet axis and
+ * their workers) from the ranks' counts of their home slabs; the plan
+ * travels to the other ranks with the frame, so that ranks that hold
+ * only part of the volume compute the same pieces.  Rank 0 holds only its
+ * slabs of a volume too (a header in its cache), unless a rank cannot
+ * read the file.  A rank opens the volume's file itself (the same path under --data-root on
  * every node, checked to be the same file) and reads, in its own reader
  * process, only the slices its workers' blocks cover plus one slice
  * (one coarse slice at a level of detail) on each side for the gradients:
@@ -58,7 +59,8 @@ void mpi_data_on_free(void (*fn)(void *arg, uint64_t id), void *arg);
 int mpi_data_need(const block_plan *plan, int level, int n, int rank, int nranks, int first_rank,
                   int (*runs)[2]);
 
-/* What a rank > 0 holds of one volume (by rank 0's id). */
+/* What a rank holds of one volume (by rank 0's id; rank 0's own, of a
+ * volume it holds the header of). */
 typedef struct mpi_rank_volume mpi_rank_volume;
 
 /* From rank 0's volume header (dimensions, spacing, range, id) and its
@@ -89,6 +91,16 @@ void mpi_data_home_range(int nz, int rank, int nranks, int *lo, int *hi);
  * Errors: the read's. */
 int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, int *lo, int *hi,
                          sp_err *err);
+/* The statistics of the voxels of the slices this rank owns (valid
+ * values' min and max, +inf -inf when none; the valid and missing voxel
+ * counts), from its home slab (read now if need be): summed over the
+ * ranks, the whole's (volume_finish_stats's).  Errors: the read's. */
+int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, double *min, double *max,
+                        uint64_t *nvalid, uint64_t *nmissing, sp_err *err);
+/* The whole's range, summed from the home slabs after the header came
+ * (mpi_frame_volume_stats): the header's and the slabs' held (their
+ * classifications' colour and opacity scale). */
+void mpi_data_set_range(mpi_rank_volume *rv, float min, float max);
 /* Bytes read for the home slab and held by it (not in mpi_data_bytes). */
 void mpi_data_home_bytes(const mpi_rank_volume *rv, uint64_t *read, uint64_t *resident);
 /* Bytes read from the file for this volume so far (all slabs), and held

@@ -11,10 +11,15 @@
 
 #ifdef SPLATD_HAVE_MPI
 
+#include <math.h>
 #include <mpi.h>
 #include <pthread.h>
 #include <time.h>
 
+#include "server/render/classify.h"
+#include "server/render/lod.h"
+#include "server/render/renderer.h"
+#include "server/render/view.h"
 #include "shared/log.h"
 #include "shared/timing.h"
 
@@ -23,7 +28,9 @@
  * over the same sequence of orders), so it knows which volumes are new to
  * them.  Of a volume a rank holds its slabs (mpi_data.h) or, when it
  * cannot read the file, the whole. */
-#define VOL_KEEP 2
+/* Time steps read ahead (prefetch.h) are introduced too, each with its
+ * home slabs, so the table keeps a few beyond the volumes in view. */
+#define VOL_KEEP 6
 #define TAG_ORDER 7001
 #define TAG_PLAN 7002
 #define TAG_WHOLE 7003
@@ -32,7 +39,7 @@
 #define COUNT_CHUNK ((size_t)1 << 20) /* entries per MPI_Ireduce of the counts */
 #define CHUNK_BYTES ((size_t)1 << 30) /* MPI counts are int */
 
-enum { ORDER_QUIT = 0, ORDER_FRAME = 1 };
+enum { ORDER_QUIT = 0, ORDER_FRAME = 1, ORDER_STATS = 2 };
 
 typedef struct order {
     int32_t cmd;
@@ -48,6 +55,7 @@ typedef struct order {
 typedef struct count_request {
     uint32_t magic;
     int32_t level, axis, clip_on;
+    int32_t need_range;     /* the ranks first sum the coarse copy's range (mpi_frame_prepare) */
     int32_t n[3];
     float lod_min, lod_max;
     double clip_n[3], clip_d;
@@ -55,8 +63,17 @@ typedef struct count_request {
 
 typedef struct held {
     uint64_t key, last_use;
-    mpi_rank_volume *rv; /* ranks > 0 only */
+    mpi_rank_volume *rv; /* its slabs; on rank 0 for a header-only volume only */
 } held;
+
+/* What rank 0's plan made ahead of its frame was made from (a header-only
+ * volume: mpi_frame_prepare), compared whole. */
+typedef struct ahead_key {
+    cls_key cls;              /* the volume, the level's grid and spacing, the opacity */
+    double unit;
+    int32_t level, axis, mode, nworkers, nblocks, clip_on;
+    double clip_n[3], clip_d; /* at the level */
+} ahead_key;
 
 static struct {
     int rank, nranks;
@@ -78,7 +95,17 @@ static struct {
     int n0[3];
     int slices0, runs0;        /* rank 0: the slices (in runs) its own workers' blocks need */
     double count_ms;           /* this frame's counting of this rank's part (0: none) */
-    count_request creq;        /* ranks > 0: the request being answered */
+    count_request creq;        /* the request being answered (rank 0: being made) */
+    /* Rank 0, a header-only volume (docs/parallel.md, "Rank 0 holds only
+     * its slabs"): the plan was made before the frame (ahead), from the
+     * counts of ahead_vc, for ahead_key; the whole coarse copy's range per
+     * level of the volume range_id. */
+    int ahead, ahead_ok;
+    ahead_key akey;
+    voxel_counts ahead_vc;
+    uint64_t range_id;
+    int range_ok[LOD_MAX_LEVEL + 1];
+    float range_min[LOD_MAX_LEVEL + 1], range_max[LOD_MAX_LEVEL + 1];
 } g = {.rank = 0, .nranks = 1, .lock = PTHREAD_MUTEX_INITIALIZER};
 
 int mpi_frame_start(int rank, int nranks, double timeout_s, bool rank0_serves, sp_err *err)
@@ -217,8 +244,14 @@ static bool gather_reads(int mine, int *reads)
 }
 
 /* A volume new to the ranks: its header and origin to all; each says
- * whether it reads its slabs itself; the whole goes to those that cannot. */
-static bool introduce_volume(const volume *v)
+ * whether it reads its slabs itself; the whole goes to those that cannot,
+ * when rank 0 has it (send_whole, told to all).  A header-only volume
+ * (volume_has_voxels false: the ranks hold the voxels, "Rank 0 holds only
+ * its slabs") has none to send: *unread is then the first rank that
+ * cannot read it (0: all can), and rank 0 opens the file for its own
+ * slabs too (h->rv; *unread 0 when it cannot either, *self_unread set).
+ * false when a rank was lost. */
+static bool introduce_volume(const volume *v, held *h, int *unread, bool *self_unread)
 {
     volume hdr = *v;
     hdr.value = NULL;
@@ -226,6 +259,8 @@ static bool introduce_volume(const volume *v)
     hdr.key = NULL;
     hdr.origin = NULL;
     hdr.sub_slices = NULL;
+    *unread = 0;
+    *self_unread = false;
     int32_t has_origin = v->origin && v->origin->ok;
     if (!bcast_bytes(&hdr, sizeof hdr) || !bcast_bytes(&has_origin, sizeof has_origin) ||
         (has_origin && !bcast_bytes(v->origin, sizeof *v->origin)))
@@ -233,6 +268,29 @@ static bool introduce_volume(const volume *v)
     int reads[RENDER_MAX_RANKS] = {0};
     if (!gather_reads(1, reads))
         return false;
+    int32_t send_whole = volume_has_voxels(v);
+    if (!bcast_bytes(&send_whole, sizeof send_whole))
+        return false;
+    mpi_data_free(h->rv);
+    h->rv = NULL;
+    if (!send_whole) {
+        for (int r = 1; r < g.nranks && !*unread; r++)
+            if (!reads[r])
+                *unread = r;
+        h->rv = mpi_data_open(v, v->origin, g.data_root, 0);
+        *self_unread = !h->rv || !mpi_data_can_read(h->rv);
+        /* all hold it, or none does (and all introduce it again next
+         * time: the tables stay mirrors) */
+        int32_t all = !*unread && !*self_unread;
+        if (!bcast_bytes(&all, sizeof all))
+            return false;
+        if (!all) {
+            mpi_data_free(h->rv);
+            h->rv = NULL;
+            h->last_use = 0;
+        }
+        return true;
+    }
     for (int r = 1; r < g.nranks; r++)
         if (!reads[r] && (!send_bytes(v->value, voxels(v) * sizeof *v->value, r) ||
                           !send_bytes(v->valid, voxels(v) * sizeof *v->valid, r)))
@@ -240,40 +298,60 @@ static bool introduce_volume(const volume *v)
     return true;
 }
 
+/* The rank 0 held slot for v (its LRU mirror of the ranks' table: the
+ * same sequence of orders), freeing what a reused slot held. */
+static held *rank0_slot(const volume *v, int *hit)
+{
+    held *h = held_slot(v->id, hit);
+    if (!*hit) {
+        mpi_data_free(h->rv);
+        h->rv = NULL;
+        h->key = v->id;
+        h->last_use = ++g.clock;
+    }
+    return h;
+}
+
 int mpi_frame_order(const volume *v, const render_params *p, sp_err *err)
 {
     pthread_mutex_lock(&g.lock);
     if (mpi_watch_lost(err))
         return err->code;
-    int hit;
-    held *h = held_slot(v->id, &hit);
-    if (!hit) {
-        h->key = v->id;
-        h->last_use = ++g.clock;
-    }
+    int hit, unread = 0;
+    bool self_unread = false;
+    held *h = rank0_slot(v, &hit);
     order o = {ORDER_FRAME, !hit, v->id};
     bool ok = send_order(&o);
     render_params pc = *p;
     pc.cancel = NULL;
     ok = ok && bcast_bytes(&pc, sizeof pc);
     if (ok && !hit)
-        ok = introduce_volume(v);
+        ok = introduce_volume(v, h, &unread, &self_unread);
     if (!ok) {
         mpi_watch_lost(err);
         return err->code;
     }
     g.pending = 1;
     g.plan_sent = 0;
+    g.ahead = 0;
     g.count_ms = 0;
     g.level = 0;
     g.lod_min = v->min;
     g.lod_max = v->max;
+    g.cur = h->rv;
     /* rank 0 holds the whole, read once from the file (or made) */
     g.read0 = v->origin && v->origin->ok ? voxels(v) * v->origin->elem_bytes : 0;
     g.resident0 = v->bytes;
     g.n0[0] = v->nx;
     g.n0[1] = v->ny;
     g.n0[2] = v->nz;
+    if (!volume_has_voxels(v) && (unread || self_unread || !h->rv)) {
+        /* the frame fails everywhere (mpi_frame_end: no plan, a no vote) */
+        return sp_fail(err, SP_INTERNAL,
+                       "MPI rank %d cannot read %s now (its log says why); the ranks hold "
+                       "this volume's voxels, so no rank can render it",
+                       self_unread ? 0 : unread, v->origin ? v->origin->relpath : v->var);
+    }
     return 0;
 }
 
@@ -286,7 +364,7 @@ void mpi_frame_note_lod(int level, float min, float max)
 
 bool mpi_frame_lod_range(int level, float *min, float *max)
 {
-    if (g.rank == 0 || !g.plan_ok || level != g.level)
+    if (level != g.level || (g.rank == 0 ? !g.ahead : !g.plan_ok))
         return false;
     *min = g.lod_min;
     *max = g.lod_max;
@@ -325,6 +403,8 @@ static void send_plan(const block_plan *plan)
 int mpi_frame_plan(const block_plan **plan, sp_err *err)
 {
     if (g.rank == 0) {
+        if (g.ahead)
+            *plan = &g.plan; /* made before the frame: mpi_frame_prepare */
         send_plan(*plan);
         return 0;
     }
@@ -374,35 +454,105 @@ static bool reduce_counts(uint32_t *data, size_t n)
     return true;
 }
 
-int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_err *err)
+/* The whole coarse copy's range at a level, from every rank's coarse copy
+ * of its home slab (with its ghosts, which are other ranks' slices: the
+ * union is the whole; lod.h), into g.creq's.  *failed: this rank could
+ * not make its copy.  false when a rank was lost. */
+static bool reduce_range(const volume *home, int level, bool *failed)
+{
+    double mm[2] = {INFINITY, INFINITY}; /* min, -max */
+    *failed = false;
+    if (home) {
+        volume *c = lod_downsample(home, level);
+        if (!c)
+            *failed = true;
+        else if (c->nvalid) {
+            mm[0] = c->min;
+            mm[1] = -c->max;
+        }
+        volume_free(c);
+    }
+    MPI_Request rq;
+    MPI_Iallreduce(MPI_IN_PLACE, mm, 2, MPI_DOUBLE, MPI_MIN, MPI_COMM_WORLD, &rq);
+    if (!mpi_watch_wait(&rq, "the coarse copy's range"))
+        return false;
+    g.creq.lod_min = isfinite(mm[0]) ? (float)mm[0] : 0.0f;
+    g.creq.lod_max = isfinite(mm[1]) ? (float)-mm[1] : 0.0f;
+    return true;
+}
+
+/* Ranks > 0: the whole coarse copy's range, for the coarse copy of the
+ * home slab (the request's). */
+static bool count_range(int level, float *min, float *max)
+{
+    if (level != g.creq.level)
+        return false;
+    *min = g.creq.lod_min;
+    *max = g.creq.lod_max;
+    return true;
+}
+
+/* Rank 0's own part of the counts (count_parts): from its list of the
+ * whole, or from its home slab (a header-only volume). */
+typedef struct own_part {
+    const splat_list *list;      /* the whole's list at the frame's level, or NULL */
+    render_context *ctx;         /* else: the home slab's classification */
+    const render_params *p;
+    mpi_rank_volume *rv;
+} own_part;
+
+/* Rank 0: sends the request to every rank, sums the coarse copy's range
+ * first when the request says so (rq's, updated), adds its own part and
+ * sums every rank's into vc (mpi_frame.h, mpi_frame_counts). */
+static int count_parts(count_request *rq, const own_part *own, voxel_counts *vc, sp_err *err)
 {
     double t0 = now_ms();
-    if (f->list->slice_local)
-        return sp_fail(err, SP_INTERNAL, "rank 0 counts from the whole volume's list");
     voxel_parts vp;
-    int rc = voxel_parts_init(&vp, n, f->axis, err);
+    int rc = voxel_parts_init(&vp, rq->n, rq->axis, err);
     if (rc)
         return rc;
-    /* the request to every rank, then rank 0's own part meanwhile */
-    count_request rq = {COUNT_MAGIC, g.level, f->axis, f->clip_on != 0, {n[0], n[1], n[2]},
-                        g.lod_min, g.lod_max, {f->clip_n[0], f->clip_n[1], f->clip_n[2]},
-                        f->clip_d};
     for (int r = 1; r < g.nranks; r++) {
         MPI_Request q;
-        MPI_Isend(&rq, (int)sizeof rq, MPI_BYTE, r, TAG_COUNT, MPI_COMM_WORLD, &q);
+        MPI_Isend(rq, (int)sizeof *rq, MPI_BYTE, r, TAG_COUNT, MPI_COMM_WORLD, &q);
         if (!mpi_watch_wait(&q, "the request for counts")) {
             voxel_parts_free(&vp);
             mpi_watch_lost(err);
             return err->code;
         }
     }
+    g.creq = *rq;
     int lo, hi, l, h;
-    mpi_data_home_range(g.n0[2], 0, g.nranks, &lo, &hi);
-    own_at_level(lo, hi, g.level, &l, &h);
-    voxel_parts_add_list(&vp, f->list, NULL, 2, l, h, f->clip_on, f->clip_n, f->clip_d);
+    sp_err mine = {0};
+    int own_rc = 0;
+    const volume *home = NULL;
+    if (own->list) {
+        mpi_data_home_range(g.n0[2], 0, g.nranks, &lo, &hi);
+    } else {
+        own_rc = mpi_data_home_volume(own->rv, g.nranks, &home, &lo, &hi, &mine);
+    }
+    own_at_level(lo, hi, rq->level, &l, &h);
+    bool lost = false;
+    if (rq->need_range) {
+        bool failed;
+        lost = !reduce_range(own_rc ? NULL : home, rq->level, &failed);
+        if (!lost && failed && !own_rc)
+            own_rc = sp_fail(&mine, SP_INTERNAL, "out of memory for a coarse copy");
+        rq->lod_min = g.creq.lod_min;
+        rq->lod_max = g.creq.lod_max;
+    }
+    if (own->list)
+        voxel_parts_add_list(&vp, own->list, NULL, 2, l, h, rq->clip_on, rq->clip_n, rq->clip_d);
+    else if (!lost && !own_rc && home)
+        own_rc = render_count_part(own->ctx, home, own->p, count_range, rq->level, l, h,
+                                   rq->clip_on, rq->clip_n, rq->clip_d, &vp, &mine);
     g.count_ms = now_ms() - t0;
     const size_t entries = vp.ncells + vp.nrows + 1;
-    if (!reduce_counts(vp.data, entries)) {
+    if (own_rc) {
+        log_msg(LOG_INFO, "MPI rank 0: counting its part: %d %s", own_rc, mine.text);
+        memset(vp.data, 0, entries * sizeof *vp.data);
+        vp.data[entries - 1] = 1;
+    }
+    if (lost || !reduce_counts(vp.data, entries)) {
         voxel_parts_free(&vp);
         mpi_watch_lost(err);
         return err->code;
@@ -416,15 +566,100 @@ int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_
     return rc;
 }
 
-/* Ranks > 0: the whole coarse copy's range, for the coarse copy of the
- * home slab (the request's). */
-static bool count_range(int level, float *min, float *max)
+int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_err *err)
 {
-    if (level != g.creq.level)
-        return false;
-    *min = g.creq.lod_min;
-    *max = g.creq.lod_max;
-    return true;
+    if (f->list->slice_local)
+        return sp_fail(err, SP_INTERNAL, "rank 0 counts from the whole volume's list");
+    count_request rq = {.magic = COUNT_MAGIC, .level = g.level, .axis = f->axis,
+                        .clip_on = f->clip_on != 0, .n = {n[0], n[1], n[2]},
+                        .lod_min = g.lod_min, .lod_max = g.lod_max,
+                        .clip_n = {f->clip_n[0], f->clip_n[1], f->clip_n[2]}, .clip_d = f->clip_d};
+    const own_part own = {.list = f->list};
+    return count_parts(&rq, &own, vc, err);
+}
+
+int mpi_frame_prepare(render_context *ctx, const volume *v, const render_params *p,
+                      const volume **slab, sp_err *err)
+{
+    *slab = NULL;
+    held *h = NULL;
+    for (int i = 0; i < VOL_KEEP; i++)
+        if (g.vols[i].last_use && g.vols[i].key == v->id)
+            h = &g.vols[i];
+    if (!h || !h->rv)
+        return sp_fail(err, SP_INTERNAL, "rank 0 holds no slabs of this volume");
+    const int level = lod_level(p->method.quality, v), k = 1 << level;
+    const int n[3] = {(v->nx + k - 1) / k, (v->ny + k - 1) / k, (v->nz + k - 1) / k};
+    view_xform vx;
+    view_setup(&vx, &p->view, v->nx, v->ny, v->nz);
+    double dist;
+    const int axis = view_major_axis(&vx, &dist);
+    clip_params clip;
+    render_clip_at_level(&p->clip, level, &clip);
+    /* as par_begin cuts */
+    const decomp_params *dp = &p->decomp;
+    const int P = dp->workers < 1 ? 1 : dp->workers > RENDER_MAX_WORKERS ? RENDER_MAX_WORKERS
+                                                                        : dp->workers;
+    const int R = dp->blocks_per_worker < 1 ? 1 : dp->blocks_per_worker;
+    const long want = (long)P * R > ASSIGN_MAX_BLOCKS ? ASSIGN_MAX_BLOCKS : (long)P * R;
+    if (dp->assign == ASSIGN_SCREEN)
+        return sp_fail(err, SP_BAD_REQUEST, "SCREEN is not available under --mpi");
+    const int mode = dp->assign == ASSIGN_INTERLEAVED ? ASSIGN_INTERLEAVED : ASSIGN_BALANCED;
+    ahead_key key;
+    memset(&key, 0, sizeof key);
+    double spacing[3];
+    for (int a = 0; a < 3; a++)
+        spacing[a] = p->view.spacing[a] * k;
+    cls_key_make(&key.cls, v->id, n, spacing, &p->tf);
+    key.unit = vx.unit;
+    key.level = level;
+    key.axis = axis;
+    key.mode = mode;
+    key.nworkers = P;
+    key.nblocks = (int)want;
+    key.clip_on = clip.on;
+    if (clip.on) {
+        memcpy(key.clip_n, clip.n, sizeof key.clip_n);
+        key.clip_d = clip.d;
+    }
+    if (g.range_id != v->id) {
+        g.range_id = v->id;
+        memset(g.range_ok, 0, sizeof g.range_ok);
+    }
+    int rc;
+    if (!g.ahead_ok || memcmp(&key, &g.akey, sizeof key) != 0) {
+        g.ahead_ok = 0;
+        count_request rq = {.magic = COUNT_MAGIC, .level = level, .axis = axis,
+                            .clip_on = clip.on, .need_range = level > 0 && !g.range_ok[level],
+                            .n = {n[0], n[1], n[2]},
+                            .lod_min = level ? g.range_min[level] : v->min,
+                            .lod_max = level ? g.range_max[level] : v->max,
+                            .clip_n = {clip.n[0], clip.n[1], clip.n[2]}, .clip_d = clip.d};
+        const own_part own = {.ctx = ctx, .p = p, .rv = h->rv};
+        if ((rc = count_parts(&rq, &own, &g.ahead_vc, err)))
+            return rc;
+        if (level > 0) {
+            g.range_ok[level] = 1;
+            g.range_min[level] = rq.lod_min;
+            g.range_max[level] = rq.lod_max;
+        }
+        if ((rc = assign_plan(&g.plan, &g.ahead_vc, mode, P, (int)want, err)))
+            return rc;
+        g.akey = key;
+        g.ahead_ok = 1;
+    }
+    g.level = level;
+    g.lod_min = level ? g.range_min[level] : v->min;
+    g.lod_max = level ? g.range_max[level] : v->max;
+    if ((rc = mpi_data_frame_volume(h->rv, &g.plan, level, 0, g.nranks, g.first, slab, err)))
+        return rc;
+    g.ahead = 1;
+    return 0;
+}
+
+bool mpi_frame_ahead(void)
+{
+    return g.rank == 0 && g.ahead;
 }
 
 /* Ranks > 0: this rank's part of the counts for the request rank 0 sent
@@ -448,6 +683,14 @@ static void answer_counts(render_context *ctx, const render_params *p, mpi_rank_
     if (!rc)
         rc = mpi_data_home_volume(rv, g.nranks, &home, &lo, &hi, &err);
     own_at_level(lo, hi, rq.level, &l, &h);
+    if (rq.magic == COUNT_MAGIC && rq.need_range) {
+        /* every rank takes part, whatever happened above */
+        bool failed;
+        if (!reduce_range(rc ? NULL : home, rq.level, &failed))
+            return; /* a lost rank 0 ends this process */
+        if (failed && !rc)
+            rc = sp_fail(&err, SP_INTERNAL, "out of memory for a coarse copy");
+    }
     if (!rc && home)
         rc = render_count_part(ctx, home, p, count_range, rq.level, l, h, rq.clip_on, rq.clip_n,
                                rq.clip_d, &vp, &err);
@@ -472,7 +715,7 @@ void mpi_frame_rank_bytes(uint64_t *read, uint64_t *resident, int *slices, int *
 {
     *read = *resident = 0;
     *slices = *runs = 0;
-    if (g.rank == 0) {
+    if (g.rank == 0 && !g.cur) {
         *read = g.read0;
         *resident = g.resident0;
         *slices = g.slices0;
@@ -487,7 +730,7 @@ void mpi_frame_rank_home(uint64_t *home_bytes, double *count_ms)
 {
     uint64_t read = 0;
     *home_bytes = 0;
-    if (g.rank > 0 && g.cur)
+    if (g.cur)
         mpi_data_home_bytes(g.cur, &read, home_bytes);
     *count_ms = g.count_ms;
 }
@@ -505,6 +748,7 @@ bool mpi_frame_agree(bool ok)
 
 void mpi_frame_end(void)
 {
+    g.ahead = 0;
     if (g.rank == 0 && g.pending && !g.plan_sent)
         send_plan(NULL); /* the others wait for it before they vote */
     if (g.pending)
@@ -563,6 +807,7 @@ int mpi_frame_stop(void)
     }
     g.cur = NULL;
     assign_plan_free(&g.plan);
+    voxel_counts_free(&g.ahead_vc);
     mpi_data_close_files();
     return 0;
 }
@@ -621,7 +866,7 @@ static void wait_plan(render_context *ctx, const render_params *p, mpi_rank_volu
 
 /* Ranks > 0: a volume new to them (introduce_volume).  NULL when out of
  * memory (the rank then votes no on its frames). */
-static mpi_rank_volume *receive_volume(void)
+static mpi_rank_volume *receive_volume(held *h)
 {
     volume hdr;
     bcast_bytes(&hdr, sizeof hdr);
@@ -635,6 +880,23 @@ static mpi_rank_volume *receive_volume(void)
     free(origin);
     int reads = rv && mpi_data_can_read(rv);
     (void)gather_reads(reads, NULL);
+    int32_t send_whole = 0;
+    bcast_bytes(&send_whole, sizeof send_whole);
+    if (!send_whole) {
+        /* a header-only volume on rank 0: every rank reads, or none
+         * holds it (introduce_volume) */
+        int32_t all = 0;
+        bcast_bytes(&all, sizeof all);
+        if (!all) {
+            if (!reads)
+                log_msg(LOG_INFO, "MPI rank %d: %s: the ranks hold its voxels, and this one "
+                        "cannot read them", g.rank, hdr.var);
+            mpi_data_free(rv);
+            h->last_use = 0;
+            return NULL;
+        }
+        return rv;
+    }
     if (reads)
         return rv;
     volume *v = volume_alloc(hdr.nx, hdr.ny, hdr.nz);
@@ -669,9 +931,125 @@ static mpi_rank_volume *receive_volume(void)
     return rv;
 }
 
+/* Ranks > 0: the held slot of an order's volume, the volume received
+ * when rank 0 introduces it (the same LRU as rank 0's: rank0_slot). */
+static held *serve_slot(const order *o)
+{
+    int hit;
+    held *h = held_slot(o->key, &hit);
+    if (!hit || o->new_volume) {
+        if (g.cur == h->rv)
+            g.cur = NULL;
+        mpi_data_free(h->rv);
+        h->rv = NULL;
+        h->key = o->key;
+        h->last_use = ++g.clock;
+        if (o->new_volume)
+            h->rv = receive_volume(h);
+    }
+    return h;
+}
+
+/* The statistics of this rank's home slices, summed over the ranks
+ * (rank 0's header: min, max, nvalid, nmissing); every rank calls it.  A
+ * rank that could not read adds to *failed (every rank learns the sum).
+ * false when a rank was lost. */
+static bool sum_home_stats(mpi_rank_volume *rv, volume *hdr, int *failed)
+{
+    double mm[2] = {INFINITY, INFINITY}, counts[3] = {0, 0, 0};
+    uint64_t nvalid = 0, nmissing = 0;
+    sp_err err = {0};
+    if (!rv || mpi_data_home_stats(rv, g.nranks, &mm[0], &mm[1], &nvalid, &nmissing, &err)) {
+        log_msg(LOG_INFO, "MPI rank %d: the statistics of its home slab: %s", g.rank,
+                rv ? err.text : "no volume");
+        counts[2] = 1;
+    } else {
+        mm[1] = -mm[1];
+        counts[0] = (double)nvalid;
+        counts[1] = (double)nmissing;
+    }
+    MPI_Request rq[2];
+    MPI_Iallreduce(MPI_IN_PLACE, mm, 2, MPI_DOUBLE, MPI_MIN, MPI_COMM_WORLD, &rq[0]);
+    if (!mpi_watch_wait(&rq[0], "the volume's statistics"))
+        return false;
+    MPI_Iallreduce(MPI_IN_PLACE, counts, 3, MPI_DOUBLE, MPI_SUM, MPI_COMM_WORLD, &rq[1]);
+    if (!mpi_watch_wait(&rq[1], "the volume's statistics"))
+        return false;
+    *failed = (int)counts[2];
+    const bool any = counts[0] > 0;
+    if (rv)
+        mpi_data_set_range(rv, any ? (float)mm[0] : 0.0f, any ? (float)-mm[1] : 0.0f);
+    if (hdr) {
+        hdr->nvalid = (size_t)counts[0];
+        hdr->nmissing = (size_t)counts[1];
+        hdr->min = hdr->nvalid ? (float)mm[0] : 0.0f;
+        hdr->max = hdr->nvalid ? (float)-mm[1] : 0.0f;
+    }
+    return true;
+}
+
+/* Ranks > 0: rank 0 loads a header (mpi_frame_volume_stats). */
+static void serve_stats(const order *o)
+{
+    held *h = serve_slot(o);
+    int32_t go = 0;
+    bcast_bytes(&go, sizeof go); /* every rank holds it: the statistics follow */
+    int failed = 0;
+    if (go && sum_home_stats(h->rv, NULL, &failed) && failed) {
+        /* rank 0 reads it whole instead: the tables stay mirrors */
+        mpi_data_free(h->rv);
+        h->rv = NULL;
+        h->last_use = 0;
+    }
+}
+
+int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err)
+{
+    (void)arg;
+    if (!mpi_frame_on())
+        return 1;
+    pthread_mutex_lock(&g.lock);
+    if (mpi_watch_lost(err)) {
+        pthread_mutex_unlock(&g.lock);
+        return err->code;
+    }
+    int hit, unread = 0;
+    bool self_unread = false;
+    held *h = rank0_slot(hdr, &hit);
+    order o = {ORDER_STATS, 1, hdr->id};
+    bool ok = send_order(&o) && introduce_volume(hdr, h, &unread, &self_unread);
+    int32_t go = ok && h->rv != NULL;
+    int failed = 0;
+    ok = ok && bcast_bytes(&go, sizeof go);
+    ok = ok && (!go || sum_home_stats(h->rv, hdr, &failed));
+    if (!ok) {
+        mpi_watch_lost(err);
+        pthread_mutex_unlock(&g.lock);
+        return err->code;
+    }
+    int rc = 0;
+    if (!go || failed) {
+        /* a rank cannot read it: the whole is read here, and sent to it */
+        log_msg(LOG_INFO, "MPI: %s: rank %d cannot read it; rank 0 reads it whole", hdr->var,
+                self_unread ? 0 : unread);
+        mpi_data_free(h->rv);
+        h->rv = NULL;
+        h->last_use = 0;
+        rc = 1;
+    }
+    pthread_mutex_unlock(&g.lock);
+    return rc;
+}
+
 static void forget(void *arg, uint64_t id)
 {
     render_context_forget_volume(arg, id);
+}
+
+void mpi_frame_rank0_setup(const char *data_root, render_context *ctx)
+{
+    g.data_root = data_root;
+    mpi_data_on_free(forget, ctx);
 }
 
 int mpi_frame_serve(render_context *ctx, const char *data_root)
@@ -685,19 +1063,14 @@ int mpi_frame_serve(render_context *ctx, const char *data_root)
         wait_order(&o);
         if (o.cmd == ORDER_QUIT)
             break;
+        if (o.cmd == ORDER_STATS) {
+            serve_stats(&o);
+            continue;
+        }
         render_params p;
         bcast_bytes(&p, sizeof p);
         p.cancel = NULL;
-        int hit;
-        held *h = held_slot(o.key, &hit);
-        if (!hit || o.new_volume) {
-            if (g.cur == h->rv)
-                g.cur = NULL;
-            mpi_data_free(h->rv);
-            h->rv = o.new_volume ? receive_volume() : NULL;
-            h->key = o.key;
-            h->last_use = ++g.clock;
-        }
+        held *h = serve_slot(&o);
         g.cur = h->rv;
         g.pending = 1;
         g.count_ms = 0;
@@ -844,6 +1217,35 @@ int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_
     (void)n;
     (void)vc;
     return sp_fail(err, SP_INTERNAL, "MPI is not available");
+}
+
+int mpi_frame_prepare(render_context *ctx, const volume *v, const render_params *p,
+                      const volume **slab, sp_err *err)
+{
+    (void)ctx;
+    (void)v;
+    (void)p;
+    *slab = NULL;
+    return sp_fail(err, SP_INTERNAL, "MPI is not available");
+}
+
+bool mpi_frame_ahead(void)
+{
+    return false;
+}
+
+int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err)
+{
+    (void)arg;
+    (void)hdr;
+    (void)err;
+    return 1;
+}
+
+void mpi_frame_rank0_setup(const char *data_root, render_context *ctx)
+{
+    (void)data_root;
+    (void)ctx;
 }
 
 #endif

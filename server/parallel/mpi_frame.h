@@ -4,7 +4,9 @@
  * sends an order (the render parameters by value, the volume's identity,
  * and, when the other ranks do not hold it yet, its header and the file it
  * came from: each rank reads its own slabs, mpi_data.h, or gets the whole
- * when it cannot); then rank 0 sends the frame's plan; then
+ * when it cannot); then rank 0 sends the frame's plan, made from every
+ * rank's counts of its home slab (mpi_frame_counts, mpi_frame_prepare);
+ * then
  * every rank runs the same pipeline on the same inputs, so the frame's plan
  * (blocks, tiles, pieces) is the same everywhere, and par_run on process r
  * runs the logical workers w with w % N == r, their pieces moving through
@@ -21,6 +23,10 @@
  * under it (MPI_THREAD_SERIALIZED use).  The parameters and the volume
  * header travel as raw bytes: every rank runs the same binary on the same
  * architecture (homogeneous cluster).
+ *
+ * Rank 0 may hold a volume's header only (mpi_frame_volume_stats;
+ * docs/parallel.md, "Rank 0 holds only its slabs"): it then renders its
+ * own slabs of the plan, as every rank does.
  *
  * Faults (mpi_watch.h): every wait of a frame ends when a rank is lost;
  * rank 0 then answers that frame and every later SPLAT frame 503 with the
@@ -100,6 +106,29 @@ void mpi_frame_rank_bytes(uint64_t *read, uint64_t *resident, int *slices, int *
  * from the whole list.  Errors: 500 (a rank could not count its part; its
  * log says why), 503 a rank was lost. */
 int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_err *err);
+/* Rank 0 holds only its slabs (docs/parallel.md, "Rank 0 holds only its
+ * slabs"): the ds_remote stats of its loads (dataset.h) under --mpi.
+ * Introduces the header-only volume hdr to every rank, which opens its
+ * file and reads its home slab (rank 0 too, under the --data-root given
+ * to mpi_frame_rank0_setup), and sums the slabs' statistics into hdr.
+ * Returns 0; 1 when a rank cannot read the file (rank 0 then reads the
+ * voxels itself and sends them, as for any volume it holds whole); 503
+ * when a rank was lost. */
+int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err);
+/* Rank 0: where it opens files for its own slabs, and the context whose
+ * classifications of them are forgotten with them. */
+void mpi_frame_rank0_setup(const char *data_root, render_context *ctx);
+/* Rank 0, a SPLAT frame of a header-only volume v, after mpi_frame_order:
+ * the frame's plan, made now from every rank's counts of its home slab
+ * (kept for the next frames of the same volume, classification, level,
+ * axis, clip and WORKERS), and *slab, rank 0's slabs of v for that plan
+ * (read now if need be), which the frame renders as a rank > 0 renders
+ * its own; mpi_frame_plan then sends that plan.  Errors: 400 SCREEN, 500,
+ * 503, the reads'. */
+int mpi_frame_prepare(render_context *ctx, const volume *v, const render_params *p,
+                      const volume **slab, sp_err *err);
+/* Rank 0 made this frame's plan ahead (mpi_frame_prepare). */
+bool mpi_frame_ahead(void);
 /* This rank's home slab bytes held (0 on rank 0, which holds the whole)
  * and the time it spent counting its part in this frame (0: no counts). */
 void mpi_frame_rank_home(uint64_t *home_bytes, double *count_ms);

@@ -789,7 +789,7 @@ int par_begin(par_state *ps, const splat_frame *f, const int n[3], const decomp_
     /* Across MPI processes rank 0 plans (from the whole volume's counts)
      * and sends the plan; the others, which may hold only their slabs,
      * take it (mpi_frame.h). */
-    if (ps->mpi && mpi_frame_rank() > 0) {
+    if (ps->mpi && (mpi_frame_rank() > 0 || mpi_frame_ahead())) {
         if ((rc = mpi_frame_plan(&plan, err)))
             return rc;
     } else {

@@ -275,7 +275,12 @@ int render_frame(render_context *ctx, const volume *v, const render_params *p, u
 int render_frame_post(render_context *ctx, const volume *v, const render_params *p,
                       uint8_t *out, render_post *post, render_stats *st, sp_err *err)
 {
-    int rc = render_check_params(v, p, err);
+    /* Rank 0 under --mpi may hold a volume's header only: its SPLAT
+     * frames render the ranks' slabs (mpi_frame_prepare); the clip's cut
+     * face, drawn on the finished frame from the whole, needs the voxels. */
+    const bool header_ok = p->method.renderer == RENDERER_SPLAT && mpi_frame_on() &&
+                           mpi_frame_rank() == 0 && !(p->clip.on && p->clip.ramp_on);
+    int rc = render_check_params(v, p, header_ok, err);
     if (rc)
         return rc;
     if (!ctx || !out)
@@ -310,10 +315,14 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     double t0 = now_ms();
     /* SPLAT frames run on every MPI process: rank 0 sends the order, the
      * others are here because they received it (mpi_frame_serve). */
+    const volume *whole = v; /* the frame's volume, as the caller gave it */
     if (p->method.renderer == RENDERER_SPLAT && mpi_frame_on()) {
         ft.mpi = 1;
         if (mpi_frame_rank() == 0)
             rc = mpi_frame_order(v, p, err);
+        /* a header only: rank 0 renders its slabs, as the other ranks do */
+        if (!rc && mpi_frame_rank() == 0 && !volume_has_voxels(v))
+            rc = mpi_frame_prepare(ctx, v, p, &v, err);
     }
     view_xform vx;
     int nfull[3];
@@ -335,7 +344,7 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     /* CLIP ... RAMP: the grey cut face (on the image rank 0 sends; another
      * rank's output is not used, and it may hold only a slab) */
     if (!rc && !(ft.mpi && mpi_frame_rank() != 0))
-        clip_face_apply(&vx, v, &p->clip, p->method.background, out);
+        clip_face_apply(&vx, whole, &p->clip, p->method.background, out);
     /* SLICE, or a clip face drawn on the finished frame: the post work
      * runs here, on the job thread, still holding
      * the frame's turn. */

@@ -905,12 +905,16 @@ void render_params_default(render_params *p, const volume *v)
     p->decomp.blocks_per_worker = 1;
 }
 
-int render_check_params(const volume *v, const render_params *p, sp_err *err)
+int render_check_params(const volume *v, const render_params *p, bool header_ok, sp_err *err)
 {
     const view_params *vw = &p->view;
     const method_params *m = &p->method;
-    if (!v || !v->value || !v->valid || v->nx < 1 || v->ny < 1 || v->nz < 1)
+    if (!v || v->nx < 1 || v->ny < 1 || v->nz < 1)
         return sp_fail(err, SP_CONFLICT, "no volume to render");
+    /* A header only (header_ok: the frame entry renders the MPI ranks'
+     * slabs of it, render_frame.c); nothing else reads voxels it lacks. */
+    if (!volume_has_voxels(v) && !header_ok)
+        return sp_fail(err, SP_CONFLICT, "the volume's voxels are not in this process");
     if (vw->width < 1 || vw->height < 1 || vw->width > 4096 || vw->height > 4096)
         return sp_fail(err, SP_TOO_LARGE, "image size %dx%d outside 1..4096", vw->width,
                        vw->height);
@@ -1100,6 +1104,16 @@ static int lod_volume(render_context *ctx, render_slot *rs, const volume *v, int
     return 0;
 }
 
+void render_clip_at_level(const clip_params *clip, int level, clip_params *out)
+{
+    const double lk = (double)(1 << level), shift = 0.5 * (lk - 1);
+    *out = *clip;
+    /* n.p >= d with p = k G + shift  <=>  (k n).G >= d - shift (n.1) */
+    out->d = clip->d - shift * (clip->n[0] + clip->n[1] + clip->n[2]);
+    for (int a = 0; a < 3; a++)
+        out->n[a] = clip->n[a] * lk;
+}
+
 /* Splats v, or its coarse copy at QUALITY's level of detail.  The camera
  * vx is always that of the full volume; coarse voxel G sits at fine grid
  * position k G + (k - 1) / 2, k = 2^level. */
@@ -1112,16 +1126,13 @@ int render_splat_level(render_context *ctx, render_slot *rs, const volume *v,
     const volume *lv = v;
     /* the spacing and the clip plane as seen on the level's grid */
     double spacing[3] = {p->view.spacing[0], p->view.spacing[1], p->view.spacing[2]};
-    clip_params clip = p->clip;
+    clip_params clip;
+    render_clip_at_level(&p->clip, level, &clip);
     if (level > 0) {
         if ((rc = lod_volume(ctx, rs, v, level, sub_range, &lv, err)))
             return rc;
         for (int a = 0; a < 3; a++)
             spacing[a] = p->view.spacing[a] * lk;
-        /* n.p >= d with p = k G + shift  <=>  (k n).G >= d - shift (n.1) */
-        clip.d = p->clip.d - shift * (p->clip.n[0] + p->clip.n[1] + p->clip.n[2]);
-        for (int a = 0; a < 3; a++)
-            clip.n[a] = p->clip.n[a] * lk;
     }
     rs->splat.level = level;
     rs->splat.lk = lk;
@@ -1474,7 +1485,7 @@ static float probe_value(const volume *v, const double g[3])
 int render_probe(render_context *ctx, const volume *v, const render_params *p, int px, int py,
                    probe_result *out, sp_err *err)
 {
-    int rc = render_check_params(v, p, err);
+    int rc = render_check_params(v, p, false, err);
     if (rc)
         return rc;
     if (px < 0 || py < 0 || px >= p->view.width || py >= p->view.height)

@@ -51,8 +51,10 @@ void render_wake_workspace_waiters(render_context *ctx);
 
 /* ---- a frame's steps, in order ---- */
 
-/* 0, or 400/409/413 naming what is wrong with v or p. */
-int render_check_params(const volume *v, const render_params *p, sp_err *err);
+/* 0, or 400/409/413 naming what is wrong with v or p.  header_ok: v may
+ * be a header without its voxels (volume_has_voxels; rank 0's SPLAT
+ * frames under --mpi, which render the ranks' slabs of it). */
+int render_check_params(const volume *v, const render_params *p, bool header_ok, sp_err *err);
 /* The per-frame work limit (render_frame_work). */
 double render_max_work(const render_context *ctx);
 /* Waits until `bytes` of frame workspace (render_frame_bytes) fit beside
@@ -94,6 +96,9 @@ typedef bool (*render_lod_range)(int level, float *min, float *max);
 int render_splat_level(render_context *ctx, render_slot *rs, const volume *v,
                        const render_params *p, render_lod_range sub_range, int *level,
                        const volume **lv, sp_err *err);
+/* The clip plane on the grid of a level of detail (coarse voxel G at
+ * fine k G + (k - 1) / 2): what a SPLAT frame at that level tests. */
+void render_clip_at_level(const clip_params *clip, int level, clip_params *out);
 /* Then the classification of *lv and its voxel list for the sheet axis
  * (st: classify_ms grows, sheet_axis). */
 int render_splat_classify(render_context *ctx, render_slot *rs, const render_params *p,

@@ -8,7 +8,9 @@ all three; with each rank reading its slabs, and with the ranks > 0 given
 an empty --data-root so that rank 0 sends them the whole volume (the
 broadcast this replaced); and with rank 0 only serving (--mpi-rank0
 serve: the workers on ranks 1..N-1).  Also each rank's STAT read and held
-bytes, and the median STAT last_ms of the frames.
+bytes, its home slab (docs/parallel.md, "Rank 0 holds only its slabs"),
+and the median STAT last_ms of the frames.  SPLATD_BIN picks the binary
+(a build from before a change, for its figures beside the new ones).
 Usage: bench_mpi_memory.py [nranks ...]   (default 1 2 4)"""
 import math
 import os
@@ -123,6 +125,11 @@ def main():
                                      for r in range(np)),
                             " ".join("%.1f" % (int(st3["rank%d_read_bytes" % r]) / 2 ** 20)
                                      for r in range(np))))
+                        # the home slabs the plans' counts come from (0: a
+                        # binary from before them, or a rank sent the whole)
+                        print("    home slab MB: %s" % " ".join(
+                            "%.1f" % (int(st3.get("rank%d_home_bytes" % r, 0)) / 2 ** 20)
+                            for r in range(np)))
     finally:
         shutil.rmtree(root, ignore_errors=True)
 

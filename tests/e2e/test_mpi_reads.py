@@ -1,6 +1,7 @@
 """Each MPI rank reads only its blocks (docs/parallel.md, "Each rank reads
-its blocks"): under `mpirun -np N splatd --mpi` rank 0 holds the whole
-volume and plans every frame; a rank r > 0 opens the file itself and reads
+its blocks", "Rank 0 holds only its slabs"): under `mpirun -np N splatd
+--mpi` rank 0 plans every frame from the ranks' counts and holds, as every
+rank does, only its home slab and its slabs; each rank r opens the file itself and reads
 only the slices of the blocks of its workers (w % N == r, or with
 --mpi-rank0 serve 1 + w % (N - 1) == r), one ghost slice
 each side, along the frame's sheet axis, keeping one such set of slices per
@@ -75,8 +76,8 @@ def _check_reads(np, setup, shape, elem, plan, serve=False):
     extra = ["--mpi-rank0", "serve"] if serve else []
     with MpiServer(np, args=["--threads", "1"] + extra) as s:
         c = s.client()
-        held = {r: {} for r in range(1, np)}   # rank -> axis -> runs held
-        read = {r: 0 for r in range(1, np)}
+        held = {r: {} for r in range(np)}   # rank -> axis -> runs held
+        read = {r: 0 for r in range(np)}
         for workers, view in plan:
             p, rr = (int(x) for x in workers.split()[:2])
             _render(c, setup, workers, "GAUSS", view)
@@ -89,11 +90,6 @@ def _check_reads(np, setup, shape, elem, plan, serve=False):
             for r in range(np):
                 need = interleaved_runs(n, p, rr, r, np, serve)
                 total += sum(hi - lo for lo, hi in need)
-                if r == 0:
-                    # rank 0 holds the whole, read once
-                    assert int(st["rank0_read_bytes"]) == shape[0] * shape[1] * shape[2] * elem
-                    assert int(st["rank0_slices"]) == sum(hi - lo for lo, hi in need), (view, st)
-                    continue
                 if need and not covers(held[r].get(axis, []), need):
                     held[r][axis] = need
                     read[r] += sum(hi - lo for lo, hi in need) * slice_voxels * elem
@@ -123,9 +119,11 @@ def test_each_rank_reads_its_slices_netcdf():
             ("3 2 INTERLEAVED", "200 -30")]
     for np in (2, 4):
         rows = _check_reads(np, GEOCAT, GEOCAT_SHAPE, GEOCAT_ELEM, plan)
-        # the first frame: the ranks > 0 read together less than the whole
+        # the first frame: each rank reads less than the whole, and all
+        # together about the whole (the ghosts), not np times it
         whole = GEOCAT_SHAPE[0] * GEOCAT_SHAPE[1] * GEOCAT_SHAPE[2] * GEOCAT_ELEM
-        assert sum(rows[0][4][1:]) < whole, rows[0]
+        assert max(rows[0][4]) < whole, rows[0]
+        assert sum(rows[0][4]) < 2 * whole, rows[0]
         assert len({row[3] for row in rows}) >= 2, rows  # more than one sheet axis
 
 
@@ -296,7 +294,7 @@ def test_ranks_count_their_home_slabs():
                 counted = [float(st["rank%d_count_ms" % r]) for r in range(np)]
                 for r in range(np):
                     lo, hi = home_range(shape[2], r, np)
-                    held = 0 if r == 0 or hi <= lo else \
+                    held = 0 if hi <= lo else \
                         (min(shape[2], hi + 4) - max(0, lo - 4)) * sheet * 5
                     assert int(st["rank%d_home_bytes" % r]) == held, (np, i, r, st)
                 # the second frame repeats the first: its counts are known
@@ -304,3 +302,119 @@ def test_ranks_count_their_home_slabs():
                     assert counted == [0.0] * np, (np, counted)
                 else:
                     assert all(ms > 0 for ms in counted), (np, i, counted)
+
+
+# A float variable with fill values, a NaN and values outside valid_range
+# scattered through it (every z slice has some), 20 x 12 x 26: its
+# statistics summed from the ranks' home slabs must be the whole's.
+HOLES_CDL = """netcdf holes {
+dimensions:
+    z = 26 ;
+    y = 12 ;
+    x = 20 ;
+variables:
+    float H(z, y, x) ;
+        H:_FillValue = -999.f ;
+        H:valid_range = -50.f, 1000.f ;
+data:
+ H = %s ;
+}
+"""
+
+
+def _holes_root():
+    root = tempfile.mkdtemp(prefix="splatd-holes-")
+    vals = []
+    for i in range(26 * 12 * 20):
+        z = i // 240
+        if i % 37 == 5:
+            vals.append("-999")
+        elif i % 101 == 7:
+            vals.append("NaN")
+        elif i % 89 == 3:
+            vals.append("5000")          # above valid_range: missing
+        else:
+            vals.append("%.3f" % (((i * 7919) % 1013) / 3.0 - 40 + z))
+    cdl = os.path.join(root, "holes.cdl")
+    with open(cdl, "w") as f:
+        f.write(HOLES_CDL % ", ".join(vals))
+    subprocess.run(["ncgen", "-o", os.path.join(root, "holes.nc"), cdl], check=True)
+    os.remove(cdl)
+    for name in ("geocat_NCEP_06_climo.nc", "neghip_64x64x64_uint8.raw",
+                 "wrf-python_ci_test_file.nc"):
+        shutil.copyfile(os.path.join(DATA, name), os.path.join(root, name))  # tmp only
+    return root
+
+
+LEAN_SELECTIONS = [
+    (["OPEN holes.nc"], "H", (20, 12, 26)),
+    (GEOCAT, "T", GEOCAT_SHAPE),
+    (["OPEN geocat_NCEP_06_climo.nc", "VAR U", "FLIP z ON"], "U", GEOCAT_SHAPE),
+    (WRF, "QVAPOR", None),
+    (NEGHIP, None, NEGHIP_SHAPE),
+]
+
+
+def _lean_answers(c, setup):
+    """What a client sees of a selection: the replies of its commands,
+    RANGE, a SPLAT image, and the commands that read voxels on rank 0
+    (HISTOGRAM, PROBE, OPACITY AUTO, a SLICE image, a cut face)."""
+    out = [c.ok(line)[1] for line in setup]
+    out.append(c.ok("RANGE")[1])
+    c.ok("SIZE 96 80")
+    c.ok("WORKERS 3 1")
+    c.ok("VIEW 30 20")
+    out.append(c.render()[1])
+    out.append(c.ok("HISTOGRAM 16"))
+    out.append(c.cmd("PROBE 48 40"))
+    c.ok("RENDERER SLICE")
+    out.append(c.render()[1])
+    c.ok("RENDERER SPLAT")
+    out.append(c.cmd("OPACITY AUTO"))
+    out.append(c.render()[1])
+    return out
+
+
+def test_rank0_holds_only_its_slabs():
+    """Under --mpi rank 0 loads a variable's header only: its range and
+    counts are summed from the ranks' home slabs (exactly the whole's,
+    fill values, NaN and valid_range included), its SPLAT frames render its
+    own slabs, and it holds about 1/N of the volume, not the whole; the
+    commands that read voxels on rank 0 (HISTOGRAM, PROBE, OPACITY AUTO,
+    SLICE) read the whole there when asked, and answer as the threaded
+    daemon does."""
+    _need_mpirun()
+    root = _holes_root()
+    try:
+        with Server(args=["--threads", "1"], data_root=root) as s:
+            c = s.client()
+            want = [_lean_answers(c, setup) for setup, _, _ in LEAN_SELECTIONS]
+        for np in (2, 4):
+            with MpiServer(np, args=["--threads", "1"], data_root=root) as s:
+                c = s.client()
+                for (setup, var, shape), w in zip(LEAN_SELECTIONS, want):
+                    # before anything reads voxels on rank 0: only its slabs
+                    cached = int(_stats(c)["cache_bytes"])
+                    for line in setup:
+                        c.ok(line)
+                    assert c.ok("RANGE")[1] == w[len(setup)], (np, setup)
+                    c.ok("SIZE 96 80")
+                    c.ok("WORKERS 3 1")
+                    c.ok("VIEW 30 20")
+                    assert c.render()[1] == w[len(setup) + 1], (np, setup)
+                    st = _stats(c)
+                    # no decoded volume added to rank 0's cache: its home
+                    # slab and its slabs of the frame's plan, each less
+                    # than the whole
+                    assert int(st["cache_bytes"]) <= cached, (np, setup, st["cache_bytes"])
+                    if shape:
+                        whole = shape[0] * shape[1] * shape[2] * 5
+                        lo, hi = home_range(shape[2], 0, np)
+                        home = (min(shape[2], hi + 4) - max(0, lo - 4)) * shape[0] * shape[1] * 5
+                        assert int(st["rank0_home_bytes"]) == home, (np, setup, st)
+                        assert 0 < int(st["rank0_volume_bytes"]) < whole, (np, setup, st)
+                    got = _lean_answers(c, setup)
+                    assert got == w, (np, setup, [i for i, (a, b) in
+                                                  enumerate(zip(got, w)) if a != b])
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
