@@ -181,6 +181,34 @@ void voxel_parts_add_list(voxel_parts *vp, const splat_list *l, const int *whole
     }
 }
 
+void voxel_parts_add_values(voxel_parts *vp, const volume *v, const cls_range *r,
+                            const uint8_t keep[CLS_LUT_SIZE], int own_lo, int own_hi, int clip_on,
+                            const double clip_n[3], double clip_d)
+{
+    uint32_t *cells = vp->data, *rows = vp->data + vp->ncells;
+    const int shift = vp->shift;
+    int p[3];
+    for (int k = 0; k < v->nz; k++) {
+        p[2] = v->sub ? v->sub_slices[k] : k;
+        if (p[2] < own_lo || p[2] >= own_hi)
+            continue;
+        size_t i = (size_t)k * v->nx * v->ny;
+        for (p[1] = 0; p[1] < v->ny; p[1]++)
+            for (p[0] = 0; p[0] < v->nx; p[0]++, i++) {
+                if (!v->valid[i] || !isfinite(v->value[i]) || !keep[cls_index(r, v->value[i])])
+                    continue;
+                /* the same test as voxel_counts_build's */
+                if (clip_on &&
+                    clip_n[0] * p[0] + clip_n[1] * p[1] + clip_n[2] * p[2] < clip_d - 1e-6)
+                    continue;
+                const size_t c = ((size_t)(p[2] >> shift) * vp->nc[1] + (size_t)(p[1] >> shift)) *
+                                     vp->nc[0] + (size_t)(p[0] >> shift);
+                cells[c]++;
+                rows[(size_t)p[vp->axis] * vp->nrow + p[vp->ax_row]]++;
+            }
+    }
+}
+
 int voxel_counts_from_parts(voxel_counts *vc, const voxel_parts *vp, sp_err *err)
 {
     int rc = counts_shape(vc, vp->n, vp->axis, vp->ax_row, err);

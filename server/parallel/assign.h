@@ -42,6 +42,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "server/data/volume.h"
+#include "server/render/classify.h"
 #include "server/render/splat.h"
 #include "shared/error.h"
 
@@ -97,6 +99,14 @@ int voxel_parts_init(voxel_parts *vp, const int n[3], int axis, sp_err *err);
 void voxel_parts_add_list(voxel_parts *vp, const splat_list *l, const int *whole_slice,
                           int own_axis, int own_lo, int own_hi, int clip_on,
                           const double clip_n[3], double clip_d);
+/* The same for the voxels of volume v (the whole, or a sub-volume along
+ * z: its slice i is the whole's sub_slices[i]) whose z lies in [own_lo,
+ * own_hi) and that a list would keep under an alpha band (no ISO): valid,
+ * finite and keep[cls_index(r, value)] (splat_list_build's test on the
+ * codes render.c makes, without making them). */
+void voxel_parts_add_values(voxel_parts *vp, const volume *v, const cls_range *r,
+                            const uint8_t keep[CLS_LUT_SIZE], int own_lo, int own_hi, int clip_on,
+                            const double clip_n[3], double clip_d);
 /* The counts from the summed parts.  Errors: 500 no memory. */
 int voxel_counts_from_parts(voxel_counts *vc, const voxel_parts *vp, sp_err *err);
 void voxel_parts_free(voxel_parts *vp);

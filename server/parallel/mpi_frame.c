@@ -26,10 +26,11 @@
 /* Volumes the ranks > 0 keep, by key (the volume's id on rank 0, which is
  * unique per decoded volume).  Rank 0 mirrors the same table (the same LRU
  * over the same sequence of orders), so it knows which volumes are new to
- * them.  Of a volume a rank holds its slabs (mpi_data.h) or, when it
- * cannot read the file, the whole. */
-/* Time steps read ahead (prefetch.h) are introduced too, each with its
- * home slabs, so the table keeps a few beyond the volumes in view. */
+ * them, and keeps in it its own slabs of the volumes it holds the header
+ * of.  Of a volume a rank holds its home slab and slabs (mpi_data.h) or,
+ * when it cannot read the file, the whole.  Time steps read ahead
+ * (prefetch.h) are introduced too, each with its home slabs, so the table
+ * keeps a few beyond the volumes in view. */
 #define VOL_KEEP 6
 #define TAG_ORDER 7001
 #define TAG_PLAN 7002
@@ -686,8 +687,10 @@ static void answer_counts(render_context *ctx, const render_params *p, mpi_rank_
     if (rq.magic == COUNT_MAGIC && rq.need_range) {
         /* every rank takes part, whatever happened above */
         bool failed;
-        if (!reduce_range(rc ? NULL : home, rq.level, &failed))
-            return; /* a lost rank 0 ends this process */
+        if (!reduce_range(rc ? NULL : home, rq.level, &failed)) {
+            voxel_parts_free(&vp); /* a lost rank 0 ends this process */
+            return;
+        }
         if (failed && !rc)
             rc = sp_fail(&err, SP_INTERNAL, "out of memory for a coarse copy");
     }

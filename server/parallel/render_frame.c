@@ -396,11 +396,29 @@ int render_count_part(render_context *ctx, const volume *v, const render_params 
     const splat_list *list;
     const int *whole_slice;
     if (!(rc = render_splat_level(ctx, rs, v, p, sub_range, &lvl, &lv, err))) {
-        if (lvl != level)
+        if (lvl != level) {
             rc = sp_fail(err, SP_INTERNAL, "level of detail %d here, %d on rank 0", lvl, level);
-        else if (!(rc = render_splat_list(ctx, rs, p, &vx, &list, &whole_slice, err)))
+        } else if (!p->tf.iso_on && v->sub) {
+            /* An alpha band keeps a voxel by its value alone: counted from
+             * the values, with no classification made (its codes, normals
+             * and list would take a quarter of the rank's memory and most
+             * of the time; a home slab's are for the counts only). */
+            cls_range r;
+            float alpha[CLS_LUT_SIZE];
+            uint8_t keep[CLS_LUT_SIZE];
+            cls_range_init(&r, lv->min, lv->max);
+            cls_alpha_table(p->tf.alpha, p->tf.nalpha, &r, alpha);
+            for (int k = 0; k < CLS_LUT_SIZE; k++)
+                keep[k] = alpha[k] > 0;
+            voxel_parts_add_values(vp, lv, &r, keep, own_lo, own_hi, clip_on, clip_n, clip_d);
+        } else if (!(rc = render_splat_list(ctx, rs, p, &vx, vp->axis, &list, &whole_slice,
+                                            err))) {
+            /* ISO (the gradients), or a whole volume a rank was sent (its
+             * frames classify it anyway): from the classification's list,
+             * of the frame's axis for a whole */
             voxel_parts_add_list(vp, list, whole_slice, 2, own_lo, own_hi, clip_on, clip_n,
                                  clip_d);
+        }
     }
     render_slot_release(ctx, rs);
     render_slot_give_back(ctx, rs);

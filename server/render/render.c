@@ -1171,8 +1171,8 @@ int render_splat_classify(render_context *ctx, render_slot *rs, const render_par
 }
 
 int render_splat_list(render_context *ctx, render_slot *rs, const render_params *p,
-                      const view_xform *vx, const splat_list **list, const int **whole_slice,
-                      sp_err *err)
+                      const view_xform *vx, int axis, const splat_list **list,
+                      const int **whole_slice, sp_err *err)
 {
     const volume *lv = rs->splat.lv;
     cls_entry *e;
@@ -1181,7 +1181,8 @@ int render_splat_list(render_context *ctx, render_slot *rs, const render_params 
         return rc;
     rs->e = e;
     /* a slab's sheets run along its own axis only (entry_list) */
-    const int axis = lv->sub ? lv->sub_axis : 2;
+    if (lv->sub)
+        axis = lv->sub_axis;
     if ((rc = entry_list(ctx, e, axis, err)))
         return rc;
     *list = &e->list[axis];

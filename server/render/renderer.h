@@ -106,11 +106,11 @@ int render_splat_classify(render_context *ctx, render_slot *rs, const render_par
 /* Or, for counting what a volume holds (an MPI rank's part of the plan's
  * counts: docs/parallel.md, "Plans from the ranks' counts"): the
  * classification of *lv and a voxel list of it, along the slabs' axis of
- * a sub-volume, else z; its slice i is the whole's whole_slice[i] (NULL:
- * i).  Held by the slot until render_slot_release. */
+ * a sub-volume, else along `axis`; its slice i is the whole's
+ * whole_slice[i] (NULL: i).  Held by the slot until render_slot_release. */
 int render_splat_list(render_context *ctx, render_slot *rs, const render_params *p,
-                      const view_xform *vx, const splat_list **list, const int **whole_slice,
-                      sp_err *err);
+                      const view_xform *vx, int axis, const splat_list **list,
+                      const int **whole_slice, sp_err *err);
 /* After the turn: the splat frame (splat.h) the blocks are splatted with,
  * valid until the slot is given back, unit(unit_arg) at every unit; n:
  * the classified grid. */

@@ -19,6 +19,7 @@
  *    estimate; WORKERS p r SCREEN is WORKERS 1 1 byte for byte;
  *  - cancellation and the Table 1 statistics. */
 #include <pthread.h>
+#include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -463,6 +464,71 @@ static void test_counts_from_parts(void **state)
                 voxel_counts_free(&sum);
                 list_fixture_free(&lf);
             }
+}
+
+/* A rank's part counted from the values (voxel_parts_add_values: no
+ * classification made) is the part counted from the list of the codes
+ * render.c would make (valid, finite, keep[cls_index]); a sub-volume's
+ * slices are named in the whole. */
+static void test_counts_from_values(void **state)
+{
+    (void)state;
+    const int n[3] = {23, 17, 29};
+    volume *v = volume_alloc(n[0], n[1], n[2]);
+    size_t nv = (size_t)n[0] * n[1] * n[2];
+    for (size_t i = 0; i < nv; i++) {
+        v->value[i] = (float)(rng() % 1000) / 10.0f;
+        v->valid[i] = rng() % 13 != 0;
+    }
+    v->value[5] = NAN;
+    v->valid[5] = 1;
+    volume_finish_stats(v);
+    cls_range r;
+    cls_range_init(&r, v->min, v->max);
+    uint8_t keep[CLS_LUT_SIZE];
+    for (int k = 0; k < CLS_LUT_SIZE; k++)
+        keep[k] = (k / 300) % 2 == 0;
+    uint16_t *tf = malloc(nv * sizeof *tf), *nrm = calloc(nv, sizeof *nrm);
+    for (size_t i = 0; i < nv; i++)
+        tf[i] = v->valid[i] && isfinite(v->value[i]) ? cls_index(&r, v->value[i]) : CLS_EMPTY;
+    const double cn[3] = {0.5, 1, -0.25};
+    sp_err err;
+    for (int axis = 0; axis < 3; axis++)
+        for (int clip = 0; clip < 2; clip++) {
+            splat_list l;
+            assert_int_equal(splat_list_build(&l, axis, n, tf, nrm, NULL, keep, &err), 0);
+            voxel_parts a, b;
+            assert_int_equal(voxel_parts_init(&a, n, axis, &err), 0);
+            assert_int_equal(voxel_parts_init(&b, n, axis, &err), 0);
+            voxel_parts_add_list(&a, &l, NULL, 2, 4, 21, clip, cn, 3);
+            /* b: two sub-volumes, z [2, 12) and [12, 25), owning [4, 12) and [12, 21) */
+            for (int part = 0; part < 2; part++) {
+                const int z0 = part ? 12 : 2, z1 = part ? 25 : 12;
+                volume *sv = volume_alloc(n[0], n[1], z1 - z0);
+                const size_t sheet = (size_t)n[0] * n[1];
+                memcpy(sv->value, v->value + z0 * sheet, (size_t)(z1 - z0) * sheet * sizeof(float));
+                memcpy(sv->valid, v->valid + z0 * sheet, (size_t)(z1 - z0) * sheet);
+                sv->sub = true;
+                sv->sub_axis = 2;
+                sv->sub_slices = malloc((size_t)(z1 - z0) * sizeof(int));
+                for (int k = 0; k < z1 - z0; k++)
+                    sv->sub_slices[k] = z0 + k;
+                voxel_parts_add_values(&b, sv, &r, keep, part ? 12 : 4, part ? 21 : 12, clip, cn,
+                                       3);
+                volume_free(sv);
+            }
+            assert_memory_equal(a.data, b.data, (a.ncells + a.nrows) * sizeof *a.data);
+            uint64_t sum = 0;
+            for (size_t i = 0; i < a.nrows; i++)
+                sum += a.data[a.ncells + i];
+            assert_true(sum > 100); /* the test counts something */
+            voxel_parts_free(&a);
+            voxel_parts_free(&b);
+            splat_list_free(&l);
+        }
+    free(tf);
+    free(nrm);
+    volume_free(v);
 }
 
 /* Whether voxel p lies in block b of a slab plan: inside the box, and in
@@ -1350,7 +1416,7 @@ int main(int argc, char **argv)
     nc_reader_entry(argc, argv); /* a reader process started by the tests (nc_reader.h) */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_transport_threads), cmocka_unit_test(test_tiles_cut_and_composite),
-        cmocka_unit_test(test_counts_exact),      cmocka_unit_test(test_counts_from_parts),      cmocka_unit_test(test_plans),
+        cmocka_unit_test(test_counts_exact),      cmocka_unit_test(test_counts_from_parts),      cmocka_unit_test(test_counts_from_values),      cmocka_unit_test(test_plans),
         cmocka_unit_test(test_agree_neghip),      cmocka_unit_test(test_agree_fuel),
         cmocka_unit_test(test_agree_synthetic),   cmocka_unit_test(test_repeat_bit_for_bit),
         cmocka_unit_test(test_balance_fuel),      cmocka_unit_test(test_balance_neghip),
