@@ -18,6 +18,7 @@
 #include "server/data/cf_axes.h"
 #include "server/daemon/commands.h"
 #include "server/data/dataset.h"
+#include "server/parallel/mpi_frame.h"
 #include "server/data/series.h"
 #include "server/daemon/jobs.h"
 #include "server/daemon/paths.h"
@@ -880,7 +881,22 @@ void reply_bins(conn *c, double lo, double hi, long bins, const size_t *count)
 static void hist_run(job *j)
 {
     hist_job *hj = (hist_job *)j;
-    /* under --mpi rank 0 may hold the header only: the voxels, here */
+    /* Under --mpi rank 0 may hold the header only: the ranks bin their
+     * home slabs (docs/parallel.md, "Rank 0 holds only its slabs"), or,
+     * when one cannot, the voxels are read here. */
+    if (!volume_has_voxels(hj->vol) && hj->c->srv->remote) {
+        uint64_t *sum = calloc((size_t)hj->bins, sizeof *sum);
+        int rc = sum ? mpi_frame_histogram(hj->vol, hj->vol->min, hj->vol->max, hj->bins, sum,
+                                           &hj->err)
+                     : 1;
+        for (long b = 0; rc == 0 && b < hj->bins; b++)
+            hj->count[b] = (size_t)sum[b];
+        free(sum);
+        if (rc != 1) {
+            hj->rc = rc;
+            return;
+        }
+    }
     if ((hj->rc = session_voxels(&hj->c->sess, hj->c->srv->cache, &hj->vol, &hj->held,
                                  &hj->err)))
         return;

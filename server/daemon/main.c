@@ -444,6 +444,9 @@ int main(int argc, char **argv)
     event_free(srv.sigint_ev);
     event_free(srv.sigterm_ev);
     server_stop(&srv);
+    /* the render context is gone: rank 0's slabs are freed without it */
+    if (use_mpi)
+        mpi_frame_rank0_setup(cfg->data_root, NULL);
     int lost = 0;
     if (use_mpi && (lost = mpi_frame_stop()) == 0)
         transport_mpi_finalize();

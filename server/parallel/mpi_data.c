@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "server/data/dataset.h"
+#include "server/data/series.h"
 #include "server/parallel/transport.h"
 #include "server/render/lod.h"
 #include "shared/log.h"
@@ -585,6 +586,23 @@ int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, double *min, double *ma
         (*nvalid)++;
     }
     *nmissing = (i1 - i0) - *nvalid;
+    return 0;
+}
+
+int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, double lo, double hi, long bins,
+                            uint64_t *count, sp_err *err)
+{
+    const volume *h;
+    int zlo, zhi;
+    int rc = mpi_data_home_volume(rv, nranks, &h, &zlo, &zhi, err);
+    if (rc || !h)
+        return rc;
+    const int z0 = h->sub ? h->sub_slices[0] : 0;
+    const size_t sheet = (size_t)h->nx * (size_t)h->ny;
+    const double width = (hi - lo) / (double)bins;
+    for (size_t i = (size_t)(zlo - z0) * sheet; i < (size_t)(zhi - z0) * sheet; i++)
+        if (h->valid[i])
+            count[series_bin((double)h->value[i], lo, width, bins)]++;
     return 0;
 }
 

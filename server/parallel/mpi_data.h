@@ -97,6 +97,11 @@ int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, in
  * ranks, the whole's (volume_finish_stats's).  Errors: the read's. */
 int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, double *min, double *max,
                         uint64_t *nvalid, uint64_t *nmissing, sp_err *err);
+/* Adds the valid voxels of the slices this rank owns to count[bins],
+ * binned over [lo, hi] as HISTOGRAM bins the whole (series_bin): summed
+ * over the ranks, the whole's histogram.  Errors: the home slab's read. */
+int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, double lo, double hi, long bins,
+                            uint64_t *count, sp_err *err);
 /* The whole's range, summed from the home slabs after the header came
  * (mpi_frame_volume_stats): the header's and the slabs' held (their
  * classifications' colour and opacity scale). */

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "proto/vocab.h"
 #include "server/parallel/mpi_data.h"
 #include "server/parallel/mpi_watch.h"
 #include "server/parallel/render_frame.h"
@@ -40,7 +41,13 @@
 #define COUNT_CHUNK ((size_t)1 << 20) /* entries per MPI_Ireduce of the counts */
 #define CHUNK_BYTES ((size_t)1 << 30) /* MPI counts are int */
 
-enum { ORDER_QUIT = 0, ORDER_FRAME = 1, ORDER_STATS = 2 };
+enum { ORDER_QUIT = 0, ORDER_FRAME = 1, ORDER_STATS = 2, ORDER_HIST = 3 };
+
+/* HISTOGRAM's bins, summed from the home slabs (mpi_frame_histogram). */
+typedef struct hist_request {
+    double lo, hi;
+    int64_t bins;
+} hist_request;
 
 typedef struct order {
     int32_t cmd;
@@ -991,6 +998,74 @@ static bool sum_home_stats(mpi_rank_volume *rv, volume *hdr, int *failed)
     return true;
 }
 
+/* Every rank's part of a histogram of the volume of slot h, summed on
+ * rank 0 into count (bins + 1 entries, the last the ranks that failed).
+ * false when a rank was lost. */
+static bool sum_histogram(held *h, const hist_request *hr, uint64_t *count)
+{
+    sp_err err = {0};
+    memset(count, 0, (size_t)(hr->bins + 1) * sizeof *count);
+    if (!h->rv || mpi_data_home_histogram(h->rv, g.nranks, hr->lo, hr->hi, (long)hr->bins,
+                                          count, &err)) {
+        log_msg(LOG_INFO, "MPI rank %d: the histogram of its home slab: %s", g.rank,
+                h->rv ? err.text : "no volume");
+        memset(count, 0, (size_t)hr->bins * sizeof *count);
+        count[hr->bins] = 1;
+    }
+    MPI_Request rq;
+    if (g.rank == 0)
+        MPI_Ireduce(MPI_IN_PLACE, count, (int)hr->bins + 1, MPI_UINT64_T, MPI_SUM, 0,
+                    MPI_COMM_WORLD, &rq);
+    else
+        MPI_Ireduce(count, NULL, (int)hr->bins + 1, MPI_UINT64_T, MPI_SUM, 0, MPI_COMM_WORLD,
+                    &rq);
+    return mpi_watch_wait(&rq, "the histogram");
+}
+
+/* Ranks > 0: rank 0 asks for a histogram (mpi_frame_histogram). */
+static void serve_hist(const order *o)
+{
+    static uint64_t count[VOCAB_HISTOGRAM_MAX_BINS + 1]; /* the one serving thread's */
+    held *h = serve_slot(o);
+    hist_request hr;
+    bcast_bytes(&hr, sizeof hr);
+    (void)sum_histogram(h, &hr, count); /* a lost rank 0 ends this process */
+}
+
+int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
+                        sp_err *err)
+{
+    if (!mpi_frame_on() || bins < 1 || bins > VOCAB_HISTOGRAM_MAX_BINS)
+        return 1;
+    uint64_t *sum = malloc((size_t)(bins + 1) * sizeof *sum);
+    if (!sum)
+        return 1;
+    pthread_mutex_lock(&g.lock);
+    if (mpi_watch_lost(err)) {
+        pthread_mutex_unlock(&g.lock);
+        free(sum);
+        return err->code;
+    }
+    int hit, unread = 0;
+    bool self_unread = false;
+    held *h = rank0_slot(hdr, &hit);
+    order o = {ORDER_HIST, !hit, hdr->id};
+    hist_request hr = {lo, hi, bins};
+    bool ok = send_order(&o) && (hit || introduce_volume(hdr, h, &unread, &self_unread)) &&
+              bcast_bytes(&hr, sizeof hr) && sum_histogram(h, &hr, sum);
+    pthread_mutex_unlock(&g.lock);
+    if (!ok) {
+        free(sum);
+        mpi_watch_lost(err);
+        return err->code;
+    }
+    int rc = sum[bins] ? 1 : 0; /* a rank failed: the whole is read here instead */
+    if (!rc)
+        memcpy(count, sum, (size_t)bins * sizeof *count);
+    free(sum);
+    return rc;
+}
+
 /* Ranks > 0: rank 0 loads a header (mpi_frame_volume_stats). */
 static void serve_stats(const order *o)
 {
@@ -1052,7 +1127,7 @@ static void forget(void *arg, uint64_t id)
 void mpi_frame_rank0_setup(const char *data_root, render_context *ctx)
 {
     g.data_root = data_root;
-    mpi_data_on_free(forget, ctx);
+    mpi_data_on_free(ctx ? forget : NULL, ctx);
 }
 
 int mpi_frame_serve(render_context *ctx, const char *data_root)
@@ -1068,6 +1143,10 @@ int mpi_frame_serve(render_context *ctx, const char *data_root)
             break;
         if (o.cmd == ORDER_STATS) {
             serve_stats(&o);
+            continue;
+        }
+        if (o.cmd == ORDER_HIST) {
+            serve_hist(&o);
             continue;
         }
         render_params p;
@@ -1249,6 +1328,18 @@ void mpi_frame_rank0_setup(const char *data_root, render_context *ctx)
 {
     (void)data_root;
     (void)ctx;
+}
+
+int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
+                        sp_err *err)
+{
+    (void)hdr;
+    (void)lo;
+    (void)hi;
+    (void)bins;
+    (void)count;
+    (void)err;
+    return 1;
 }
 
 #endif

@@ -115,8 +115,15 @@ int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_
  * voxels itself and sends them, as for any volume it holds whole); 503
  * when a rank was lost. */
 int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err);
+/* Rank 0, HISTOGRAM of a header-only volume: the ranks bin the valid
+ * voxels of the slices they own over [lo, hi] (as the whole is binned)
+ * and the bins are summed (MPI_Reduce) into count[bins].  0; 1 when a
+ * rank could not (rank 0 then bins the whole itself); 503 a rank lost. */
+int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
+                        sp_err *err);
 /* Rank 0: where it opens files for its own slabs, and the context whose
- * classifications of them are forgotten with them. */
+ * classifications of them are forgotten with them (NULL: none, once the
+ * context is freed). */
 void mpi_frame_rank0_setup(const char *data_root, render_context *ctx);
 /* Rank 0, a SPLAT frame of a header-only volume v, after mpi_frame_order:
  * the frame's plan, made now from every rank's counts of its home slab

@@ -379,10 +379,10 @@ def test_rank0_holds_only_its_slabs():
     """Under --mpi rank 0 loads a variable's header only: its range and
     counts are summed from the ranks' home slabs (exactly the whole's,
     fill values, NaN and valid_range included), its SPLAT frames render its
-    own slabs, and it holds about 1/N of the volume, not the whole; the
-    commands that read voxels on rank 0 (HISTOGRAM, PROBE, OPACITY AUTO,
-    SLICE) read the whole there when asked, and answer as the threaded
-    daemon does."""
+    own slabs, HISTOGRAM sums the ranks' bins of their home slabs, and it
+    holds about 1/N of the volume, not the whole; the commands that read
+    voxels on rank 0 (PROBE, OPACITY AUTO, SLICE) read the whole there
+    when asked; all answer as the threaded daemon does."""
     _need_mpirun()
     root = _holes_root()
     try:
@@ -413,6 +413,10 @@ def test_rank0_holds_only_its_slabs():
                         home = (min(shape[2], hi + 4) - max(0, lo - 4)) * shape[0] * shape[1] * 5
                         assert int(st["rank0_home_bytes"]) == home, (np, setup, st)
                         assert 0 < int(st["rank0_volume_bytes"]) < whole, (np, setup, st)
+                    # HISTOGRAM: the ranks bin their home slabs, the bins
+                    # are summed; still no whole on rank 0
+                    assert c.ok("HISTOGRAM 16") == w[len(setup) + 2], (np, setup)
+                    assert int(_stats(c)["cache_bytes"]) <= cached, (np, setup)
                     got = _lean_answers(c, setup)
                     assert got == w, (np, setup, [i for i, (a, b) in
                                                   enumerate(zip(got, w)) if a != b])
