@@ -573,6 +573,35 @@ int dataset_load_slab(dataset *ds, int var, size_t t, const ds_selection *sel, i
     return 0;
 }
 
+/* A loaded volume's (or header's) spacing (a preview's samples are k
+ * voxels apart), stride, name, step and origin. */
+static void describe(const dataset *ds, int var, size_t tv, const ds_selection *sel, uint32_t k,
+                     const bool flip[3], volume *v)
+{
+    dataset_spacing(ds, var, v->spacing);
+    for (int a = 0; a < 3; a++)
+        v->spacing[a] *= (double)k;
+    v->stride = k;
+    ds_copy_text(v->var, sizeof v->var, ds->vars[var].name);
+    v->t = tv;
+    set_origin(ds, var, tv, sel, k, flip, v);
+}
+
+/* v to the caller, through the cache under key when there is one. */
+static int hand_over(vcache *cache, const char *key, volume *v, volume **out, sp_err *err)
+{
+    if (!cache) {
+        v->refs = 1;
+        *out = v;
+        return 0;
+    }
+    int rc = vcache_put(cache, key, &v, err);
+    if (rc)
+        return rc;
+    *out = v;
+    return 0;
+}
+
 /* dataset_load_sel's decode: reads and decodes step tv of var at stride k,
  * orients it, and (cache != NULL) puts it in the cache under key. */
 static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_selection *sel,
@@ -593,25 +622,10 @@ static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_select
         volume *h = volume_header((int)vnx, (int)vny, (int)vnz);
         if (!h)
             return sp_fail(err, SP_INTERNAL, "out of memory for %s's header", dv->name);
-        dataset_spacing(ds, var, h->spacing);
-        for (int a = 0; a < 3; a++)
-            h->spacing[a] *= (double)k;
-        h->stride = k;
-        ds_copy_text(h->var, sizeof h->var, dv->name);
-        h->t = tv;
-        set_origin(ds, var, tv, sel, k, flip, h);
+        describe(ds, var, tv, sel, k, flip, h);
         int rc = h->origin ? ds->remote->stats(ds->remote->arg, h, err) : 1;
-        if (rc == 0) {
-            if (!cache) {
-                h->refs = 1;
-                *out = h;
-                return 0;
-            }
-            if ((rc = vcache_put(cache, key, &h, err)))
-                return rc;
-            *out = h;
-            return 0;
-        }
+        if (rc == 0)
+            return hand_over(cache, key, h, out, err);
         volume_free(h);
         if (rc != 1)
             return rc;
@@ -634,22 +648,7 @@ static int load_uncached_or_put(dataset *ds, int var, size_t tv, const ds_select
     }
     atomic_fetch_add(&steps_decoded, 1);
     volume_flip(v, flip);
-    dataset_spacing(ds, var, v->spacing);
-    for (int a = 0; a < 3; a++)
-        v->spacing[a] *= (double)k; /* a preview's samples are k voxels apart */
-    v->stride = k;
-    ds_copy_text(v->var, sizeof v->var, dv->name);
-    v->t = tv;
     volume_finish_stats(v);
-    set_origin(ds, var, tv, sel, k, flip, v);
-
-    if (!cache) {
-        v->refs = 1;
-        *out = v;
-        return 0;
-    }
-    if ((rc = vcache_put(cache, key, &v, err)))
-        return rc;
-    *out = v;
-    return 0;
+    describe(ds, var, tv, sel, k, flip, v);
+    return hand_over(cache, key, v, out, err);
 }

@@ -151,12 +151,24 @@ int voxel_parts_init(voxel_parts *vp, const int n[3], int axis, sp_err *err)
     return 0;
 }
 
+/* Voxel p into its cell and its row, unless the clip drops it (the same
+ * test as voxel_counts_build's). */
+static inline void part_add(voxel_parts *vp, const int p[3], int clip_on, const double clip_n[3],
+                            double clip_d)
+{
+    if (clip_on && clip_n[0] * p[0] + clip_n[1] * p[1] + clip_n[2] * p[2] < clip_d - 1e-6)
+        return;
+    const int shift = vp->shift;
+    const size_t c = ((size_t)(p[2] >> shift) * vp->nc[1] + (size_t)(p[1] >> shift)) * vp->nc[0] +
+                     (size_t)(p[0] >> shift);
+    vp->data[c]++;
+    vp->data[vp->ncells + (size_t)p[vp->axis] * vp->nrow + p[vp->ax_row]]++;
+}
+
 void voxel_parts_add_list(voxel_parts *vp, const splat_list *l, const int *whole_slice,
                           int own_axis, int own_lo, int own_hi, int clip_on,
                           const double clip_n[3], double clip_d)
 {
-    uint32_t *cells = vp->data, *rows = vp->data + vp->ncells;
-    const int shift = vp->shift;
     int p[3];
     for (int s = 0; s < l->nslice; s++) {
         p[l->axis] = whole_slice ? whole_slice[s] : s;
@@ -168,14 +180,7 @@ void voxel_parts_add_list(voxel_parts *vp, const splat_list *l, const int *whole
                 p[l->ax_col] = l->vox[i].col;
                 if (p[own_axis] < own_lo || p[own_axis] >= own_hi)
                     continue;
-                /* the same test as voxel_counts_build's */
-                if (clip_on &&
-                    clip_n[0] * p[0] + clip_n[1] * p[1] + clip_n[2] * p[2] < clip_d - 1e-6)
-                    continue;
-                const size_t c = ((size_t)(p[2] >> shift) * vp->nc[1] + (size_t)(p[1] >> shift)) *
-                                     vp->nc[0] + (size_t)(p[0] >> shift);
-                cells[c]++;
-                rows[(size_t)p[vp->axis] * vp->nrow + p[vp->ax_row]]++;
+                part_add(vp, p, clip_on, clip_n, clip_d);
             }
         }
     }
@@ -185,8 +190,6 @@ void voxel_parts_add_values(voxel_parts *vp, const volume *v, const cls_range *r
                             const uint8_t keep[CLS_LUT_SIZE], int own_lo, int own_hi, int clip_on,
                             const double clip_n[3], double clip_d)
 {
-    uint32_t *cells = vp->data, *rows = vp->data + vp->ncells;
-    const int shift = vp->shift;
     int p[3];
     for (int k = 0; k < v->nz; k++) {
         p[2] = v->sub ? v->sub_slices[k] : k;
@@ -197,14 +200,7 @@ void voxel_parts_add_values(voxel_parts *vp, const volume *v, const cls_range *r
             for (p[0] = 0; p[0] < v->nx; p[0]++, i++) {
                 if (!v->valid[i] || !isfinite(v->value[i]) || !keep[cls_index(r, v->value[i])])
                     continue;
-                /* the same test as voxel_counts_build's */
-                if (clip_on &&
-                    clip_n[0] * p[0] + clip_n[1] * p[1] + clip_n[2] * p[2] < clip_d - 1e-6)
-                    continue;
-                const size_t c = ((size_t)(p[2] >> shift) * vp->nc[1] + (size_t)(p[1] >> shift)) *
-                                     vp->nc[0] + (size_t)(p[0] >> shift);
-                cells[c]++;
-                rows[(size_t)p[vp->axis] * vp->nrow + p[vp->ax_row]]++;
+                part_add(vp, p, clip_on, clip_n, clip_d);
             }
     }
 }
