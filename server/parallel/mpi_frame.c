@@ -1041,10 +1041,11 @@ int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint
     if (!sum)
         return 1;
     pthread_mutex_lock(&g.lock);
-    if (mpi_watch_lost(err)) {
+    if (mpi_watch_lost(NULL)) {
+        /* rank 0 alone goes on (mpi_frame_volume_stats): the whole, here */
         pthread_mutex_unlock(&g.lock);
         free(sum);
-        return err->code;
+        return 1;
     }
     int hit, unread = 0;
     bool self_unread = false;
@@ -1056,8 +1057,7 @@ int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint
     pthread_mutex_unlock(&g.lock);
     if (!ok) {
         free(sum);
-        mpi_watch_lost(err);
-        return err->code;
+        return 1; /* lost meanwhile: the whole, here */
     }
     int rc = sum[bins] ? 1 : 0; /* a rank failed: the whole is read here instead */
     if (!rc)
@@ -1086,10 +1086,12 @@ int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err)
     (void)arg;
     if (!mpi_frame_on())
         return 1;
+    /* After a rank was lost rank 0 goes on alone with all but SPLAT
+     * frames (mpi_watch.h): it reads the voxels itself. */
     pthread_mutex_lock(&g.lock);
-    if (mpi_watch_lost(err)) {
+    if (mpi_watch_lost(NULL)) {
         pthread_mutex_unlock(&g.lock);
-        return err->code;
+        return 1;
     }
     int hit, unread = 0;
     bool self_unread = false;
@@ -1101,9 +1103,11 @@ int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err)
     ok = ok && bcast_bytes(&go, sizeof go);
     ok = ok && (!go || sum_home_stats(h->rv, hdr, &failed));
     if (!ok) {
-        mpi_watch_lost(err);
+        /* lost meanwhile: the voxels are read here (above) */
+        mpi_data_free(h->rv);
+        h->rv = NULL;
         pthread_mutex_unlock(&g.lock);
-        return err->code;
+        return 1;
     }
     int rc = 0;
     if (!go || failed) {

@@ -111,14 +111,14 @@ int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_
  * Introduces the header-only volume hdr to every rank, which opens its
  * file and reads its home slab (rank 0 too, under the --data-root given
  * to mpi_frame_rank0_setup), and sums the slabs' statistics into hdr.
- * Returns 0; 1 when a rank cannot read the file (rank 0 then reads the
- * voxels itself and sends them, as for any volume it holds whole); 503
- * when a rank was lost. */
+ * Returns 0; 1 when a rank cannot read the file or a rank was lost (rank
+ * 0 then reads the voxels itself, and sends them to the ranks that
+ * cannot read, as for any volume it holds whole). */
 int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err);
 /* Rank 0, HISTOGRAM of a header-only volume: the ranks bin the valid
  * voxels of the slices they own over [lo, hi] (as the whole is binned)
  * and the bins are summed (MPI_Reduce) into count[bins].  0; 1 when a
- * rank could not (rank 0 then bins the whole itself); 503 a rank lost. */
+ * rank could not or was lost (rank 0 then bins the whole itself). */
 int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
                         sp_err *err);
 /* Rank 0: where it opens files for its own slabs, and the context whose

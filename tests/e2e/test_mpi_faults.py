@@ -91,6 +91,13 @@ def _after_loss(s, c, rank, why):
     _setup(c2, [NEGHIP])
     _, status = _render_err(c2)
     _check_503(status, rank, why)
+    # a file not read before: rank 0 alone reads it whole (its ranks would
+    # hold the voxels: docs/parallel.md, "Rank 0 holds only its slabs")
+    status = c2.ok("OPEN fuel_64x64x64_uint8.raw 64 64 64 uint8")[1]
+    assert status.split()[-2:] == ["0", "255"], status
+    data, status = c2.cmd("HISTOGRAM 4")
+    assert status == "OK 4" and len(data) == 4, (data, status)
+    assert sum(int(line.split()[-1]) for line in data) == 64 ** 3, data
 
 
 def _end(s, lost_rank):
