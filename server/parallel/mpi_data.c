@@ -508,23 +508,27 @@ int mpi_data_frame_volume(mpi_rank_volume *rv, const block_plan *plan, int level
     return 0;
 }
 
-void mpi_data_home_range(int nz, int rank, int nranks, int *lo, int *hi)
+void mpi_data_home_range(int nz, int rank, int nranks, int first, int *lo, int *hi)
 {
+    if (rank < first || first >= nranks) {
+        *lo = *hi = 0; /* rank 0 only serving: it holds none */
+        return;
+    }
     /* cut at multiples of 2^LOD_MAX_LEVEL: a coarse slice is then one
      * rank's (lod.h) */
-    const long k = 1 << LOD_MAX_LEVEL;
-    long l = (long)nz * rank / nranks / k * k, h = (long)nz * (rank + 1) / nranks / k * k;
-    *lo = rank == 0 ? 0 : (int)l;
-    *hi = rank == nranks - 1 ? nz : (int)h;
+    const long k = 1 << LOD_MAX_LEVEL, r = rank - first, n = nranks - first;
+    long l = (long)nz * r / n / k * k, h = (long)nz * (r + 1) / n / k * k;
+    *lo = r == 0 ? 0 : (int)l;
+    *hi = r == n - 1 ? nz : (int)h;
     if (*hi < *lo)
         *hi = *lo;
 }
 
-int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, int *lo, int *hi,
-                         sp_err *err)
+int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, int first, const volume **out, int *lo,
+                         int *hi, sp_err *err)
 {
     const int nz = rv->hdr.nz;
-    mpi_data_home_range(nz, rv->rank, nranks, lo, hi);
+    mpi_data_home_range(nz, rv->rank, nranks, first, lo, hi);
     *out = NULL;
     if (rv->whole) {
         *out = rv->whole;
@@ -562,12 +566,12 @@ int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, in
     return 0;
 }
 
-int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, double *min, double *max,
+int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min, double *max,
                         uint64_t *nvalid, uint64_t *nmissing, sp_err *err)
 {
     const volume *h;
     int lo, hi;
-    int rc = mpi_data_home_volume(rv, nranks, &h, &lo, &hi, err);
+    int rc = mpi_data_home_volume(rv, nranks, first, &h, &lo, &hi, err);
     *min = INFINITY;
     *max = -INFINITY;
     *nvalid = *nmissing = 0;
@@ -589,12 +593,13 @@ int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, double *min, double *ma
     return 0;
 }
 
-int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, double lo, double hi, long bins,
+int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double lo, double hi,
+                            long bins,
                             uint64_t *count, sp_err *err)
 {
     const volume *h;
     int zlo, zhi;
-    int rc = mpi_data_home_volume(rv, nranks, &h, &zlo, &zhi, err);
+    int rc = mpi_data_home_volume(rv, nranks, first, &h, &zlo, &zhi, err);
     if (rc || !h)
         return rc;
     const int z0 = h->sub ? h->sub_slices[0] : 0;

@@ -80,27 +80,30 @@ int mpi_data_frame_volume(mpi_rank_volume *rv, const block_plan *plan, int level
                           int nranks, int first_rank, const volume **out, sp_err *err);
 /* The home slab (docs/parallel.md, "Plans from the ranks' counts"):
  * the z slices [lo, hi) of the whole's nz that rank `rank` of nranks owns
- * for the counts the plans are made from, uniform and cut at multiples of
- * 2^LOD_MAX_LEVEL (the last rank's ends at nz; empty when nz is small). */
-void mpi_data_home_range(int nz, int rank, int nranks, int *lo, int *hi);
+ * for the counts the plans are made from, uniform over the ranks from
+ * `first` on (1: rank 0 only serves and owns none) and cut at multiples
+ * of 2^LOD_MAX_LEVEL (the last rank's ends at nz; empty when nz is
+ * small). */
+void mpi_data_home_range(int nz, int rank, int nranks, int first, int *lo, int *hi);
 /* The volume this rank counts its part from: the whole, when it holds
  * it, else its home slab with 2^LOD_MAX_LEVEL ghost slices each side
  * (one slice of the coarsest level, for the gradients), read the first
  * time (one hyperslab: z is the file's slowest axis) and kept with the
  * volume; NULL when it owns no slices.  *lo, *hi: the range it owns.
  * Errors: the read's. */
-int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, const volume **out, int *lo, int *hi,
-                         sp_err *err);
+int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, int first, const volume **out, int *lo,
+                         int *hi, sp_err *err);
 /* The statistics of the voxels of the slices this rank owns (valid
  * values' min and max, +inf -inf when none; the valid and missing voxel
  * counts), from its home slab (read now if need be): summed over the
  * ranks, the whole's (volume_finish_stats's).  Errors: the read's. */
-int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, double *min, double *max,
+int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min, double *max,
                         uint64_t *nvalid, uint64_t *nmissing, sp_err *err);
 /* Adds the valid voxels of the slices this rank owns to count[bins],
  * binned over [lo, hi] as HISTOGRAM bins the whole (series_bin): summed
  * over the ranks, the whole's histogram.  Errors: the home slab's read. */
-int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, double lo, double hi, long bins,
+int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double lo, double hi,
+                            long bins,
                             uint64_t *count, sp_err *err);
 /* The whole's range, summed from the home slabs after the header came
  * (mpi_frame_volume_stats): the header's and the slabs' held (their

@@ -534,9 +534,9 @@ static int count_parts(count_request *rq, const own_part *own, voxel_counts *vc,
     int own_rc = 0;
     const volume *home = NULL;
     if (own->list) {
-        mpi_data_home_range(g.n0[2], 0, g.nranks, &lo, &hi);
+        mpi_data_home_range(g.n0[2], 0, g.nranks, g.first, &lo, &hi);
     } else {
-        own_rc = mpi_data_home_volume(own->rv, g.nranks, &home, &lo, &hi, &mine);
+        own_rc = mpi_data_home_volume(own->rv, g.nranks, g.first, &home, &lo, &hi, &mine);
     }
     own_at_level(lo, hi, rq->level, &l, &h);
     bool lost = false;
@@ -689,7 +689,7 @@ static void answer_counts(render_context *ctx, const render_params *p, mpi_rank_
     if (!rc && !rv)
         rc = sp_fail(&err, SP_INTERNAL, "the volume is not held here");
     if (!rc)
-        rc = mpi_data_home_volume(rv, g.nranks, &home, &lo, &hi, &err);
+        rc = mpi_data_home_volume(rv, g.nranks, g.first, &home, &lo, &hi, &err);
     own_at_level(lo, hi, rq.level, &l, &h);
     if (rq.magic == COUNT_MAGIC && rq.need_range) {
         /* every rank takes part, whatever happened above */
@@ -969,7 +969,7 @@ static bool sum_home_stats(mpi_rank_volume *rv, volume *hdr, int *failed)
     double mm[2] = {INFINITY, INFINITY}, counts[3] = {0, 0, 0};
     uint64_t nvalid = 0, nmissing = 0;
     sp_err err = {0};
-    if (!rv || mpi_data_home_stats(rv, g.nranks, &mm[0], &mm[1], &nvalid, &nmissing, &err)) {
+    if (!rv || mpi_data_home_stats(rv, g.nranks, g.first, &mm[0], &mm[1], &nvalid, &nmissing, &err)) {
         log_msg(LOG_INFO, "MPI rank %d: the statistics of its home slab: %s", g.rank,
                 rv ? err.text : "no volume");
         counts[2] = 1;
@@ -1005,7 +1005,7 @@ static bool sum_histogram(held *h, const hist_request *hr, uint64_t *count)
 {
     sp_err err = {0};
     memset(count, 0, (size_t)(hr->bins + 1) * sizeof *count);
-    if (!h->rv || mpi_data_home_histogram(h->rv, g.nranks, hr->lo, hr->hi, (long)hr->bins,
+    if (!h->rv || mpi_data_home_histogram(h->rv, g.nranks, g.first, hr->lo, hr->hi, (long)hr->bins,
                                           count, &err)) {
         log_msg(LOG_INFO, "MPI rank %d: the histogram of its home slab: %s", g.rank,
                 h->rv ? err.text : "no volume");

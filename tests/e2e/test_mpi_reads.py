@@ -102,6 +102,8 @@ def _check_reads(np, setup, shape, elem, plan, serve=False):
                     assert int(st["rank%d_slices" % r]) == sum(hi - lo for lo, hi in need)
                     assert int(st["rank%d_slab_runs" % r]) == len(need)
                 assert int(st["rank%d_read_bytes" % r]) == read[r], (np, workers, view, r, st)
+                assert int(st["rank%d_home_bytes" % r]) == \
+                    home_bytes(shape, r, np, 1 if serve else 0), (np, workers, view, r, st)
                 resident = slab_bytes(held[r], shape)
                 assert int(st["rank%d_volume_bytes" % r]) == resident, (np, workers, view, r, st)
             # every slice is in some block (dense data); ghosts add at most
@@ -129,7 +131,8 @@ def test_each_rank_reads_its_slices_netcdf():
 
 def test_ranks_read_their_slices_with_rank0_only_serving():
     """--mpi-rank0 serve: the workers' slices move to ranks 1..N-1 (rank 0
-    needs none of its own, 0 slices); at -np 2 rank 1 runs every worker and
+    needs none of its own, 0 slices), and so do the home slabs (rank 0
+    holds no voxel at all); at -np 2 rank 1 runs every worker and
     so reads the whole (plus nothing: no ghost outside the volume), at -np 3
     ranks 1 and 2 share it."""
     _need_mpirun()
@@ -260,13 +263,26 @@ def test_new_time_step_or_variable_is_read_again():
             assert int(st["rank1_volume_bytes"]) == slices * voxels // shape[axis] * 5, (sel, st)
 
 
-def home_range(nz, r, nranks):
+def home_range(nz, r, nranks, first=0):
     """The z slices rank r owns for the plans' counts (docs/parallel.md,
-    "Plans from the ranks' counts"): its even share, cut down to a
+    "Plans from the ranks' counts"): its even share of the ranks from
+    `first` on (1: rank 0 only serves and owns none), cut down to a
     multiple of 4; the last rank's ends at nz."""
-    lo = 0 if r == 0 else nz * r // nranks // 4 * 4
-    hi = nz if r == nranks - 1 else nz * (r + 1) // nranks // 4 * 4
+    if r < first:
+        return 0, 0
+    k, n = r - first, nranks - first
+    lo = 0 if k == 0 else nz * k // n // 4 * 4
+    hi = nz if k == n - 1 else nz * (k + 1) // n // 4 * 4
     return lo, max(lo, hi)
+
+
+def home_bytes(shape, r, nranks, first=0):
+    """What rank r holds of its home slab: its slices and 4 ghosts each
+    side, 5 bytes a voxel."""
+    lo, hi = home_range(shape[2], r, nranks, first)
+    if hi <= lo:
+        return 0
+    return (min(shape[2], hi + 4) - max(0, lo - 4)) * shape[0] * shape[1] * 5
 
 
 def test_ranks_count_their_home_slabs():
@@ -290,13 +306,10 @@ def test_ranks_count_their_home_slabs():
                 assert _image(c, d, extra, "4 2", view) == w, (np, i)
                 st = _stats(c)
                 shape = GEOCAT_SHAPE if d is GEOCAT else NEGHIP_SHAPE
-                sheet = shape[0] * shape[1]
                 counted = [float(st["rank%d_count_ms" % r]) for r in range(np)]
                 for r in range(np):
-                    lo, hi = home_range(shape[2], r, np)
-                    held = 0 if hi <= lo else \
-                        (min(shape[2], hi + 4) - max(0, lo - 4)) * sheet * 5
-                    assert int(st["rank%d_home_bytes" % r]) == held, (np, i, r, st)
+                    assert int(st["rank%d_home_bytes" % r]) == home_bytes(shape, r, np), \
+                        (np, i, r, st)
                 # the second frame repeats the first: its counts are known
                 if i == 1:
                     assert counted == [0.0] * np, (np, counted)
@@ -409,9 +422,8 @@ def test_rank0_holds_only_its_slabs():
                     assert int(st["cache_bytes"]) <= cached, (np, setup, st["cache_bytes"])
                     if shape:
                         whole = shape[0] * shape[1] * shape[2] * 5
-                        lo, hi = home_range(shape[2], 0, np)
-                        home = (min(shape[2], hi + 4) - max(0, lo - 4)) * shape[0] * shape[1] * 5
-                        assert int(st["rank0_home_bytes"]) == home, (np, setup, st)
+                        assert int(st["rank0_home_bytes"]) == home_bytes(shape, 0, np), \
+                            (np, setup, st)
                         assert 0 < int(st["rank0_volume_bytes"]) < whole, (np, setup, st)
                     # HISTOGRAM: the ranks bin their home slabs, the bins
                     # are summed; still no whole on rank 0

@@ -46,30 +46,37 @@ static void make_plan(block_plan *plan, int n, int nb, const int *cut, const int
 
 /* The home slabs the ranks count the plans' counts from: consecutive,
  * covering [0, nz) once, every inner cut a multiple of 4 (a coarse
- * slice of level 2 is one rank's), about nz / N each. */
+ * slice of level 2 is one rank's), about nz / N each; with rank 0 only
+ * serving, over ranks 1..N-1, rank 0 owning none. */
 static void test_home_ranges(void **state)
 {
     (void)state;
     static const int nzs[] = {1, 3, 4, 17, 33, 64, 100, 257, 4096};
     for (size_t i = 0; i < sizeof nzs / sizeof *nzs; i++)
-        for (int nranks = 1; nranks <= 16; nranks++) {
-            const int nz = nzs[i];
-            int at = 0;
-            for (int r = 0; r < nranks; r++) {
-                int lo, hi;
-                mpi_data_home_range(nz, r, nranks, &lo, &hi);
-                assert_int_equal(lo, at);
-                assert_true(hi >= lo);
-                if (r < nranks - 1)
-                    assert_int_equal(hi % 4, 0);
-                /* within one coarse slice of the even share */
-                const double share = (double)nz * (r + 1) / nranks;
-                if (r < nranks - 1)
-                    assert_true(hi <= share + 1e-9 && hi > share - 4);
-                at = hi;
+        for (int nranks = 1; nranks <= 16; nranks++)
+            for (int first = 0; first < 2 && first < nranks; first++) {
+                const int nz = nzs[i], n = nranks - first;
+                int at = 0;
+                for (int r = 0; r < nranks; r++) {
+                    int lo, hi;
+                    mpi_data_home_range(nz, r, nranks, first, &lo, &hi);
+                    if (r < first) {
+                        /* rank 0 only serving owns nothing */
+                        assert_int_equal(hi, lo);
+                        continue;
+                    }
+                    assert_int_equal(lo, at);
+                    assert_true(hi >= lo);
+                    if (r < nranks - 1)
+                        assert_int_equal(hi % 4, 0);
+                    /* within one coarse slice of the even share */
+                    const double share = (double)nz * (r - first + 1) / n;
+                    if (r < nranks - 1)
+                        assert_true(hi <= share + 1e-9 && hi > share - 4);
+                    at = hi;
+                }
+                assert_int_equal(at, nz);
             }
-            assert_int_equal(at, nz);
-        }
 }
 
 static void test_need(void **state)
