@@ -74,6 +74,10 @@ typedef struct held {
     mpi_rank_volume *rv; /* its slabs; on rank 0 for a header-only volume only */
 } held;
 
+/* Plans made ahead kept on rank 0: frames alternating between sheet axes
+ * or two clients' volumes need no new counts each time. */
+#define AHEAD_KEEP 4
+
 /* What rank 0's plan made ahead of its frame was made from (a header-only
  * volume: mpi_frame_prepare), compared whole. */
 typedef struct ahead_key {
@@ -82,6 +86,17 @@ typedef struct ahead_key {
     int32_t level, axis, mode, nworkers, nblocks, clip_on;
     double clip_n[3], clip_d; /* at the level */
 } ahead_key;
+
+/* A plan made ahead, its counts, and the whole coarse copy's range at its
+ * level (the volume's min and max at level 0). */
+typedef struct ahead_plan {
+    int ok;
+    uint64_t last_use;
+    ahead_key key;
+    voxel_counts vc;
+    block_plan plan;
+    float lod_min, lod_max;
+} ahead_plan;
 
 static struct {
     int rank, nranks;
@@ -105,15 +120,12 @@ static struct {
     double count_ms;           /* this frame's counting of this rank's part (0: none) */
     count_request creq;        /* the request being answered (rank 0: being made) */
     /* Rank 0, a header-only volume (docs/parallel.md, "Rank 0 holds only
-     * its slabs"): the plan was made before the frame (ahead), from the
-     * counts of ahead_vc, for ahead_key; the whole coarse copy's range per
-     * level of the volume range_id. */
-    int ahead, ahead_ok;
-    ahead_key akey;
-    voxel_counts ahead_vc;
-    uint64_t range_id;
-    int range_ok[LOD_MAX_LEVEL + 1];
-    float range_min[LOD_MAX_LEVEL + 1], range_max[LOD_MAX_LEVEL + 1];
+     * its slabs"): this frame's plan was made before it (ahead: ahead_cur,
+     * one of the plans kept) */
+    int ahead;
+    const ahead_plan *ahead_cur;
+    ahead_plan ahead_keep[AHEAD_KEEP];
+    uint64_t ahead_clock;
 } g = {.rank = 0, .nranks = 1, .lock = PTHREAD_MUTEX_INITIALIZER};
 
 int mpi_frame_start(int rank, int nranks, double timeout_s, bool rank0_serves, sp_err *err)
@@ -412,7 +424,7 @@ int mpi_frame_plan(const block_plan **plan, sp_err *err)
 {
     if (g.rank == 0) {
         if (g.ahead)
-            *plan = &g.plan; /* made before the frame: mpi_frame_prepare */
+            *plan = &g.ahead_cur->plan; /* made before the frame: mpi_frame_prepare */
         send_plan(*plan);
         return 0;
     }
@@ -630,37 +642,45 @@ int mpi_frame_prepare(render_context *ctx, const volume *v, const render_params 
         memcpy(key.clip_n, clip.n, sizeof key.clip_n);
         key.clip_d = clip.d;
     }
-    if (g.range_id != v->id) {
-        g.range_id = v->id;
-        memset(g.range_ok, 0, sizeof g.range_ok);
+    /* a plan kept for this key, else the least recently used slot; a kept
+     * plan of the same volume and level knows the coarse copy's range */
+    ahead_plan *e = NULL, *lru = &g.ahead_keep[0];
+    const ahead_plan *ranged = NULL;
+    for (int i = 0; i < AHEAD_KEEP; i++) {
+        ahead_plan *a = &g.ahead_keep[i];
+        if (a->ok && memcmp(&a->key, &key, sizeof key) == 0)
+            e = a;
+        if (a->ok && a->key.cls.grid.vol_id == key.cls.grid.vol_id && a->key.level == level)
+            ranged = a;
+        if (!a->ok || (lru->ok && a->last_use < lru->last_use))
+            lru = a;
     }
     int rc;
-    if (!g.ahead_ok || memcmp(&key, &g.akey, sizeof key) != 0) {
-        g.ahead_ok = 0;
+    if (!e) {
+        e = lru;
+        e->ok = 0;
         count_request rq = {.magic = COUNT_MAGIC, .level = level, .axis = axis,
-                            .clip_on = clip.on, .need_range = level > 0 && !g.range_ok[level],
+                            .clip_on = clip.on, .need_range = level > 0 && !ranged,
                             .n = {n[0], n[1], n[2]},
-                            .lod_min = level ? g.range_min[level] : v->min,
-                            .lod_max = level ? g.range_max[level] : v->max,
+                            .lod_min = level == 0 ? v->min : ranged ? ranged->lod_min : 0,
+                            .lod_max = level == 0 ? v->max : ranged ? ranged->lod_max : 0,
                             .clip_n = {clip.n[0], clip.n[1], clip.n[2]}, .clip_d = clip.d};
         const own_part own = {.ctx = ctx, .p = p, .rv = h->rv};
-        if ((rc = count_parts(&rq, &own, &g.ahead_vc, err)))
+        if ((rc = count_parts(&rq, &own, &e->vc, err)) ||
+            (rc = assign_plan(&e->plan, &e->vc, mode, P, (int)want, err)))
             return rc;
-        if (level > 0) {
-            g.range_ok[level] = 1;
-            g.range_min[level] = rq.lod_min;
-            g.range_max[level] = rq.lod_max;
-        }
-        if ((rc = assign_plan(&g.plan, &g.ahead_vc, mode, P, (int)want, err)))
-            return rc;
-        g.akey = key;
-        g.ahead_ok = 1;
+        e->key = key;
+        e->lod_min = rq.lod_min;
+        e->lod_max = rq.lod_max;
+        e->ok = 1;
     }
+    e->last_use = ++g.ahead_clock;
     g.level = level;
-    g.lod_min = level ? g.range_min[level] : v->min;
-    g.lod_max = level ? g.range_max[level] : v->max;
-    if ((rc = mpi_data_frame_volume(h->rv, &g.plan, level, 0, g.nranks, g.first, slab, err)))
+    g.lod_min = e->lod_min;
+    g.lod_max = e->lod_max;
+    if ((rc = mpi_data_frame_volume(h->rv, &e->plan, level, 0, g.nranks, g.first, slab, err)))
         return rc;
+    g.ahead_cur = e;
     g.ahead = 1;
     return 0;
 }
@@ -817,7 +837,11 @@ int mpi_frame_stop(void)
     }
     g.cur = NULL;
     assign_plan_free(&g.plan);
-    voxel_counts_free(&g.ahead_vc);
+    for (int i = 0; i < AHEAD_KEEP; i++) {
+        voxel_counts_free(&g.ahead_keep[i].vc);
+        assign_plan_free(&g.ahead_keep[i].plan);
+        g.ahead_keep[i].ok = 0;
+    }
     mpi_data_close_files();
     return 0;
 }
