@@ -434,3 +434,41 @@ def test_rank0_holds_only_its_slabs():
                                                   enumerate(zip(got, w)) if a != b])
     finally:
         shutil.rmtree(root, ignore_errors=True)
+
+
+def test_animate_under_mpi_equals_the_threaded_daemon():
+    """ANIMATE through a time series under --mpi (rank 0 holding headers:
+    each step's statistics are summed from the ranks' home slabs, and the
+    steps read ahead are introduced to the ranks while frames render):
+    every frame equals the threaded daemon's, forwards and backwards, and
+    so do RANGE ALL and HISTOGRAM ALL (read whole on rank 0) afterwards."""
+    _need_mpirun()
+    from harness import tool
+    root = tempfile.mkdtemp(prefix="splatd-mpi-animate-")
+    try:
+        subprocess.run([tool("gen_series"), os.path.join(root, "series.nc"), "12", "40"],
+                       check=True)
+        setup = ["OPEN series.nc", "SIZE 96 80", "VIEW 30 25", "WORKERS 3 1"]
+
+        def run(c):
+            for line in setup:
+                c.ok(line)
+            out = []
+            for a in ("ANIMATE 0 11 1", "ANIMATE 10 1 3"):
+                data, st = c.ok(a)
+                out.append(([d[2] for d in data if isinstance(d, tuple)], st.split()[0]))
+            out.append(c.ok("RANGE ALL")[1])
+            out.append(c.ok("HISTOGRAM ALL 8"))
+            out.append(c.ok("RANGE")[1])
+            return out
+
+        with Server(args=["--threads", "2"], data_root=root) as s:
+            want = run(s.client())
+        for np in (2, 3):
+            with MpiServer(np, args=["--threads", "1"], data_root=root) as s:
+                got = run(s.client())
+                assert len(got[0][0]) == 12 and len(got[1][0]) == 4, (np, got[0][1], got[1][1])
+                for k, (g, w) in enumerate(zip(got, want)):
+                    assert g == w, (np, k)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
