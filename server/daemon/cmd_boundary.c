@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "server/daemon/args.h"
+#include "server/parallel/mpi_frame.h"
 #include "server/render/boundary.h"
 #include "server/daemon/commands.h"
 #include "server/daemon/jobs.h"
@@ -31,12 +32,19 @@ typedef struct boundary_job {
 static void boundary_run(job *j)
 {
     boundary_job *bj = (boundary_job *)j;
-    /* under --mpi rank 0 may hold the header only: the voxels, here */
-    if ((bj->rc = session_voxels(&bj->c->sess, bj->c->srv->cache, &bj->vol, &bj->held,
-                                 &bj->err)))
-        return;
-    if (boundary_measure(bj->vol, bj->spacing, &j->cancelled, &bj->prof))
-        return; /* the client left */
+    /* Under --mpi rank 0 may hold the header only: the ranks measure their
+     * home slabs (docs/parallel.md, "Rank 0 holds only its slabs"), or,
+     * when one cannot, the voxels are read here. */
+    int remote = !volume_has_voxels(bj->vol) && bj->c->srv->remote
+                     ? mpi_frame_boundary(bj->vol, bj->spacing, &bj->prof, &bj->err)
+                     : 1;
+    if (remote == 1) {
+        if ((bj->rc = session_voxels(&bj->c->sess, bj->c->srv->cache, &bj->vol, &bj->held,
+                                     &bj->err)))
+            return;
+        if (boundary_measure(bj->vol, bj->spacing, &j->cancelled, &bj->prof))
+            return; /* the client left */
+    }
     bj->rc = boundary_opacity(&bj->prof, bj->sigma, bj->width, AUTO_PEAK_OPACITY, &bj->res,
                               &bj->err);
 }

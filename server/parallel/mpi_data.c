@@ -611,6 +611,27 @@ int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double l
     return 0;
 }
 
+int mpi_data_home_boundary(mpi_rank_volume *rv, int nranks, int first, const double spacing[3],
+                           boundary_slice *out, int *z0, int *z1, sp_err *err)
+{
+    const volume *h;
+    int lo, hi;
+    *z0 = *z1 = 0;
+    int rc = mpi_data_home_volume(rv, nranks, first, &h, &lo, &hi, err);
+    if (rc || !h)
+        return rc;
+    const int nz = rv->hdr.nz;
+    *z0 = lo < 1 ? 1 : lo;
+    *z1 = hi > nz - 1 ? nz - 1 : hi;
+    if (*z1 <= *z0) {
+        *z0 = *z1 = 0;
+        return 0;
+    }
+    const int base = h->sub ? h->sub_slices[0] : 0;
+    boundary_measure_slices(h, spacing, rv->hdr.min, rv->hdr.max, *z0 - base, *z1 - base, out);
+    return 0;
+}
+
 void mpi_data_set_range(mpi_rank_volume *rv, float min, float max)
 {
     rv->hdr.min = min;

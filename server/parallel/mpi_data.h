@@ -31,6 +31,7 @@
 
 #include "server/data/volume.h"
 #include "server/parallel/assign.h"
+#include "server/render/boundary.h"
 #include "shared/error.h"
 
 /* The plan message: the plan's blocks and workers, and the frame's level
@@ -105,6 +106,12 @@ int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min,
 int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double lo, double hi,
                             long bins,
                             uint64_t *count, sp_err *err);
+/* OPACITY AUTO's sums (boundary.h) of the slices z of the whole this rank
+ * owns with 1 <= z < nz - 1, [*z0, *z1), into out[0 .. *z1 - *z0) (room
+ * for its home slices), from its home slab (the ghosts give the
+ * neighbours).  Errors: the home slab's read. */
+int mpi_data_home_boundary(mpi_rank_volume *rv, int nranks, int first, const double spacing[3],
+                           boundary_slice *out, int *z0, int *z1, sp_err *err);
 /* The whole's range, summed from the home slabs after the header came
  * (mpi_frame_volume_stats): the header's and the slabs' held (their
  * classifications' colour and opacity scale). */

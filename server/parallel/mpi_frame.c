@@ -41,7 +41,7 @@
 #define COUNT_CHUNK ((size_t)1 << 20) /* entries per MPI_Ireduce of the counts */
 #define CHUNK_BYTES ((size_t)1 << 30) /* MPI counts are int */
 
-enum { ORDER_QUIT = 0, ORDER_FRAME = 1, ORDER_STATS = 2, ORDER_HIST = 3 };
+enum { ORDER_QUIT = 0, ORDER_FRAME = 1, ORDER_STATS = 2, ORDER_HIST = 3, ORDER_BOUNDARY = 4 };
 
 /* HISTOGRAM's bins, summed from the home slabs (mpi_frame_histogram). */
 typedef struct hist_request {
@@ -1090,6 +1090,105 @@ int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint
     return rc;
 }
 
+/* The slices [z0, z1) of OPACITY AUTO's sums that rank r measures (its
+ * home slices inside 1 .. nz - 2): every rank computes every rank's. */
+static void boundary_slices_of(int nz, int r, int *z0, int *z1)
+{
+    int lo, hi;
+    mpi_data_home_range(nz, r, g.nranks, g.first, &lo, &hi);
+    *z0 = lo < 1 ? 1 : lo;
+    *z1 = hi > nz - 1 ? nz - 1 : hi;
+    if (*z1 <= *z0)
+        *z0 = *z1 = 0;
+}
+
+/* Every rank's OPACITY AUTO sums of its slices, gathered on rank 0 into
+ * all[0 .. nz - 2) in z order (slice z at all[z - 1]); a rank that could
+ * not adds to the failures summed on rank 0 (*failed).  false when a rank
+ * was lost. */
+static bool gather_boundary(held *h, int nz, const double spacing[3], boundary_slice *all,
+                            int *failed)
+{
+    int z0, z1;
+    boundary_slices_of(nz, g.rank, &z0, &z1);
+    const size_t mine = (size_t)(z1 - z0);
+    boundary_slice *part = calloc(mine ? mine : 1, sizeof *part);
+    int bad = 0, gz0, gz1;
+    sp_err err = {0};
+    if (!part || !h->rv ||
+        mpi_data_home_boundary(h->rv, g.nranks, g.first, spacing, part, &gz0, &gz1, &err) ||
+        gz0 != z0 || gz1 != z1) {
+        log_msg(LOG_INFO, "MPI rank %d: OPACITY AUTO's sums of its home slab: %s", g.rank,
+                err.text[0] ? err.text : "no volume or no memory");
+        bad = 1;
+    }
+    /* whether any rank failed, first: then nobody gathers (rank 0 reads
+     * the whole instead) */
+    MPI_Request rq;
+    int sum = 0;
+    MPI_Iallreduce(&bad, &sum, 1, MPI_INT, MPI_SUM, MPI_COMM_WORLD, &rq);
+    bool ok = mpi_watch_wait(&rq, "OPACITY AUTO's sums");
+    *failed = sum;
+    if (ok && sum == 0) {
+        int counts[RENDER_MAX_RANKS], displs[RENDER_MAX_RANKS];
+        for (int r = 0; r < g.nranks; r++) {
+            int a, b;
+            boundary_slices_of(nz, r, &a, &b);
+            counts[r] = (b - a) * (int)sizeof(boundary_slice);
+            displs[r] = (a > 0 ? a - 1 : 0) * (int)sizeof(boundary_slice);
+        }
+        MPI_Igatherv(part, counts[g.rank], MPI_BYTE, all, counts, displs, MPI_BYTE, 0,
+                     MPI_COMM_WORLD, &rq);
+        ok = mpi_watch_wait(&rq, "OPACITY AUTO's sums");
+    }
+    free(part);
+    return ok;
+}
+
+/* Ranks > 0: rank 0 asks for OPACITY AUTO's sums (mpi_frame_boundary). */
+static void serve_boundary(const order *o)
+{
+    held *h = serve_slot(o);
+    double spacing[3];
+    int32_t nz = 0;
+    bcast_bytes(spacing, sizeof spacing);
+    bcast_bytes(&nz, sizeof nz);
+    int failed;
+    (void)gather_boundary(h, nz, spacing, NULL, &failed); /* a lost rank 0 ends this process */
+}
+
+int mpi_frame_boundary(const volume *hdr, const double spacing[3], boundary_profile *out,
+                       sp_err *err)
+{
+    (void)err;
+    if (!mpi_frame_on() || hdr->nz < 3)
+        return 1;
+    boundary_slice *all = calloc((size_t)(hdr->nz - 2), sizeof *all);
+    if (!all)
+        return 1;
+    pthread_mutex_lock(&g.lock);
+    if (mpi_watch_lost(NULL)) {
+        pthread_mutex_unlock(&g.lock);
+        free(all);
+        return 1; /* rank 0 alone goes on: the whole, here */
+    }
+    int hit, unread = 0, failed = 0;
+    bool self_unread = false;
+    held *h = rank0_slot(hdr, &hit);
+    order o = {ORDER_BOUNDARY, !hit, hdr->id};
+    int32_t nz = hdr->nz;
+    double sp[3] = {spacing[0], spacing[1], spacing[2]};
+    bool ok = send_order(&o) && (hit || introduce_volume(hdr, h, &unread, &self_unread)) &&
+              bcast_bytes(sp, sizeof sp) && bcast_bytes(&nz, sizeof nz) &&
+              gather_boundary(h, hdr->nz, sp, all, &failed);
+    pthread_mutex_unlock(&g.lock);
+    int rc = ok && !failed ? 0 : 1; /* lost or failed: the whole, here */
+    if (!rc)
+        boundary_profile_sum(all, hdr->nz - 2, hdr->min, hdr->max, out);
+    free(all);
+    return rc;
+}
+
 /* Ranks > 0: rank 0 loads a header (mpi_frame_volume_stats). */
 static void serve_stats(const order *o)
 {
@@ -1175,6 +1274,10 @@ int mpi_frame_serve(render_context *ctx, const char *data_root)
         }
         if (o.cmd == ORDER_HIST) {
             serve_hist(&o);
+            continue;
+        }
+        if (o.cmd == ORDER_BOUNDARY) {
+            serve_boundary(&o);
             continue;
         }
         render_params p;
@@ -1356,6 +1459,16 @@ void mpi_frame_rank0_setup(const char *data_root, render_context *ctx)
 {
     (void)data_root;
     (void)ctx;
+}
+
+int mpi_frame_boundary(const volume *hdr, const double spacing[3], boundary_profile *out,
+                       sp_err *err)
+{
+    (void)hdr;
+    (void)spacing;
+    (void)out;
+    (void)err;
+    return 1;
 }
 
 int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,

@@ -41,6 +41,7 @@
 #include "server/parallel/assign.h"
 #include "server/parallel/mpi_watch.h"
 #include "server/parallel/transport.h"
+#include "server/render/boundary.h"
 #include "server/render/render.h"
 #include "shared/error.h"
 
@@ -121,6 +122,13 @@ int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err);
  * rank could not or was lost (rank 0 then bins the whole itself). */
 int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
                         sp_err *err);
+/* Rank 0, OPACITY AUTO of a header-only volume: the ranks measure the
+ * slices of their home slabs (boundary_measure_slices), rank 0 gathers
+ * them (MPI_Gatherv) and sums them in z order into out: the profile
+ * boundary_measure gives of the whole, to the last bit.  0; 1 when a rank
+ * could not or was lost (rank 0 then measures the whole itself). */
+int mpi_frame_boundary(const volume *hdr, const double spacing[3], boundary_profile *out,
+                       sp_err *err);
 /* Rank 0: where it opens files for its own slabs, and the context whose
  * classifications of them are forgotten with them (NULL: none, once the
  * context is freed). */

@@ -4,28 +4,25 @@
 #include "server/render/boundary.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 /* Fraction of the largest mean gradient below which a value bin has no
  * boundary to position: p = -sigma^2 h/g divides by g. */
 #define GRADIENT_FLOOR 0.05
 
-int boundary_measure(const volume *v, const double spacing[3], const atomic_bool *cancel,
-                     boundary_profile *out)
+void boundary_measure_slices(const volume *v, const double spacing[3], double lo, double hi,
+                             int z0, int z1, boundary_slice *out)
 {
-    memset(out, 0, sizeof *out);
-    out->lo = v->min;
-    out->hi = v->max;
-    double sum_g[BOUNDARY_BINS] = {0}, sum_h[BOUNDARY_BINS] = {0};
-    const int nx = v->nx, ny = v->ny, nz = v->nz;
+    const int nx = v->nx, ny = v->ny;
     double smin = fmin(spacing[0], fmin(spacing[1], spacing[2]));
     const double s[3] = {spacing[0] / smin, spacing[1] / smin, spacing[2] / smin};
-    const double width = (out->hi - out->lo) / BOUNDARY_BINS;
+    const double width = (hi - lo) / BOUNDARY_BINS;
     const ptrdiff_t dx = 1, dy = nx, dz = (ptrdiff_t)nx * ny;
     const ptrdiff_t step[3] = {dx, dy, dz};
-    for (int z = 1; z < nz - 1; z++) {
-        if (cancel && atomic_load(cancel))
-            return 1;
+    for (int z = z0; z < z1; z++) {
+        boundary_slice *sl = &out[z - z0];
+        memset(sl, 0, sizeof *sl);
         for (int y = 1; y < ny - 1; y++) {
             for (int x = 1; x < nx - 1; x++) {
                 ptrdiff_t i = x + dy * y + dz * z;
@@ -59,22 +56,63 @@ int boundary_measure(const volume *v, const double spacing[3], const atomic_bool
                             h += grad[a] * hess[a][b] * grad[b];
                     h /= g2;
                 }
-                long bin = width > 0 ? (long)((f[0] - out->lo) / width) : 0;
+                long bin = width > 0 ? (long)((f[0] - lo) / width) : 0;
                 if (bin >= BOUNDARY_BINS)
                     bin = BOUNDARY_BINS - 1;
                 if (bin < 0)
                     bin = 0;
-                sum_g[bin] += sqrt(g2);
-                sum_h[bin] += h;
-                out->count[bin]++;
+                sl->g[bin] += sqrt(g2);
+                sl->h[bin] += h;
+                sl->count[bin] += 1;
             }
         }
     }
-    for (int b = 0; b < BOUNDARY_BINS; b++)
-        if (out->count[b]) {
-            out->g[b] = sum_g[b] / (double)out->count[b];
-            out->h[b] = sum_h[b] / (double)out->count[b];
+}
+
+void boundary_profile_sum(const boundary_slice *slices, int n, double lo, double hi,
+                          boundary_profile *out)
+{
+    memset(out, 0, sizeof *out);
+    out->lo = lo;
+    out->hi = hi;
+    double sum_g[BOUNDARY_BINS] = {0}, sum_h[BOUNDARY_BINS] = {0}, count[BOUNDARY_BINS] = {0};
+    for (int k = 0; k < n; k++)
+        for (int b = 0; b < BOUNDARY_BINS; b++) {
+            sum_g[b] += slices[k].g[b];
+            sum_h[b] += slices[k].h[b];
+            count[b] += slices[k].count[b];
         }
+    for (int b = 0; b < BOUNDARY_BINS; b++) {
+        out->count[b] = (size_t)count[b];
+        if (out->count[b]) {
+            out->g[b] = sum_g[b] / count[b];
+            out->h[b] = sum_h[b] / count[b];
+        }
+    }
+}
+
+int boundary_measure(const volume *v, const double spacing[3], const atomic_bool *cancel,
+                     boundary_profile *out)
+{
+    /* slice by slice, then the slices in z order: the same sums whoever
+     * measures which slices (an MPI rank its own: docs/parallel.md) */
+    const int n = v->nz > 2 ? v->nz - 2 : 0;
+    boundary_slice *sl = calloc(n > 0 ? (size_t)n : 1, sizeof *sl);
+    if (!sl) {
+        memset(out, 0, sizeof *out);
+        out->lo = v->min;
+        out->hi = v->max;
+        return 0; /* no memory: no profile (boundary_opacity says no gradient) */
+    }
+    for (int z = 1; z < v->nz - 1; z++) {
+        if (cancel && atomic_load(cancel)) {
+            free(sl);
+            return 1;
+        }
+        boundary_measure_slices(v, spacing, v->min, v->max, z, z + 1, &sl[z - 1]);
+    }
+    boundary_profile_sum(sl, n, v->min, v->max, out);
+    free(sl);
     return 0;
 }
 

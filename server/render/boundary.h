@@ -48,6 +48,24 @@ typedef struct boundary_result {
     tf_alpha_point alpha[TF_MAX_POINTS];
 } boundary_result;
 
+/* One z slice's sums of the measurement, per value bin (counts as doubles:
+ * they travel with the sums). */
+typedef struct boundary_slice {
+    double g[BOUNDARY_BINS], h[BOUNDARY_BINS], count[BOUNDARY_BINS];
+} boundary_slice;
+
+/* The sums of slices z0 .. z1 - 1 of v (1 <= z0, z1 <= nz - 1: every voxel
+ * measured has its neighbours in v) into out[0 .. z1 - z0), binned over
+ * [lo, hi] (the whole volume's range); as boundary_measure, which is
+ * these over the whole then boundary_profile_sum, so that slices measured
+ * apart (an MPI rank's home slab: docs/parallel.md) and summed in z order
+ * give the same profile to the last bit. */
+void boundary_measure_slices(const volume *v, const double spacing[3], double lo, double hi,
+                             int z0, int z1, boundary_slice *out);
+/* The profile of n slices' sums, added in their order. */
+void boundary_profile_sum(const boundary_slice *slices, int n, double lo, double hi,
+                          boundary_profile *out);
+
 /* Measures g(v) and h(v) over the voxels whose 3x3x3 neighbourhood is all
  * valid, with central differences at the given spacing (scaled so that the
  * smallest is 1).  Returns 0, or 1 when *cancel became true (checked every

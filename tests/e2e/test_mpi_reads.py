@@ -392,10 +392,11 @@ def test_rank0_holds_only_its_slabs():
     """Under --mpi rank 0 loads a variable's header only: its range and
     counts are summed from the ranks' home slabs (exactly the whole's,
     fill values, NaN and valid_range included), its SPLAT frames render its
-    own slabs, HISTOGRAM sums the ranks' bins of their home slabs, and it
-    holds about 1/N of the volume, not the whole; the commands that read
-    voxels on rank 0 (PROBE, OPACITY AUTO, SLICE) read the whole there
-    when asked; all answer as the threaded daemon does."""
+    own slabs, HISTOGRAM sums the ranks' bins of their home slabs,
+    OPACITY AUTO their measured slices, and it holds about 1/N of the
+    volume, not the whole; the commands that read voxels on rank 0 (PROBE,
+    SLICE) read the whole there when asked; all answer as the threaded
+    daemon does."""
     _need_mpirun()
     root = _holes_root()
     try:
@@ -428,6 +429,9 @@ def test_rank0_holds_only_its_slabs():
                     # HISTOGRAM: the ranks bin their home slabs, the bins
                     # are summed; still no whole on rank 0
                     assert c.ok("HISTOGRAM 16") == w[len(setup) + 2], (np, setup)
+                    # OPACITY AUTO: the ranks measure their home slabs and
+                    # rank 0 sums the slices in z order (the same bits)
+                    assert c.cmd("OPACITY AUTO") == w[len(setup) + 5], (np, setup)
                     assert int(_stats(c)["cache_bytes"]) <= cached, (np, setup)
                     got = _lean_answers(c, setup)
                     assert got == w, (np, setup, [i for i, (a, b) in
