@@ -13,6 +13,7 @@
 #include "server/daemon/commands.h"
 #include "server/daemon/jobs.h"
 #include "server/data/series.h"
+#include "server/parallel/mpi_frame.h"
 #include "shared/timing.h"
 
 /* The series cache keeps as many bins as HISTOGRAM ALL may ask for. */
@@ -82,6 +83,10 @@ static void values_drop(series_job *sj)
  * series has more distinct values than it keeps. */
 static void values_add(series_job *sj, const volume *v)
 {
+    if (!volume_has_voxels(v)) {
+        values_drop(sj); /* a header: the binning pass asks the ranks */
+        return;
+    }
     size_t n = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
     for (size_t i = 0; i < n && sj->vkey; i++) {
         if (!v->valid[i])
@@ -120,6 +125,29 @@ static void values_put(series_job *sj, series_cache *sc)
     series_put_values(sc, sj->key, sj->vkey, sj->vcount, n);
 }
 
+/* A header's bins (under --mpi): the ranks', added to the series' counts;
+ * when a rank cannot, step t's voxels read here. */
+static int step_bins_remote(series_job *sj, const volume *hdr, size_t t)
+{
+    uint64_t *sum = calloc((size_t)sj->bins, sizeof *sum);
+    int rc = sum ? mpi_frame_histogram(hdr, sj->range.min, sj->range.max, sj->bins, sum, &sj->err)
+                 : 1;
+    for (int b = 0; rc == 0 && b < sj->bins; b++)
+        sj->count[b] += (size_t)sum[b];
+    free(sum);
+    if (rc != 1)
+        return rc;
+    ds_selection here = sj->sel;
+    here.voxels_here = true;
+    volume *v = NULL;
+    vcache *cache = sj->c->srv->cache;
+    if ((rc = dataset_load_sel(sj->ds, sj->var, t, &here, cache, &v, &sj->err)))
+        return rc;
+    histogram_add(v, sj->range.min, sj->range.max, sj->bins, sj->count);
+    vcache_release(cache, v);
+    return 0;
+}
+
 /* Reads every step; per step either accumulates the range (and the table
  * of values) or bins the values.  The binning pass goes backwards: the
  * steps the range pass read last are the ones still in the cache.
@@ -147,8 +175,11 @@ static int for_each_step(series_job *sj, bool histogram)
             sj->range.nvalid += v->nvalid;
             sj->range.nmissing += v->nmissing;
             sj->range.nt++;
-        } else {
+        } else if (volume_has_voxels(v)) {
             histogram_add(v, sj->range.min, sj->range.max, sj->bins, sj->count);
+        } else if ((rc = step_bins_remote(sj, v, t))) {
+            vcache_release(cache, v);
+            return rc;
         }
         vcache_release(cache, v);
         atomic_fetch_add(&sj->steps_done, 1);
@@ -256,9 +287,9 @@ int cmd_series(conn *c, const char *cmd, int bins, sp_err *err)
         return sp_fail(err, SP_INTERNAL, "out of memory");
     sj->nt = v->time_pos >= 0 ? s->ds->nt : 1;
     session_selection(s, &sj->sel);
-    /* every step's values (the value table, the bins) are read here, also
-     * under --mpi, where a step is otherwise a header (session_voxels) */
-    sj->sel.voxels_here = true;
+    /* Under --mpi (docs/parallel.md, "Rank 0 holds only its slabs") each
+     * step is a header whose statistics the ranks sum, and its bins are
+     * the ranks' (mpi_frame_histogram); there is no table of values then. */
     series_key(s, &sj->sel, sj->key, sizeof sj->key);
     sj->bins = bins;
     sj->have_range = series_get_range(c->srv->series, sj->key, &sj->range);

@@ -445,7 +445,8 @@ def test_animate_under_mpi_equals_the_threaded_daemon():
     each step's statistics are summed from the ranks' home slabs, and the
     steps read ahead are introduced to the ranks while frames render):
     every frame equals the threaded daemon's, forwards and backwards, and
-    so do RANGE ALL and HISTOGRAM ALL (read whole on rank 0) afterwards."""
+    so do RANGE ALL and HISTOGRAM ALL afterwards (each step's statistics
+    and bins summed from the ranks, no step read whole on rank 0)."""
     _need_mpirun()
     from harness import tool
     root = tempfile.mkdtemp(prefix="splatd-mpi-animate-")
@@ -454,23 +455,30 @@ def test_animate_under_mpi_equals_the_threaded_daemon():
                        check=True)
         setup = ["OPEN series.nc", "SIZE 96 80", "VIEW 30 25", "WORKERS 3 1"]
 
-        def run(c):
+        def run(c, mpi=False):
             for line in setup:
                 c.ok(line)
             out = []
             for a in ("ANIMATE 0 11 1", "ANIMATE 10 1 3"):
                 data, st = c.ok(a)
                 out.append(([d[2] for d in data if isinstance(d, tuple)], st.split()[0]))
+            cached = int(_stats(c)["cache_bytes"])
             out.append(c.ok("RANGE ALL")[1])
-            out.append(c.ok("HISTOGRAM ALL 8"))
+            # the bins (PROGRESS lines come only from a pass that reads)
+            data, st = c.ok("HISTOGRAM ALL 8")
+            out.append(([l for l in data if l.startswith("BIN ")], st))
             out.append(c.ok("RANGE")[1])
+            if mpi:
+                # every step's statistics and bins came from the ranks:
+                # no step was read whole on rank 0
+                assert int(_stats(c)["cache_bytes"]) <= cached, (cached, _stats(c))
             return out
 
         with Server(args=["--threads", "2"], data_root=root) as s:
             want = run(s.client())
         for np in (2, 3):
             with MpiServer(np, args=["--threads", "1"], data_root=root) as s:
-                got = run(s.client())
+                got = run(s.client(), mpi=True)
                 assert len(got[0][0]) == 12 and len(got[1][0]) == 4, (np, got[0][1], got[1][1])
                 for k, (g, w) in enumerate(zip(got, want)):
                     assert g == w, (np, k)
