@@ -286,8 +286,8 @@ int cmd_animate(conn *c, int argc, char **argv, sp_err *err)
     a->rp = s->rp;
     session_selection(s, &a->sel);
     /* frames the MPI ranks cannot render from their slabs read each step
-     * whole here (session_frame_needs_voxels) */
-    a->sel.voxels_here = session_frame_needs_voxels(&s->rp);
+     * whole here (render_needs_voxels) */
+    a->sel.voxels_here = render_needs_voxels(&s->rp);
     a->next_t = a->t0;
     a->start_ms = now_ms();
     s->anim = a;

@@ -885,13 +885,8 @@ static void hist_run(job *j)
      * home slabs (docs/parallel.md, "Rank 0 holds only its slabs"), or,
      * when one cannot, the voxels are read here. */
     if (!volume_has_voxels(hj->vol) && hj->c->srv->remote) {
-        uint64_t *sum = calloc((size_t)hj->bins, sizeof *sum);
-        int rc = sum ? mpi_frame_histogram(hj->vol, hj->vol->min, hj->vol->max, hj->bins, sum,
-                                           &hj->err)
-                     : 1;
-        for (long b = 0; rc == 0 && b < hj->bins; b++)
-            hj->count[b] = (size_t)sum[b];
-        free(sum);
+        int rc = mpi_frame_histogram(hj->vol, hj->vol->min, hj->vol->max, hj->bins, hj->count,
+                                     &hj->err);
         if (rc != 1) {
             hj->rc = rc;
             return;

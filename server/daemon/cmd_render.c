@@ -260,7 +260,7 @@ static void render_run(job *j)
     server *srv = rj->c->srv;
     /* Under --mpi rank 0 may hold the header only: a PROBE, a SLICE frame
      * or a cut face reads the voxels here (SPLAT frames, the ranks'). */
-    if ((rj->kind == JOB_PROBE || session_frame_needs_voxels(&rj->rp)) &&
+    if ((rj->kind == JOB_PROBE || render_needs_voxels(&rj->rp)) &&
         (rj->rc = session_voxels(&rj->c->sess, srv->cache, &rj->vol, &rj->held, &rj->err)))
         return;
     if (rj->kind == JOB_PROBE) {

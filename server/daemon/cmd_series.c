@@ -129,12 +129,7 @@ static void values_put(series_job *sj, series_cache *sc)
  * when a rank cannot, step t's voxels read here. */
 static int step_bins_remote(series_job *sj, const volume *hdr, size_t t)
 {
-    uint64_t *sum = calloc((size_t)sj->bins, sizeof *sum);
-    int rc = sum ? mpi_frame_histogram(hdr, sj->range.min, sj->range.max, sj->bins, sum, &sj->err)
-                 : 1;
-    for (int b = 0; rc == 0 && b < sj->bins; b++)
-        sj->count[b] += (size_t)sum[b];
-    free(sum);
+    int rc = mpi_frame_histogram(hdr, sj->range.min, sj->range.max, sj->bins, sj->count, &sj->err);
     if (rc != 1)
         return rc;
     ds_selection here = sj->sel;

@@ -62,11 +62,6 @@ int session_voxels(const session *s, vcache *cache, const volume **out, volume *
     return 0;
 }
 
-bool session_frame_needs_voxels(const render_params *rp)
-{
-    return rp->method.renderer != RENDERER_SPLAT || (rp->clip.on && rp->clip.ramp_on);
-}
-
 frame_format session_frame_format(session *s)
 {
     return (frame_format){.pixfmt = s->pixfmt,

@@ -71,9 +71,6 @@ void session_selection(const session *s, ds_selection *sel);
  * to vcache_release afterwards (NULL: nothing).  Errors: the load's. */
 int session_voxels(const session *s, struct vcache *cache, const volume **out, volume **held,
                    sp_err *err);
-/* A frame with these parameters reads the voxels on rank 0 (SLICE, the
- * clip's cut face): it cannot be rendered from the ranks' slabs alone. */
-bool session_frame_needs_voxels(const render_params *rp);
 /* The format the session's frames go out in (FORMAT), with its delta
  * reference: what a RENDER or ANIMATE job encodes with. */
 frame_format session_frame_format(session *s);

@@ -566,6 +566,12 @@ int mpi_data_home_volume(mpi_rank_volume *rv, int nranks, int first, const volum
     return 0;
 }
 
+/* The whole's slice a home slab (or the whole) starts at. */
+static int first_slice(const volume *h)
+{
+    return h->sub ? h->sub_slices[0] : 0;
+}
+
 int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min, double *max,
                         uint64_t *nvalid, uint64_t *nmissing, sp_err *err)
 {
@@ -578,7 +584,7 @@ int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min,
     if (rc || !h)
         return rc;
     /* the owned slices only: the ghosts are the neighbours' */
-    const int z0 = h->sub ? h->sub_slices[0] : 0;
+    const int z0 = first_slice(h);
     const size_t sheet = (size_t)h->nx * (size_t)h->ny;
     const size_t i0 = (size_t)(lo - z0) * sheet, i1 = (size_t)(hi - z0) * sheet;
     for (size_t i = i0; i < i1; i++) {
@@ -594,15 +600,14 @@ int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min,
 }
 
 int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double lo, double hi,
-                            long bins,
-                            uint64_t *count, sp_err *err)
+                            long bins, uint64_t *count, sp_err *err)
 {
     const volume *h;
     int zlo, zhi;
     int rc = mpi_data_home_volume(rv, nranks, first, &h, &zlo, &zhi, err);
     if (rc || !h)
         return rc;
-    const int z0 = h->sub ? h->sub_slices[0] : 0;
+    const int z0 = first_slice(h);
     const size_t sheet = (size_t)h->nx * (size_t)h->ny;
     const double width = (hi - lo) / (double)bins;
     for (size_t i = (size_t)(zlo - z0) * sheet; i < (size_t)(zhi - z0) * sheet; i++)
@@ -611,24 +616,27 @@ int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double l
     return 0;
 }
 
-int mpi_data_home_boundary(mpi_rank_volume *rv, int nranks, int first, const double spacing[3],
-                           boundary_slice *out, int *z0, int *z1, sp_err *err)
+void mpi_data_boundary_slices(int nz, int rank, int nranks, int first, int *z0, int *z1)
 {
-    const volume *h;
     int lo, hi;
-    *z0 = *z1 = 0;
-    int rc = mpi_data_home_volume(rv, nranks, first, &h, &lo, &hi, err);
-    if (rc || !h)
-        return rc;
-    const int nz = rv->hdr.nz;
+    mpi_data_home_range(nz, rank, nranks, first, &lo, &hi);
     *z0 = lo < 1 ? 1 : lo;
     *z1 = hi > nz - 1 ? nz - 1 : hi;
-    if (*z1 <= *z0) {
+    if (*z1 <= *z0)
         *z0 = *z1 = 0;
-        return 0;
-    }
-    const int base = h->sub ? h->sub_slices[0] : 0;
-    boundary_measure_slices(h, spacing, rv->hdr.min, rv->hdr.max, *z0 - base, *z1 - base, out);
+}
+
+int mpi_data_home_boundary(mpi_rank_volume *rv, int nranks, int first, const double spacing[3],
+                           boundary_slice *out, sp_err *err)
+{
+    const volume *h;
+    int lo, hi, z0, z1;
+    int rc = mpi_data_home_volume(rv, nranks, first, &h, &lo, &hi, err);
+    mpi_data_boundary_slices(rv->hdr.nz, rv->rank, nranks, first, &z0, &z1);
+    if (rc || !h || z1 <= z0)
+        return rc;
+    const int base = first_slice(h);
+    boundary_measure_slices(h, spacing, rv->hdr.min, rv->hdr.max, z0 - base, z1 - base, out);
     return 0;
 }
 

@@ -106,12 +106,14 @@ int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min,
 int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double lo, double hi,
                             long bins,
                             uint64_t *count, sp_err *err);
-/* OPACITY AUTO's sums (boundary.h) of the slices z of the whole this rank
- * owns with 1 <= z < nz - 1, [*z0, *z1), into out[0 .. *z1 - *z0) (room
- * for its home slices), from its home slab (the ghosts give the
+/* The slices [z0, z1) of the whole whose OPACITY AUTO sums rank `rank`
+ * measures: its home slices with 1 <= z < nz - 1 (0 0: none). */
+void mpi_data_boundary_slices(int nz, int rank, int nranks, int first, int *z0, int *z1);
+/* OPACITY AUTO's sums (boundary.h) of those slices of this rank into
+ * out[0 .. z1 - z0), from its home slab (the ghosts give the
  * neighbours).  Errors: the home slab's read. */
 int mpi_data_home_boundary(mpi_rank_volume *rv, int nranks, int first, const double spacing[3],
-                           boundary_slice *out, int *z0, int *z1, sp_err *err);
+                           boundary_slice *out, sp_err *err);
 /* The whole's range, summed from the home slabs after the header came
  * (mpi_frame_volume_stats): the header's and the slabs' held (their
  * classifications' colour and opacity scale). */

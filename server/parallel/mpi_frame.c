@@ -123,6 +123,7 @@ static struct {
      * its slabs"): this frame's plan was made before it (ahead: ahead_cur,
      * one of the plans kept) */
     int ahead;
+    held *frame_held;          /* the frame's volume's slot (mpi_frame_order) */
     const ahead_plan *ahead_cur;
     ahead_plan ahead_keep[AHEAD_KEEP];
     uint64_t ahead_clock;
@@ -332,6 +333,22 @@ static held *rank0_slot(const volume *v, int *hit)
     return h;
 }
 
+/* Rank 0, the MPI lock held: the order `cmd` on volume v to every rank,
+ * v introduced to them when they do not hold it (or always: `fresh`), its
+ * slot in *h (h->rv NULL when the ranks could not take it up:
+ * introduce_volume).  false when a rank is, or was meanwhile, lost. */
+static bool order_volume(int cmd, const volume *v, bool fresh, held **h)
+{
+    if (mpi_watch_lost(NULL))
+        return false;
+    int hit, unread;
+    bool self_unread;
+    *h = rank0_slot(v, &hit);
+    hit = hit && !fresh;
+    order o = {cmd, !hit, v->id};
+    return send_order(&o) && (hit || introduce_volume(v, *h, &unread, &self_unread));
+}
+
 int mpi_frame_order(const volume *v, const render_params *p, sp_err *err)
 {
     pthread_mutex_lock(&g.lock);
@@ -359,14 +376,17 @@ int mpi_frame_order(const volume *v, const render_params *p, sp_err *err)
     g.lod_min = v->min;
     g.lod_max = v->max;
     g.cur = h->rv;
+    g.frame_held = h;
     /* rank 0 holds the whole, read once from the file (or made) */
     g.read0 = v->origin && v->origin->ok ? voxels(v) * v->origin->elem_bytes : 0;
     g.resident0 = v->bytes;
     g.n0[0] = v->nx;
     g.n0[1] = v->ny;
     g.n0[2] = v->nz;
-    if (!volume_has_voxels(v) && (unread || self_unread || !h->rv)) {
-        /* the frame fails everywhere (mpi_frame_end: no plan, a no vote) */
+    if (!volume_has_voxels(v) && !h->rv) {
+        /* introduce_volume let it go, as a rank (or rank 0) cannot read
+         * it: the frame fails everywhere (mpi_frame_end: no plan, a no
+         * vote) */
         return sp_fail(err, SP_INTERNAL,
                        "MPI rank %d cannot read %s now (its log says why); the ranks hold "
                        "this volume's voxels, so no rank can render it",
@@ -512,6 +532,40 @@ static bool count_range(int level, float *min, float *max)
     return true;
 }
 
+/* This rank's part of the counts of *rq (g.creq, its copy, set) into vp,
+ * from its home slab of rv: the coarse copy's range summed over the ranks
+ * first when the request says so (every rank takes part in that sum,
+ * whatever went wrong before: rc, which is returned; *rq's range set),
+ * then the voxels of the slices it owns.  *lost: a rank was lost in the
+ * sum. */
+static int home_part(render_context *ctx, const render_params *p, mpi_rank_volume *rv, int rc,
+                     count_request *rq, voxel_parts *vp, bool *lost, sp_err *err)
+{
+    const volume *home = NULL;
+    int lo = 0, hi = 0, l, h;
+    *lost = false;
+    if (!rc && !rv)
+        rc = sp_fail(err, SP_INTERNAL, "the volume is not held here");
+    if (!rc)
+        rc = mpi_data_home_volume(rv, g.nranks, g.first, &home, &lo, &hi, err);
+    if (rq->need_range) {
+        bool failed;
+        if (!reduce_range(rc ? NULL : home, rq->level, &failed)) {
+            *lost = true;
+            return rc;
+        }
+        if (failed && !rc)
+            rc = sp_fail(err, SP_INTERNAL, "out of memory for a coarse copy");
+        rq->lod_min = g.creq.lod_min;
+        rq->lod_max = g.creq.lod_max;
+    }
+    own_at_level(lo, hi, rq->level, &l, &h);
+    if (!rc && home)
+        rc = render_count_part(ctx, home, p, count_range, rq->level, l, h, rq->clip_on, rq->clip_n,
+                               rq->clip_d, vp, err);
+    return rc;
+}
+
 /* Rank 0's own part of the counts (count_parts): from its list of the
  * whole, or from its home slab (a header-only volume). */
 typedef struct own_part {
@@ -541,30 +595,18 @@ static int count_parts(count_request *rq, const own_part *own, voxel_counts *vc,
         }
     }
     g.creq = *rq;
-    int lo, hi, l, h;
     sp_err mine = {0};
     int own_rc = 0;
-    const volume *home = NULL;
-    if (own->list) {
-        mpi_data_home_range(g.n0[2], 0, g.nranks, g.first, &lo, &hi);
-    } else {
-        own_rc = mpi_data_home_volume(own->rv, g.nranks, g.first, &home, &lo, &hi, &mine);
-    }
-    own_at_level(lo, hi, rq->level, &l, &h);
     bool lost = false;
-    if (rq->need_range) {
-        bool failed;
-        lost = !reduce_range(own_rc ? NULL : home, rq->level, &failed);
-        if (!lost && failed && !own_rc)
-            own_rc = sp_fail(&mine, SP_INTERNAL, "out of memory for a coarse copy");
-        rq->lod_min = g.creq.lod_min;
-        rq->lod_max = g.creq.lod_max;
-    }
-    if (own->list)
+    if (own->list) {
+        /* the whole's list (rank 0 holds it; no range to sum) */
+        int lo, hi, l, h;
+        mpi_data_home_range(g.n0[2], 0, g.nranks, g.first, &lo, &hi);
+        own_at_level(lo, hi, rq->level, &l, &h);
         voxel_parts_add_list(&vp, own->list, NULL, 2, l, h, rq->clip_on, rq->clip_n, rq->clip_d);
-    else if (!lost && !own_rc && home)
-        own_rc = render_count_part(own->ctx, home, own->p, count_range, rq->level, l, h,
-                                   rq->clip_on, rq->clip_n, rq->clip_d, &vp, &mine);
+    } else {
+        own_rc = home_part(own->ctx, own->p, own->rv, 0, rq, &vp, &lost, &mine);
+    }
     g.count_ms = now_ms() - t0;
     const size_t entries = vp.ncells + vp.nrows + 1;
     if (own_rc) {
@@ -602,11 +644,8 @@ int mpi_frame_prepare(render_context *ctx, const volume *v, const render_params 
                       const volume **slab, sp_err *err)
 {
     *slab = NULL;
-    held *h = NULL;
-    for (int i = 0; i < VOL_KEEP; i++)
-        if (g.vols[i].last_use && g.vols[i].key == v->id)
-            h = &g.vols[i];
-    if (!h || !h->rv)
+    held *h = g.frame_held; /* mpi_frame_order's, for v */
+    if (!h || h->key != v->id || !h->rv)
         return sp_fail(err, SP_INTERNAL, "rank 0 holds no slabs of this volume");
     const int level = lod_level(p->method.quality, v), k = 1 << level;
     const int n[3] = {(v->nx + k - 1) / k, (v->ny + k - 1) / k, (v->nz + k - 1) / k};
@@ -702,32 +741,22 @@ static void answer_counts(render_context *ctx, const render_params *p, mpi_rank_
     sp_err err = {0};
     voxel_parts vp;
     memset(&vp, 0, sizeof vp);
-    int rc = rq.magic != COUNT_MAGIC ? sp_fail(&err, SP_BAD_REQUEST, "malformed count request")
-                                     : voxel_parts_init(&vp, rq.n, rq.axis, &err);
-    const volume *home = NULL;
-    int lo = 0, hi = 0, l, h;
-    if (!rc && !rv)
-        rc = sp_fail(&err, SP_INTERNAL, "the volume is not held here");
-    if (!rc)
-        rc = mpi_data_home_volume(rv, g.nranks, g.first, &home, &lo, &hi, &err);
-    own_at_level(lo, hi, rq.level, &l, &h);
-    if (rq.magic == COUNT_MAGIC && rq.need_range) {
-        /* every rank takes part, whatever happened above */
-        bool failed;
-        if (!reduce_range(rc ? NULL : home, rq.level, &failed)) {
-            voxel_parts_free(&vp); /* a lost rank 0 ends this process */
-            return;
-        }
-        if (failed && !rc)
-            rc = sp_fail(&err, SP_INTERNAL, "out of memory for a coarse copy");
+    if (rq.magic != COUNT_MAGIC) {
+        /* the same binary on every rank: never; nothing to take part in */
+        log_msg(LOG_INFO, "MPI rank %d: malformed count request", g.rank);
+        return;
     }
-    if (!rc && home)
-        rc = render_count_part(ctx, home, p, count_range, rq.level, l, h, rq.clip_on, rq.clip_n,
-                               rq.clip_d, &vp, &err);
+    int rc = voxel_parts_init(&vp, rq.n, rq.axis, &err);
+    bool lost;
+    rc = home_part(ctx, p, rv, rc, &rq, &vp, &lost, &err);
+    if (lost) {
+        voxel_parts_free(&vp); /* a lost rank 0 ends this process */
+        return;
+    }
     /* Every rank takes part in the sum, with zeros and a failure when it
      * could not count; its entries are known from the request (the shape
      * is set even when the memory for it was not had). */
-    size_t entries = rq.magic == COUNT_MAGIC ? vp.ncells + vp.nrows + 1 : 0;
+    size_t entries = vp.ncells + vp.nrows + 1;
     if (rc) {
         log_msg(LOG_INFO, "MPI rank %d: counting its part: %d %s", g.rank, rc, err.text);
         if (vp.data) {
@@ -736,8 +765,7 @@ static void answer_counts(render_context *ctx, const render_params *p, mpi_rank_
         }
     }
     g.count_ms = now_ms() - t0;
-    if (entries)
-        (void)reduce_counts(vp.data, entries); /* a lost rank 0 ends this process */
+    (void)reduce_counts(vp.data, entries); /* a lost rank 0 ends this process */
     voxel_parts_free(&vp);
 }
 
@@ -1056,7 +1084,7 @@ static void serve_hist(const order *o)
     (void)sum_histogram(h, &hr, count); /* a lost rank 0 ends this process */
 }
 
-int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
+int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, size_t *count,
                         sp_err *err)
 {
     if (!mpi_frame_on() || bins < 1 || bins > VOCAB_HISTOGRAM_MAX_BINS)
@@ -1064,42 +1092,23 @@ int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint
     uint64_t *sum = malloc((size_t)(bins + 1) * sizeof *sum);
     if (!sum)
         return 1;
+    /* lost before or meanwhile: rank 0 alone goes on, the whole here
+     * (mpi_frame_volume_stats) */
     pthread_mutex_lock(&g.lock);
-    if (mpi_watch_lost(NULL)) {
-        /* rank 0 alone goes on (mpi_frame_volume_stats): the whole, here */
-        pthread_mutex_unlock(&g.lock);
-        free(sum);
-        return 1;
-    }
-    int hit, unread = 0;
-    bool self_unread = false;
-    held *h = rank0_slot(hdr, &hit);
-    order o = {ORDER_HIST, !hit, hdr->id};
+    held *h;
     hist_request hr = {lo, hi, bins};
-    bool ok = send_order(&o) && (hit || introduce_volume(hdr, h, &unread, &self_unread)) &&
-              bcast_bytes(&hr, sizeof hr) && sum_histogram(h, &hr, sum);
+    bool ok = order_volume(ORDER_HIST, hdr, false, &h) && bcast_bytes(&hr, sizeof hr) &&
+              sum_histogram(h, &hr, sum);
     pthread_mutex_unlock(&g.lock);
     if (!ok) {
         free(sum);
-        return 1; /* lost meanwhile: the whole, here */
+        return 1;
     }
     int rc = sum[bins] ? 1 : 0; /* a rank failed: the whole is read here instead */
-    if (!rc)
-        memcpy(count, sum, (size_t)bins * sizeof *count);
+    for (long b = 0; !rc && b < bins; b++)
+        count[b] += (size_t)sum[b];
     free(sum);
     return rc;
-}
-
-/* The slices [z0, z1) of OPACITY AUTO's sums that rank r measures (its
- * home slices inside 1 .. nz - 2): every rank computes every rank's. */
-static void boundary_slices_of(int nz, int r, int *z0, int *z1)
-{
-    int lo, hi;
-    mpi_data_home_range(nz, r, g.nranks, g.first, &lo, &hi);
-    *z0 = lo < 1 ? 1 : lo;
-    *z1 = hi > nz - 1 ? nz - 1 : hi;
-    if (*z1 <= *z0)
-        *z0 = *z1 = 0;
 }
 
 /* Every rank's OPACITY AUTO sums of its slices, gathered on rank 0 into
@@ -1110,14 +1119,12 @@ static bool gather_boundary(held *h, int nz, const double spacing[3], boundary_s
                             int *failed)
 {
     int z0, z1;
-    boundary_slices_of(nz, g.rank, &z0, &z1);
+    mpi_data_boundary_slices(nz, g.rank, g.nranks, g.first, &z0, &z1);
     const size_t mine = (size_t)(z1 - z0);
     boundary_slice *part = calloc(mine ? mine : 1, sizeof *part);
-    int bad = 0, gz0, gz1;
+    int bad = 0;
     sp_err err = {0};
-    if (!part || !h->rv ||
-        mpi_data_home_boundary(h->rv, g.nranks, g.first, spacing, part, &gz0, &gz1, &err) ||
-        gz0 != z0 || gz1 != z1) {
+    if (!part || !h->rv || mpi_data_home_boundary(h->rv, g.nranks, g.first, spacing, part, &err)) {
         log_msg(LOG_INFO, "MPI rank %d: OPACITY AUTO's sums of its home slab: %s", g.rank,
                 err.text[0] ? err.text : "no volume or no memory");
         bad = 1;
@@ -1133,7 +1140,7 @@ static bool gather_boundary(held *h, int nz, const double spacing[3], boundary_s
         int counts[RENDER_MAX_RANKS], displs[RENDER_MAX_RANKS];
         for (int r = 0; r < g.nranks; r++) {
             int a, b;
-            boundary_slices_of(nz, r, &a, &b);
+            mpi_data_boundary_slices(nz, r, g.nranks, g.first, &a, &b);
             counts[r] = (b - a) * (int)sizeof(boundary_slice);
             displs[r] = (a > 0 ? a - 1 : 0) * (int)sizeof(boundary_slice);
         }
@@ -1166,21 +1173,14 @@ int mpi_frame_boundary(const volume *hdr, const double spacing[3], boundary_prof
     boundary_slice *all = calloc((size_t)(hdr->nz - 2), sizeof *all);
     if (!all)
         return 1;
+    /* lost before or meanwhile: rank 0 alone goes on, the whole here */
     pthread_mutex_lock(&g.lock);
-    if (mpi_watch_lost(NULL)) {
-        pthread_mutex_unlock(&g.lock);
-        free(all);
-        return 1; /* rank 0 alone goes on: the whole, here */
-    }
-    int hit, unread = 0, failed = 0;
-    bool self_unread = false;
-    held *h = rank0_slot(hdr, &hit);
-    order o = {ORDER_BOUNDARY, !hit, hdr->id};
+    held *h;
+    int failed = 0;
     int32_t nz = hdr->nz;
     double sp[3] = {spacing[0], spacing[1], spacing[2]};
-    bool ok = send_order(&o) && (hit || introduce_volume(hdr, h, &unread, &self_unread)) &&
-              bcast_bytes(sp, sizeof sp) && bcast_bytes(&nz, sizeof nz) &&
-              gather_boundary(h, hdr->nz, sp, all, &failed);
+    bool ok = order_volume(ORDER_BOUNDARY, hdr, false, &h) && bcast_bytes(sp, sizeof sp) &&
+              bcast_bytes(&nz, sizeof nz) && gather_boundary(h, hdr->nz, sp, all, &failed);
     pthread_mutex_unlock(&g.lock);
     int rc = ok && !failed ? 0 : 1; /* lost or failed: the whole, here */
     if (!rc)
@@ -1212,19 +1212,14 @@ int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err)
     /* After a rank was lost rank 0 goes on alone with all but SPLAT
      * frames (mpi_watch.h): it reads the voxels itself. */
     pthread_mutex_lock(&g.lock);
-    if (mpi_watch_lost(NULL)) {
+    held *h;
+    if (!order_volume(ORDER_STATS, hdr, true, &h)) {
         pthread_mutex_unlock(&g.lock);
         return 1;
     }
-    int hit, unread = 0;
-    bool self_unread = false;
-    held *h = rank0_slot(hdr, &hit);
-    order o = {ORDER_STATS, 1, hdr->id};
-    bool ok = send_order(&o) && introduce_volume(hdr, h, &unread, &self_unread);
-    int32_t go = ok && h->rv != NULL;
+    int32_t go = h->rv != NULL;
     int failed = 0;
-    ok = ok && bcast_bytes(&go, sizeof go);
-    ok = ok && (!go || sum_home_stats(h->rv, hdr, &failed));
+    bool ok = bcast_bytes(&go, sizeof go) && (!go || sum_home_stats(h->rv, hdr, &failed));
     if (!ok) {
         /* lost meanwhile: the voxels are read here (above) */
         mpi_data_free(h->rv);
@@ -1234,9 +1229,10 @@ int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err)
     }
     int rc = 0;
     if (!go || failed) {
-        /* a rank cannot read it: the whole is read here, and sent to it */
-        log_msg(LOG_INFO, "MPI: %s: rank %d cannot read it; rank 0 reads it whole", hdr->var,
-                self_unread ? 0 : unread);
+        /* a rank cannot read it (its log says why): the whole is read
+         * here, and sent to it */
+        log_msg(LOG_INFO, "MPI: %s: not every rank can read it; rank 0 reads it whole",
+                hdr->var);
         mpi_data_free(h->rv);
         h->rv = NULL;
         h->last_use = 0;
@@ -1471,7 +1467,7 @@ int mpi_frame_boundary(const volume *hdr, const double spacing[3], boundary_prof
     return 1;
 }
 
-int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
+int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, size_t *count,
                         sp_err *err)
 {
     (void)hdr;

@@ -118,9 +118,10 @@ int mpi_frame_counts(const splat_frame *f, const int n[3], voxel_counts *vc, sp_
 int mpi_frame_volume_stats(void *arg, volume *hdr, sp_err *err);
 /* Rank 0, HISTOGRAM of a header-only volume: the ranks bin the valid
  * voxels of the slices they own over [lo, hi] (as the whole is binned)
- * and the bins are summed (MPI_Reduce) into count[bins].  0; 1 when a
- * rank could not or was lost (rank 0 then bins the whole itself). */
-int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, uint64_t *count,
+ * and the bins are summed (MPI_Reduce) and added to count[bins] (as
+ * histogram_add adds).  0; 1 when a rank could not or was lost (count
+ * untouched: rank 0 then bins the whole itself). */
+int mpi_frame_histogram(const volume *hdr, double lo, double hi, long bins, size_t *count,
                         sp_err *err);
 /* Rank 0, OPACITY AUTO of a header-only volume: the ranks measure the
  * slices of their home slabs (boundary_measure_slices), rank 0 gathers

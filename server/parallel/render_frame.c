@@ -278,8 +278,7 @@ int render_frame_post(render_context *ctx, const volume *v, const render_params 
     /* Rank 0 under --mpi may hold a volume's header only: its SPLAT
      * frames render the ranks' slabs (mpi_frame_prepare); the clip's cut
      * face, drawn on the finished frame from the whole, needs the voxels. */
-    const bool header_ok = p->method.renderer == RENDERER_SPLAT && mpi_frame_on() &&
-                           mpi_frame_rank() == 0 && !(p->clip.on && p->clip.ramp_on);
+    const bool header_ok = !render_needs_voxels(p) && mpi_frame_on() && mpi_frame_rank() == 0;
     int rc = render_check_params(v, p, header_ok, err);
     if (rc)
         return rc;
@@ -408,8 +407,7 @@ int render_count_part(render_context *ctx, const volume *v, const render_params 
             uint8_t keep[CLS_LUT_SIZE];
             cls_range_init(&r, lv->min, lv->max);
             cls_alpha_table(p->tf.alpha, p->tf.nalpha, &r, alpha);
-            for (int k = 0; k < CLS_LUT_SIZE; k++)
-                keep[k] = alpha[k] > 0;
+            cls_keep_table(alpha, keep);
             voxel_parts_add_values(vp, lv, &r, keep, own_lo, own_hi, clip_on, clip_n, clip_d);
         } else if (!(rc = render_splat_list(ctx, rs, p, &vx, vp->axis, &list, &whole_slice,
                                             err))) {

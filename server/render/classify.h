@@ -60,6 +60,15 @@ void cls_color_table_range(const tf_color_point *pts, int n, const cls_range *r,
 void cls_alpha_table(const tf_alpha_point *pts, int n, const cls_range *r,
                      float alpha[CLS_LUT_SIZE]);
 
+/* Which opacity indices a voxel list keeps: those not transparent.  One
+ * rule for the classification (render.c) and for the MPI ranks' counts
+ * made from values alone (render_frame.c, render_count_part). */
+static inline void cls_keep_table(const float alpha[CLS_LUT_SIZE], uint8_t keep[CLS_LUT_SIZE])
+{
+    for (int k = 0; k < CLS_LUT_SIZE; k++)
+        keep[k] = alpha[k] > 0;
+}
+
 /* TRex, eq. 7: the opacity of a sample of length d (in units) from the
  * opacity a of one unit. */
 double cls_correct_opacity(double a, double d_units);

@@ -312,8 +312,7 @@ static int build_opacity(render_context *ctx, cls_entry *e, const volume *v, dou
     } else {
         cls_alpha_table(o->alpha, o->nalpha, &e->range, e->unit_alpha);
     }
-    for (int k = 0; k < CLS_LUT_SIZE; k++)
-        e->keep[k] = e->unit_alpha[k] > 0;
+    cls_keep_table(e->unit_alpha, e->keep);
     cls_log_clear_table(e->unit_alpha, CLS_LUT_SIZE, e->log_clear);
     e->have_opacity = 1;
     return 0;
@@ -903,6 +902,11 @@ void render_params_default(render_params *p, const volume *v)
     p->method.renderer = RENDERER_SPLAT;
     p->decomp.workers = 1;
     p->decomp.blocks_per_worker = 1;
+}
+
+bool render_needs_voxels(const render_params *p)
+{
+    return p->method.renderer != RENDERER_SPLAT || (p->clip.on && p->clip.ramp_on);
 }
 
 int render_check_params(const volume *v, const render_params *p, bool header_ok, sp_err *err)

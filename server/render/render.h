@@ -90,6 +90,11 @@ double render_frame_work(const volume *v, const render_params *p);
  * colour band and a ramp alpha band over [v->min, v->max], shading on with
  * two lights on opposite sides, SPLAT, GAUSS, quality 1, spacing from v). */
 void render_params_default(render_params *p, const volume *v);
+/* A frame with these parameters reads the voxels in the process that
+ * draws it (SLICE, the clip's cut face): under --mpi it cannot be made from
+ * the ranks' slabs alone (docs/parallel.md, "Rank 0 holds only its
+ * slabs"). */
+bool render_needs_voxels(const render_params *p);
 
 /* Work on the finished image that runs on the frame's own threads while
  * the frame still holds its turn (server/parallel/fair_gate.h): the frame encoding
