@@ -153,8 +153,10 @@ int cmd_stats(conn *c, int argc, char **argv, sp_err *err)
     conn_line(c, "STAT workers %d", r->workers);
     conn_line(c, "STAT threads %d", r->threads);
     conn_line(c, "STAT blocks %d", r->blocks);
-    if (r->sheet_axis >= 0)
+    if (r->sheet_axis >= 0) {
         conn_line(c, "STAT sheet_axis %d", r->sheet_axis);
+        conn_line(c, "STAT sheared %d", r->sheared);
+    }
     for (int i = 0; i < r->workers && i < RENDER_MAX_WORKERS; i++)
         conn_line(c, "STAT worker_splats_%d %llu", i, (unsigned long long)r->worker_splats[i]);
     stats_ranks(c, r);

@@ -209,6 +209,8 @@ static int frame_splat(render_slot *rs, frame_turn *ft, const volume *v, const r
     const int *n;
     if ((rc = render_splat_frame(r, rs, p, vx, frame_unit, ft, &f, &n, err)))
         return rc;
+    if (st)
+        st->sheared = f->sheared;
 
     /* One frame driver for every P (server/parallel/parallel.c): the
      * blocks of the plan (assign.h), splatted front to back on the frame's

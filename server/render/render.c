@@ -136,6 +136,8 @@ struct render_slot {
         double slice_dist;
         double sample_units;        /* the sheets' distance, in units */
         double r;                   /* splat pixels per output pixel */
+        bool sheared;               /* the splat image is the sheared one (shear_frame) */
+        double warp[2][3];          /* then: screen splat pixels (x, y, 1) -> its pixels */
         splat_frame f;
     } splat;
     /* what the frame's threads fill besides splatting (the stages) */
@@ -173,6 +175,7 @@ struct render_context {
     void *driver_state;             /* the driver's per-context state */
     double max_work;               /* pixels x samples a frame may cost */
     atomic_bool no_cull;            /* render_context_set_culling(ctx, false) */
+    atomic_bool no_shear;           /* render_context_set_shear(ctx, false) */
 };
 
 /* Accounts bytes of classification in the memory budget (vcache.h; when
@@ -812,6 +815,11 @@ void render_context_set_culling(render_context *ctx, bool on)
     atomic_store(&ctx->no_cull, !on);
 }
 
+void render_context_set_shear(render_context *ctx, bool on)
+{
+    atomic_store(&ctx->no_shear, !on);
+}
+
 void render_context_set_frame_mb(render_context *ctx, size_t mb)
 {
     ctx->frame_mem_cap = mb << 20;
@@ -1194,6 +1202,69 @@ int render_splat_list(render_context *ctx, render_slot *rs, const render_params 
     return 0;
 }
 
+/* The shear-warp factorisation of a frame (Lacroute & Levoy 1994, section
+ * 3; docs/render.md, "The sheared splat image").  Under an orthographic
+ * view the screen position of lattice point (c, r, s) of the sheets is
+ * P = O + c C + r R + s S.  With A = [C R] and the shear t = A^-1 S this
+ * is P = O + A (c + s t_c, r + s t_r): the sheets splatted into an image
+ * whose pixels are the lattice's columns and rows (q_c, q_r pixels per
+ * step), each sheet translated by s t, then one affine warp A of that
+ * image to the screen.  In the sheared image a voxel row is a pixel row
+ * and every voxel of a sheet has the same sub-pixel offset, which the
+ * splatter's aligned path (splat.c) exploits.
+ *
+ * Returns false (the frame splats on the screen's grid as before) where
+ * the sheared image would lose detail or memory: the output finer than
+ * the data is the case it is for (at QUALITY other than 1 / 2^level the
+ * splat image is not at a pixel per voxel anyway), and its area must stay
+ * within the splat image's cap.  f's steps are the screen's on entry
+ * (splat pixels at scale r); on success f's origin, steps and size are
+ * the sheared image's, and warp maps the screen splat image's pixel coordinates to it. */
+static bool shear_frame(splat_frame *f, const int nlev[3], double warp[2][3])
+{
+    const int a = f->axis, ac = f->ax_col, ar = f->ax_row;
+    const double A[2][2] = {{f->step[ac][0], f->step[ar][0]}, {f->step[ac][1], f->step[ar][1]}};
+    const double det = A[0][0] * A[1][1] - A[0][1] * A[1][0];
+    if (!(fabs(det) > 1e-12))
+        return false;
+    const double Ai[2][2] = {{A[1][1] / det, -A[0][1] / det}, {-A[1][0] / det, A[0][0] / det}};
+    /* pixels per lattice step: one, or the step's length on screen when a
+     * coarse axis (anisotropic spacing) spans several pixels, so that the
+     * sheared image is nowhere coarser than the screen's splat image */
+    const double lc = hypot(A[0][0], A[1][0]), lr = hypot(A[0][1], A[1][1]);
+    const double q[2] = {lc > 1.5 ? floor(lc + 0.5) : 1.0, lr > 1.5 ? floor(lr + 0.5) : 1.0};
+    double t[2];
+    for (int k = 0; k < 2; k++)
+        t[k] = q[k] * (Ai[k][0] * f->step[a][0] + Ai[k][1] * f->step[a][1]);
+    const int ns = nlev[a] - 1, nc = nlev[ac] - 1, nr = nlev[ar] - 1;
+    /* the lattice's extent in the sheared image, from 0 */
+    const double ext[2] = {q[0] * nc + fabs(t[0]) * ns, q[1] * nr + fabs(t[1]) * ns};
+    const double margin = 8 * (q[0] > q[1] ? q[0] : q[1]) + 4; /* a stamp's reach and more */
+    const double w = ceil(ext[0] + 2 * margin), h = ceil(ext[1] + 2 * margin);
+    if (w * h > SPLAT_MAX_PIXELS)
+        return false;
+    const double o[2] = {margin - fmin(0, t[0] * ns), margin - fmin(0, t[1] * ns)};
+    /* splat pixels P -> lattice A^-1 (P - O) -> sheared pixels o + q lattice */
+    for (int k = 0; k < 2; k++) {
+        warp[k][0] = q[k] * Ai[k][0];
+        warp[k][1] = q[k] * Ai[k][1];
+        warp[k][2] = o[k] - q[k] * (Ai[k][0] * f->org[0] + Ai[k][1] * f->org[1]);
+    }
+    f->org[0] = o[0];
+    f->org[1] = o[1];
+    f->step[ac][0] = q[0];
+    f->step[ac][1] = 0;
+    f->step[ar][0] = 0;
+    f->step[ar][1] = q[1];
+    f->step[a][0] = t[0];
+    f->step[a][1] = t[1];
+    f->buf_w = (int)w;
+    f->buf_h = (int)h;
+    f->sheared = 1;
+    f->aligned = q[0] == 1 && q[1] == 1;
+    return true;
+}
+
 int render_splat_frame(render_context *ctx, render_slot *rs, const render_params *p,
                        const view_xform *vx, int (*unit)(void *), void *unit_arg,
                        const splat_frame **f_out, const int **n, sp_err *err)
@@ -1243,6 +1314,15 @@ int render_splat_frame(render_context *ctx, render_slot *rs, const render_params
     }
     /* Front to back: the nearest slice first; depth grows toward the eye. */
     f.reverse = f.depth_step[axis] > 0;
+    const int *nfull = rs->splat.nfull;
+    rs->splat.sheared = false;
+    if (s_out >= s_data && fabs(p->method.quality * lk - 1) < 1e-9 &&
+        !atomic_load_explicit(&ctx->no_shear, memory_order_relaxed)) {
+        int nlev[3];
+        for (int k = 0; k < 3; k++)
+            nlev[k] = (nfull[k] + (1 << level) - 1) / (1 << level);
+        rs->splat.sheared = shear_frame(&f, nlev, rs->splat.warp);
+    }
     const double m[2][2] = {{f.step[f.ax_col][0], f.step[f.ax_row][0]},
                             {f.step[f.ax_col][1], f.step[f.ax_row][1]}};
     if ((rc = footprint_setup(&rs->fp, p->method.kernel, m, err)))
@@ -1253,7 +1333,6 @@ int render_splat_frame(render_context *ctx, render_slot *rs, const render_params
     f.alpha_end = rs->alpha_half;
     /* In the whole volume's grid at the level (a sub-volume is a slab of
      * it: volume.h), as every slice the frame names. */
-    const int *nfull = rs->splat.nfull;
     f.end_lo = 0;
     f.end_hi = (nfull[axis] + (1 << level) - 1) / (1 << level) - 1;
     f.lit = p->shade.on ? (const float(*)[2])rs->shade->lit : NULL;
@@ -1284,8 +1363,12 @@ int render_splat_frame(render_context *ctx, render_slot *rs, const render_params
 int render_splat_stages(render_slot *rs, const float *win, int x0, int y0, int w, int h,
                         int threads, const render_params *p, uint8_t *out, sp_err *err)
 {
-    int rc = resample_prepare(&rs->resample, win, x0, y0, w, h, rs->splat.r, p->view.width,
-                              p->view.height, p->method.background, out, threads, err);
+    int rc = rs->splat.sheared
+                 ? resample_prepare_warp(&rs->resample, win, x0, y0, w, h, rs->splat.warp,
+                                         rs->splat.r, p->view.width, p->view.height,
+                                         p->method.background, out, threads, err)
+                 : resample_prepare(&rs->resample, win, x0, y0, w, h, rs->splat.r, p->view.width,
+                                    p->view.height, p->method.background, out, threads, err);
     if (rc)
         return rc;
     rs->job.e = rs->e;

@@ -66,6 +66,9 @@ void render_context_set_frame_mb(render_context *ctx, size_t mb);
  * voxel is splatted: the reference the culled images are measured
  * against (tests, benchmarks; no protocol command sets it). */
 void render_context_set_culling(render_context *ctx, bool on);
+/* The sheared splat image (docs/render.md, "The sheared splat image") on
+ * (the default) or off: every frame then splats on the screen's grid. */
+void render_context_set_shear(render_context *ctx, bool on);
 
 /* Drops the unused classification entries of volume vol_id, which its
  * holder has freed (an MPI rank's replaced slabs: mpi_data.h); the cache

@@ -20,6 +20,7 @@ void resample_free(resample_buffers *b)
     free(b->tap_index);
     free(b->tap_weight);
     free(b->tap_weight8);
+    free(b->warped);
     memset(b, 0, sizeof *b);
 }
 
@@ -306,6 +307,106 @@ static void convert_output_rows(const resample_job *j, int y0, int y1)
     }
 }
 
+/* ---- the warp of the sheared splat image ---------------------------------- */
+
+/* A bilinear sample of the sheared window at its pixel coordinates (u, v)
+ * relative to its corner, pixel centres at +0.5; outside it, transparent. */
+static inline v4f sheared_sample(const resample_job *j, double u, double v)
+{
+    u -= 0.5;
+    v -= 0.5;
+    double fu0 = floor(u), fv0 = floor(v);
+    int iu = (int)fu0, iv = (int)fv0;
+    float fu = (float)(u - fu0), fv = (float)(v - fv0);
+    const int ww = j->src_w, wh = j->src_h;
+    const float *src = j->src;
+    if (iu >= 0 && iu + 1 < ww && iv >= 0 && iv + 1 < wh) {
+        const float *p0 = src + ((size_t)iv * ww + iu) * 4, *p1 = p0 + (size_t)ww * 4;
+        v4f a = v4_load(p0), b = v4_load(p0 + 4), c = v4_load(p1), d = v4_load(p1 + 4);
+        v4f top = a + v4_set1(fu) * (b - a), bot = c + v4_set1(fu) * (d - c);
+        return top + v4_set1(fv) * (bot - top);
+    }
+    v4f acc = v4_set1(0.0f);
+    for (int k = 0; k < 4; k++) {
+        int x = iu + (k & 1), y = iv + (k >> 1);
+        if (x < 0 || x >= ww || y < 0 || y >= wh)
+            continue;
+        float w = ((k & 1) ? fu : 1 - fu) * ((k >> 1) ? fv : 1 - fv);
+        acc += v4_set1(w) * v4_load(src + ((size_t)y * ww + x) * 4);
+    }
+    return acc;
+}
+
+/* The warp's pass: rows [y0, y1) of the screen window (job.win), each
+ * pixel the sheared window's bilinear sample at map (its centre). */
+static void warp_rows(resample_job *j, int y0, int y1)
+{
+    const double (*m)[3] = j->map;
+    float *dst = (float *)j->win;
+    for (int y = y0; y < y1; y++) {
+        double py = j->wy0 + y + 0.5, px = j->wx0 + 0.5;
+        double u = m[0][0] * px + m[0][1] * py + m[0][2] - j->src_x0;
+        double v = m[1][0] * px + m[1][1] * py + m[1][2] - j->src_y0;
+        float *d = dst + (size_t)y * j->ww * 4;
+        for (int x = 0; x < j->ww; x++, u += m[0][0], v += m[1][0], d += 4)
+            v4_store(d, sheared_sample(j, u, v));
+    }
+}
+
+int resample_prepare_warp(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
+                          const double map[2][3], double r, int W, int H,
+                          const double background[3], uint8_t *out, int nthreads, sp_err *err)
+{
+    /* The screen window is sampled at twice the splat image's density (at
+     * most the output's), so that the second resampling adds half the blur
+     * of the first: neghip 512x512, 20 views, 0.6-1.1 dB closer to SLICE
+     * than at r. */
+    const double rw = r * 2 < 1 ? r * 2 : 1;
+    const double map_w[2][3] = {{map[0][0] * r / rw, map[0][1] * r / rw, map[0][2]},
+                                {map[1][0] * r / rw, map[1][1] * r / rw, map[1][2]}};
+    map = map_w;
+    r = rw;
+    /* The screen window: the sheared window's corners through the inverse
+     * map, a pixel more each side, within the splat image at r. */
+    const double det = map[0][0] * map[1][1] - map[0][1] * map[1][0];
+    double xmin = INFINITY, xmax = -INFINITY, ymin = INFINITY, ymax = -INFINITY;
+    for (int k = 0; k < 4 && ww > 0 && wh > 0 && det != 0; k++) {
+        double u = wx0 + ((k & 1) ? ww : 0) - map[0][2], v = wy0 + ((k >> 1) ? wh : 0) - map[1][2];
+        double x = (map[1][1] * u - map[0][1] * v) / det, y = (-map[1][0] * u + map[0][0] * v) / det;
+        xmin = fmin(xmin, x);
+        xmax = fmax(xmax, x);
+        ymin = fmin(ymin, y);
+        ymax = fmax(ymax, y);
+    }
+    const double bw = ceil(W * r - 1e-9), bh = ceil(H * r - 1e-9);
+    xmin = fmax(floor(xmin) - 1, 0);
+    ymin = fmax(floor(ymin) - 1, 0);
+    xmax = fmin(ceil(xmax) + 1, bw);
+    ymax = fmin(ceil(ymax) + 1, bh);
+    int sx0 = 0, sy0 = 0, sw = 0, sh = 0;
+    if (xmax > xmin && ymax > ymin) { /* (also NaN: nothing) */
+        sx0 = (int)xmin;
+        sy0 = (int)ymin;
+        sw = (int)(xmax - xmin);
+        sh = (int)(ymax - ymin);
+    }
+    if (growbuf_fit(&b->warped, &b->warped_cap, (size_t)(sw > 0 ? sw : 1) * (sh > 0 ? sh : 1) * 4))
+        return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
+    int rc = resample_prepare(b, b->warped, sx0, sy0, sw, sh, r, W, H, background, out, nthreads,
+                              err);
+    if (rc)
+        return rc;
+    resample_job *j = &b->job;
+    j->warp = true;
+    memcpy(j->map, map, sizeof j->map);
+    j->src = win;
+    j->src_x0 = wx0;
+    j->src_y0 = wy0;
+    j->src_w = ww;
+    j->src_h = wh;
+    return 0;
+}
+
 int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
                      double r, int W, int H, const double background[3], uint8_t *out,
                      int nthreads, sp_err *err)
@@ -321,9 +422,11 @@ int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, in
     j->H = H;
     memcpy(j->bg, background, sizeof j->bg);
     j->out = out;
+    j->warp = false;
     j->nthreads = nthreads < 1 ? 1 : nthreads;
     atomic_store_explicit(&b->next_band[0], 0, memory_order_relaxed);
     atomic_store_explicit(&b->next_band[1], 0, memory_order_relaxed);
+    atomic_store_explicit(&b->next_band[2], 0, memory_order_relaxed);
     if (r == 1.0)
         return 0;
     return r < 1.0 ? upsample_prepare(b, err) : downsample_prepare(b, err);
@@ -352,6 +455,12 @@ void resample_run(resample_buffers *b, int thread, int nthreads, const render_ba
 {
     const resample_job *j = &b->job;
     int y0, y1;
+    if (j->warp) {
+        while (next_band(b, 2, j->wh, nthreads, &y0, &y1))
+            warp_rows(&b->job, y0, y1);
+        if (nthreads > 1)
+            render_barrier_wait(sync, nthreads);
+    }
     if (j->r == 1.0) {
         while (next_band(b, 1, j->H, nthreads, &y0, &y1))
             convert_output_rows(j, y0, y1);

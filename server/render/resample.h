@@ -11,6 +11,7 @@
 #define SPLATD_RESAMPLE_H
 
 #include <stdatomic.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -27,6 +28,11 @@ typedef struct resample_job {
     uint8_t *out;        /* W x H x 4 bytes */
     int nthreads;        /* resample_run will be called on this many threads */
     int ox0, ox1;        /* upsampling: the output columns that see the window */
+    /* resample_prepare_warp: win is filled first from the sheared image */
+    bool warp;
+    double map[2][3];    /* splat image (x, y, 1) -> sheared image pixel coordinates */
+    const float *src;    /* the sheared window: src_w x src_h pixels from (src_x0, src_y0) */
+    int src_x0, src_y0, src_w, src_h;
 } resample_job;
 
 /* Scratch memory kept between frames (no allocation per frame). */
@@ -44,7 +50,9 @@ typedef struct resample_buffers {
     uint16_t *tap_weight8;
     size_t taps_cap;
     /* several threads: the next band of rows to take, per pass */
-    atomic_int next_band[2];
+    atomic_int next_band[3];
+    float *warped;       /* the screen window warped from the sheared one */
+    size_t warped_cap;
 } resample_buffers;
 
 void resample_free(resample_buffers *b);
@@ -69,5 +77,16 @@ int resample_prepare(resample_buffers *b, const float *win, int wx0, int wy0, in
                      double r, int W, int H, const double background[3], uint8_t *out,
                      int nthreads, sp_err *err);
 void resample_run(resample_buffers *b, int thread, int nthreads, const render_barrier *sync);
+
+/* The sheared splat image (docs/render.md, "The sheared splat image"):
+ * win holds ww x wh pixels of it from (wx0, wy0).  Its pixel coordinates
+ * are map (x, y, 1) of the splat image's at scale r (pixel i covers [i,
+ * i + 1)); the splat image's window that the sheared one covers is first
+ * filled with bilinear samples of it (premultiplied floats; outside it,
+ * transparent), then resampled to the output as above.  resample_run does
+ * both, on nthreads threads. */
+int resample_prepare_warp(resample_buffers *b, const float *win, int wx0, int wy0, int ww, int wh,
+                          const double map[2][3], double r, int W, int H,
+                          const double background[3], uint8_t *out, int nthreads, sp_err *err);
 
 #endif

@@ -97,6 +97,8 @@ void splat_scratch_free(splat_scratch *s)
     free(s->sheet);
     free(s->closed);
     free(s->open);
+    free(s->closed_bits);
+    free(s->dirty);
     memset(s, 0, sizeof *s);
 }
 
@@ -272,7 +274,8 @@ static inline float domain_cover(const sheet_domain *dom, const double base[2], 
 static inline int composite_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
                                 int x1, int in0, int in1, const sheet_domain *dom,
                                 const double base[2], int shx, int shy, float *img, int iw,
-                                uint8_t *closed, float ert, uint16_t *open_row)
+                                uint8_t *closed, float ert, uint16_t *open_row,
+                                uint64_t *bits_row)
 {
     int newly_closed = 0;
     const float *s = sheet + ((size_t)y * sw + x0) * spp;
@@ -305,6 +308,59 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
             *cl = 1;
             open_row[x >> SPLAT_TILE_SHIFT]--;
             newly_closed++;
+            if (bits_row)
+                bits_row[x >> 6] |= UINT64_C(1) << (x & 63);
+        }
+    }
+    return newly_closed;
+}
+
+/* The aligned path's composite of row y: only the 64-pixel words a stamp
+ * wrote this sheet (dirty_row, a bit per word) and in them only the open
+ * pixels (bits_row), in [x0, x1), pixels outside [in0, in1) weighed by
+ * their domain coverage; the pixels are those composite_row would blend,
+ * in the same way.  Returns how many pixels closed. */
+static inline int composite_words(const float *sheet, int spp, int sw, int mx, int my, int y,
+                                  int x0, int x1, int in0, int in1, const sheet_domain *dom,
+                                  const double base[2], int shx, int shy, float *img, int iw,
+                                  uint8_t *closed, float ert, uint16_t *open_row,
+                                  uint64_t *bits_row, const uint64_t *dirty_row, size_t ndw)
+{
+    int newly_closed = 0;
+    const float *srow = sheet + (size_t)y * sw * spp;
+    float *drow = img + (size_t)(y - my) * iw * 4 - (size_t)mx * 4;
+    uint8_t *crow = closed + (size_t)y * sw;
+    for (size_t k = 0; k < ndw; k++) {
+        for (uint64_t m = dirty_row[k]; m; m &= m - 1) {
+            const int w = (int)(k * 64 + (size_t)__builtin_ctzll(m)), wx = w * 64;
+            const int a = x0 > wx ? x0 : wx, b = x1 < wx + 64 ? x1 : wx + 64;
+            if (a >= b)
+                continue;
+            uint64_t open = ~bits_row[w] & (~UINT64_C(0) << (a - wx));
+            if (b - wx < 64)
+                open &= (UINT64_C(1) << (b - wx)) - 1;
+            for (; open; open &= open - 1) {
+                const int x = wx + __builtin_ctzll(open);
+                const float *sp = srow + (size_t)x * spp;
+                float sa = sp[spp - 1];
+                if (!(sa > 0))
+                    continue;
+                float *d = drow + (size_t)x * 4;
+                float cover =
+                    x < in0 || x >= in1 ? domain_cover(dom, base, x + shx, y + shy) : 1.0f;
+                float t = 1.0f - d[3];
+                if (sa > 1.0f)
+                    t /= sa;
+                v4f sv = spp == 4 ? v4_load(sp) : (v4f){sp[0], sp[0], sp[0], sp[1]};
+                v4f acc = v4_load(d) + v4_set1(t * cover) * sv;
+                v4_store(d, acc);
+                if (acc[3] >= ert) {
+                    crow[x] = 1;
+                    open_row[x >> SPLAT_TILE_SHIFT]--;
+                    bits_row[x >> 6] |= UINT64_C(1) << (x & 63);
+                    newly_closed++;
+                }
+            }
         }
     }
     return newly_closed;
@@ -678,6 +734,231 @@ static uint64_t voxels_from(const splat_frame *f, const render_block *b, int k, 
     return n;
 }
 
+/* The voxels [*v0, *v1) of list row (sl, r) in columns [c0, c1), each end
+ * found through the chunk index (a band's narrowed c1 is often far from
+ * the row's end, which a scan back would walk); 0 when there are none. */
+static inline int row_voxels(const splat_list *l, int sl, int r, int c0, int c1, size_t *v0,
+                             size_t *v1)
+{
+    if (c0 >= c1)
+        return 0;
+    *v0 = splat_list_find(l, sl, r, c0, v1);
+    if (c1 < l->ncol) {
+        size_t row_end;
+        *v1 = splat_list_find(l, sl, r, c1, &row_end);
+    }
+    return *v0 < *v1;
+}
+
+/* ---- the aligned path ------------------------------------------------------
+ * In the sheared splat image at a pixel per lattice step (splat_frame.aligned;
+ * docs/render.md, "The sheared splat image") a voxel row is a pixel row and
+ * every voxel of a sheet sits at the same sub-pixel offset: the sheet's
+ * stamp, corrected for that offset, is computed once, a voxel costs its
+ * colour and the stamp's adds, and the closed test of a row is a few word
+ * operations on a bitmap of the closed pixels, which also finds the next
+ * open column directly (the run of hidden columns is stepped over through
+ * the chunk index, as VolPack steps over opaque pixels with its run-length
+ * links, Lacroute & Levoy 1994, section 4.2). */
+#define ALIGNED_MAX 8 /* the largest kept box side the aligned path takes */
+#define ROW_PREFETCH 6 /* rows ahead whose first voxels are prefetched */
+
+typedef struct sheet_stamp {
+    int ix, iy;          /* floor of column 0's X and row 0's Y (position frame) */
+    const stamp_info *t; /* the sheet's stamp: its kept box and offset */
+    int rows, cols;      /* the kept box */
+    int nvec;            /* vectors per row of w */
+    /* corrected weights of the box, row by row: gray, (w, w) per pixel
+     * (two pixels a vector, the last padded with 0); RGBA, one per pixel */
+    float w[ALIGNED_MAX][2 * ALIGNED_MAX + 4] __attribute__((aligned(16)));
+} sheet_stamp;
+
+/* The sheet stamp for the sheet whose column 0, row 0 lies at (bxs, bys)
+ * in the splat image; bx, by: the position frame's corner (integers). */
+static void sheet_stamp_make(sheet_stamp *ss, const stamp_info stamps[FP_STAMPS],
+                             const footprint *fp, double bxs, double bys, double bx, double by,
+                             int gray)
+{
+    /* The fraction is taken before the frame's corner is subtracted, so
+     * that every block and band of a frame sees the same offsets. */
+    const double fx0 = floor(bxs), fy0 = floor(bys);
+    const double frx = bxs - fx0, fry = bys - fy0;
+    int qx = (int)(frx * FP_SUB), qy = (int)(fry * FP_SUB);
+    qx = qx < FP_SUB - 1 ? qx : FP_SUB - 1;
+    qy = qy < FP_SUB - 1 ? qy : FP_SUB - 1;
+    const float ex = (float)((frx * FP_SUB - qx - 0.5) / FP_SUB);
+    const float ey = (float)((fry * FP_SUB - qy - 0.5) / FP_SUB);
+    const stamp_info *t = &stamps[qy * FP_SUB + qx];
+    ss->ix = (int)(fx0 - bx);
+    ss->iy = (int)(fy0 - by);
+    ss->t = t;
+    const int kw = fp->kw, kh = fp->kh;
+    const uint8_t *span = t->span;
+    ss->rows = t->kind == STAMP_EMPTY ? 0 : span[2 * kh + 1] - span[2 * kh];
+    ss->cols = t->kind == STAMP_EMPTY ? 0 : span[2 * kh + 3] - span[2 * kh + 2];
+    ss->nvec = gray ? (ss->cols + 1) / 2 : ss->cols;
+    const float *w0 = t->w, *gx = w0 + fp->stride, *gy = w0 + 2 * fp->stride;
+    memset(ss->w, 0, sizeof ss->w);
+    for (int j = 0; j < ss->rows; j++)
+        for (int i = 0; i < ss->cols; i++) {
+            int k = j * kw + i;
+            float wt = w0[k] + ex * gx[k] + ey * gy[k];
+            if (gray) {
+                ss->w[j][2 * i] = wt;
+                ss->w[j][2 * i + 1] = wt;
+            } else {
+                ss->w[j][i] = wt;
+            }
+        }
+}
+
+/* The sheet stamp's weights times col added at dst (its kept box's first
+ * pixel; rows `stride` floats apart).  gray: col = (L, A, L, A). */
+static inline __attribute__((always_inline)) void add_sheet_stamp(float *dst, size_t stride,
+                                                                   const sheet_stamp *ss, v4f col,
+                                                                   const int gray)
+{
+    for (int j = 0; j < ss->rows; j++) {
+        float *d = dst + (size_t)j * stride;
+        const float *w = ss->w[j];
+        if (gray)
+            for (int v = 0; v < ss->nvec; v++)
+                v4_store(d + 4 * v, v4_load(d + 4 * v) + v4_load(w + 4 * v) * col);
+        else
+            for (int i = 0; i < ss->cols; i++)
+                v4_store(d + 4 * i, v4_load(d + 4 * i) + v4_set1(w[i]) * col);
+    }
+}
+
+/* The hidden columns of a row from word wi of the closed bitmap: bit k set
+ * when the box of `rows` bitmap rows (from `bits`, nwb words apart) and
+ * `cols` columns from column 64 wi + k is closed throughout. */
+static inline uint64_t hidden_word(const uint64_t *bits, size_t nwb, int rows, int cols,
+                                   size_t wi)
+{
+    uint64_t a = ~UINT64_C(0), a1 = ~UINT64_C(0);
+    for (int j = 0; j < rows; j++) {
+        a &= bits[j * nwb + wi];
+        a1 &= bits[j * nwb + wi + 1];
+    }
+    uint64_t e = a;
+    for (int i = 1; i < cols; i++)
+        e &= (a >> i) | (a1 << (64 - i));
+    return e;
+}
+
+/* Sets closed_bits from the closed bytes (a row of nwb words per buffer
+ * row; the columns past sw count as closed). */
+static void closed_bits_init(uint64_t *bits, size_t nwb, const uint8_t *closed, int sw, int sh)
+{
+    for (int y = 0; y < sh; y++) {
+        uint64_t *row = bits + (size_t)y * nwb;
+        const uint8_t *cl = closed + (size_t)y * sw;
+        for (size_t w = 0; w < nwb; w++) {
+            uint64_t v = 0;
+            for (int k = 0; k < 64; k++) {
+                size_t x = w * 64 + (size_t)k;
+                if (x >= (size_t)sw || cl[x])
+                    v |= UINT64_C(1) << k;
+            }
+            row[w] = v;
+        }
+    }
+}
+
+/* The voxels [v0, v1) of list row r of slice sl in the aligned path, their
+ * stamp origins (sx0 + col, sy) in the sheet buffer; chunk: the row's
+ * chunk index.  Counts splats and voxels culled by the closed test. */
+typedef struct aligned_row_out {
+    uint64_t splats, culled;
+    int first_x, last_x; /* the first and last stamp origin splatted (INT_MAX: none) */
+} aligned_row_out;
+
+static inline __attribute__((always_inline)) void
+aligned_row(const splat_frame *f, const splat_list *l, const uint32_t *chunk, size_t v0, size_t v1,
+            int c1, int sx0, size_t origin_row, const sheet_stamp *ss, const float *alpha,
+            float *sheet, size_t row_floats, const uint64_t *bits, size_t nwb, int test,
+            uint64_t *dirty, size_t ndw, aligned_row_out *out, const int gray)
+{
+    const splat_voxel *vox = l->vox;
+    const float (*rgb)[4] = f->rgb;
+    const float (*lit)[2] = f->lit;
+    const int spp = gray ? 2 : 4;
+    const v4f rgb_mask = {1, 1, 1, 0}, alpha_lane = {0, 0, 0, 1};
+    /* box column of the voxel in column c: c + cxo; its word's hidden bits */
+    const int cxo = sx0 + ss->t->i0;
+    size_t cur_w = SIZE_MAX, dirty_to = 0; /* words [.., dirty_to) marked dirty */
+    uint64_t hid = 0;
+    float *const base = sheet + origin_row * spp + ss->t->dst_off;
+    for (size_t vi = v0; vi < v1; vi++) {
+        const splat_voxel vx = vox[vi];
+        if (test) {
+            const size_t xb = (size_t)(vx.col + cxo), wi = xb >> 6;
+            if (wi != cur_w) {
+                cur_w = wi;
+                hid = hidden_word(bits, nwb, ss->rows, ss->cols, wi);
+            }
+            if ((hid >> (xb & 63)) & 1) {
+                /* to the next open column, then the first voxel at or
+                 * after it */
+                uint64_t m = ~hid & (~UINT64_C(0) << (xb & 63));
+                size_t w = wi;
+                while (!m) {
+                    w++;
+                    if ((long)(w << 6) - cxo >= c1)
+                        break;
+                    cur_w = w;
+                    hid = hidden_word(bits, nwb, ss->rows, ss->cols, w);
+                    m = ~hid;
+                }
+                long cn = m ? (long)((w << 6) + (size_t)__builtin_ctzll(m)) - cxo : (long)c1;
+                if (cn >= c1) {
+                    out->culled += v1 - vi;
+                    break;
+                }
+                if (cn - vx.col <= SPLAT_CHUNK) {
+                    /* a short run: the next voxels' tests are one bit each,
+                     * cheaper than finding the first voxel after it */
+                    out->culled++;
+                    continue;
+                }
+                size_t vj = chunk[cn / SPLAT_CHUNK];
+                if (vj <= vi)
+                    vj = vi + 1;
+                while (vj < v1 && vox[vj].col < cn)
+                    vj++;
+                out->culled += vj - vi;
+                vi = vj - 1;
+                continue;
+            }
+        }
+        const v4f op = v4_set1(alpha[vx.acode]), c = v4_load(rgb[vx.tf]);
+        v4f col;
+        if (lit)
+            col = op * (c * v4_set1(lit[vx.nrm][0]) + v4_set1(lit[vx.nrm][1]) * rgb_mask +
+                        alpha_lane);
+        else
+            col = op * (c + alpha_lane);
+        if (gray)
+            col = __builtin_shufflevector(col, col, 0, 3, 0, 3);
+        add_sheet_stamp(base + (size_t)vx.col * spp, row_floats, ss, col, gray);
+        /* the words of the box's columns, marked in the box's rows (the
+         * columns grow along the row: each word once) */
+        const size_t xb = (size_t)(vx.col + cxo), wlast = (xb + (size_t)ss->cols - 1) >> 6;
+        if (wlast >= dirty_to) {
+            size_t w = xb >> 6 > dirty_to ? xb >> 6 : dirty_to;
+            for (; w <= wlast; w++)
+                for (int j = 0; j < ss->rows; j++)
+                    dirty[(size_t)j * ndw + (w >> 6)] |= UINT64_C(1) << (w & 63);
+            dirty_to = wlast + 1;
+        }
+        if (out->first_x == INT_MAX)
+            out->first_x = sx0 + vx.col;
+        out->last_x = sx0 + vx.col;
+        out->splats++;
+    }
+}
+
 int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err *err)
 {
     double t0 = now_ms();
@@ -703,8 +984,21 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     /* The sheet is all zeros between sheets (each is cleared as it is
      * composited): what it grows by starts zeroed. */
     const size_t sheet_had = s->sheet_cap;
+    /* the aligned path: stamps of at most ALIGNED_MAX pixels a side whose
+     * closed test fits one word (stamp_info.cj0) */
+    const int aligned = f->aligned && kw <= ALIGNED_MAX && kh <= ALIGNED_MAX;
+    const size_t nwb = ((size_t)sw >> 6) + 2, ndw = (nwb + 63) / 64;
+    const size_t dirty_had = s->dirty_cap;
+    if (aligned && (growbuf_fit(&s->closed_bits, &s->closed_bits_cap, nwb * sh) ||
+                    growbuf_fit(&s->dirty, &s->dirty_cap, ndw * sh)))
+        return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
+    /* dirty is all zeros between sheets, like the sheet */
+    if (s->dirty_cap > dirty_had)
+        memset(s->dirty + dirty_had, 0, (s->dirty_cap - dirty_had) * sizeof *s->dirty);
+    /* (+ 4 floats: the aligned path's gray stamps may add a zero weight
+     * one pixel past their box) */
     if (growbuf_fit(&b->img, &b->img_cap, (size_t)iw * ih * 4) ||
-        growbuf_fit(&s->sheet, &s->sheet_cap, npix * spp) ||
+        growbuf_fit(&s->sheet, &s->sheet_cap, npix * spp + 4) ||
         growbuf_fit(&s->closed, &s->closed_cap, npix + CLOSED_WORD) ||
         growbuf_fit(&s->open, &s->open_cap, (size_t)ntx * nty))
         return sp_fail(err, SP_INTERNAL, "out of memory for the sheet buffers");
@@ -723,6 +1017,8 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     }
     long nopen = init_closed(f, b, s->closed, s->open, ntx, nty, sw, sh, mx, my);
     int any_closed = nopen < (long)iw * ih;
+    if (aligned)
+        closed_bits_init(s->closed_bits, nwb, s->closed, sw, sh);
 
     const splat_list *l = f->list;
     const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
@@ -789,26 +1085,66 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
         /* The sheet's dirty box (stamp origins): positions are linear along
          * a row, so each row's first and last splat bound it. */
         int dx0 = INT_MAX, dx1 = INT_MIN, dy0 = INT_MAX, dy1 = INT_MIN;
+        sheet_stamp ss;
+        if (aligned) {
+            sheet_stamp_make(&ss, stamps, fp, f->org[0] + sl * f->step[a][0],
+                             f->org[1] + sl * f->step[a][1], bx, by, gray);
+            /* rows whose stamps lie in the buffer: Y = iy + r + fraction in
+             * [ylo, yhi), ylo and yhi integers */
+            int ra = (int)ylo - ss.iy, rb = (int)yhi - ss.iy;
+            r_lo = r_lo > ra ? r_lo : ra;
+            r_hi = r_hi < rb ? r_hi : rb;
+        }
         for (int r = r_lo; r < r_hi; r++) {
             int c0 = b->lo[ac], c1 = b->hi[ac];
             if (f->clip_on)
                 clip_columns(f, sl, r, &c0, &c1);
+            if (aligned) {
+                /* columns whose stamps lie in the buffer: X = ix + c +
+                 * fraction in [xlo, xhi) */
+                int ca = (int)xlo - ss.ix, cb = (int)xhi - ss.ix;
+                c0 = c0 > ca ? c0 : ca;
+                c1 = c1 < cb ? c1 : cb;
+                /* the voxels of a row ROW_PREFETCH ahead: their first cache line (a
+                 * row's start is otherwise a miss: the list is far larger
+                 * than the caches and culling leaves most of it unread) */
+                if (r + ROW_PREFETCH < r_hi)
+                    __builtin_prefetch(&l->vox[l->chunk_start[(splat_list_slice(l, sl) * l->nrow +
+                                                               r + ROW_PREFETCH) *
+                                                              l->nchunk]]);
+                size_t v0, v1;
+                if (ss.rows == 0 || !row_voxels(l, sl, r, c0, c1, &v0, &v1))
+                    continue;
+                const uint32_t *chunk =
+                    l->chunk_start + (splat_list_slice(l, sl) * l->nrow + r) * l->nchunk;
+                const int sx0 = ss.ix + ox - shx, sy = ss.iy + r + oy - shy;
+                aligned_row_out ro = {0, 0, INT_MAX, 0};
+                const uint64_t *brow = s->closed_bits + (size_t)(sy + ss.t->j0) * nwb;
+                const size_t orow = (size_t)sy * sw + (size_t)sx0;
+                uint64_t *drow = s->dirty + (size_t)(sy + ss.t->j0) * ndw;
+                if (gray)
+                    aligned_row(f, l, chunk, v0, v1, c1, sx0, orow, &ss, alpha, sheet, row_floats,
+                                brow, nwb, any_closed, drow, ndw, &ro, 1);
+                else
+                    aligned_row(f, l, chunk, v0, v1, c1, sx0, orow, &ss, alpha, sheet, row_floats,
+                                brow, nwb, any_closed, drow, ndw, &ro, 0);
+                splats += ro.splats;
+                tested += ro.culled;
+                if (ro.first_x == INT_MAX)
+                    continue;
+                dx0 = ro.first_x < dx0 ? ro.first_x : dx0;
+                dx1 = ro.last_x > dx1 ? ro.last_x : dx1;
+                dy0 = sy < dy0 ? sy : dy0;
+                dy1 = sy > dy1 ? sy : dy1;
+                continue;
+            }
             /* Position of column 0 of this row. */
             const float px = (float)(f->org[0] + sl * f->step[a][0] + r * f->step[ar][0] - bx);
             const float py = (float)(f->org[1] + sl * f->step[a][1] + r * f->step[ar][1] - by);
             if (band)
                 band_columns(py, cdy, ylo, yhi, &c0, &c1);
-            if (c0 >= c1)
-                continue;
-            /* the row's voxels in columns [c0, c1): [v0, v1), each end
-             * found through the chunk index (a band's narrowed c1 is often
-             * far from the row's end, which a scan back would walk) */
-            size_t v1, v0 = splat_list_find(l, sl, r, c0, &v1);
-            if (c1 < l->ncol) {
-                size_t row_end;
-                v1 = splat_list_find(l, sl, r, c1, &row_end);
-            }
-            if (v0 >= v1)
+            size_t v0, v1;
+            if (!row_voxels(l, sl, r, c0, c1, &v0, &v1))
                 continue;
             /* A band's row whose stamps all miss its buffer: every voxel of
              * it would fail the test below. */
@@ -944,21 +1280,53 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                                 shy, b->part[part], iw);
                 continue;
             }
-            if (rx0 < rx1) {
+            if (rx0 < rx1 && aligned) {
                 uint16_t *orow = s->open + (size_t)(y >> SPLAT_TILE_SHIFT) * ntx;
+                uint64_t *brow = s->closed_bits + (size_t)y * nwb;
+                const uint64_t *drow = s->dirty + (size_t)y * ndw;
+                int nc = gray ? composite_words(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1,
+                                                &dom, base, shx, shy, b->img, iw, s->closed, ert,
+                                                orow, brow, drow, ndw)
+                              : composite_words(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1,
+                                                &dom, base, shx, shy, b->img, iw, s->closed, ert,
+                                                orow, brow, drow, ndw);
+                if (nc) {
+                    nopen -= nc;
+                    any_closed = 1;
+                }
+            } else if (rx0 < rx1) {
+                uint16_t *orow = s->open + (size_t)(y >> SPLAT_TILE_SHIFT) * ntx;
+                uint64_t *brow = NULL;
                 int nc = gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
-                                              base, shx, shy, b->img, iw, s->closed, ert, orow)
+                                              base, shx, shy, b->img, iw, s->closed, ert, orow,
+                                              brow)
                               : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
-                                              base, shx, shy, b->img, iw, s->closed, ert, orow);
+                                              base, shx, shy, b->img, iw, s->closed, ert, orow,
+                                              brow);
                 if (nc) {
                     nopen -= nc;
                     any_closed = 1;
                 }
             }
         }
-        for (int y = y0; y < y1; y++)
-            memset(s->sheet + ((size_t)y * sw + x0) * spp, 0,
-                   (size_t)(x1 - x0) * spp * sizeof(float));
+        if (aligned) {
+            /* clear the dirty words only, and their marks */
+            for (int y = y0; y < y1; y++) {
+                uint64_t *drow = s->dirty + (size_t)y * ndw;
+                for (size_t q = 0; q < ndw; q++) {
+                    for (uint64_t m = drow[q]; m; m &= m - 1) {
+                        size_t x = (q * 64 + (size_t)__builtin_ctzll(m)) * 64;
+                        size_t n = x + 64 <= (size_t)sw ? 64 : (size_t)sw - x;
+                        memset(s->sheet + ((size_t)y * sw + x) * spp, 0, n * spp * sizeof(float));
+                    }
+                    drow[q] = 0;
+                }
+            }
+        } else {
+            for (int y = y0; y < y1; y++)
+                memset(s->sheet + ((size_t)y * sw + x0) * spp, 0,
+                       (size_t)(x1 - x0) * spp * sizeof(float));
+        }
     }
     b->splats = splats;
     b->culled = culled + tested;

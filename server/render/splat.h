@@ -126,6 +126,13 @@ typedef struct splat_frame {
      * non-zero return stops the block with RENDER_CANCELLED.  NULL: none. */
     int (*unit)(void *arg);
     void *unit_arg;
+    /* sheared: the splat image is the sheared one (render.c's shear_frame;
+     * docs/render.md, "The sheared splat image"), whose pixel rows are the
+     * sheets' rows.  aligned: at a pixel per lattice step, step[ax_col] =
+     * (1, 0) and step[ax_row] = (0, 1), so a voxel row is a pixel row and
+     * a sheet's voxels share one sub-pixel offset; splat_block then takes
+     * its aligned path. */
+    int sheared, aligned;
 } splat_frame;
 
 typedef struct render_block {
@@ -170,6 +177,11 @@ typedef struct splat_scratch {
     size_t closed_cap;
     uint16_t *open;              /* open pixels per SPLAT_TILE x SPLAT_TILE tile of closed */
     size_t open_cap;
+    uint64_t *closed_bits;       /* the aligned path: closed as bits, a row of words per row */
+    size_t closed_bits_cap;
+    uint64_t *dirty;             /* the aligned path: the 64-pixel words written this sheet,
+                                    a bit per word; all zero between sheets */
+    size_t dirty_cap;
 } splat_scratch;
 
 /* The coarse opacity map's tile side, pixels (a power of two): splat_block

@@ -30,6 +30,8 @@ typedef struct render_stats {
     double splat_count_imbalance_pct; /* max/mean - 1 of worker_splats, % */
     int threads;                      /* OS threads that ran the workers */
     int sheet_axis;                   /* SPLAT: the sheets' (and slabs') grid axis; else -1 */
+    int sheared;                      /* SPLAT: 1 = splatted into the sheared image
+                                         (docs/render.md, "The sheared splat image") */
     /* Under --mpi, the T3D paper's Table 1 per rank (process): its
      * threads' splatting and final compositing (the slowest thread), its
      * voxels splatted, its transport's time and bytes.  ranks 0: not MPI.

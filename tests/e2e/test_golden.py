@@ -73,6 +73,21 @@ scene("wrf-qvapor-t2", WRF, "VAR QVAPOR", "TIME 2", "SIZE 120 120", "VIEW 20 30"
       "COLORMAP cool")
 scene("wrf-u-w2-4", WRF, "SIZE 120 120", "VIEW 200 50", "WORKERS 2 4")
 
+# The sheared splat image (docs/render.md): frames whose output is finer
+# than the data; the scenes above are all minified or at other qualities.
+for kern, w in (("GAUSS", "1 1"), ("TENT", "2 1 SCREEN"), ("BOX", "3 2")):
+    scene("sheared-neghip-%s-w%s" % (kern.lower(), w.replace(" ", "-").lower()), NEGHIP,
+          "SIZE 211 173", "VIEW 33 21", "KERNEL " + kern, "WORKERS " + w)
+scene("sheared-neghip-opaque-w2", NEGHIP, "SIZE 211 173", "VIEW 150 -30", "WORKERS 2 1",
+      "OPACITY 0 0 20 0.9 255 0.9")
+scene("sheared-neghip-clip-iso", NEGHIP, "SIZE 200 200", "VIEW 60 15", "CLIP 1 0.2 0 30",
+      "ISO 120 20 1")
+scene("sheared-neghip-quality-half", NEGHIP, "SIZE 240 200", "VIEW 80 50", "QUALITY 0.5")
+scene("sheared-fuel-spacing", FUEL, "SIZE 230 230", "SPACING 1 1 2", "VIEW 5 3")
+scene("sheared-geocat-top", GEOCAT, "VAR T", "SIZE 420 260", "VIEW 0 90", "COLORMAP rainbow")
+scene("sheared-wrf-w2-screen", WRF, "VAR QVAPOR", "SIZE 300 300", "VIEW 200 50",
+      "WORKERS 2 1 SCREEN")
+
 
 def render_hash(c, cmds):
     for cmd in cmds:
@@ -109,6 +124,25 @@ def test_golden_frames_unchanged():
     changed = sorted(n for n in SCENES if got[n] != golden[n])
     assert not changed, "pixels changed in %d of %d scenes: %s" % (len(changed), len(SCENES),
                                                                    changed)
+
+
+def test_sheared_scenes_are_sheared():
+    """The sheared-* scenes take the sheared splat image (STATS sheared),
+    and most of the other SPLAT scenes (minified, other qualities) splat on
+    the screen's grid, so that the set checks both paths."""
+    screen = 0
+    with Server() as s:
+        for name, cmds in SCENES.items():
+            if any(cmd == "RENDERER SLICE" for cmd in cmds):
+                continue
+            c = s.client()
+            render_hash(c, cmds)
+            st = dict(l.split()[1:3] for l in c.ok("STATS")[0])
+            if name.startswith("sheared-"):
+                assert st["sheared"] == "1", name
+            screen += st["sheared"] == "0"
+            c.close()
+    assert screen >= 20, screen
 
 
 def test_golden_scenes_are_distinct():

@@ -44,6 +44,37 @@ static inline double test_psnr(const uint8_t *a, const uint8_t *b, int npix)
     return se > 0 ? 10.0 * log10(255.0 * 255.0 / se) : 99.0;
 }
 
+/* The largest difference of two byte images in any channel. */
+static inline int test_worst_pixel(const uint8_t *a, const uint8_t *b, size_t n)
+{
+    int w = 0;
+    for (size_t i = 0; i < n; i++) {
+        int d = abs((int)a[i] - (int)b[i]);
+        w = d > w ? d : w;
+    }
+    return w;
+}
+
+/* n^3 voxels: a ball of radius 0.45 n filled with a ripple of values in
+ * [0.2, 1], 0 outside: 38% of the voxels non-transparent (dense data for
+ * the culling tests). */
+static inline volume *test_dense_ball(int n)
+{
+    volume *v = volume_alloc(n, n, n);
+    size_t i = 0;
+    const double c = 0.5 * (n - 1), r = 0.45 * n;
+    for (int z = 0; z < n; z++)
+        for (int y = 0; y < n; y++)
+            for (int x = 0; x < n; x++, i++) {
+                double d = sqrt((x - c) * (x - c) + (y - c) * (y - c) + (z - c) * (z - c));
+                double s = 0.6 + 0.4 * sin(x * 0.21) * sin(y * 0.17) * sin(z * 0.23);
+                v->value[i] = d < r ? (float)s : 0.0f;
+                v->valid[i] = 1;
+            }
+    volume_finish_stats(v);
+    return v;
+}
+
 /* The data folder of ../shared/data (env SPLATD_SHARED_DATA overrides). */
 static inline const char *test_data_dir(void)
 {

@@ -22,35 +22,6 @@
 
 #define IMG 160
 
-static int worst_pixel(const uint8_t *a, const uint8_t *b, size_t n)
-{
-    int w = 0;
-    for (size_t i = 0; i < n; i++) {
-        int d = abs((int)a[i] - (int)b[i]);
-        w = d > w ? d : w;
-    }
-    return w;
-}
-
-/* n^3 voxels: a ball of radius 0.45 n filled with a ripple of values in
- * [0.2, 1], 0 outside: 38% of the voxels non-transparent. */
-static volume *dense_ball(int n)
-{
-    volume *v = volume_alloc(n, n, n);
-    size_t i = 0;
-    const double c = 0.5 * (n - 1), r = 0.45 * n;
-    for (int z = 0; z < n; z++)
-        for (int y = 0; y < n; y++)
-            for (int x = 0; x < n; x++, i++) {
-                double d = sqrt((x - c) * (x - c) + (y - c) * (y - c) + (z - c) * (z - c));
-                double s = 0.6 + 0.4 * sin(x * 0.21) * sin(y * 0.17) * sin(z * 0.23);
-                v->value[i] = d < r ? (float)s : 0.0f;
-                v->valid[i] = 1;
-            }
-    volume_finish_stats(v);
-    return v;
-}
-
 /* The alpha band: the default ramp, or opaque (0.9 per unit) from just
  * above the minimum. */
 static void set_opacity(render_params *p, const volume *v, int opaque)
@@ -94,7 +65,7 @@ static void check_within_8(const volume *v, const char *name)
                 render_context_set_culling(ctx, false);
                 assert_int_equal(render_frame(ctx, v, &p, off, NULL, &err), 0);
                 render_context_set_culling(ctx, true);
-                int d = worst_pixel(on, off, (size_t)IMG * IMG * 4);
+                int d = test_worst_pixel(on, off, (size_t)IMG * IMG * 4);
                 if (d > 8)
                     print_error("%s %s view %d WORKERS %d %d: worst pixel %d/255\n", name,
                                 opaque ? "opaque" : "ramp", vw, configs[k][0], configs[k][1], d);
@@ -127,7 +98,7 @@ static void test_within_8_real(void **state)
 
 static void test_within_8_dense(void **state)
 {
-    volume *v = dense_ball(96);
+    volume *v = test_dense_ball(96);
     check_within_8(v, "dense ball 96^3");
     volume_free(v);
 }
@@ -171,7 +142,7 @@ static void test_against_slice(void **state)
     assert_non_null(v);
     check_slice(v, "neghip", 0);
     volume_free(v);
-    v = dense_ball(96);
+    v = test_dense_ball(96);
     check_slice(v, "dense ball", 0);
     check_slice(v, "dense ball", 1);
     volume_free(v);
@@ -181,7 +152,7 @@ static void test_against_slice(void **state)
  * culling, for every configuration.  Culling off counts none. */
 static void test_skips_work(void **state)
 {
-    volume *v = dense_ball(96);
+    volume *v = test_dense_ball(96);
     render_context *ctx = render_context_new(4);
     uint8_t *img = test_image(IMG, IMG);
     for (int k = 0; k < NCONFIG; k++) {
@@ -219,7 +190,7 @@ static void test_skips_work(void **state)
  * and the frame is the unculled one, byte for byte. */
 static void test_transparent_culls_nothing(void **state)
 {
-    volume *v = dense_ball(64);
+    volume *v = test_dense_ball(64);
     render_context *ctx = render_context_new(2);
     uint8_t *a = test_image(IMG, IMG), *b = test_image(IMG, IMG);
     for (int k = 0; k < NCONFIG; k++) {
