@@ -1515,11 +1515,34 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
     double area = px * r * r;
     if (area > SPLAT_MAX_PIXELS)
         area = SPLAT_MAX_PIXELS;
+    if (s_out >= s_data) {
+        /* the sheared image (shear_frame) may be larger: at most its
+         * lattice's extent plus one shear of a slice per slice (|t| is at
+         * most a step's pixels: the sheet axis is the most perpendicular)
+         * along each axis, over the three sheet axes; never over the cap,
+         * past which the frame splats on the screen's grid */
+        int level = lod_level(p->method.quality, v);
+        double q[3], e[3];
+        for (int a = 0; a < 3; a++) {
+            double len = p->view.spacing[a] / vx.unit; /* a level step's pixels (shear_frame) */
+            q[a] = len > 1.5 ? floor(len + 0.5) : 1.0;
+            e[a] = q[a] * (double)(n[a] >> level);
+        }
+        double sheared = 0;
+        for (int a = 0; a < 3; a++) {
+            int c = (a + 1) % 3, w = (a + 2) % 3;
+            double m = 16 * fmax(q[c], q[w]) + 8;
+            sheared = fmax(sheared, (e[c] + e[a] + m) * (e[w] + e[a] + m));
+        }
+        area = fmax(area, fmin(sheared, SPLAT_MAX_PIXELS));
+    }
     /* RGBA floats, each at most about the splat image: the frame window,
      * the shared sheets' sums, a block's sub-image, its two partial sheets
-     * (splat.h) and the sheet buffer; the resampler's rows */
+     * (splat.h) and the sheet buffer; the resampler's rows; the warp's
+     * screen window (at most the output) */
     const int images = 6;
-    return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float));
+    return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float) +
+                    px * 4 * sizeof(float));
 }
 
 /* Trilinear interpolation of the valid values around grid point g. */
