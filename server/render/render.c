@@ -685,10 +685,13 @@ static render_slot *slot_take(render_context *ctx, const atomic_bool *cancel, do
 }
 
 /* A slot that served a frame of over SLOT_KEEP_BYTES (larger than about
- * 700 x 700) is not kept (its buffers are sized for that frame and would
- * stay resident), nor are more than SLOT_BASE idle slots: idle slots hold
- * at most SLOT_BASE x SLOT_KEEP_BYTES. */
-#define SLOT_KEEP_BYTES (32u << 20)
+ * 800 x 800 on the screen's grid; a 256^3 volume's sheared frame at
+ * 512 x 512 needs up to 34 MB, at its diagonal views) is not kept (its
+ * buffers are sized for that frame and would stay resident; the next
+ * frame pays their allocation and page faults again, about twice the
+ * frame's time there), nor are more than SLOT_BASE idle slots: idle slots
+ * hold at most SLOT_BASE x SLOT_KEEP_BYTES. */
+#define SLOT_KEEP_BYTES (40u << 20)
 
 static void slot_give_back(render_context *ctx, render_slot *rs)
 {
@@ -1265,6 +1268,33 @@ static bool shear_frame(splat_frame *f, const int nlev[3], double warp[2][3])
     return true;
 }
 
+/* The pixels of the sheared image a SPLAT frame of camera vx at this level
+ * and QUALITY splats into (shear_frame's rule and size), 0 when it splats
+ * on the screen's grid; r: the screen's splat pixels per output pixel. */
+static double sheared_area(const view_xform *vx, const int nfull[3], int level, double quality,
+                           double r)
+{
+    const double lk = (double)(1 << level);
+    if (!(vx->scale >= SPLAT_PIXELS_PER_VOXEL / vx->unit) || fabs(quality * lk - 1) >= 1e-9)
+        return 0;
+    splat_frame f;
+    memset(&f, 0, sizeof f);
+    double slice_dist;
+    f.axis = view_major_axis(vx, &slice_dist);
+    splat_list_axes(f.axis, &f.ax_row, &f.ax_col);
+    for (int a = 0; a < 3; a++) {
+        double dX, dY, dd;
+        view_axis_step(vx, a, &dX, &dY, &dd);
+        f.step[a][0] = lk * dX * r;
+        f.step[a][1] = lk * dY * r;
+    }
+    int nlev[3];
+    for (int k = 0; k < 3; k++)
+        nlev[k] = (nfull[k] + (1 << level) - 1) / (1 << level);
+    double warp[2][3];
+    return shear_frame(&f, nlev, warp) ? (double)f.buf_w * f.buf_h : 0;
+}
+
 int render_splat_frame(render_context *ctx, render_slot *rs, const render_params *p,
                        const view_xform *vx, int (*unit)(void *), void *unit_arg,
                        const splat_frame **f_out, const int **n, sp_err *err)
@@ -1515,27 +1545,9 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
     double area = px * r * r;
     if (area > SPLAT_MAX_PIXELS)
         area = SPLAT_MAX_PIXELS;
-    if (s_out >= s_data) {
-        /* the sheared image (shear_frame) may be larger: at most its
-         * lattice's extent plus one shear of a slice per slice (|t| is at
-         * most a step's pixels: the sheet axis is the most perpendicular)
-         * along each axis, over the three sheet axes; never over the cap,
-         * past which the frame splats on the screen's grid */
-        int level = lod_level(p->method.quality, v);
-        double q[3], e[3];
-        for (int a = 0; a < 3; a++) {
-            double len = p->view.spacing[a] / vx.unit; /* a level step's pixels (shear_frame) */
-            q[a] = len > 1.5 ? floor(len + 0.5) : 1.0;
-            e[a] = q[a] * (double)(n[a] >> level);
-        }
-        double sheared = 0;
-        for (int a = 0; a < 3; a++) {
-            int c = (a + 1) % 3, w = (a + 2) % 3;
-            double m = 16 * fmax(q[c], q[w]) + 8;
-            sheared = fmax(sheared, (e[c] + e[a] + m) * (e[w] + e[a] + m));
-        }
-        area = fmax(area, fmin(sheared, SPLAT_MAX_PIXELS));
-    }
+    /* the sheared image (shear_frame), when this frame takes it */
+    int level = lod_level(p->method.quality, v);
+    area = fmax(area, sheared_area(&vx, n, level, p->method.quality, r));
     /* RGBA floats, each at most about the splat image: the frame window,
      * the shared sheets' sums, a block's sub-image, its two partial sheets
      * (splat.h) and the sheet buffer; the resampler's rows; the warp's
