@@ -229,6 +229,21 @@ static void put_pixel(uint8_t *o, v4f c, const double bg[3])
     o[3] = to_byte(a);
 }
 
+/* put_pixel on four lanes at once, the same operations on each (bg: the
+ * background with a 0 alpha lane): the clamp to [0, 1] (NaN -> 0), times
+ * 255, + 0.5, truncated. */
+static inline void put_pixel_v(uint8_t *o, v4f c, v4f bg)
+{
+    float a = c[3] > 0 ? (c[3] < 1 ? c[3] : 1) : 0;
+    v4f t = c + v4_set1(1 - a) * bg;
+    i32x4 ti = (i32x4)t & (t > v4_set1(0.0f)); /* <= 0 and NaN -> 0 */
+    i32x4 lt1 = (v4f)ti < v4_set1(1.0f);
+    ti = (ti & lt1) | ((i32x4)v4_set1(1.0f) & ~lt1); /* >= 1 -> 1 */
+    v4f r = (v4f)ti * v4_set1(255.0f) + v4_set1(0.5f);
+    u8x4 px = __builtin_convertvector(__builtin_convertvector(r, i32x4), u8x4);
+    memcpy(o, &px, 4);
+}
+
 /* Box-filtered downsampling (r > 1: the splat image supersamples). */
 static int downsample_prepare(resample_buffers *b, sp_err *err)
 {
@@ -315,8 +330,13 @@ static inline v4f sheared_sample(const resample_job *j, double u, double v)
 {
     u -= 0.5;
     v -= 0.5;
-    double fu0 = floor(u), fv0 = floor(v);
-    int iu = (int)fu0, iv = (int)fv0;
+    if (!(u > -0x1p30 && u < 0x1p30 && v > -0x1p30 && v < 0x1p30))
+        return v4_set1(0.0f); /* (also NaN) far outside */
+    /* floor by conversion: floor() is a library call on baseline x86-64 */
+    int iu = (int)u, iv = (int)v;
+    iu -= iu > u;
+    iv -= iv > v;
+    const double fu0 = iu, fv0 = iv;
     float fu = (float)(u - fu0), fv = (float)(v - fv0);
     const int ww = j->src_w, wh = j->src_h;
     const float *src = j->src;
@@ -350,6 +370,33 @@ static void warp_rows(resample_job *j, int y0, int y1)
         float *d = dst + (size_t)y * j->ww * 4;
         for (int x = 0; x < j->ww; x++, u += m[0][0], v += m[1][0], d += 4)
             v4_store(d, sheared_sample(j, u, v));
+    }
+}
+
+/* The warp at the output's own density (r = 1): output rows [y0, y1)
+ * sampled from the sheared window and converted at once, as warp_rows and
+ * convert_output_rows would make them, without the float window between. */
+static void warp_convert_rows(const resample_job *j, int y0, int y1)
+{
+    const double (*m)[3] = j->map;
+    uint8_t bgpx[4];
+    put_pixel(bgpx, (v4f){0, 0, 0, 0}, j->bg);
+    const v4f bg = {(float)j->bg[0], (float)j->bg[1], (float)j->bg[2], 0.0f};
+    for (int y = y0; y < y1; y++) {
+        uint8_t *o = j->out + (size_t)y * j->W * 4;
+        const int wy = y - j->wy0;
+        int xa = j->wx0 > 0 ? j->wx0 : 0, xb = j->wx0 + j->ww < j->W ? j->wx0 + j->ww : j->W;
+        if (wy < 0 || wy >= j->wh || xa >= xb)
+            xa = xb = j->W;
+        for (int x = 0; x < xa; x++)
+            memcpy(o + 4 * x, bgpx, 4);
+        const double py = y + 0.5, px = xa + 0.5;
+        double u = m[0][0] * px + m[0][1] * py + m[0][2] - j->src_x0;
+        double v = m[1][0] * px + m[1][1] * py + m[1][2] - j->src_y0;
+        for (int x = xa; x < xb; x++, u += m[0][0], v += m[1][0])
+            put_pixel_v(o + 4 * x, sheared_sample(j, u, v), bg);
+        for (int x = xb; x < j->W; x++)
+            memcpy(o + 4 * x, bgpx, 4);
     }
 }
 
@@ -455,6 +502,11 @@ void resample_run(resample_buffers *b, int thread, int nthreads, const render_ba
 {
     const resample_job *j = &b->job;
     int y0, y1;
+    if (j->warp && j->r == 1.0) {
+        while (next_band(b, 1, j->H, nthreads, &y0, &y1))
+            warp_convert_rows(j, y0, y1);
+        return;
+    }
     if (j->warp) {
         while (next_band(b, 2, j->wh, nthreads, &y0, &y1))
             warp_rows(&b->job, y0, y1);

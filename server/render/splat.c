@@ -854,7 +854,20 @@ static void closed_bits_init(uint64_t *bits, size_t nwb, const uint8_t *closed, 
     for (int y = 0; y < sh; y++) {
         uint64_t *row = bits + (size_t)y * nwb;
         const uint8_t *cl = closed + (size_t)y * sw;
-        for (size_t w = 0; w < nwb; w++) {
+        const size_t full = (size_t)sw / 64;
+        for (size_t w = 0; w < full; w++) {
+            /* 8 flag bytes (0 or 1) to 8 bits at a time: the multiply
+             * gathers byte k's low bit into bit 56 + k */
+            uint64_t v = 0;
+            for (int k = 0; k < 8; k++) {
+                uint64_t b8;
+                memcpy(&b8, cl + w * 64 + 8 * (size_t)k, 8);
+                v |= (((b8 & UINT64_C(0x0101010101010101)) * UINT64_C(0x0102040810204080)) >> 56)
+                     << (8 * k);
+            }
+            row[w] = v;
+        }
+        for (size_t w = full; w < nwb; w++) {
             uint64_t v = 0;
             for (int k = 0; k < 64; k++) {
                 size_t x = w * 64 + (size_t)k;
@@ -870,7 +883,8 @@ static void closed_bits_init(uint64_t *bits, size_t nwb, const uint8_t *closed, 
  * stamp origins (sx0 + col, sy) in the sheet buffer; chunk: the row's
  * chunk index.  Counts splats and voxels culled by the closed test. */
 typedef struct aligned_row_out {
-    uint64_t splats, culled;
+    uint64_t splats, culled; /* culled: of which `tested` one by one (the rest by runs) */
+    uint64_t tested;
     int first_x, last_x; /* the first and last stamp origin splatted (INT_MAX: none) */
 } aligned_row_out;
 
@@ -920,6 +934,7 @@ aligned_row(const splat_frame *f, const splat_list *l, const uint32_t *chunk, si
                     /* a short run: the next voxels' tests are one bit each,
                      * cheaper than finding the first voxel after it */
                     out->culled++;
+                    out->tested++;
                     continue;
                 }
                 size_t vj = chunk[cn / SPLAT_CHUNK];
@@ -1112,13 +1127,13 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                     __builtin_prefetch(&l->vox[l->chunk_start[(splat_list_slice(l, sl) * l->nrow +
                                                                r + ROW_PREFETCH) *
                                                               l->nchunk]]);
-                size_t v0, v1;
-                if (ss.rows == 0 || !row_voxels(l, sl, r, c0, c1, &v0, &v1))
-                    continue;
                 const uint32_t *chunk =
                     l->chunk_start + (splat_list_slice(l, sl) * l->nrow + r) * l->nchunk;
                 const int sx0 = ss.ix + ox - shx, sy = ss.iy + r + oy - shy;
-                aligned_row_out ro = {0, 0, INT_MAX, 0};
+                size_t v0, v1;
+                if (ss.rows == 0 || !row_voxels(l, sl, r, c0, c1, &v0, &v1))
+                    continue;
+                aligned_row_out ro = {0, 0, 0, INT_MAX, 0};
                 const uint64_t *brow = s->closed_bits + (size_t)(sy + ss.t->j0) * nwb;
                 const size_t orow = (size_t)sy * sw + (size_t)sx0;
                 uint64_t *drow = s->dirty + (size_t)(sy + ss.t->j0) * ndw;
@@ -1129,7 +1144,8 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                     aligned_row(f, l, chunk, v0, v1, c1, sx0, orow, &ss, alpha, sheet, row_floats,
                                 brow, nwb, any_closed, drow, ndw, &ro, 0);
                 splats += ro.splats;
-                tested += ro.culled;
+                culled += ro.culled - ro.tested;
+                tested += ro.tested;
                 if (ro.first_x == INT_MAX)
                     continue;
                 dx0 = ro.first_x < dx0 ? ro.first_x : dx0;
