@@ -376,6 +376,38 @@ static void warp_rows(resample_job *j, int y0, int y1)
 /* The warp at the output's own density (r = 1): output rows [y0, y1)
  * sampled from the sheared window and converted at once, as warp_rows and
  * convert_output_rows would make them, without the float window between. */
+/* Narrows [*ia, *ib) to the columns x >= x0 where t = t0 + dt (x - x0)
+ * lies in [0, n), two columns in from each bound (the incremental sums
+ * drift by far less). */
+static void interior_columns(double t0, double dt, int n, int x0, int *ia, int *ib)
+{
+    if (n <= 0 || !(t0 == t0) || !(dt == dt)) {
+        *ib = *ia;
+        return;
+    }
+    double lo, hi;
+    if (fabs(dt) < 1e-12) {
+        if (t0 >= 0 && t0 < n)
+            return;
+        *ib = *ia;
+        return;
+    }
+    lo = (0 - t0) / dt;
+    hi = (n - t0) / dt;
+    if (lo > hi) {
+        double t = lo;
+        lo = hi;
+        hi = t;
+    }
+    lo = fmax(lo + 2, -1e9);
+    hi = fmin(hi - 2, 1e9);
+    int a = x0 + (int)ceil(lo), b = x0 + (int)floor(hi) + 1;
+    *ia = a > *ia ? a : *ia;
+    *ib = b < *ib ? b : *ib;
+    if (*ib < *ia)
+        *ib = *ia;
+}
+
 static void warp_convert_rows(const resample_job *j, int y0, int y1)
 {
     const double (*m)[3] = j->map;
@@ -393,9 +425,30 @@ static void warp_convert_rows(const resample_job *j, int y0, int y1)
         const double py = y + 0.5, px = xa + 0.5;
         double u = m[0][0] * px + m[0][1] * py + m[0][2] - j->src_x0;
         double v = m[1][0] * px + m[1][1] * py + m[1][2] - j->src_y0;
-        for (int x = xa; x < xb; x++, u += m[0][0], v += m[1][0])
+        /* the columns [ia, ib) whose four taps all lie inside the sheared
+         * window (u - 0.5 in [0, src_w - 1), likewise v), two pixels in
+         * from the exact bounds: no tests there */
+        int ia = xa, ib = xb;
+        interior_columns(u - 0.5, m[0][0], j->src_w - 1, xa, &ia, &ib);
+        interior_columns(v - 0.5, m[1][0], j->src_h - 1, xa, &ia, &ib);
+        ia = ia < xb ? ia : xb;
+        ib = ib > ia ? (ib < xb ? ib : xb) : ia;
+        int x = xa;
+        for (; x < ia; x++, u += m[0][0], v += m[1][0])
             put_pixel_v(o + 4 * x, sheared_sample(j, u, v), bg);
-        for (int x = xb; x < j->W; x++)
+        const size_t sw4 = (size_t)j->src_w * 4;
+        for (; x < ib; x++, u += m[0][0], v += m[1][0]) {
+            const double us = u - 0.5, vs = v - 0.5;
+            const int iu = (int)us, iv = (int)vs; /* >= 0 here: truncation floors */
+            const v4f fu = v4_set1((float)(us - iu)), fv = v4_set1((float)(vs - iv));
+            const float *p0 = j->src + ((size_t)iv * j->src_w + (size_t)iu) * 4, *p1 = p0 + sw4;
+            const v4f a = v4_load(p0), b = v4_load(p0 + 4), c = v4_load(p1), d = v4_load(p1 + 4);
+            const v4f top = a + fu * (b - a), bot = c + fu * (d - c);
+            put_pixel_v(o + 4 * x, top + fv * (bot - top), bg);
+        }
+        for (; x < xb; x++, u += m[0][0], v += m[1][0])
+            put_pixel_v(o + 4 * x, sheared_sample(j, u, v), bg);
+        for (x = xb; x < j->W; x++)
             memcpy(o + 4 * x, bgpx, 4);
     }
 }
