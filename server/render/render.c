@@ -1243,16 +1243,38 @@ static bool shear_frame(splat_frame *f, const int nlev[3], double warp[2][3])
     /* the lattice's extent in the sheared image, from 0 */
     const double ext[2] = {q[0] * nc + fabs(t[0]) * ns, q[1] * nr + fabs(t[1]) * ns};
     const double margin = 8 * (q[0] > q[1] ? q[0] : q[1]) + 4; /* a stamp's reach and more */
-    const double w = ceil(ext[0] + 2 * margin), h = ceil(ext[1] + 2 * margin);
-    if (w * h > SPLAT_MAX_PIXELS)
-        return false;
-    const double o[2] = {margin - fmin(0, t[0] * ns), margin - fmin(0, t[1] * ns)};
+    double w = ceil(ext[0] + 2 * margin), h = ceil(ext[1] + 2 * margin);
+    double o[2] = {margin - fmin(0, t[0] * ns), margin - fmin(0, t[1] * ns)};
     /* splat pixels P -> lattice A^-1 (P - O) -> sheared pixels o + q lattice */
     for (int k = 0; k < 2; k++) {
         warp[k][0] = q[k] * Ai[k][0];
         warp[k][1] = q[k] * Ai[k][1];
         warp[k][2] = o[k] - q[k] * (Ai[k][0] * f->org[0] + Ai[k][1] * f->org[1]);
     }
+    /* Only what the screen shows (a ZOOMed-in volume reaches past it): the
+     * box of the screen's splat image, two pixels more each side, through
+     * the warp, and a margin for the stamps that reach into it. */
+    double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+    for (int c = 0; c < 4; c++) {
+        const double P[2] = {(c & 1) ? f->buf_w + 2.0 : -2.0, (c & 2) ? f->buf_h + 2.0 : -2.0};
+        for (int k = 0; k < 2; k++) {
+            double Q = warp[k][0] * P[0] + warp[k][1] * P[1] + warp[k][2];
+            lo[k] = fmin(lo[k], Q);
+            hi[k] = fmax(hi[k], Q);
+        }
+    }
+    const double cut0[2] = {fmax(0, floor(lo[0] - margin)), fmax(0, floor(lo[1] - margin))};
+    const double cut1[2] = {fmin(w, ceil(hi[0] + margin)), fmin(h, ceil(hi[1] + margin))};
+    if (!(cut1[0] > cut0[0] && cut1[1] > cut0[1]))
+        return false; /* nothing on screen (or NaN): the screen's grid, which skips it all */
+    for (int k = 0; k < 2; k++) {
+        o[k] -= cut0[k];
+        warp[k][2] -= cut0[k];
+    }
+    w = cut1[0] - cut0[0];
+    h = cut1[1] - cut0[1];
+    if (w * h > SPLAT_MAX_PIXELS)
+        return false;
     f->org[0] = o[0];
     f->org[1] = o[1];
     f->step[ac][0] = q[0];
@@ -1272,9 +1294,9 @@ static bool shear_frame(splat_frame *f, const int nlev[3], double warp[2][3])
  * and QUALITY splats into (shear_frame's rule and size), 0 when it splats
  * on the screen's grid; r: the screen's splat pixels per output pixel. */
 static double sheared_area(const view_xform *vx, const int nfull[3], int level, double quality,
-                           double r)
+                           double r, int bw, int bh)
 {
-    const double lk = (double)(1 << level);
+    const double lk = (double)(1 << level), shift = 0.5 * (lk - 1);
     if (!(vx->scale >= SPLAT_PIXELS_PER_VOXEL / vx->unit) || fabs(quality * lk - 1) >= 1e-9)
         return 0;
     splat_frame f;
@@ -1282,6 +1304,12 @@ static double sheared_area(const view_xform *vx, const int nfull[3], int level, 
     double slice_dist;
     f.axis = view_major_axis(vx, &slice_dist);
     splat_list_axes(f.axis, &f.ax_row, &f.ax_col);
+    f.buf_w = bw;
+    f.buf_h = bh;
+    double g0[3] = {shift, shift, shift}, X0, Y0, d0;
+    view_project(vx, g0, &X0, &Y0, &d0);
+    f.org[0] = X0 * r;
+    f.org[1] = Y0 * r;
     for (int a = 0; a < 3; a++) {
         double dX, dY, dd;
         view_axis_step(vx, a, &dX, &dY, &dd);
@@ -1547,7 +1575,9 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
         area = SPLAT_MAX_PIXELS;
     /* the sheared image (shear_frame), when this frame takes it */
     int level = lod_level(p->method.quality, v);
-    area = fmax(area, sheared_area(&vx, n, level, p->method.quality, r));
+    int bw = (int)ceil(p->view.width * r - 1e-9), bh = (int)ceil(p->view.height * r - 1e-9);
+    area = fmax(area, sheared_area(&vx, n, level, p->method.quality, r, bw < 1 ? 1 : bw,
+                                   bh < 1 ? 1 : bh));
     /* RGBA floats, each at most about the splat image: the frame window,
      * the shared sheets' sums, a block's sub-image, its two partial sheets
      * (splat.h) and the sheet buffer; the resampler's rows; the warp's

@@ -11,7 +11,9 @@
  *    measure 50-58 dB apart; a wrong warp or offset measures 8-17 dB), on
  *    neghip, fuel (../shared/data) and a dense synthetic ball, for the
  *    three kernels, several views, WORKERS 1 1, 2 1, 3 2 and 2 1 SCREEN,
- *    a clip plane, and anisotropic spacing (q = 2: sheared, not aligned);
+ *    a clip plane, a zoomed-in and panned view (the sheared image cut to
+ *    what the screen shows), and anisotropic spacing (q = 2: sheared, not
+ *    aligned);
  *  - the seams: every decomposition within 8/255 of WORKERS 1 1;
  *  - the aligned path's culling: within 8/255 of the unculled frame, the
  *    splatted and culled voxels add up to the voxels splatted without
@@ -165,6 +167,14 @@ static void check_volume(const volume *v, const char *name, const double spacing
     p.clip.n[2] = 0.2;
     p.clip.d = 0.5 * (v->nx - 1) + 0.15 * (v->ny - 1) + 0.1 * (v->nz - 1);
     double q = compare(sheared, screen, v, &p, a, b, c, &screen_min);
+    slice_min = q < slice_min ? q : slice_min;
+    /* zoomed in and panned: the sheared image is cut to what the screen
+     * shows (shear_frame) */
+    p.clip.on = false;
+    p.view.zoom = 3;
+    p.view.pan_x = 0.15;
+    p.view.pan_y = -0.1;
+    q = compare(sheared, screen, v, &p, a, b, c, &screen_min);
     slice_min = q < slice_min ? q : slice_min;
     print_message("%s: sheared against SLICE >= %.2f dB, against the screen's grid >= %.2f dB\n",
                   name, slice_min, screen_min);
