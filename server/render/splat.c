@@ -880,8 +880,8 @@ static void closed_bits_init(uint64_t *bits, size_t nwb, const uint8_t *closed, 
 }
 
 /* The voxels [v0, v1) of list row r of slice sl in the aligned path, their
- * stamp origins (sx0 + col, sy) in the sheet buffer; chunk: the row's
- * chunk index.  Counts splats and voxels culled by the closed test. */
+ * stamp origins (sx0 + col, sy) in the sheet buffer (row_start = sy sw);
+ * chunk: the row's chunk index.  Counts splats and voxels culled by the closed test. */
 typedef struct aligned_row_out {
     uint64_t splats, culled; /* culled: of which `tested` one by one (the rest by runs) */
     uint64_t tested;
@@ -890,7 +890,7 @@ typedef struct aligned_row_out {
 
 static inline __attribute__((always_inline)) void
 aligned_row(const splat_frame *f, const splat_list *l, const uint32_t *chunk, size_t v0, size_t v1,
-            int c1, int sx0, size_t origin_row, const sheet_stamp *ss, const float *alpha,
+            int c1, int sx0, size_t row_start, const sheet_stamp *ss, const float *alpha,
             float *sheet, size_t row_floats, const uint64_t *bits, size_t nwb, int test,
             uint64_t *dirty, size_t ndw, aligned_row_out *out, const int gray)
 {
@@ -903,7 +903,10 @@ aligned_row(const splat_frame *f, const splat_list *l, const uint32_t *chunk, si
     const int cxo = sx0 + ss->t->i0;
     size_t cur_w = SIZE_MAX, dirty_to = 0; /* words [.., dirty_to) marked dirty */
     uint64_t hid = 0;
-    float *const base = sheet + origin_row * spp + ss->t->dst_off;
+    /* the row's first pixel; a voxel's stamp origin is sx0 + col columns on
+     * (sx0 may be negative when the sheared image is cut: the voxels left
+     * of the buffer are outside [c0, c1)) */
+    float *const base = sheet + row_start * spp + ss->t->dst_off;
     for (size_t vi = v0; vi < v1; vi++) {
         const splat_voxel vx = vox[vi];
         if (test) {
@@ -956,7 +959,7 @@ aligned_row(const splat_frame *f, const splat_list *l, const uint32_t *chunk, si
             col = op * (c + alpha_lane);
         if (gray)
             col = __builtin_shufflevector(col, col, 0, 3, 0, 3);
-        add_sheet_stamp(base + (size_t)vx.col * spp, row_floats, ss, col, gray);
+        add_sheet_stamp(base + (size_t)(sx0 + vx.col) * spp, row_floats, ss, col, gray);
         /* the words of the box's columns, marked in the box's rows (the
          * columns grow along the row: each word once) */
         const size_t xb = (size_t)(vx.col + cxo), wlast = (xb + (size_t)ss->cols - 1) >> 6;
@@ -1135,7 +1138,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                     continue;
                 aligned_row_out ro = {0, 0, 0, INT_MAX, 0};
                 const uint64_t *brow = s->closed_bits + (size_t)(sy + ss.t->j0) * nwb;
-                const size_t orow = (size_t)sy * sw + (size_t)sx0;
+                const size_t orow = (size_t)sy * sw;
                 uint64_t *drow = s->dirty + (size_t)(sy + ss.t->j0) * ndw;
                 if (gray)
                     aligned_row(f, l, chunk, v0, v1, c1, sx0, orow, &ss, alpha, sheet, row_floats,
