@@ -1290,6 +1290,26 @@ static bool shear_frame(splat_frame *f, const int nlev[3], double warp[2][3])
     return true;
 }
 
+/* The screen's grid of a SPLAT frame at scale r (splat pixels per output
+ * pixel): the splat-image position and view depth of the level's grid
+ * point 0 (fine grid point `shift`) and of one level step (lk fine steps)
+ * along each axis. */
+static void screen_geometry(const view_xform *vx, double lk, double shift, double r,
+                            splat_frame *f)
+{
+    double g0[3] = {shift, shift, shift}, X0, Y0;
+    view_project(vx, g0, &X0, &Y0, &f->depth_org);
+    f->org[0] = X0 * r;
+    f->org[1] = Y0 * r;
+    for (int a = 0; a < 3; a++) {
+        double dX, dY, dd;
+        view_axis_step(vx, a, &dX, &dY, &dd);
+        f->step[a][0] = lk * dX * r;
+        f->step[a][1] = lk * dY * r;
+        f->depth_step[a] = lk * dd;
+    }
+}
+
 /* The pixels of the sheared image a SPLAT frame of camera vx at this level
  * and QUALITY splats into (shear_frame's rule and size), 0 when it splats
  * on the screen's grid; r: the screen's splat pixels per output pixel. */
@@ -1306,16 +1326,7 @@ static double sheared_area(const view_xform *vx, const int nfull[3], int level, 
     splat_list_axes(f.axis, &f.ax_row, &f.ax_col);
     f.buf_w = bw;
     f.buf_h = bh;
-    double g0[3] = {shift, shift, shift}, X0, Y0, d0;
-    view_project(vx, g0, &X0, &Y0, &d0);
-    f.org[0] = X0 * r;
-    f.org[1] = Y0 * r;
-    for (int a = 0; a < 3; a++) {
-        double dX, dY, dd;
-        view_axis_step(vx, a, &dX, &dY, &dd);
-        f.step[a][0] = lk * dX * r;
-        f.step[a][1] = lk * dY * r;
-    }
+    screen_geometry(vx, lk, shift, r, &f);
     int nlev[3];
     for (int k = 0; k < 3; k++)
         nlev[k] = (nfull[k] + (1 << level) - 1) / (1 << level);
@@ -1359,17 +1370,7 @@ int render_splat_frame(render_context *ctx, render_slot *rs, const render_params
     f.ax_col = e->list[axis].ax_col;
     f.buf_w = bw;
     f.buf_h = bh;
-    double g0[3] = {shift, shift, shift}, X0, Y0;
-    view_project(vx, g0, &X0, &Y0, &f.depth_org);
-    f.org[0] = X0 * r;
-    f.org[1] = Y0 * r;
-    for (int a = 0; a < 3; a++) {
-        double dX, dY, dd;
-        view_axis_step(vx, a, &dX, &dY, &dd);
-        f.step[a][0] = lk * dX * r;
-        f.step[a][1] = lk * dY * r;
-        f.depth_step[a] = lk * dd;
-    }
+    screen_geometry(vx, lk, shift, r, &f);
     /* Front to back: the nearest slice first; depth grows toward the eye. */
     f.reverse = f.depth_step[axis] > 0;
     const int *nfull = rs->splat.nfull;

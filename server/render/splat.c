@@ -266,6 +266,23 @@ static inline float domain_cover(const sheet_domain *dom, const double base[2], 
     return (float)c;
 }
 
+/* Front-to-back "over" of one sheet pixel s (spp floats) under the block
+ * image's pixel d, weighed by its domain coverage; returns whether the
+ * pixel closed (passed the termination threshold ert). */
+static inline int composite_pixel(const float *s, int spp, float *d, float cover, float ert)
+{
+    float sa = s[spp - 1];
+    float t = 1.0f - d[3];
+    /* Partition of unity keeps sa <= 1 up to rounding. */
+    if (sa > 1.0f)
+        t /= sa;
+    /* a luminance sheet (spp 2) holds (L, A) for (L, L, L, A) */
+    v4f sv = spp == 4 ? v4_load(s) : (v4f){s[0], s[0], s[0], s[1]};
+    v4f acc = v4_load(d) + v4_set1(t * cover) * sv;
+    v4_store(d, acc);
+    return acc[3] >= ert;
+}
+
 /* Front-to-back "over" of sheet pixels [x0, x1) of row y (sheet
  * coordinates) into the block image; pixels outside [in0, in1) are edge
  * pixels of the domain and count with their coverage.  Returns how many
@@ -292,19 +309,10 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
             cl += n;
             continue;
         }
-        float sa = s[spp - 1];
-        if (!(sa > 0) || *cl)
+        if (!(s[spp - 1] > 0) || *cl)
             continue;
         float cover = x < in0 || x >= in1 ? domain_cover(dom, base, x + shx, y + shy) : 1.0f;
-        float t = 1.0f - d[3];
-        /* Partition of unity keeps sa <= 1 up to rounding. */
-        if (sa > 1.0f)
-            t /= sa;
-        /* a luminance sheet (spp 2) holds (L, A) for (L, L, L, A) */
-        v4f sv = spp == 4 ? v4_load(s) : (v4f){s[0], s[0], s[0], s[1]};
-        v4f acc = v4_load(d) + v4_set1(t * cover) * sv;
-        v4_store(d, acc);
-        if (acc[3] >= ert) {
+        if (composite_pixel(s, spp, d, cover, ert)) {
             *cl = 1;
             open_row[x >> SPLAT_TILE_SHIFT]--;
             newly_closed++;
@@ -342,19 +350,11 @@ static inline int composite_words(const float *sheet, int spp, int sw, int mx, i
             for (; open; open &= open - 1) {
                 const int x = wx + __builtin_ctzll(open);
                 const float *sp = srow + (size_t)x * spp;
-                float sa = sp[spp - 1];
-                if (!(sa > 0))
+                if (!(sp[spp - 1] > 0))
                     continue;
-                float *d = drow + (size_t)x * 4;
                 float cover =
                     x < in0 || x >= in1 ? domain_cover(dom, base, x + shx, y + shy) : 1.0f;
-                float t = 1.0f - d[3];
-                if (sa > 1.0f)
-                    t /= sa;
-                v4f sv = spp == 4 ? v4_load(sp) : (v4f){sp[0], sp[0], sp[0], sp[1]};
-                v4f acc = v4_load(d) + v4_set1(t * cover) * sv;
-                v4_store(d, acc);
-                if (acc[3] >= ert) {
+                if (composite_pixel(sp, spp, drow + (size_t)x * 4, cover, ert)) {
                     crow[x] = 1;
                     open_row[x >> SPLAT_TILE_SHIFT]--;
                     bits_row[x >> 6] |= UINT64_C(1) << (x & 63);
