@@ -750,6 +750,19 @@ static inline int row_voxels(const splat_list *l, int sl, int r, int c0, int c1,
     return *v0 < *v1;
 }
 
+/* A voxel's premultiplied colour: classification and shading, three table
+ * lookups.  Premultiplied (op (c D + S), op): with c's fourth lane 0,
+ * op (c D + S (1,1,1,0) + (0,0,0,1)). */
+static inline v4f voxel_colour(const splat_frame *f, const float *alpha, splat_voxel vx)
+{
+    const v4f op = v4_set1(alpha[vx.acode]), c = v4_load(f->rgb[vx.tf]);
+    const v4f rgb_mask = {1, 1, 1, 0}, alpha_lane = {0, 0, 0, 1};
+    if (f->lit)
+        return op * (c * v4_set1(f->lit[vx.nrm][0]) + v4_set1(f->lit[vx.nrm][1]) * rgb_mask +
+                     alpha_lane);
+    return op * (c + alpha_lane);
+}
+
 /* ---- the aligned path ------------------------------------------------------
  * In the sheared splat image at a pixel per lattice step (splat_frame.aligned;
  * docs/render.md, "The sheared splat image") a voxel row is a pixel row and
@@ -895,10 +908,7 @@ aligned_row(const splat_frame *f, const splat_list *l, const uint32_t *chunk, si
             uint64_t *dirty, size_t ndw, aligned_row_out *out, const int gray)
 {
     const splat_voxel *vox = l->vox;
-    const float (*rgb)[4] = f->rgb;
-    const float (*lit)[2] = f->lit;
     const int spp = gray ? 2 : 4;
-    const v4f rgb_mask = {1, 1, 1, 0}, alpha_lane = {0, 0, 0, 1};
     /* box column of the voxel in column c: c + cxo; its word's hidden bits */
     const int cxo = sx0 + ss->t->i0;
     size_t cur_w = SIZE_MAX, dirty_to = 0; /* words [.., dirty_to) marked dirty */
@@ -950,13 +960,7 @@ aligned_row(const splat_frame *f, const splat_list *l, const uint32_t *chunk, si
                 continue;
             }
         }
-        const v4f op = v4_set1(alpha[vx.acode]), c = v4_load(rgb[vx.tf]);
-        v4f col;
-        if (lit)
-            col = op * (c * v4_set1(lit[vx.nrm][0]) + v4_set1(lit[vx.nrm][1]) * rgb_mask +
-                        alpha_lane);
-        else
-            col = op * (c + alpha_lane);
+        v4f col = voxel_colour(f, alpha, vx);
         if (gray)
             col = __builtin_shufflevector(col, col, 0, 3, 0, 3);
         add_sheet_stamp(base + (size_t)(sx0 + vx.col) * spp, row_floats, ss, col, gray);
@@ -1041,8 +1045,6 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     const splat_list *l = f->list;
     const int a = f->axis, ar = f->ax_row, ac = f->ax_col;
     const float ert = f->ert_alpha;
-    const float (*rgb)[4] = f->rgb;
-    const float (*lit)[2] = f->lit;
     const size_t row_floats = (size_t)sw * spp;
     float *const sheet = s->sheet;
     stamp_info stamps[FP_STAMPS];
@@ -1236,16 +1238,7 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                     }
                 }
                 /* Classification and shading: three table lookups. */
-                /* premultiplied (op (c D + S), op): with c's fourth lane 0,
-                 * op (c D + S (1,1,1,0) + (0,0,0,1)) */
-                const v4f op = v4_set1(alpha[vx.acode]), c = v4_load(rgb[vx.tf]);
-                const v4f rgb_mask = {1, 1, 1, 0}, alpha_lane = {0, 0, 0, 1};
-                v4f col;
-                if (lit)
-                    col = op * (c * v4_set1(lit[vx.nrm][0]) + v4_set1(lit[vx.nrm][1]) * rgb_mask +
-                                alpha_lane);
-                else
-                    col = op * (c + alpha_lane);
+                const v4f col = voxel_colour(f, alpha, vx);
                 /* The footprint: one weighted RGBA add per stamp pixel. */
                 const stamp_info *t = &stamps[(qy & (FP_SUB - 1)) * FP_SUB + (qx & (FP_SUB - 1))];
                 const v4f ex = v4_set1((sub_x - (float)qx - 0.5f) * (1.0f / FP_SUB));
