@@ -572,6 +572,16 @@ static int first_slice(const volume *h)
     return h->sub ? h->sub_slices[0] : 0;
 }
 
+/* The voxel indices [*i0, *i1) of home slab h's owned slices [lo, hi)
+ * (whole-grid z; the ghosts are the neighbours'). */
+static void owned_voxels(const volume *h, int lo, int hi, size_t *i0, size_t *i1)
+{
+    const int z0 = first_slice(h);
+    const size_t sheet = (size_t)h->nx * (size_t)h->ny;
+    *i0 = (size_t)(lo - z0) * sheet;
+    *i1 = (size_t)(hi - z0) * sheet;
+}
+
 int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min, double *max,
                         uint64_t *nvalid, uint64_t *nmissing, sp_err *err)
 {
@@ -583,10 +593,8 @@ int mpi_data_home_stats(mpi_rank_volume *rv, int nranks, int first, double *min,
     *nvalid = *nmissing = 0;
     if (rc || !h)
         return rc;
-    /* the owned slices only: the ghosts are the neighbours' */
-    const int z0 = first_slice(h);
-    const size_t sheet = (size_t)h->nx * (size_t)h->ny;
-    const size_t i0 = (size_t)(lo - z0) * sheet, i1 = (size_t)(hi - z0) * sheet;
+    size_t i0, i1;
+    owned_voxels(h, lo, hi, &i0, &i1);
     for (size_t i = i0; i < i1; i++) {
         if (!h->valid[i])
             continue;
@@ -607,10 +615,10 @@ int mpi_data_home_histogram(mpi_rank_volume *rv, int nranks, int first, double l
     int rc = mpi_data_home_volume(rv, nranks, first, &h, &zlo, &zhi, err);
     if (rc || !h)
         return rc;
-    const int z0 = first_slice(h);
-    const size_t sheet = (size_t)h->nx * (size_t)h->ny;
+    size_t i0, i1;
+    owned_voxels(h, zlo, zhi, &i0, &i1);
     const double width = (hi - lo) / (double)bins;
-    for (size_t i = (size_t)(zlo - z0) * sheet; i < (size_t)(zhi - z0) * sheet; i++)
+    for (size_t i = i0; i < i1; i++)
         if (h->valid[i])
             count[series_bin((double)h->value[i], lo, width, bins)]++;
     return 0;

@@ -1216,11 +1216,10 @@ int render_splat_list(render_context *ctx, render_slot *rs, const render_params 
  * and every voxel of a sheet has the same sub-pixel offset, which the
  * splatter's aligned path (splat.c) exploits.
  *
- * Returns false (the frame splats on the screen's grid as before) where
- * the sheared image would lose detail or memory: the output finer than
- * the data is the case it is for (at QUALITY other than 1 / 2^level the
- * splat image is not at a pixel per voxel anyway), and its area must stay
- * within the splat image's cap.  f's steps are the screen's on entry
+ * Returns false (the frame splats on the screen's grid as before) when
+ * the sheared image would exceed the splat image's cap, shows nothing on
+ * screen, or the sheet lattice is degenerate on screen; which frames are
+ * asked is frame_sheared's rule.  f's steps are the screen's on entry
  * (splat pixels at scale r); on success f's origin, steps and size are
  * the sheared image's, and warp maps the screen splat image's pixel coordinates to it. */
 static bool shear_frame(splat_frame *f, const int nlev[3], double warp[2][3])
@@ -1310,15 +1309,30 @@ static void screen_geometry(const view_xform *vx, double lk, double shift, doubl
     }
 }
 
+/* Whether a SPLAT frame of camera vx at this level and QUALITY splats into
+ * the sheared image: the output at least as fine as the data (the splat
+ * image at a pixel per voxel) at QUALITY 1 / 2^level, and shear_frame
+ * takes it (f: the frame on the screen's grid, made the sheared one). */
+static bool frame_sheared(const view_xform *vx, double quality, int level, const int nfull[3],
+                          splat_frame *f, double warp[2][3])
+{
+    if (!(vx->scale >= SPLAT_PIXELS_PER_VOXEL / vx->unit) ||
+        fabs(quality * (double)(1 << level) - 1) >= 1e-9)
+        return false;
+    int nlev[3];
+    for (int k = 0; k < 3; k++)
+        nlev[k] = (nfull[k] + (1 << level) - 1) / (1 << level);
+    return shear_frame(f, nlev, warp);
+}
+
 /* The pixels of the sheared image a SPLAT frame of camera vx at this level
- * and QUALITY splats into (shear_frame's rule and size), 0 when it splats
- * on the screen's grid; r: the screen's splat pixels per output pixel. */
+ * and QUALITY splats into (frame_sheared's rule and size), 0 when it
+ * splats on the screen's grid; r: the screen's splat pixels per output
+ * pixel, bw x bh its splat image. */
 static double sheared_area(const view_xform *vx, const int nfull[3], int level, double quality,
                            double r, int bw, int bh)
 {
     const double lk = (double)(1 << level), shift = 0.5 * (lk - 1);
-    if (!(vx->scale >= SPLAT_PIXELS_PER_VOXEL / vx->unit) || fabs(quality * lk - 1) >= 1e-9)
-        return 0;
     splat_frame f;
     memset(&f, 0, sizeof f);
     double slice_dist;
@@ -1327,11 +1341,8 @@ static double sheared_area(const view_xform *vx, const int nfull[3], int level, 
     f.buf_w = bw;
     f.buf_h = bh;
     screen_geometry(vx, lk, shift, r, &f);
-    int nlev[3];
-    for (int k = 0; k < 3; k++)
-        nlev[k] = (nfull[k] + (1 << level) - 1) / (1 << level);
     double warp[2][3];
-    return shear_frame(&f, nlev, warp) ? (double)f.buf_w * f.buf_h : 0;
+    return frame_sheared(vx, quality, level, nfull, &f, warp) ? (double)f.buf_w * f.buf_h : 0;
 }
 
 int render_splat_frame(render_context *ctx, render_slot *rs, const render_params *p,
@@ -1374,14 +1385,8 @@ int render_splat_frame(render_context *ctx, render_slot *rs, const render_params
     /* Front to back: the nearest slice first; depth grows toward the eye. */
     f.reverse = f.depth_step[axis] > 0;
     const int *nfull = rs->splat.nfull;
-    rs->splat.sheared = false;
-    if (s_out >= s_data && fabs(p->method.quality * lk - 1) < 1e-9 &&
-        !atomic_load_explicit(&ctx->no_shear, memory_order_relaxed)) {
-        int nlev[3];
-        for (int k = 0; k < 3; k++)
-            nlev[k] = (nfull[k] + (1 << level) - 1) / (1 << level);
-        rs->splat.sheared = shear_frame(&f, nlev, rs->splat.warp);
-    }
+    rs->splat.sheared = !atomic_load_explicit(&ctx->no_shear, memory_order_relaxed) &&
+                        frame_sheared(vx, p->method.quality, level, nfull, &f, rs->splat.warp);
     const double m[2][2] = {{f.step[f.ax_col][0], f.step[f.ax_row][0]},
                             {f.step[f.ax_col][1], f.step[f.ax_row][1]}};
     if ((rc = footprint_setup(&rs->fp, p->method.kernel, m, err)))
@@ -1577,15 +1582,16 @@ size_t render_frame_bytes(const volume *v, const render_params *p)
     /* the sheared image (shear_frame), when this frame takes it */
     int level = lod_level(p->method.quality, v);
     int bw = (int)ceil(p->view.width * r - 1e-9), bh = (int)ceil(p->view.height * r - 1e-9);
-    area = fmax(area, sheared_area(&vx, n, level, p->method.quality, r, bw < 1 ? 1 : bw,
-                                   bh < 1 ? 1 : bh));
+    double sheared = sheared_area(&vx, n, level, p->method.quality, r, bw < 1 ? 1 : bw,
+                                  bh < 1 ? 1 : bh);
+    area = fmax(area, sheared);
     /* RGBA floats, each at most about the splat image: the frame window,
      * the shared sheets' sums, a block's sub-image, its two partial sheets
-     * (splat.h) and the sheet buffer; the resampler's rows; the warp's
-     * screen window (at most the output) */
+     * (splat.h) and the sheet buffer; the resampler's rows; a sheared
+     * frame's warped screen window (at most the output) */
     const int images = 6;
     return (size_t)(bytes + area * 4 * sizeof(float) * images + px * sizeof(float) +
-                    px * 4 * sizeof(float));
+                    (sheared > 0 ? px * 4 * sizeof(float) : 0));
 }
 
 /* Trilinear interpolation of the valid values around grid point g. */

@@ -324,6 +324,16 @@ static void convert_output_rows(const resample_job *j, int y0, int y1)
 
 /* ---- the warp of the sheared splat image ---------------------------------- */
 
+/* The bilinear blend of the 2 x 2 pixels from p0 (rows `row` floats
+ * apart) at fractions fu, fv. */
+static inline v4f bilerp(const float *p0, size_t row, v4f fu, v4f fv)
+{
+    const float *p1 = p0 + row;
+    const v4f a = v4_load(p0), b = v4_load(p0 + 4), c = v4_load(p1), d = v4_load(p1 + 4);
+    const v4f top = a + fu * (b - a), bot = c + fu * (d - c);
+    return top + fv * (bot - top);
+}
+
 /* A bilinear sample of the sheared window at its pixel coordinates (u, v)
  * relative to its corner, pixel centres at +0.5; outside it, transparent. */
 static inline v4f sheared_sample(const resample_job *j, double u, double v)
@@ -340,12 +350,8 @@ static inline v4f sheared_sample(const resample_job *j, double u, double v)
     float fu = (float)(u - fu0), fv = (float)(v - fv0);
     const int ww = j->src_w, wh = j->src_h;
     const float *src = j->src;
-    if (iu >= 0 && iu + 1 < ww && iv >= 0 && iv + 1 < wh) {
-        const float *p0 = src + ((size_t)iv * ww + iu) * 4, *p1 = p0 + (size_t)ww * 4;
-        v4f a = v4_load(p0), b = v4_load(p0 + 4), c = v4_load(p1), d = v4_load(p1 + 4);
-        v4f top = a + v4_set1(fu) * (b - a), bot = c + v4_set1(fu) * (d - c);
-        return top + v4_set1(fv) * (bot - top);
-    }
+    if (iu >= 0 && iu + 1 < ww && iv >= 0 && iv + 1 < wh)
+        return bilerp(src + ((size_t)iv * ww + iu) * 4, (size_t)ww * 4, v4_set1(fu), v4_set1(fv));
     v4f acc = v4_set1(0.0f);
     for (int k = 0; k < 4; k++) {
         int x = iu + (k & 1), y = iv + (k >> 1);
@@ -373,9 +379,6 @@ static void warp_rows(resample_job *j, int y0, int y1)
     }
 }
 
-/* The warp at the output's own density (r = 1): output rows [y0, y1)
- * sampled from the sheared window and converted at once, as warp_rows and
- * convert_output_rows would make them, without the float window between. */
 /* Narrows [*ia, *ib) to the columns x >= x0 where t = t0 + dt (x - x0)
  * lies in [0, n), two columns in from each bound (the incremental sums
  * drift by far less). */
@@ -408,6 +411,9 @@ static void interior_columns(double t0, double dt, int n, int x0, int *ia, int *
         *ib = *ia;
 }
 
+/* The warp at the output's own density (r = 1): output rows [y0, y1)
+ * sampled from the sheared window and converted at once, as warp_rows and
+ * convert_output_rows would make them, without the float window between. */
 static void warp_convert_rows(const resample_job *j, int y0, int y1)
 {
     const double (*m)[3] = j->map;
@@ -441,10 +447,8 @@ static void warp_convert_rows(const resample_job *j, int y0, int y1)
             const double us = u - 0.5, vs = v - 0.5;
             const int iu = (int)us, iv = (int)vs; /* >= 0 here: truncation floors */
             const v4f fu = v4_set1((float)(us - iu)), fv = v4_set1((float)(vs - iv));
-            const float *p0 = j->src + ((size_t)iv * j->src_w + (size_t)iu) * 4, *p1 = p0 + sw4;
-            const v4f a = v4_load(p0), b = v4_load(p0 + 4), c = v4_load(p1), d = v4_load(p1 + 4);
-            const v4f top = a + fu * (b - a), bot = c + fu * (d - c);
-            put_pixel_v(o + 4 * x, top + fv * (bot - top), bg);
+            const float *p0 = j->src + ((size_t)iv * j->src_w + (size_t)iu) * 4;
+            put_pixel_v(o + 4 * x, bilerp(p0, sw4, fu, fv), bg);
         }
         for (; x < xb; x++, u += m[0][0], v += m[1][0])
             put_pixel_v(o + 4 * x, sheared_sample(j, u, v), bg);
@@ -490,10 +494,12 @@ int resample_prepare_warp(resample_buffers *b, const float *win, int wx0, int wy
         sw = (int)(xmax - xmin);
         sh = (int)(ymax - ymin);
     }
-    if (growbuf_fit(&b->warped, &b->warped_cap, (size_t)(sw > 0 ? sw : 1) * (sh > 0 ? sh : 1) * 4))
+    /* the float window between the passes (none at r = 1: warp_convert_rows) */
+    if (r < 1.0 &&
+        growbuf_fit(&b->warped, &b->warped_cap, (size_t)(sw > 0 ? sw : 1) * (sh > 0 ? sh : 1) * 4))
         return sp_fail(err, SP_INTERNAL, "out of memory resampling the image");
-    int rc = resample_prepare(b, b->warped, sx0, sy0, sw, sh, r, W, H, background, out, nthreads,
-                              err);
+    int rc = resample_prepare(b, r < 1.0 ? b->warped : NULL, sx0, sy0, sw, sh, r, W, H,
+                              background, out, nthreads, err);
     if (rc)
         return rc;
     resample_job *j = &b->job;

@@ -291,8 +291,7 @@ static inline int composite_pixel(const float *s, int spp, float *d, float cover
 static inline int composite_row(const float *sheet, int spp, int sw, int mx, int my, int y, int x0,
                                 int x1, int in0, int in1, const sheet_domain *dom,
                                 const double base[2], int shx, int shy, float *img, int iw,
-                                uint8_t *closed, float ert, uint16_t *open_row,
-                                uint64_t *bits_row)
+                                uint8_t *closed, float ert, uint16_t *open_row)
 {
     int newly_closed = 0;
     const float *s = sheet + ((size_t)y * sw + x0) * spp;
@@ -316,8 +315,6 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
             *cl = 1;
             open_row[x >> SPLAT_TILE_SHIFT]--;
             newly_closed++;
-            if (bits_row)
-                bits_row[x >> 6] |= UINT64_C(1) << (x & 63);
         }
     }
     return newly_closed;
@@ -327,17 +324,18 @@ static inline int composite_row(const float *sheet, int spp, int sw, int mx, int
  * wrote this sheet (dirty_row, a bit per word) and in them only the open
  * pixels (bits_row), in [x0, x1), pixels outside [in0, in1) weighed by
  * their domain coverage; the pixels are those composite_row would blend,
- * in the same way.  Returns how many pixels closed. */
+ * in the same way.  A pixel that closes is marked in bits_row, the aligned
+ * path's only closed state past the block's start (the closed bytes and
+ * tile counts are the screen path's).  Returns how many pixels closed. */
 static inline int composite_words(const float *sheet, int spp, int sw, int mx, int my, int y,
                                   int x0, int x1, int in0, int in1, const sheet_domain *dom,
                                   const double base[2], int shx, int shy, float *img, int iw,
-                                  uint8_t *closed, float ert, uint16_t *open_row,
-                                  uint64_t *bits_row, const uint64_t *dirty_row, size_t ndw)
+                                  float ert, uint64_t *bits_row, const uint64_t *dirty_row,
+                                  size_t ndw)
 {
     int newly_closed = 0;
     const float *srow = sheet + (size_t)y * sw * spp;
     float *drow = img + (size_t)(y - my) * iw * 4 - (size_t)mx * 4;
-    uint8_t *crow = closed + (size_t)y * sw;
     for (size_t k = 0; k < ndw; k++) {
         for (uint64_t m = dirty_row[k]; m; m &= m - 1) {
             const int w = (int)(k * 64 + (size_t)__builtin_ctzll(m)), wx = w * 64;
@@ -355,8 +353,6 @@ static inline int composite_words(const float *sheet, int spp, int sw, int mx, i
                 float cover =
                     x < in0 || x >= in1 ? domain_cover(dom, base, x + shx, y + shy) : 1.0f;
                 if (composite_pixel(sp, spp, drow + (size_t)x * 4, cover, ert)) {
-                    crow[x] = 1;
-                    open_row[x >> SPLAT_TILE_SHIFT]--;
                     bits_row[x >> 6] |= UINT64_C(1) << (x & 63);
                     newly_closed++;
                 }
@@ -1006,8 +1002,8 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
     /* The sheet is all zeros between sheets (each is cleared as it is
      * composited): what it grows by starts zeroed. */
     const size_t sheet_had = s->sheet_cap;
-    /* the aligned path: stamps of at most ALIGNED_MAX pixels a side whose
-     * closed test fits one word (stamp_info.cj0) */
+    /* the aligned path: stamps of at most ALIGNED_MAX pixels a side (the
+     * sheet stamp's fixed table) */
     const int aligned = f->aligned && kw <= ALIGNED_MAX && kh <= ALIGNED_MAX;
     const size_t nwb = ((size_t)sw >> 6) + 2, ndw = (nwb + 63) / 64;
     const size_t dirty_had = s->dirty_cap;
@@ -1106,6 +1102,9 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
          * a row, so each row's first and last splat bound it. */
         int dx0 = INT_MAX, dx1 = INT_MIN, dy0 = INT_MAX, dy1 = INT_MIN;
         sheet_stamp ss;
+        /* the sheet's chunk index (the aligned path's rows and prefetch) */
+        const uint32_t *sheet_chunks =
+            l->chunk_start + splat_list_slice(l, sl) * (size_t)l->nrow * l->nchunk;
         if (aligned) {
             sheet_stamp_make(&ss, stamps, fp, f->org[0] + sl * f->step[a][0],
                              f->org[1] + sl * f->step[a][1], bx, by, gray);
@@ -1128,12 +1127,9 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                 /* the voxels of a row ROW_PREFETCH ahead: their first cache line (a
                  * row's start is otherwise a miss: the list is far larger
                  * than the caches and culling leaves most of it unread) */
+                const uint32_t *chunk = sheet_chunks + (size_t)r * l->nchunk;
                 if (r + ROW_PREFETCH < r_hi)
-                    __builtin_prefetch(&l->vox[l->chunk_start[(splat_list_slice(l, sl) * l->nrow +
-                                                               r + ROW_PREFETCH) *
-                                                              l->nchunk]]);
-                const uint32_t *chunk =
-                    l->chunk_start + (splat_list_slice(l, sl) * l->nrow + r) * l->nchunk;
+                    __builtin_prefetch(&l->vox[chunk[(size_t)ROW_PREFETCH * l->nchunk]]);
                 const int sx0 = ss.ix + ox - shx, sy = ss.iy + r + oy - shy;
                 size_t v0, v1;
                 if (ss.rows == 0 || !row_voxels(l, sl, r, c0, c1, &v0, &v1))
@@ -1293,28 +1289,24 @@ int splat_block(const splat_frame *f, render_block *b, splat_scratch *s, sp_err 
                 continue;
             }
             if (rx0 < rx1 && aligned) {
-                uint16_t *orow = s->open + (size_t)(y >> SPLAT_TILE_SHIFT) * ntx;
                 uint64_t *brow = s->closed_bits + (size_t)y * nwb;
                 const uint64_t *drow = s->dirty + (size_t)y * ndw;
                 int nc = gray ? composite_words(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1,
-                                                &dom, base, shx, shy, b->img, iw, s->closed, ert,
-                                                orow, brow, drow, ndw)
+                                                &dom, base, shx, shy, b->img, iw, ert, brow, drow,
+                                                ndw)
                               : composite_words(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1,
-                                                &dom, base, shx, shy, b->img, iw, s->closed, ert,
-                                                orow, brow, drow, ndw);
+                                                &dom, base, shx, shy, b->img, iw, ert, brow, drow,
+                                                ndw);
                 if (nc) {
                     nopen -= nc;
                     any_closed = 1;
                 }
             } else if (rx0 < rx1) {
                 uint16_t *orow = s->open + (size_t)(y >> SPLAT_TILE_SHIFT) * ntx;
-                uint64_t *brow = NULL;
                 int nc = gray ? composite_row(s->sheet, 2, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
-                                              base, shx, shy, b->img, iw, s->closed, ert, orow,
-                                              brow)
+                                              base, shx, shy, b->img, iw, s->closed, ert, orow)
                               : composite_row(s->sheet, 4, sw, mx, my, y, rx0, rx1, in0, in1, &dom,
-                                              base, shx, shy, b->img, iw, s->closed, ert, orow,
-                                              brow);
+                                              base, shx, shy, b->img, iw, s->closed, ert, orow);
                 if (nc) {
                     nopen -= nc;
                     any_closed = 1;

@@ -38,6 +38,14 @@ static void set_opaque(render_params *p, const volume *v)
     p->tf.alpha[2] = (tf_alpha_point){v->max, 0.9f};
 }
 
+/* WORKERS d[0] d[1] with assignment d[2]. */
+static void set_decomp(render_params *p, const int d[3])
+{
+    p->decomp.workers = d[0];
+    p->decomp.blocks_per_worker = d[1];
+    p->decomp.assign = d[2];
+}
+
 static int frame(render_context *ctx, const volume *v, const render_params *p, uint8_t *img,
                  render_stats *st)
 {
@@ -147,9 +155,7 @@ static void check_volume(const volume *v, const char *name, const double spacing
                 p.view.azimuth = views[vw][0];
                 p.view.elevation = views[vw][1];
                 p.method.kernel = kernels[k];
-                p.decomp.workers = decomp[d][0];
-                p.decomp.blocks_per_worker = decomp[d][1];
-                p.decomp.assign = decomp[d][2];
+                set_decomp(&p, decomp[d]);
                 double q = compare(sheared, screen, v, &p, a, b, c, &screen_min);
                 slice_min = q < slice_min ? q : slice_min;
             }
@@ -239,9 +245,7 @@ static void test_seams(void **state)
             assert_int_equal(frame(ctx, v, &p, one, &st), 0);
             assert_int_equal(st.sheared, 1);
             for (int d = 0; d < 5; d++) {
-                p.decomp.workers = decomp[d][0];
-                p.decomp.blocks_per_worker = decomp[d][1];
-                p.decomp.assign = decomp[d][2];
+                set_decomp(&p, decomp[d]);
                 assert_int_equal(frame(ctx, v, &p, many, NULL), 0);
                 int w = test_worst_pixel(one, many, (size_t)IMG * IMG * 4);
                 if (w > 8)
@@ -250,9 +254,7 @@ static void test_seams(void **state)
                 assert_true(w <= 8);
                 worst = w > worst ? w : worst;
             }
-            p.decomp.workers = 1;
-            p.decomp.blocks_per_worker = 1;
-            p.decomp.assign = ASSIGN_BALANCED;
+            set_decomp(&p, (const int[3]){1, 1, ASSIGN_BALANCED});
         }
     print_message("sheared seams: worst pixel %d/255 against WORKERS 1 1\n", worst);
     free(one);
@@ -280,9 +282,7 @@ static void test_aligned_culling(void **state)
                 p.view.width = p.view.height = IMG;
                 p.view.azimuth = 15 + 100 * vw;
                 p.view.elevation = 40 - 30 * vw;
-                p.decomp.workers = decomp[d][0];
-                p.decomp.blocks_per_worker = decomp[d][1];
-                p.decomp.assign = decomp[d][2];
+                set_decomp(&p, decomp[d]);
                 render_stats st, st_off;
                 assert_int_equal(frame(ctx, v, &p, on, &st), 0);
                 assert_int_equal(st.sheared, 1);
